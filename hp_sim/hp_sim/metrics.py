@@ -1,0 +1,188 @@
+"""Ride metrics of a run (paper eqs. 19-20) from telemetry arrays, and the objective.
+
+One function, :func:`ride_metrics`, scores telemetry whatever produced it: the batch
+integrator, a live run's published ride states, or a recorded log.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import RunConfig, StrutGeometry, VehicleParams
+from .integrator import simulate
+from .model import validate_designs
+from .signals import N_METRIC, RideSignals
+
+#: Objective weights of eq. 19: acceleration, deflection, wheel load.
+OBJECTIVE_WEIGHTS = (0.5, 0.3, 0.2)
+ROLL_LIMIT_RAD = math.radians(6.0)
+PITCH_LIMIT_RAD = math.radians(3.0)
+
+
+@dataclass(frozen=True)
+class RideMetrics:
+    """Metrics of N runs (arrays with leading axis N; per-corner ones are (N, 4)).
+
+    RMS values are over the samples after the warm-up.  Constraint margins are
+    1 - value/limit (>= 0 means satisfied); the deflection and load constraints of
+    eq. 20 are applied to every corner (the worst corner sets the margin).
+    """
+
+    accel_cg_rms_m_s2: np.ndarray
+    accel_front_rms_m_s2: np.ndarray
+    accel_rear_rms_m_s2: np.ndarray
+    accel_cg_wk_rms_m_s2: np.ndarray
+    deflection_rms_m: np.ndarray
+    deflection_rms_pooled_m: np.ndarray
+    wheel_load_rms_n: np.ndarray
+    wheel_load_rms_pooled_n: np.ndarray
+    pitch_max_abs_rad: np.ndarray
+    roll_max_abs_rad: np.ndarray
+    stop_contact_time_s: np.ndarray
+    deflection_margin: np.ndarray
+    wheel_load_margin: np.ndarray
+    roll_margin: np.ndarray
+    pitch_margin: np.ndarray
+    feasible: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.accel_cg_rms_m_s2.shape[0])
+
+    def row(self, i: int) -> dict:
+        """Plain-Python values of run i (JSON-ready)."""
+        out = {}
+        for f in dataclasses.fields(self):
+            v = np.asarray(getattr(self, f.name))[i]
+            out[f.name] = v.tolist() if np.ndim(v) else (bool(v) if v.dtype == bool else float(v))
+        return out
+
+    def select(self, rows) -> "RideMetrics":
+        return RideMetrics(**{f.name: np.asarray(getattr(self, f.name))[rows] for f in dataclasses.fields(self)})
+
+    @staticmethod
+    def concatenate(parts: list["RideMetrics"]) -> "RideMetrics":
+        return RideMetrics(**{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(RideMetrics)})
+
+
+def wk_weighting(f_hz: np.ndarray) -> np.ndarray:
+    """|W_k(f)| of ISO 2631-1 (vertical, seated): band limits 0.4-100 Hz, a-v transition
+    12.5 Hz (Q 0.63), upward step 2.37/3.35 Hz (Q 0.91), from the standard's analog form."""
+    s = 2j * math.pi * np.asarray(f_hz, dtype=float)
+
+    def w(fh):
+        return 2.0 * math.pi * fh
+
+    q1 = q2 = 1.0 / math.sqrt(2.0)
+    w1, w2, w3, w4, w5, w6 = w(0.4), w(100.0), w(12.5), w(12.5), w(2.37), w(3.35)
+    q4, q5, q6 = 0.63, 0.91, 0.91
+    hh = s**2 / (s**2 + w1 / q1 * s + w1**2)
+    hl = w2**2 / (s**2 + w2 / q2 * s + w2**2)
+    ht = (1.0 + s / w3) / (1.0 + s / (q4 * w4) + (s / w4) ** 2)
+    hs = (1.0 + s / (q5 * w5) + (s / w5) ** 2) / (1.0 + s / (q6 * w6) + (s / w6) ** 2) * (w5 / w6) ** 2
+    return np.abs(hh * hl * ht * hs)
+
+
+def weighted_rms(x: np.ndarray, step_s: float) -> np.ndarray:
+    """RMS of x (…, n) after frequency weighting with W_k, by Parseval on its DFT."""
+    n = x.shape[-1]
+    spec = np.fft.rfft(x, axis=-1)
+    gain = wk_weighting(np.fft.rfftfreq(n, d=step_s))
+    weights = np.full(gain.shape, 2.0)
+    weights[0] = 1.0
+    if n % 2 == 0:
+        weights[-1] = 1.0
+    power = (np.abs(spec) ** 2 * (weights * gain**2)).sum(axis=-1)
+    return np.sqrt(power) / n
+
+
+def comfort_reading(wk_rms_m_s2: float) -> str:
+    """ISO 2631-1 Annex C reading of a weighted RMS acceleration (overlapping bands)."""
+    a = float(wk_rms_m_s2)
+    bands = [
+        (0.315, "not uncomfortable"),
+        (0.63, "a little uncomfortable"),
+        (1.0, "fairly uncomfortable"),
+        (1.6, "uncomfortable"),
+        (2.5, "very uncomfortable"),
+    ]
+    for limit, text in bands:
+        if a < limit:
+            return text
+    return "extremely uncomfortable"
+
+
+def _rms(x: np.ndarray, axis: int = 1) -> np.ndarray:
+    return np.sqrt(np.mean(np.square(x), axis=axis))
+
+
+def ride_metrics(signals: RideSignals, vehicle: VehicleParams, strut: StrutGeometry, run: RunConfig) -> RideMetrics:
+    """Score telemetry: RMS after ``run.warmup_s``, maxima, contact time, eq. 20 constraints."""
+    k0 = int(np.searchsorted(signals.time_s, run.warmup_s - 1e-9 * run.step_s))
+    if k0 >= signals.time_s.size:
+        raise ValueError(f"no samples after the warm-up of {run.warmup_s} s (run has {signals.time_s.size} samples)")
+    d = signals.data[:, k0:, :]
+    sig = RideSignals(signals.time_s[k0:], d)
+    acc = sig.channel("accel_cg_m_s2")
+    defl = sig.group("deflection")
+    load = sig.group("wheel_load")
+    defl_rms = _rms(defl)
+    load_rms = _rms(load)
+    pitch = np.max(np.abs(sig.channel("pitch_rad")), axis=1)
+    roll = np.max(np.abs(sig.channel("roll_rad")), axis=1)
+    static_load = np.asarray(vehicle.static_wheel_load_n())
+    defl_margin = 1.0 - np.max(defl_rms, axis=1) / (strut.limit_travel_m / 3.0)
+    load_margin = 1.0 - np.max(load_rms / (static_load / 3.0), axis=1)
+    roll_margin = 1.0 - roll / ROLL_LIMIT_RAD
+    pitch_margin = 1.0 - pitch / PITCH_LIMIT_RAD
+    feasible = (defl_margin >= 0) & (load_margin >= 0) & (roll_margin >= 0) & (pitch_margin >= 0)
+    return RideMetrics(
+        accel_cg_rms_m_s2=_rms(acc),
+        accel_front_rms_m_s2=_rms(sig.channel("accel_front_m_s2")),
+        accel_rear_rms_m_s2=_rms(sig.channel("accel_rear_m_s2")),
+        accel_cg_wk_rms_m_s2=weighted_rms(acc, run.step_s),
+        deflection_rms_m=defl_rms,
+        deflection_rms_pooled_m=np.sqrt(np.mean(np.square(defl), axis=(1, 2))),
+        wheel_load_rms_n=load_rms,
+        wheel_load_rms_pooled_n=np.sqrt(np.mean(np.square(load), axis=(1, 2))),
+        pitch_max_abs_rad=pitch,
+        roll_max_abs_rad=roll,
+        stop_contact_time_s=np.sum(sig.group("contact") > 0.5, axis=1) * run.step_s,
+        deflection_margin=defl_margin,
+        wheel_load_margin=load_margin,
+        roll_margin=roll_margin,
+        pitch_margin=pitch_margin,
+        feasible=feasible,
+    )
+
+
+def objective(metrics: RideMetrics, baseline: RideMetrics) -> np.ndarray:
+    """Eq. 19: 0.5 a/a0 + 0.3 f/f0 + 0.2 F/F0 (CG acceleration, pooled deflection and
+    pooled wheel load), against a one-run ``baseline`` on the same road."""
+    w1, w2, w3 = OBJECTIVE_WEIGHTS
+    return (
+        w1 * metrics.accel_cg_rms_m_s2 / baseline.accel_cg_rms_m_s2[0]
+        + w2 * metrics.deflection_rms_pooled_m / baseline.deflection_rms_pooled_m[0]
+        + w3 * metrics.wheel_load_rms_pooled_n / baseline.wheel_load_rms_pooled_n[0]
+    )
+
+
+def evaluate_designs(
+    designs,
+    road_m: np.ndarray,
+    vehicle: VehicleParams,
+    strut: StrutGeometry,
+    run: RunConfig,
+    max_bytes: int = 256 * 2**20,
+) -> RideMetrics:
+    """Simulate and score many designs on one road, in groups of bounded memory."""
+    x = validate_designs(designs)
+    group = max(1, int(max_bytes // (run.n_steps * N_METRIC * 8)))
+    parts = [
+        ride_metrics(simulate(x[i : i + group], road_m, vehicle, strut, run), vehicle, strut, run)
+        for i in range(0, x.shape[0], group)
+    ]
+    return RideMetrics.concatenate(parts)

@@ -1,0 +1,287 @@
+"""The hydro-pneumatic strut law and the 7-DOF truck, as compiled scalar kernels.
+
+State vector (14, SI, from static equilibrium, positive up), see :data:`STATE_NAMES`:
+heave x_s, pitch theta (paper convention: positive = nose down), roll phi, the four
+unsprung heights x_u (FL, FR, RL, RR), then their seven rates.
+
+Everything here works on one design at a time and is compiled with numba; the batch
+integrator in :mod:`hp_sim.integrator` runs these kernels over many designs in parallel.
+:func:`pack_parameters` turns typed configs into the flat parameter rows the kernels read.
+The strut law is also exposed vectorised over numpy arrays (:func:`strut_forces`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .config import ConfigError, StrutGeometry, SuspensionDesign, VehicleParams
+
+STATE_NAMES = (
+    "heave_m",
+    "pitch_rad",
+    "roll_rad",
+    "wheel_fl_m",
+    "wheel_fr_m",
+    "wheel_rl_m",
+    "wheel_rr_m",
+    "heave_rate_m_s",
+    "pitch_rate_rad_s",
+    "roll_rate_rad_s",
+    "wheel_fl_rate_m_s",
+    "wheel_fr_rate_m_s",
+    "wheel_rl_rate_m_s",
+    "wheel_rr_rate_m_s",
+)
+N_STATE = 14
+
+# ---- parameter row layout (one row per design) --------------------------------------
+P_MS, P_IP, P_IR, P_R, P_KSTOP, P_FD, P_LINK, P_LINC, P_CLIN, P_A2 = range(10)
+_CORNER_FIELDS = ("SL", "PV", "YB", "KC", "KE", "MU", "KT", "LS", "LT")
+_BASE = 10
+# corner field j of corner i lives at _BASE + 4*j + i
+C_SL, C_PV, C_YB, C_KC, C_KE, C_MU, C_KT, C_LS, C_LT = (_BASE + 4 * j for j in range(len(_CORNER_FIELDS)))
+N_PARAM = _BASE + 4 * len(_CORNER_FIELDS)
+
+
+class InfeasibleDesignError(ConfigError):
+    """A strut is topped out at static load (precharge p_a not below static pressure p_b)."""
+
+
+def static_gas_pressure_pa(vehicle: VehicleParams, strut: StrutGeometry) -> np.ndarray:
+    """p_b = m_i g / A_2 for FL, FR, RL, RR (Pa), paper eq. 2."""
+    return np.asarray(vehicle.static_strut_load_n()) / strut.piston_area_m2
+
+
+def design_matrix(designs) -> np.ndarray:
+    """Accept a SuspensionDesign, a sequence of them, or an (N, 6) / (6,) array; return (N, 6)."""
+    if isinstance(designs, SuspensionDesign):
+        designs = [designs]
+    if isinstance(designs, (list, tuple)) and designs and isinstance(designs[0], SuspensionDesign):
+        return np.array([d.to_vector() for d in designs], dtype=float)
+    x = np.array(designs, dtype=float)
+    if x.ndim == 1:
+        x = x[None, :]
+    if x.ndim != 2 or x.shape[1] != 6:
+        raise ConfigError("designs", f"array of shape {x.shape}", "shape (N, 6): " + ", ".join(SuspensionDesign.VECTOR_NAMES))
+    return x
+
+
+def topped_out(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np.ndarray:
+    """(N, 4) bool: strut precharge not below its static pressure (infeasible, model.md)."""
+    x = design_matrix(designs)
+    pb = static_gas_pressure_pa(vehicle, strut)
+    pa = np.stack([x[:, 0], x[:, 0], x[:, 3], x[:, 3]], axis=1)
+    return pa >= pb[None, :]
+
+
+def validate_designs(designs) -> np.ndarray:
+    """Finite, positive design variables, else ConfigError naming row and variable."""
+    x = design_matrix(designs)
+    upper = (1e9, 1.0, 0.1, 1e9, 1.0, 0.1)
+    for j, name in enumerate(SuspensionDesign.VECTOR_NAMES):
+        col = x[:, j]
+        bad = ~np.isfinite(col) | (col <= 0.0) | (col > upper[j])
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ConfigError(f"designs[{i}].{name}", float(col[i]), f"a finite number in (0, {upper[j]:g}]")
+    return x
+
+
+def pack_parameters(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np.ndarray:
+    """Flat kernel parameter rows (N, N_PARAM) for validated, feasible designs.
+
+    Raises :class:`InfeasibleDesignError` for a topped-out strut (never simulated).
+    """
+    x = validate_designs(designs)
+    top = topped_out(x, vehicle, strut)
+    if top.any():
+        i, c = map(int, np.argwhere(top)[0])
+        axle = "front" if c < 2 else "rear"
+        pb = static_gas_pressure_pa(vehicle, strut)[c]
+        raise InfeasibleDesignError(
+            f"designs[{i}].{axle}.charge_pressure_pa",
+            float(x[i, 0 if c < 2 else 3]),
+            f"below the static gas pressure p_b = {pb:.4g} Pa (else the strut is topped out)",
+        )
+    n = x.shape[0]
+    p = np.zeros((n, N_PARAM))
+    v = vehicle
+    p[:, P_MS] = v.sprung_mass_kg
+    p[:, P_IP] = v.pitch_inertia_kg_m2
+    p[:, P_IR] = v.roll_inertia_kg_m2
+    p[:, P_R] = strut.polytropic_index
+    p[:, P_KSTOP] = strut.stop_stiffness_n_m
+    p[:, P_FD] = strut.limit_travel_m
+    p[:, P_LINK] = 1.0 if strut.spring_law == "linear" else 0.0
+    p[:, P_LINC] = 1.0 if strut.damping_law == "linear" else 0.0
+    p[:, P_CLIN] = strut.linear_damping_n_s_m
+    p[:, P_A2] = strut.piston_area_m2
+    a, b, d = v.cg_to_front_axle_m, v.cg_to_rear_axle_m, v.half_track_m
+    sl = v.static_strut_load_n()
+    a3 = strut.annulus_area_m2
+    for i in range(4):
+        front = i < 2
+        pa = x[:, 0] if front else x[:, 3]
+        va = x[:, 1] if front else x[:, 4]
+        dd = x[:, 2] if front else x[:, 5]
+        pv = pa * va
+        area = strut.discharge_coefficient * math.pi / 4.0 * dd**2
+        valve = strut.check_valve_coefficient * strut.check_valve_area_m2
+        half = 0.5 * strut.oil_density_kg_m3 * a3**3
+        p[:, C_SL + i] = sl[i]
+        p[:, C_PV + i] = pv
+        if strut.spring_law == "gas":
+            p[:, C_YB + i] = np.minimum(strut.limit_travel_m, strut.gas_stop_fraction * pv / sl[i])
+        else:
+            p[:, C_YB + i] = strut.limit_travel_m
+        p[:, C_KC + i] = half / (area + valve) ** 2
+        p[:, C_KE + i] = half / area**2
+        p[:, C_MU + i] = v.unsprung_mass_front_kg if front else v.unsprung_mass_rear_kg
+        p[:, C_KT + i] = v.tyre_stiffness_front_n_m if front else v.tyre_stiffness_rear_n_m
+        p[:, C_LS + i] = -a if front else b
+        p[:, C_LT + i] = d if i in (0, 2) else -d
+    return p
+
+
+# ---- compiled kernels ---------------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy")
+def strut_law(y, v, sl, pv, yb, kc, ke, r, kstop, fd, lin_spring, lin_damp, clin):
+    """One strut: deflection y (m, + compression), rate v (m/s).
+
+    Returns (F, dF/dy, dF/dv, gas force, contact): F is the dynamic strut force
+    (total minus the static load, N, + pushes body up); gas force is the absolute
+    gas-spring force, clamped at the bump stop (N); contact is 1.0 on a stop.
+    """
+    # gas spring, paper eq. 7; beyond the bump stop it is continued along its tangent
+    if lin_spring != 0.0:
+        k0 = r * sl * sl / pv
+        ye = min(y, yb)
+        fg = sl + k0 * ye
+        kk = k0
+        fk = sl + k0 * y
+    else:
+        yc = pv / sl
+        ye = min(y, yb)
+        fg = sl * (1.0 - ye / yc) ** (-r)
+        kk = r * fg / (yc - ye)
+        fk = fg + kk * (y - ye)
+    fs = 0.0
+    ks = 0.0
+    contact = 0.0
+    if y > yb:
+        fs = kstop * (y - yb)
+        ks = kstop
+        contact = 1.0
+    elif y < -fd:
+        fs = kstop * (y + fd)
+        ks = kstop
+        contact = 1.0
+    # orifice + check valve, paper eq. 14 (v >= 0 compression: valve open)
+    if lin_damp != 0.0:
+        fc = clin * v
+        cc = clin
+    else:
+        coef = kc if v >= 0.0 else ke
+        fc = coef * v * abs(v)
+        cc = 2.0 * coef * abs(v)
+    return fk - sl + fs + fc, kk + ks, cc, fg, contact
+
+
+@njit(cache=True, error_model="numpy")
+def evaluate(u, zg, p, acc, y, v, f, kk, cc, fg, contact):
+    """Right-hand side pieces at state u (14,) and road heights zg (4,).
+
+    Fills acc (7,: generalised accelerations), y, v (strut deflection and rate),
+    f, kk, cc (strut force and its y- and v-derivatives), fg (gas force), contact.
+    """
+    st = math.sin(u[1])
+    ct = math.cos(u[1])
+    sf = math.sin(u[2])
+    cf = math.cos(u[2])
+    r = p[P_R]
+    kstop = p[P_KSTOP]
+    fd = p[P_FD]
+    link = p[P_LINK]
+    linc = p[P_LINC]
+    clin = p[P_CLIN]
+    fz = 0.0
+    mp = 0.0
+    mr = 0.0
+    for i in range(4):
+        ls = p[C_LS + i]
+        lt = p[C_LT + i]
+        xs = u[0] + ls * st + lt * sf  # eq. 17
+        vs = u[7] + ls * ct * u[8] + lt * cf * u[9]
+        y[i] = u[3 + i] - xs
+        v[i] = u[10 + i] - vs
+        fi, ki, ci, gi, hi = strut_law(
+            y[i], v[i], p[C_SL + i], p[C_PV + i], p[C_YB + i], p[C_KC + i], p[C_KE + i],
+            r, kstop, fd, link, linc, clin,
+        )
+        f[i] = fi
+        kk[i] = ki
+        cc[i] = ci
+        fg[i] = gi
+        contact[i] = hi
+        fz += fi
+        mp += ls * fi  # eq. 15: -a(F1+F2) + b(F3+F4)
+        mr += lt * fi  # eq. 15:  d(F1+F3) - d(F2+F4)
+        acc[3 + i] = (p[C_KT + i] * (zg[i] - u[3 + i]) - fi) / p[C_MU + i]  # eq. 16
+    acc[0] = fz / p[P_MS]
+    acc[1] = mp / p[P_IP]
+    acc[2] = mr / p[P_IR]
+
+
+@njit(cache=True, error_model="numpy")
+def rhs(u, zg, p):
+    """du/dt of the 7-DOF model for one design (state u (14,), road zg (4,), params p)."""
+    acc = np.empty(7)
+    y = np.empty(4)
+    v = np.empty(4)
+    f = np.empty(4)
+    kk = np.empty(4)
+    cc = np.empty(4)
+    fg = np.empty(4)
+    ct = np.empty(4)
+    evaluate(u, zg, p, acc, y, v, f, kk, cc, fg, ct)
+    du = np.empty(N_STATE)
+    du[:7] = u[7:]
+    du[7:] = acc
+    return du
+
+
+def strut_forces(y, v, designs, vehicle: VehicleParams, strut: StrutGeometry, corner: int = 0):
+    """Vectorised strut law for one corner over arrays of y, v (broadcast together).
+
+    Returns dict of arrays: force_n (dynamic), stiffness_n_m, damping_n_s_m,
+    gas_force_n (absolute), contact (0/1).  ``designs`` may be one design or (N, 6).
+    """
+    p = pack_parameters(designs, vehicle, strut)[0]
+    y, v = np.broadcast_arrays(np.asarray(y, float), np.asarray(v, float))
+    out = np.empty((5,) + y.shape)
+    _strut_array(y.ravel(), v.ravel(), p, corner, out.reshape(5, -1))
+    names = ("force_n", "stiffness_n_m", "damping_n_s_m", "gas_force_n", "contact")
+    return {n: out[k] for k, n in enumerate(names)}
+
+
+@njit(cache=True, error_model="numpy")
+def _strut_array(y, v, p, i, out):
+    for k in range(y.shape[0]):
+        res = strut_law(
+            y[k], v[k], p[C_SL + i], p[C_PV + i], p[C_YB + i], p[C_KC + i], p[C_KE + i],
+            p[P_R], p[P_KSTOP], p[P_FD], p[P_LINK], p[P_LINC], p[P_CLIN],
+        )
+        for j in range(5):
+            out[j, k] = res[j]
+
+
+def static_stiffness_n_m(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np.ndarray:
+    """Closed-form K0 = r (m_i g)^2 / (p_a V_a) per corner, (N, 4) (paper eq. 8 at y = 0)."""
+    p = pack_parameters(designs, vehicle, strut)
+    sl = p[:, C_SL : C_SL + 4]
+    return p[:, [P_R]] * sl**2 / p[:, C_PV : C_PV + 4]

@@ -1,0 +1,152 @@
+"""Road excitation at the four wheels: ISO 8608 random road (paper eq. 18) or a CSV file.
+
+The random road is the Ornstein-Uhlenbeck process of eq. 18, sampled *exactly* (its
+transition over any interval is Gaussian with known mean and variance), so the
+spectrum is right for any step and the rear wheels see the front track delayed by
+exactly wheelbase / speed, whatever the step: the track is sampled on the union of the
+front and the delayed rear time grids.
+
+Scaling (model.md): with q' = -2 pi n1 u q + 2 pi n0 sqrt(Gq u) w and w of two-sided
+PSD 1/2, the one-sided spatial PSD is Gq n0^2 / (n^2 + n1^2), i.e. ISO 8608's
+Gq (n/n0)^-2 above n1, and the variance is pi n0^2 Gq / (2 n1).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.special import k1
+
+from .config import ConfigError, RoadConfig, RunConfig, VehicleParams
+
+
+@dataclass(frozen=True)
+class RoadProfile:
+    """Wheel elevations on the integrator grid: ``elevation_m[k, corner]`` at ``time_s[k]``.
+
+    k = 0 .. n_steps (one sample more than a run records).  ``elevation_rate_m_s`` is
+    the central finite difference (the random road has no derivative of its own).
+    """
+
+    time_s: np.ndarray
+    elevation_m: np.ndarray
+
+    def __post_init__(self) -> None:
+        if self.elevation_m.ndim != 2 or self.elevation_m.shape[1] != 4:
+            raise ValueError(f"elevation_m shape {self.elevation_m.shape}: expected (n, 4)")
+        if self.time_s.shape != (self.elevation_m.shape[0],):
+            raise ValueError("time_s and elevation_m lengths differ")
+        if not np.isfinite(self.elevation_m).all():
+            raise ValueError("elevation_m contains non-finite values")
+
+    @property
+    def elevation_rate_m_s(self) -> np.ndarray:
+        if len(self.time_s) < 2:
+            return np.zeros_like(self.elevation_m)
+        return np.gradient(self.elevation_m, self.time_s, axis=0)
+
+
+def ou_path(times_s: np.ndarray, rate_1_s: float, std: float, rng: np.random.Generator) -> np.ndarray:
+    """Exact samples of a stationary OU process (mean 0, std ``std``) at sorted times."""
+    dt = np.diff(times_s)
+    if (dt <= 0).any():
+        raise ValueError("ou_path needs strictly increasing times")
+    phi = np.exp(-rate_1_s * dt)
+    noise = std * np.sqrt(-np.expm1(-2.0 * rate_1_s * dt)) * rng.standard_normal(dt.size)
+    x = np.empty(times_s.size)
+    x[0] = std * rng.standard_normal()
+    # x_{k+1} = phi_k x_k + noise_k: a first-order recursion with varying coefficient
+    for k in range(dt.size):
+        x[k + 1] = phi[k] * x[k] + noise[k]
+    return x
+
+
+def iso8608_road(road: RoadConfig, vehicle: VehicleParams, run: RunConfig) -> RoadProfile:
+    """The random road of ``road`` on the grid of ``run`` (n_steps + 1 samples)."""
+    n = run.n_steps
+    k = np.arange(n + 1, dtype=float)
+    # work in units of the step; a delay within 1e-9 step of a whole number is whole
+    delay = vehicle.wheelbase_m / road.speed_m_s / run.step_s
+    if abs(delay - round(delay)) < 1e-9:
+        delay = float(round(delay))
+    grid = np.union1d(k, k - delay)
+    alpha = 2.0 * math.pi * road.lowest_frequency_1_m * road.speed_m_s * run.step_s
+    rng = np.random.default_rng(road.seed)
+    left, right = (ou_path(grid, alpha, road.std_m, rng) for _ in range(2))
+    if road.correlated:
+        right = _correlate(left, right, grid * run.step_s, road, vehicle)
+    front = np.searchsorted(grid, k)
+    rear = np.searchsorted(grid, k - delay)
+    z = np.stack([left[front], right[front], left[rear], right[rear]], axis=1)
+    t = k * run.step_s
+    return RoadProfile(t, z)
+
+
+def coherence(n_1_m: np.ndarray, track_width_m: float) -> np.ndarray:
+    """Left-right coherence of an isotropic road, x K1(x) with x = 2 pi n track (Dodds & Robson)."""
+    x = 2.0 * math.pi * np.abs(n_1_m) * track_width_m
+    out = np.ones_like(x, dtype=float)
+    nz = x > 0
+    out[nz] = x[nz] * k1(x[nz])
+    return out
+
+
+def _correlate(left, other, grid, road: RoadConfig, vehicle: VehicleParams) -> np.ndarray:
+    """Right track with the isotropic coherence to ``left`` (spectral mixing).
+
+    The grid may be non-uniform near the start only where it holds both front and rear
+    times; mixing is done on a uniform resampling of the track and interpolated back.
+    """
+    m = grid.size
+    tu = np.linspace(grid[0], grid[-1], m)
+    lu, ou = np.interp(tu, grid, left), np.interp(tu, grid, other)
+    freq_hz = np.fft.rfftfreq(m, d=tu[1] - tu[0])
+    coh = coherence(freq_hz / road.speed_m_s, vehicle.track_width_m)
+    mixed = np.fft.irfft(np.sqrt(coh) * np.fft.rfft(lu) + np.sqrt(1.0 - coh) * np.fft.rfft(ou), n=m)
+    return np.interp(grid, tu, mixed)
+
+
+def load_road_csv(path: str | Path, run: RunConfig) -> RoadProfile:
+    """Road from a CSV of ``time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m`` (header optional),
+    linearly resampled onto the run's grid.  The file must cover [0, duration]."""
+    path = Path(path)
+    rows = []
+    with path.open(newline="") as fh:
+        for lineno, row in enumerate(csv.reader(fh), start=1):
+            if not row or row[0].strip().startswith("#"):
+                continue
+            try:
+                vals = [float(c) for c in row]
+            except ValueError:
+                if not rows:
+                    continue  # header line
+                raise ConfigError(f"{path}:{lineno}", row, "five numbers: time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m") from None
+            if len(vals) != 5:
+                raise ConfigError(f"{path}:{lineno}", row, "five columns: time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m")
+            rows.append(vals)
+    if len(rows) < 2:
+        raise ConfigError(str(path), f"{len(rows)} data rows", "at least 2 rows")
+    data = np.array(rows)
+    if not np.isfinite(data).all():
+        raise ConfigError(str(path), "non-finite value", "finite numbers only")
+    t = data[:, 0]
+    if (np.diff(t) <= 0).any():
+        k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+        raise ConfigError(f"{path}: time_s row {k + 1}", float(t[k]), "strictly increasing times")
+    grid = np.arange(run.n_steps + 1) * run.step_s
+    if t[0] > 1e-12 or t[-1] < grid[-1] - 1e-9:
+        raise ConfigError(f"{path}: time_s span", (float(t[0]), float(t[-1])), f"covering [0, {grid[-1]:g}] s")
+    z = np.stack([np.interp(grid, t, data[:, 1 + i]) for i in range(4)], axis=1)
+    return RoadProfile(grid, z)
+
+
+def save_road_csv(profile: RoadProfile, path: str | Path) -> None:
+    with Path(path).open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["time_s", "z_fl_m", "z_fr_m", "z_rl_m", "z_rr_m"])
+        for t, z in zip(profile.time_s, profile.elevation_m):
+            w.writerow([repr(float(t))] + [repr(float(v)) for v in z])
