@@ -1,0 +1,24 @@
+"""ament_python packaging of hp_optimizer (built by colcon; the tests import the source tree)."""
+
+from setuptools import find_packages, setup
+
+PACKAGE = "hp_optimizer"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="hp-twin maintainers",
+    maintainer_email="maintainers@users.noreply.hptwin.example",
+    description="KOA, GA, PSO and GWO optimisers for the hp-twin suspension study.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [],
+    },
+)

@@ -1,0 +1,27 @@
+"""ament_python packaging of hp_sim (built by colcon; the tests import the source tree)."""
+
+from setuptools import find_packages, setup
+
+PACKAGE = "hp_sim"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="hp-twin maintainers",
+    maintainer_email="maintainers@users.noreply.hptwin.example",
+    description="Hydro-pneumatic suspension truck simulator and its ROS 2 nodes.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            # `ros2 run hp_sim <name>`; each is a thin rclpy adapter.
+            "heartbeat = hp_sim.nodes.heartbeat:main",
+        ],
+    },
+)
