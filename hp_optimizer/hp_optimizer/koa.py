@@ -63,6 +63,8 @@ __all__ = [
     "koa_masses",
     "minmax_normalise",
     "koa_candidates",
+    "koa_speed_mu",
+    "koa_handle_bounds",
 ]
 
 EPS = float(np.finfo(float).eps)  # MATLAB's eps, used as in the authors' code
@@ -244,16 +246,7 @@ def koa_candidates(
     # --- velocity (eqs. 13-20) ---
     near = Rn_i < 0.5
     M_near = r_m * (1.0 - r1) + r1  # eq. 16
-    if code:
-        # mu/M reuse of the authors' code: a planet's L uses the M of the last
-        # earlier planet of this sweep that took the near-Sun velocity branch.
-        took = near & ~exploit
-        idx = np.where(took, np.arange(n), -1)
-        last = np.maximum.accumulate(idx) if n else idx
-        prior = np.concatenate(([-1], last[:-1]))
-        mu_L = np.where(prior >= 0, M_near[np.maximum(prior, 0)], mu)
-    else:
-        mu_L = np.full(n, mu)
+    mu_L = koa_speed_mu(mu, M_near, near & ~exploit, reuse=code)
     L = np.sqrt(mu_L * ms_m * np.abs(2.0 / (R_i + EPS) - 1.0 / (a1[:n] + EPS)))  # eq. 15
     span = ub - lb
     ell = (L * M_near)[:, None] * U  # eq. 14
@@ -272,14 +265,40 @@ def koa_candidates(
 
     Xn = np.where(exploit[:, None], X_exploit, X_move)
 
-    # --- bounds ---
-    if code:
-        out = (Xn < lb) | (Xn > ub)
-        fresh = lb + redraw_val * span
-        Xn = np.where(redraw[:, None] & out, fresh, Xn)
-    # Non-finite coordinates cannot arise from finite inputs, but never let one through.
-    Xn = np.where(np.isfinite(Xn), Xn, lb + redraw_val * span)
-    return clip_to_bounds(Xn, lb, ub)
+    return koa_handle_bounds(Xn, lb, ub, redraw if code else np.zeros(n, dtype=bool), redraw_val)
+
+
+def koa_speed_mu(mu: float, M_near: np.ndarray, took_near: np.ndarray, reuse: bool) -> np.ndarray:
+    """The value each planet of a sweep uses as mu in the vis-viva speed L (eq. 15).
+
+    Without reuse (paper) it is mu(t) for everyone. With reuse (the authors' code,
+    where one variable holds mu(t) and M of eq. 16), planet i uses the M_near of
+    the last planet j < i of the sweep that took the near-Sun velocity branch
+    (``took_near[j]``), and mu(t) if there is none.
+    """
+    n = M_near.size
+    if not reuse or n == 0:
+        return np.full(n, float(mu))
+    idx = np.where(took_near, np.arange(n), -1)
+    last = np.maximum.accumulate(idx)
+    prior = np.concatenate(([-1], last[:-1]))
+    return np.where(prior >= 0, M_near[np.maximum(prior, 0)], float(mu))
+
+
+def koa_handle_bounds(X: np.ndarray, lb: np.ndarray, ub: np.ndarray, redraw: np.ndarray,
+                      redraw_val: np.ndarray) -> np.ndarray:
+    """Bring candidates X (n, D) back into [lb, ub].
+
+    Rows with ``redraw[i]`` re-draw each violating coordinate as
+    lb + redraw_val * (ub - lb) (redraw_val ~ U(0,1), shape (n, D)); the other
+    rows are clipped. (A non-finite coordinate, impossible from finite inputs,
+    is re-drawn too.)
+    """
+    fresh = lb + redraw_val * (ub - lb)
+    out = (X < lb) | (X > ub)
+    X = np.where(redraw[:, None] & out, fresh, X)
+    X = np.where(np.isfinite(X), X, fresh)
+    return clip_to_bounds(X, lb, ub)
 
 
 # ---------------------------------------------------------------------------
