@@ -127,23 +127,25 @@ def test_variants_differ_and_both_improve():
     assert code.f_best < 1e-2 * start and paper.f_best < 1e-2 * start
 
 
-def test_paper_variant_only_clips():
-    # with clip-only handling, candidates pressing out of the box land exactly on it
-    # and never re-enter at a random point; 'code' re-draws half of the violators
+def test_boundary_rule_of_each_variant():
+    # Many candidates overshoot the box. 'paper' clips every violating coordinate onto
+    # the bound; 'code' re-draws the violators of about half of the candidates instead,
+    # so far fewer coordinates end exactly on a bound.
     lb, ub = np.zeros(4), np.ones(4)
     rng = np.random.default_rng(3)
-    X = rng.random((20, 4))
-    f = np.sum((X - 5.0) ** 2, axis=1)  # optimum far outside, towards ub
+    N = 400
+    X = rng.random((N, 4))
+    f = np.sum((X - 5.0) ** 2, axis=1)
     k = int(np.argmin(f))
-    e, T = rng.random(20), np.abs(rng.standard_normal(20))
+    e, T = rng.random(N), np.abs(rng.standard_normal(N))
+    on_bound = {}
     for variant in ("code", "paper"):
-        Xn = koa_candidates(X, f, X[k], f[k], e, T, 0, 1000, lb, ub, 20, KOAParams(variant=variant),
+        Xn = koa_candidates(X, f, X[k], f[k], e, T, 0, 1000, lb, ub, N, KOAParams(variant=variant),
                             np.random.default_rng(4))
-        assert np.all((Xn >= lb) & (Xn <= ub))
-    # same draws: where paper clipped to a bound, code either clipped or re-drew
-    Xc = koa_candidates(X, f, X[k], f[k], e, T, 0, 1000, lb, ub, 20, KOAParams(variant="code"),
-                        np.random.default_rng(4))
-    assert np.any((Xc != Xn))
+        assert Xn.shape == (N, 4) and np.all((Xn >= lb) & (Xn <= ub))
+        on_bound[variant] = np.mean((Xn == lb) | (Xn == ub))
+    assert on_bound["paper"] > 0.1
+    assert on_bound["code"] < 0.8 * on_bound["paper"]
 
 
 def test_elitism_keeps_each_slot_and_the_sun():
