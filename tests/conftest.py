@@ -1,0 +1,198 @@
+"""Shared pytest fixtures of hp-twin.
+
+ROS 2 tests (marked ``@pytest.mark.ros``) use the ``ros`` fixture: a private rclpy Context
+per test, in a ROS_DOMAIN_ID that no other test module on this machine holds at the same
+time, with localhost-only discovery, plus bounded waiting helpers (no bare sleeps).
+
+Without rclpy (plain python outside ``ros2_ws/env.sh``) the ros-marked tests are skipped;
+``ros2_ws/hp-twin test`` sets HP_TWIN_REQUIRE_ROS=1, and then they fail instead.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import tempfile
+import time
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+#: Domain IDs handed to test modules. 0 (the default, used by interactive runs) is avoided;
+#: the range stays below 102 so that Fast DDS ports stay out of Linux's ephemeral range.
+TEST_DOMAIN_IDS = range(1, 101)
+
+
+def _rclpy_import_error() -> str | None:
+    try:
+        import rclpy  # noqa: F401
+    except Exception as exc:  # ImportError, or a missing shared library (OSError)
+        return f"{type(exc).__name__}: {exc}"
+    return None
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Skip ros-marked tests when rclpy is missing, unless HP_TWIN_REQUIRE_ROS=1 says it must be there."""
+    ros_items = [item for item in items if item.get_closest_marker("ros") is not None]
+    if not ros_items or os.environ.get("HP_TWIN_REQUIRE_ROS") == "1":
+        return  # required: a missing rclpy then fails those tests at their import
+    error = _rclpy_import_error()
+    if error is None:
+        return
+    skip = pytest.mark.skip(reason=f"needs rclpy from ros2_ws/env.sh ({error}); run ros2_ws/hp-twin test")
+    for item in ros_items:
+        item.add_marker(skip)
+
+
+class _DomainLease:
+    """An exclusive claim on one ROS domain ID, machine-wide, through a lock file."""
+
+    def __init__(self, seed: str) -> None:
+        lock_dir = Path(tempfile.gettempdir()) / "hp-twin-ros-domains"
+        lock_dir.mkdir(exist_ok=True)
+        ids = list(TEST_DOMAIN_IDS)
+        start = zlib.crc32(f"{os.getpid()}:{seed}".encode()) % len(ids)
+        for offset in range(len(ids)):
+            domain_id = ids[(start + offset) % len(ids)]
+            handle = open(lock_dir / f"domain-{domain_id}.lock", "w")  # noqa: SIM115
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.close()
+                continue
+            self.domain_id = domain_id
+            self._handle = handle
+            return
+        raise RuntimeError(f"all test ROS domain IDs {ids[0]}..{ids[-1]} are in use on this machine")
+
+    def release(self) -> None:
+        fcntl.flock(self._handle, fcntl.LOCK_UN)
+        self._handle.close()
+
+
+@pytest.fixture(scope="module")
+def ros_domain_id(request: pytest.FixtureRequest) -> Iterator[int]:
+    """A ROS_DOMAIN_ID held by this test module alone (on this machine) while it runs."""
+    lease = _DomainLease(request.module.__name__)
+    try:
+        yield lease.domain_id
+    finally:
+        lease.release()
+
+
+@pytest.fixture
+def ros_env(ros_domain_id: int, monkeypatch: pytest.MonkeyPatch) -> dict[str, str]:
+    """Set the isolating ROS variables in os.environ; returns a copy for child processes."""
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain_id))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.delenv("ROS_STATIC_PEERS", raising=False)
+    monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
+    monkeypatch.setenv("RMW_IMPLEMENTATION", os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"))
+    return dict(os.environ)
+
+
+@dataclass
+class RosHarness:
+    """One test's private rclpy world: a Context, an executor and the nodes made with it."""
+
+    context: Any  # rclpy.context.Context
+    domain_id: int
+    env: dict[str, str]
+    executor: Any  # rclpy.executors.SingleThreadedExecutor
+    nodes: list[Any] = field(default_factory=list)
+
+    def node(self, name: str, **kwargs: Any) -> Any:
+        """Create a node in this test's context and add it to the executor."""
+        from rclpy.node import Node
+
+        node = Node(name, context=self.context, **kwargs)
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def spin_until(self, predicate: Callable[[], bool], timeout_s: float, what: str) -> float:
+        """Spin the executor until ``predicate()`` is true; fail after ``timeout_s`` seconds.
+
+        Returns the time waited [s]. ``what`` describes the awaited condition in the failure.
+        """
+        start = time.monotonic()
+        deadline = start + timeout_s
+        while not predicate():
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                pytest.fail(f"timed out after {timeout_s:.1f} s waiting for {what}")
+            self.executor.spin_once(timeout_sec=min(0.05, remaining))
+        return time.monotonic() - start
+
+    def wait_future(self, future: Any, timeout_s: float, what: str) -> Any:
+        """Spin until an rclpy future is done and return its result (bounded)."""
+        self.spin_until(future.done, timeout_s, what)
+        return future.result()
+
+
+@pytest.fixture
+def ros(ros_env: dict[str, str], ros_domain_id: int) -> Iterator[RosHarness]:
+    """A private rclpy Context (initialised in this module's domain) for one test."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    executor = SingleThreadedExecutor(context=context)
+    harness = RosHarness(context=context, domain_id=ros_domain_id, env=ros_env, executor=executor)
+    try:
+        yield harness
+    finally:
+        for node in harness.nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)
+
+
+# ----------------------------------------------------------------------------- hp_msgs types
+HP_MSGS_SRC = REPO_ROOT / "hp_msgs"
+#: Part names of service and action types (rclpy: Interface.Request, ...; ros2msg: Name_Request).
+INTERFACE_PARTS = {"srv": ("Request", "Response"), "action": ("Goal", "Result", "Feedback")}
+
+
+def hp_msgs_type_names() -> list[str]:
+    """Every message type of hp_msgs, from its source files: ``hp_msgs/msg/Type`` for each
+    .msg and ``hp_msgs/srv/Name_Request`` ... / ``hp_msgs/action/Name_Goal`` ... for the
+    parts of each .srv / .action."""
+    names = [f"hp_msgs/msg/{p.stem}" for p in sorted(HP_MSGS_SRC.glob("msg/*.msg"))]
+    for namespace, parts in INTERFACE_PARTS.items():
+        for path in sorted(HP_MSGS_SRC.glob(f"{namespace}/*.{namespace}")):
+            names.extend(f"hp_msgs/{namespace}/{path.stem}_{part}" for part in parts)
+    return names
+
+
+def import_message_class(type_name: str) -> Any:
+    """The rclpy class of ``pkg/msg/Type`` or of a part ``pkg/srv/Name_Request`` etc."""
+    import importlib
+
+    package, namespace, name = type_name.split("/")
+    module = importlib.import_module(f"{package}.{namespace}")
+    if namespace == "msg":
+        return getattr(module, name)
+    stem, _, part = name.rpartition("_")
+    return getattr(getattr(module, stem), part)
+
+
+def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
+    """A test taking ``hp_msgs_type`` runs once per hp_msgs message type (by name)."""
+    if "hp_msgs_type" in metafunc.fixturenames:
+        names = hp_msgs_type_names()
+        metafunc.parametrize("hp_msgs_type", names, ids=names)
+
+
+@pytest.fixture
+def hp_msgs_class(hp_msgs_type: str) -> Any:
+    """The generated rclpy class of the parametrised ``hp_msgs_type``."""
+    return import_message_class(hp_msgs_type)
