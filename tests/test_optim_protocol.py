@@ -103,8 +103,23 @@ def test_resumed_run_equals_uninterrupted(algo, split_after_ask, tmp_path):
     opt2 = cls(RASTRIGIN.bounds, pop_size=20, rng=np.random.default_rng(seed), budget=budget)
     for _ in range(3):
         opt2.tell(RASTRIGIN.evaluate(opt2.ask()))
-    state = json.loads(json.dumps(opt2.state_dict()))
+    state = json.loads(json.dumps(opt2.state_dict(), allow_nan=False))  # strict JSON
     _same_result(run(cls.from_state(state), RASTRIGIN.evaluate), full)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_checkpoint_with_non_finite_fitness_is_strict_json(algo, tmp_path):
+    def f(X):
+        y = SPHERE.evaluate(X)
+        y[::3] = np.nan
+        return y
+
+    full = minimize(f, SPHERE.bounds, algo, budget=200, seed=1)
+    opt = get_algorithm(algo)(SPHERE.bounds, rng=np.random.default_rng(1), budget=200)
+    for _ in range(4):
+        opt.tell(f(opt.ask()))
+    opt.save(tmp_path / "s.json")
+    _same_result(run(load_optimizer(tmp_path / "s.json"), f), full)
 
 
 def test_checkpoint_before_first_tell_resumes():

@@ -34,6 +34,7 @@ Conventions (all algorithms):
 
 from __future__ import annotations
 
+import base64
 import dataclasses
 import json
 import math
@@ -180,17 +181,22 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 
 
 def _encode(value: Any) -> Any:
-    """Recursively turn arrays/numpy scalars into JSON-safe Python values.
+    """Recursively turn arrays/numpy scalars into strict-JSON values, bit-exactly.
 
-    Arrays become ``{"__ndarray__": nested list, "dtype": str}``. Floats are kept
-    as Python floats; Python's json writes them with a round-trip exact repr and
-    writes non-finite values as ``Infinity``/``NaN`` (the json module's
-    extension), so a saved state reloads bit-exactly.
+    Arrays become ``{"__ndarray__": base64 of the raw little-endian bytes, "dtype",
+    "shape"}``; a non-finite float becomes ``{"__float__": "inf" | "-inf" | "nan"}``;
+    finite floats stay floats (json writes a round-trip exact repr). So
+    ``json.dumps(state, allow_nan=False)`` works and a reload is bit-identical.
     """
     if isinstance(value, np.ndarray):
-        return {"__ndarray__": value.tolist(), "dtype": str(value.dtype), "shape": list(value.shape)}
+        a = np.ascontiguousarray(value)
+        a = a.astype(a.dtype.newbyteorder("<"), copy=False)
+        return {"__ndarray__": base64.b64encode(a.tobytes()).decode("ascii"), "dtype": a.dtype.str,
+                "shape": list(a.shape)}
     if isinstance(value, np.generic):
-        return value.item()
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return {"__float__": repr(value)}
     if isinstance(value, dict):
         return {str(k): _encode(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -201,7 +207,10 @@ def _encode(value: Any) -> Any:
 def _decode(value: Any) -> Any:
     if isinstance(value, dict):
         if "__ndarray__" in value:
-            return np.array(value["__ndarray__"], dtype=value["dtype"]).reshape(value["shape"])
+            raw = base64.b64decode(value["__ndarray__"])
+            return np.frombuffer(raw, dtype=np.dtype(value["dtype"])).reshape(value["shape"]).copy()
+        if "__float__" in value:
+            return float(value["__float__"])
         return {k: _decode(v) for k, v in value.items()}
     if isinstance(value, list):
         return [_decode(v) for v in value]
@@ -385,7 +394,8 @@ class Optimizer(ABC):
     # -- checkpoint / resume ------------------------------------------------
 
     def state_dict(self) -> dict[str, Any]:
-        """Complete JSON-safe state (see :func:`_encode`); restore with :meth:`from_state`."""
+        """Complete state as strict-JSON-safe values (see :func:`_encode`); restore with
+        :meth:`from_state`. Includes the generator's ``bit_generator.state``."""
         state = {
             "format": STATE_FORMAT,
             "algorithm": self.name,
@@ -436,8 +446,8 @@ class Optimizer(ABC):
         return opt
 
     def save(self, path: str | Path) -> None:
-        """Write :meth:`state_dict` to ``path`` as JSON."""
-        Path(path).write_text(json.dumps(self.state_dict()))
+        """Write :meth:`state_dict` to ``path`` as (strict) JSON."""
+        Path(path).write_text(json.dumps(self.state_dict(), allow_nan=False))
 
     @classmethod
     def load(cls, path: str | Path) -> "Optimizer":
