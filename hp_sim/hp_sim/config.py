@@ -232,6 +232,14 @@ class StrutDesign(_Config):
             check_range(prefix + name, getattr(self, name), lo, hi)
 
 
+def strut_design(axle: str, charge_pressure_pa, gas_volume_m3, orifice_diameter_m) -> StrutDesign:
+    """StrutDesign whose validation errors name the axle (``front.gas_volume_m3``)."""
+    try:
+        return StrutDesign(charge_pressure_pa, gas_volume_m3, orifice_diameter_m)
+    except ConfigError as err:
+        raise ConfigError(f"{axle}.{err.field}", err.value, err.allowed) from None
+
+
 @dataclass(frozen=True)
 class SuspensionDesign(_Config):
     """Front and rear strut designs (the six optimisation variables)."""
@@ -270,7 +278,7 @@ class SuspensionDesign(_Config):
         vals = [float(v) for v in x]
         if len(vals) != 6:
             raise ConfigError("design vector", list(x), "6 values " + ", ".join(SuspensionDesign.VECTOR_NAMES))
-        return SuspensionDesign(StrutDesign(*vals[:3]), StrutDesign(*vals[3:]))
+        return SuspensionDesign(strut_design("front", *vals[:3]), strut_design("rear", *vals[3:]))
 
     def check_table2(self) -> None:
         self.front.check_table2("front.")

@@ -46,14 +46,50 @@ class SimulationError(RuntimeError):
 
 
 @njit(cache=True, error_model="numpy")
-def _wsolve(rq, rw, p, e, kk, gh, kq, kw, lev, bu, dd):
-    """Solve (I - gamma h J) [kq; kw] = [rq; rw] with the structured Jacobian J.
+def _wfactor(p, e, gh, lev, dinv, sinv):
+    """Factor W = I - gamma h J once per step (both stages share it).
 
-    e_i = gh c_i + gh^2 k_i (per strut), kk_i strut stiffness, gh = gamma*h.
-    lev[i] = (1, ls_i, lt_i) small-angle body lever of strut i; bu, dd: work arrays (4,).
+    J is the structured Jacobian: strut stiffness k_i and damping c_i through the
+    small-angle levers lev[i] = (1, ls_i, lt_i), plus the tyres; e_i = gh c_i + gh^2 k_i.
+    Eliminating the wheels leaves a symmetric positive definite 3x3 body matrix S;
+    fills dinv[i] = 1 / D_i (wheel pivots) and sinv (6,) = S^-1 (upper triangle).
     """
     gh2 = gh * gh
-    # b = M rw + gh * Kq rq, with Kq = -(B^T diag(kk) B + tyres)
+    s00 = p[P_MS]
+    s11 = p[P_IP]
+    s22 = p[P_IR]
+    s01 = 0.0
+    s02 = 0.0
+    s12 = 0.0
+    for i in range(4):
+        dinv[i] = 1.0 / (p[C_MU + i] + e[i] + gh2 * p[C_KT + i])
+        ee = e[i] * (1.0 - e[i] * dinv[i])
+        l1 = lev[i, 1]
+        l2 = lev[i, 2]
+        s00 += ee
+        s11 += ee * l1 * l1
+        s22 += ee * l2 * l2
+        s01 += ee * l1
+        s02 += ee * l2
+        s12 += ee * l1 * l2
+    m00 = s11 * s22 - s12 * s12
+    m01 = s02 * s12 - s01 * s22
+    m02 = s01 * s12 - s02 * s11
+    inv_det = 1.0 / (s00 * m00 + s01 * m01 + s02 * m02)
+    sinv[0] = m00 * inv_det
+    sinv[1] = m01 * inv_det
+    sinv[2] = m02 * inv_det
+    sinv[3] = (s00 * s22 - s02 * s02) * inv_det
+    sinv[4] = (s01 * s02 - s00 * s12) * inv_det
+    sinv[5] = (s00 * s11 - s01 * s01) * inv_det
+
+
+@njit(cache=True, error_model="numpy")
+def _wsolve(rq, rw, p, e, kk, gh, lev, dinv, sinv, bu, kq, kw):
+    """Solve W [kq; kw] = [rq; rw] with the factors of :func:`_wfactor` (bu: work (4,)).
+
+    Second row: (M - gh C - gh^2 K) kw = M rw + gh K rq, then kq = rq + gh kw.
+    """
     b0 = p[P_MS] * rw[0]
     b1 = p[P_IP] * rw[1]
     b2 = p[P_IR] * rw[2]
@@ -64,46 +100,66 @@ def _wsolve(rq, rw, p, e, kk, gh, kq, kw, lev, bu, dd):
         b1 += t * lev[i, 1]
         b2 += t * lev[i, 2]
         bu[i] = p[C_MU + i] * rw[3 + i] - t - gh * p[C_KT + i] * rq[3 + i]
-        dd[i] = p[C_MU + i] + e[i] + gh2 * p[C_KT + i]
-    # condensed 3x3 body system S kb = c
-    s00 = p[P_MS]
-    s11 = p[P_IP]
-    s22 = p[P_IR]
-    s01 = 0.0
-    s02 = 0.0
-    s12 = 0.0
     c0 = b0
     c1 = b1
     c2 = b2
     for i in range(4):
-        ee = e[i] * (1.0 - e[i] / dd[i])
-        l1 = lev[i, 1]
-        l2 = lev[i, 2]
-        s00 += ee
-        s11 += ee * l1 * l1
-        s22 += ee * l2 * l2
-        s01 += ee * l1
-        s02 += ee * l2
-        s12 += ee * l1 * l2
-        w = e[i] * bu[i] / dd[i]
+        w = e[i] * bu[i] * dinv[i]
         c0 += w
-        c1 += w * l1
-        c2 += w * l2
-    # Cramer's rule on the symmetric positive definite 3x3
-    m00 = s11 * s22 - s12 * s12
-    m01 = s02 * s12 - s01 * s22
-    m02 = s01 * s12 - s02 * s11
-    det = s00 * m00 + s01 * m01 + s02 * m02
-    m11 = s00 * s22 - s02 * s02
-    m12 = s01 * s02 - s00 * s12
-    m22 = s00 * s11 - s01 * s01
-    kw[0] = (m00 * c0 + m01 * c1 + m02 * c2) / det
-    kw[1] = (m01 * c0 + m11 * c1 + m12 * c2) / det
-    kw[2] = (m02 * c0 + m12 * c1 + m22 * c2) / det
+        c1 += w * lev[i, 1]
+        c2 += w * lev[i, 2]
+    kw[0] = sinv[0] * c0 + sinv[1] * c1 + sinv[2] * c2
+    kw[1] = sinv[1] * c0 + sinv[3] * c1 + sinv[4] * c2
+    kw[2] = sinv[2] * c0 + sinv[4] * c1 + sinv[5] * c2
     for i in range(4):
-        kw[3 + i] = (bu[i] + e[i] * (kw[0] + lev[i, 1] * kw[1] + lev[i, 2] * kw[2])) / dd[i]
+        kw[3 + i] = (bu[i] + e[i] * (kw[0] + lev[i, 1] * kw[1] + lev[i, 2] * kw[2])) * dinv[i]
     for j in range(7):
         kq[j] = rq[j] + gh * kw[j]
+
+
+@njit(cache=True, error_model="numpy")
+def _record(u, road, k, p, acc, y, v, f, fg, ct, o, k_out, n_out):
+    """Write the telemetry channels of sample k (layout: hp_sim.signals) into o[k_out]."""
+    st = math.sin(u[1])
+    ctt = math.cos(u[1])
+    ang = ctt * acc[1] - st * u[8] * u[8]  # d2/dt2 sin(theta)
+    o[k_out, 0] = acc[0]
+    o[k_out, 1] = acc[0] + p[C_LS + 0] * ang  # front body point, x_s - a sin(theta)
+    o[k_out, 2] = acc[0] + p[C_LS + 2] * ang  # rear body point, x_s + b sin(theta)
+    o[k_out, 3] = u[1]
+    o[k_out, 4] = u[2]
+    for i in range(4):
+        o[k_out, 5 + i] = y[i]
+        o[k_out, 9 + i] = p[C_KT + i] * (road[k, i] - u[3 + i])
+        o[k_out, 13 + i] = ct[i]
+    if n_out > 17:
+        o[k_out, 17] = u[0]
+        o[k_out, 18] = u[7]
+        o[k_out, 19] = u[8]
+        o[k_out, 20] = u[9]
+        for i in range(4):
+            o[k_out, 21 + i] = v[i]
+            o[k_out, 25 + i] = f[i] + p[C_SL + i]
+            o[k_out, 29 + i] = fg[i] / p[P_A2]
+
+
+@njit(cache=True, error_model="numpy")
+def telemetry_at(states, road, p, n_out):
+    """Telemetry (n, n_out) of one design at given states (n, 14) and road (n, 4)."""
+    n = states.shape[0]
+    out = np.empty((n, n_out))
+    acc = np.empty(7)
+    y = np.empty(4)
+    v = np.empty(4)
+    f = np.empty(4)
+    kk = np.empty(4)
+    cc = np.empty(4)
+    fg = np.empty(4)
+    ct = np.empty(4)
+    for k in range(n):
+        evaluate(states[k], road, k, p, acc, y, v, f, kk, cc, fg, ct)
+        _record(states[k], road, k, p, acc, y, v, f, fg, ct, out, k, n_out)
+    return out
 
 
 @njit(cache=True, error_model="numpy")
@@ -133,50 +189,28 @@ def _advance_one(u, p, road, h, out, n_out):
     rw = np.empty(7)
     dummy = np.empty(4)
     bu = np.empty(4)
-    dd = np.empty(4)
-    a = -p[C_LS + 0]
-    b = p[C_LS + 2]
-    a2 = p[P_A2]
+    dinv = np.empty(4)
+    sinv = np.empty(6)
     for k in range(road.shape[0] - 1):
         # stage 1 at (u_k, z_k): also the recorded sample k
-        evaluate(u, road[k], p, acc, y, v, f, kk, cc, fg, ct)
-        o = out[k]
-        st = math.sin(u[1])
-        ctt = math.cos(u[1])
-        ang = ctt * acc[1] - st * u[8] * u[8]  # d2/dt2 sin(theta)
-        o[0] = acc[0]
-        o[1] = acc[0] - a * ang
-        o[2] = acc[0] + b * ang
-        o[3] = u[1]
-        o[4] = u[2]
-        for i in range(4):
-            o[5 + i] = y[i]
-            o[9 + i] = p[C_KT + i] * (road[k, i] - u[3 + i])
-            o[13 + i] = ct[i]
-        if n_out > 17:
-            o[17] = u[0]
-            o[18] = u[7]
-            o[19] = u[8]
-            o[20] = u[9]
-            for i in range(4):
-                o[21 + i] = v[i]
-                o[25 + i] = f[i] + p[C_SL + i]
-                o[29 + i] = fg[i] / a2
+        evaluate(u, road, k, p, acc, y, v, f, kk, cc, fg, ct)
+        _record(u, road, k, p, acc, y, v, f, fg, ct, out, k, n_out)
         for i in range(4):
             e[i] = gh * cc[i] + gh * gh * kk[i]
+        _wfactor(p, e, gh, lev, dinv, sinv)
         for j in range(7):
             rq[j] = u[7 + j]
             rw[j] = acc[j]
-        _wsolve(rq, rw, p, e, kk, gh, k1q, k1w, lev, bu, dd)
+        _wsolve(rq, rw, p, e, kk, gh, lev, dinv, sinv, bu, k1q, k1w)
         for j in range(7):
             u1[j] = u[j] + h * k1q[j]
             u1[7 + j] = u[7 + j] + h * k1w[j]
         # stage 2 at (u_k + h k1, z_{k+1})
-        evaluate(u1, road[k + 1], p, acc, y, v, f, dummy, dummy, fg, ct)
+        evaluate(u1, road, k + 1, p, acc, y, v, f, dummy, dummy, fg, ct)
         for j in range(7):
             rq[j] = u1[7 + j] - 2.0 * k1q[j]
             rw[j] = acc[j] - 2.0 * k1w[j]
-        _wsolve(rq, rw, p, e, kk, gh, k2q, k2w, lev, bu, dd)
+        _wsolve(rq, rw, p, e, kk, gh, lev, dinv, sinv, bu, k2q, k2w)
         for j in range(7):
             u[j] += h * (1.5 * k1q[j] + 0.5 * k2q[j])
             u[7 + j] += h * (1.5 * k1w[j] + 0.5 * k2w[j])
@@ -207,11 +241,12 @@ class BatchStepper:
     def n_designs(self) -> int:
         return self.params.shape[0]
 
-    def advance(self, road: np.ndarray) -> np.ndarray:
+    def advance(self, road: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Step through road samples (m+1, 4) = z_k..z_{k+m}; return outputs (N, m, C).
 
         ``road[0]`` must be the road at the current sample.  The state is only updated
-        when the whole chunk integrated to finite values.
+        when the whole chunk integrated to finite values.  ``out``, if given, is a
+        reusable (N, m, C) buffer (saves page faults when scoring many groups).
         """
         road = np.ascontiguousarray(road, dtype=float)
         if road.ndim != 2 or road.shape[1] != 4 or road.shape[0] < 2:
@@ -219,7 +254,11 @@ class BatchStepper:
         if not np.isfinite(road).all():
             raise ValueError("road chunk contains non-finite elevations")
         m = road.shape[0] - 1
-        out = np.empty((self.n_designs, m, N_ALL if self.full else N_METRIC))
+        shape = (self.n_designs, m, N_ALL if self.full else N_METRIC)
+        if out is None:
+            out = np.empty(shape)
+        elif out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
+            raise ValueError(f"out buffer {out.shape} {out.dtype}: expected C-contiguous float64 {shape}")
         states = self.state.copy()
         _advance_batch(self.params, states, road, self.step_s, out)
         bad = ~np.isfinite(states).all(axis=1)
@@ -240,6 +279,7 @@ def simulate(
     strut: StrutGeometry,
     run: RunConfig,
     full: bool = False,
+    out: np.ndarray | None = None,
 ) -> RideSignals:
     """Simulate every design over one road from static equilibrium.
 
@@ -253,4 +293,4 @@ def simulate(
     if road_m.shape != (n + 1, 4):
         raise ValueError(f"road shape {road_m.shape}: expected ({n + 1}, 4) for {run.duration_s} s at {run.step_s} s")
     stepper = BatchStepper(designs, vehicle, strut, run.step_s, full=full)
-    return RideSignals(np.arange(n) * run.step_s, stepper.advance(road_m))
+    return RideSignals(np.arange(n) * run.step_s, stepper.advance(road_m, out))

@@ -15,7 +15,7 @@ import numpy as np
 from .config import RunConfig, StrutGeometry, VehicleParams
 from .integrator import simulate
 from .model import validate_designs
-from .signals import N_METRIC, RideSignals
+from .signals import N_METRIC, RideSignals, group_start
 
 #: Objective weights of eq. 19: acceleration, deflection, wheel load.
 OBJECTIVE_WEIGHTS = (0.5, 0.3, 0.2)
@@ -115,24 +115,21 @@ def comfort_reading(wk_rms_m_s2: float) -> str:
     return "extremely uncomfortable"
 
 
-def _rms(x: np.ndarray, axis: int = 1) -> np.ndarray:
-    return np.sqrt(np.mean(np.square(x), axis=axis))
-
-
 def ride_metrics(signals: RideSignals, vehicle: VehicleParams, strut: StrutGeometry, run: RunConfig) -> RideMetrics:
     """Score telemetry: RMS after ``run.warmup_s``, maxima, contact time, eq. 20 constraints."""
     k0 = int(np.searchsorted(signals.time_s, run.warmup_s - 1e-9 * run.step_s))
     if k0 >= signals.time_s.size:
         raise ValueError(f"no samples after the warm-up of {run.warmup_s} s (run has {signals.time_s.size} samples)")
     d = signals.data[:, k0:, :]
-    sig = RideSignals(signals.time_s[k0:], d)
-    acc = sig.channel("accel_cg_m_s2")
-    defl = sig.group("deflection")
-    load = sig.group("wheel_load")
-    defl_rms = _rms(defl)
-    load_rms = _rms(load)
-    pitch = np.max(np.abs(sig.channel("pitch_rad")), axis=1)
-    roll = np.max(np.abs(sig.channel("roll_rad")), axis=1)
+    n = d.shape[1]
+    # one contiguous pass for every mean square, then pick the channels
+    ms = np.einsum("ijk,ijk->ik", d, d) / n
+    rms = np.sqrt(ms)
+    kd, kl, kc = group_start("deflection"), group_start("wheel_load"), group_start("contact")
+    defl_rms = rms[:, kd : kd + 4]
+    load_rms = rms[:, kl : kl + 4]
+    angles = np.abs(d[:, :, 3:5]).max(axis=1)
+    pitch, roll = angles[:, 0], angles[:, 1]
     static_load = np.asarray(vehicle.static_wheel_load_n())
     defl_margin = 1.0 - np.max(defl_rms, axis=1) / (strut.limit_travel_m / 3.0)
     load_margin = 1.0 - np.max(load_rms / (static_load / 3.0), axis=1)
@@ -140,17 +137,17 @@ def ride_metrics(signals: RideSignals, vehicle: VehicleParams, strut: StrutGeome
     pitch_margin = 1.0 - pitch / PITCH_LIMIT_RAD
     feasible = (defl_margin >= 0) & (load_margin >= 0) & (roll_margin >= 0) & (pitch_margin >= 0)
     return RideMetrics(
-        accel_cg_rms_m_s2=_rms(acc),
-        accel_front_rms_m_s2=_rms(sig.channel("accel_front_m_s2")),
-        accel_rear_rms_m_s2=_rms(sig.channel("accel_rear_m_s2")),
-        accel_cg_wk_rms_m_s2=weighted_rms(acc, run.step_s),
+        accel_cg_rms_m_s2=rms[:, 0],
+        accel_front_rms_m_s2=rms[:, 1],
+        accel_rear_rms_m_s2=rms[:, 2],
+        accel_cg_wk_rms_m_s2=weighted_rms(d[:, :, 0], run.step_s),
         deflection_rms_m=defl_rms,
-        deflection_rms_pooled_m=np.sqrt(np.mean(np.square(defl), axis=(1, 2))),
+        deflection_rms_pooled_m=np.sqrt(ms[:, kd : kd + 4].mean(axis=1)),
         wheel_load_rms_n=load_rms,
-        wheel_load_rms_pooled_n=np.sqrt(np.mean(np.square(load), axis=(1, 2))),
+        wheel_load_rms_pooled_n=np.sqrt(ms[:, kl : kl + 4].mean(axis=1)),
         pitch_max_abs_rad=pitch,
         roll_max_abs_rad=roll,
-        stop_contact_time_s=np.sum(sig.group("contact") > 0.5, axis=1) * run.step_s,
+        stop_contact_time_s=ms[:, kc : kc + 4] * n * run.step_s,
         deflection_margin=defl_margin,
         wheel_load_margin=load_margin,
         roll_margin=roll_margin,
@@ -180,9 +177,11 @@ def evaluate_designs(
 ) -> RideMetrics:
     """Simulate and score many designs on one road, in groups of bounded memory."""
     x = validate_designs(designs)
-    group = max(1, int(max_bytes // (run.n_steps * N_METRIC * 8)))
-    parts = [
-        ride_metrics(simulate(x[i : i + group], road_m, vehicle, strut, run), vehicle, strut, run)
-        for i in range(0, x.shape[0], group)
-    ]
+    group = min(x.shape[0], max(1, int(max_bytes // (run.n_steps * N_METRIC * 8))))
+    buffer = np.empty((group, run.n_steps, N_METRIC))
+    parts = []
+    for i in range(0, x.shape[0], group):
+        rows = x[i : i + group]
+        sig = simulate(rows, road_m, vehicle, strut, run, out=buffer[: rows.shape[0]])
+        parts.append(ride_metrics(sig, vehicle, strut, run))
     return RideMetrics.concatenate(parts)

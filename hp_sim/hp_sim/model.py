@@ -149,7 +149,7 @@ def pack_parameters(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np
 # ---- compiled kernels ---------------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def strut_law(y, v, sl, pv, yb, kc, ke, r, kstop, fd, lin_spring, lin_damp, clin):
     """One strut: deflection y (m, + compression), rate v (m/s).
 
@@ -193,8 +193,8 @@ def strut_law(y, v, sl, pv, yb, kc, ke, r, kstop, fd, lin_spring, lin_damp, clin
 
 
 @njit(cache=True, error_model="numpy")
-def evaluate(u, zg, p, acc, y, v, f, kk, cc, fg, contact):
-    """Right-hand side pieces at state u (14,) and road heights zg (4,).
+def evaluate(u, road, k, p, acc, y, v, f, kk, cc, fg, contact):
+    """Right-hand side pieces at state u (14,) and road heights road[k] (4,).
 
     Fills acc (7,: generalised accelerations), y, v (strut deflection and rate),
     f, kk, cc (strut force and its y- and v-derivatives), fg (gas force), contact.
@@ -231,7 +231,7 @@ def evaluate(u, zg, p, acc, y, v, f, kk, cc, fg, contact):
         fz += fi
         mp += ls * fi  # eq. 15: -a(F1+F2) + b(F3+F4)
         mr += lt * fi  # eq. 15:  d(F1+F3) - d(F2+F4)
-        acc[3 + i] = (p[C_KT + i] * (zg[i] - u[3 + i]) - fi) / p[C_MU + i]  # eq. 16
+        acc[3 + i] = (p[C_KT + i] * (road[k, i] - u[3 + i]) - fi) / p[C_MU + i]  # eq. 16
     acc[0] = fz / p[P_MS]
     acc[1] = mp / p[P_IP]
     acc[2] = mr / p[P_IR]
@@ -248,7 +248,7 @@ def rhs(u, zg, p):
     cc = np.empty(4)
     fg = np.empty(4)
     ct = np.empty(4)
-    evaluate(u, zg, p, acc, y, v, f, kk, cc, fg, ct)
+    evaluate(u, zg.reshape(1, 4), 0, p, acc, y, v, f, kk, cc, fg, ct)
     du = np.empty(N_STATE)
     du[:7] = u[7:]
     du[7:] = acc

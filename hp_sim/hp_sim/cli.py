@@ -1,0 +1,133 @@
+"""``hp-sim-run``: simulate one design on one road and print or write its metrics.
+
+Examples::
+
+    hp-sim-run                                   # baseline design, paper preset, class C, seed 0
+    hp-sim-run --front-pa-mpa 7 --front-va-l 2.85 --front-dd-mm 3 --json out.json
+    hp-sim-run --config twin.yaml --road-csv road.csv
+
+The design flags are in MPa, L and mm (presentation units); everything inside is SI.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+from .config import (
+    VEHICLE_PRESETS,
+    ConfigError,
+    RoadConfig,
+    RunConfig,
+    SuspensionDesign,
+    TwinConfig,
+    VehicleParams,
+    load_yaml,
+    strut_design,
+)
+from .metrics import comfort_reading, evaluate_designs, objective
+from .road import RoadProfile, iso8608_road, load_road_csv
+
+
+def road_for(config: TwinConfig, csv_path: str | Path | None = None) -> RoadProfile:
+    """The road a run of ``config`` drives: a CSV file if given, else its ISO 8608 road."""
+    if csv_path is not None:
+        return load_road_csv(csv_path, config.run)
+    return iso8608_road(config.road, config.vehicle, config.run)
+
+
+def run_design(config: TwinConfig, road: RoadProfile, baseline: SuspensionDesign | None = None) -> dict:
+    """Metrics of ``config.design`` on ``road`` and its eq. 19 objective against ``baseline``."""
+    base = baseline or SuspensionDesign()
+    m = evaluate_designs([config.design, base], road.elevation_m, config.vehicle, config.strut, config.run)
+    j = objective(m.select([0]), m.select([1]))[0]
+    row = m.row(0)
+    return {
+        "design": config.design.to_dict(),
+        "baseline": base.to_dict(),
+        "metrics": row,
+        "objective": float(j),
+        "comfort": comfort_reading(row["accel_cg_wk_rms_m_s2"]),
+    }
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="hp-sim-run", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--config", help="TwinConfig YAML (vehicle, strut, design, road, run)")
+    ap.add_argument("--preset", choices=VEHICLE_PRESETS, help="vehicle preset (default: paper)")
+    for axle in ("front", "rear"):
+        ap.add_argument(f"--{axle}-pa-mpa", type=float, help=f"{axle} precharge pressure, MPa")
+        ap.add_argument(f"--{axle}-va-l", type=float, help=f"{axle} precharge gas volume, L")
+        ap.add_argument(f"--{axle}-dd-mm", type=float, help=f"{axle} orifice diameter, mm")
+    ap.add_argument("--road-class", help="ISO 8608 class A..H")
+    ap.add_argument("--seed", type=int, help="road seed")
+    ap.add_argument("--speed-m-s", type=float, help="vehicle speed, m/s")
+    ap.add_argument("--correlated", action="store_true", help="correlated left/right tracks")
+    ap.add_argument("--road-csv", help="road from CSV: time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m")
+    ap.add_argument("--duration-s", type=float)
+    ap.add_argument("--step-s", type=float)
+    ap.add_argument("--warmup-s", type=float)
+    ap.add_argument("--enforce-table2", action="store_true", help="reject designs outside Table 2")
+    ap.add_argument("--json", help="write the result as JSON to this file ('-' for stdout)")
+    return ap
+
+
+def config_from_args(args: argparse.Namespace) -> TwinConfig:
+    cfg = load_yaml(args.config) if args.config else TwinConfig()
+    if args.preset:
+        cfg = dataclasses.replace(cfg, vehicle=VehicleParams.preset(args.preset))
+    design = cfg.design
+    for axle in ("front", "rear"):
+        strut = getattr(design, axle)
+        changes = {}
+        for flag, field, scale in (("pa_mpa", "charge_pressure_pa", 1e6), ("va_l", "gas_volume_m3", 1e-3), ("dd_mm", "orifice_diameter_m", 1e-3)):
+            val = getattr(args, f"{axle}_{flag}")
+            if val is not None:
+                changes[field] = val * scale
+        values = {**strut.to_dict(), **changes}
+        design = dataclasses.replace(design, **{axle: strut_design(axle, **values)})
+    if args.enforce_table2:
+        design.check_table2()
+    road_changes = {k: v for k, v in (("iso_class", args.road_class), ("seed", args.seed), ("speed_m_s", args.speed_m_s)) if v is not None}
+    if args.correlated:
+        road_changes["correlated"] = True
+    run_changes = {k: v for k, v in (("duration_s", args.duration_s), ("step_s", args.step_s), ("warmup_s", args.warmup_s)) if v is not None}
+    return dataclasses.replace(
+        cfg,
+        design=design,
+        road=dataclasses.replace(cfg.road, **road_changes) if road_changes else cfg.road,
+        run=RunConfig(**{**cfg.run.to_dict(), **run_changes}) if run_changes else cfg.run,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        cfg = config_from_args(args)
+        result = run_design(cfg, road_for(cfg, args.road_csv))
+    except (ConfigError, ValueError) as err:
+        print(f"hp-sim-run: error: {err}", file=sys.stderr)
+        return 2
+    if args.json:
+        text = json.dumps(result, indent=2)
+        if args.json == "-":
+            print(text)
+        else:
+            Path(args.json).write_text(text + "\n")
+    m = result["metrics"]
+    if args.json != "-":
+        print(f"objective J (eq. 19 vs baseline)   {result['objective']:.4f}")
+        print(f"body accel RMS CG / front / rear   {m['accel_cg_rms_m_s2']:.4f} / {m['accel_front_rms_m_s2']:.4f} / {m['accel_rear_rms_m_s2']:.4f} m/s^2")
+        print(f"Wk-weighted accel RMS              {m['accel_cg_wk_rms_m_s2']:.4f} m/s^2 ({result['comfort']})")
+        print("deflection RMS FL FR RL RR         " + " ".join(f"{v * 1e3:.2f}" for v in m["deflection_rms_m"]) + " mm")
+        print("wheel dynamic load RMS FL FR RL RR " + " ".join(f"{v / 1e3:.2f}" for v in m["wheel_load_rms_n"]) + " kN")
+        print(f"max |pitch| / |roll|               {m['pitch_max_abs_rad']:.5f} / {m['roll_max_abs_rad']:.5f} rad")
+        print(f"feasible (eq. 20)                  {m['feasible']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

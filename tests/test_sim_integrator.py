@@ -1,0 +1,110 @@
+"""Batch integrator: equilibrium, chunked stepping, convergence and stability over the box."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from hp_sim.config import RoadConfig, RunConfig, StrutGeometry, SuspensionDesign, VehicleParams
+from hp_sim.integrator import BatchStepper, SimulationError, simulate
+from hp_sim.metrics import evaluate_designs
+from hp_sim.road import iso8608_road
+
+GEOM = StrutGeometry()
+LO = np.array([2.5e6, 2.29e-3, 2.5e-3] * 2)
+HI = np.array([7.5e6, 6.87e-3, 7.5e-3] * 2)
+
+
+def box_corners_and_centre() -> np.ndarray:
+    corners = np.array(list(itertools.product([0.0, 1.0], repeat=6)))
+    return np.vstack([LO + (HI - LO) * corners, 0.5 * (LO + HI)])
+
+
+@pytest.mark.parametrize("preset", ["paper", "realistic"])
+def test_zero_road_stays_at_static_equilibrium(preset):
+    vehicle = VehicleParams.preset(preset)
+    run = RunConfig(duration_s=10.0, warmup_s=0.0)
+    stepper = BatchStepper(box_corners_and_centre()[::8], vehicle, GEOM, run.step_s, full=True)
+    out = stepper.advance(np.zeros((run.n_steps + 1, 4)))
+    assert np.abs(stepper.state).max() < 1e-9
+    # every dynamic output stays zero; strut force equals the static load
+    assert np.abs(out[:, :, :17]).max() < 1e-9
+    force = out[:, :, 25:29]
+    np.testing.assert_allclose(force, np.broadcast_to(vehicle.static_strut_load_n(), force.shape), rtol=1e-12)
+
+
+def test_chunked_stepping_is_bit_identical_to_one_call():
+    vehicle = VehicleParams.preset("paper")
+    run = RunConfig(duration_s=3.0, warmup_s=0.0)
+    road = iso8608_road(RoadConfig(seed=9), vehicle, run).elevation_m
+    x = box_corners_and_centre()[::13]
+    whole = simulate(x, road, vehicle, GEOM, run, full=True).data
+    stepper = BatchStepper(x, vehicle, GEOM, run.step_s, full=True)
+    parts, k = [], 0
+    for m in [1, 7, 250, 1, 1000, run.n_steps - 1259]:
+        parts.append(stepper.advance(road[k : k + m + 1]))
+        k += m
+    assert k == run.n_steps and stepper.sample == run.n_steps
+    np.testing.assert_array_equal(np.concatenate(parts, axis=1), whole)
+
+
+def test_non_finite_road_is_rejected_and_state_kept():
+    vehicle = VehicleParams.preset("paper")
+    stepper = BatchStepper(SuspensionDesign(), vehicle, GEOM, 1e-3)
+    stepper.advance(np.full((11, 4), 0.01))
+    before = stepper.state.copy()
+    bad = np.zeros((5, 4))
+    bad[2, 1] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        stepper.advance(bad)
+    np.testing.assert_array_equal(stepper.state, before)
+    assert stepper.sample == 10
+
+
+def test_divergence_is_reported_not_returned():
+    # a 0.5 mm orifice (outside the paper's box) with 5 ms steps and a violent road
+    vehicle = VehicleParams.preset("paper")
+    design = SuspensionDesign.from_vector([5e6, 4.5e-3, 0.1e-3, 5e6, 4.5e-3, 0.1e-3])
+    stepper = BatchStepper(design, vehicle, StrutGeometry(stop_stiffness_n_m=1e9), 5e-3)
+    road = np.zeros((400, 4))
+    road[1::2, :] = 0.5
+    try:
+        stepper.advance(road)
+    except SimulationError as err:
+        assert "non-finite" in str(err)
+        assert np.isfinite(stepper.state).all()
+    else:  # the scheme survived: then every output must be finite too
+        assert np.isfinite(stepper.state).all()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("preset", ["paper", "realistic"])
+def test_default_step_within_half_percent_of_one_eighth_step_over_the_box(preset):
+    """Same road input (piecewise linear between the default-grid samples), two steps."""
+    vehicle = VehicleParams.preset(preset)
+    coarse = RunConfig()
+    fine = RunConfig(step_s=coarse.step_s / 8)
+    road_c = iso8608_road(RoadConfig(seed=1), vehicle, coarse).elevation_m
+    tc = np.arange(coarse.n_steps + 1) * coarse.step_s
+    tf = np.arange(fine.n_steps + 1) * fine.step_s
+    road_f = np.stack([np.interp(tf, tc, road_c[:, i]) for i in range(4)], axis=1)
+    x = box_corners_and_centre()
+    mc = evaluate_designs(x, road_c, vehicle, GEOM, coarse)
+    mf = evaluate_designs(x, road_f, vehicle, GEOM, fine)
+    for name in ("accel_cg_rms_m_s2", "accel_front_rms_m_s2", "accel_rear_rms_m_s2", "accel_cg_wk_rms_m_s2",
+                 "deflection_rms_m", "wheel_load_rms_n", "deflection_rms_pooled_m", "wheel_load_rms_pooled_n"):
+        np.testing.assert_allclose(getattr(mc, name), getattr(mf, name), rtol=5e-3, err_msg=name)
+
+
+@pytest.mark.parametrize("preset", ["paper", "realistic"])
+@pytest.mark.parametrize("iso_class", ["C", "E"])
+def test_finite_everywhere_in_the_box(preset, iso_class):
+    vehicle = VehicleParams.preset(preset)
+    run = RunConfig(duration_s=6.0, warmup_s=1.0)
+    rng = np.random.default_rng(0)
+    x = np.vstack([box_corners_and_centre(), LO + (HI - LO) * rng.random((60, 6))])
+    road = iso8608_road(RoadConfig(iso_class=iso_class, seed=2), vehicle, run).elevation_m
+    sig = simulate(x, road, vehicle, GEOM, run, full=True)
+    assert np.isfinite(sig.data).all()
+    if iso_class == "E":  # a rough road drives the stiff corners onto their stops
+        assert sig.group("contact").max() == 1.0

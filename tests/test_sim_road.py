@@ -1,0 +1,134 @@
+"""ISO 8608 road generator and CSV road input."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.signal import welch
+
+from hp_sim.config import ConfigError, RoadConfig, RunConfig, StrutGeometry, SuspensionDesign, VehicleParams
+from hp_sim.integrator import simulate
+from hp_sim.road import coherence, iso8608_road, load_road_csv, ou_path, save_road_csv
+
+PAPER = VehicleParams.preset("paper")
+
+
+def test_class_c_spatial_psd_level_and_slope_match_iso8608():
+    run = RunConfig(duration_s=400.0, warmup_s=0.0)
+    spectra = []
+    for seed in range(6):
+        z = iso8608_road(RoadConfig(seed=seed), PAPER, run).elevation_m
+        n, psd = welch(z[:, 0], fs=1.0 / (20.0 * run.step_s), nperseg=2**14)  # cycles/m, m^3
+        spectra.append(psd)
+    psd = np.mean(spectra, axis=0)
+    edges = np.geomspace(0.03, 2.5, 25)
+    nb = np.array([math.exp(np.mean(np.log(n[(n >= lo) & (n < hi)]))) for lo, hi in zip(edges[:-1], edges[1:])])
+    pb = np.array([psd[(n >= lo) & (n < hi)].mean() for lo, hi in zip(edges[:-1], edges[1:])])
+    slope, intercept = np.polyfit(np.log(nb / 0.1), np.log(pb), 1)
+    assert slope == pytest.approx(-2.0, abs=0.05)
+    assert math.exp(intercept) == pytest.approx(256e-6, rel=0.05)
+
+
+def test_class_c_elevation_rms_is_20_mm():
+    cfg = RoadConfig()
+    assert cfg.std_m == pytest.approx(0.020, rel=0.01)  # pi n0^2 Gq / (2 n1)
+    run = RunConfig(duration_s=2000.0, warmup_s=0.0)
+    z = iso8608_road(cfg, PAPER, run).elevation_m
+    assert np.std(z) == pytest.approx(0.020, rel=0.05)
+
+
+def test_rear_wheel_sees_front_track_delayed_exactly():
+    run = RunConfig(duration_s=5.0, warmup_s=0.0)
+    z = iso8608_road(RoadConfig(seed=3), PAPER, run).elevation_m
+    lag = round(PAPER.wheelbase_m / 20.0 / run.step_s)
+    assert lag == 270
+    np.testing.assert_array_equal(z[lag:, 2], z[:-lag, 0])
+    np.testing.assert_array_equal(z[lag:, 3], z[:-lag, 1])
+    # a delay that is not a whole number of steps is still exact: the rear samples are
+    # the same track at t - delay, so they sit on the OU bridge between the two
+    # neighbouring front samples, whose spread is sigma sqrt(2 alpha h s (1 - s))
+    run2 = RunConfig(step_s=7e-4, duration_s=7.0, warmup_s=0.0)
+    z2 = iso8608_road(RoadConfig(seed=3), PAPER, run2).elevation_m
+    t = np.arange(run2.n_steps + 1) * run2.step_s
+    delay = PAPER.wheelbase_m / 20.0
+    ok = t - delay >= 0
+    resid = z2[ok, 2] - np.interp(t[ok] - delay, t, z2[:, 0])
+    s = (delay / run2.step_s) % 1.0
+    alpha, sigma = 2 * math.pi * 0.01 * 20.0, RoadConfig().std_m
+    bridge = sigma * math.sqrt(2 * alpha * run2.step_s * s * (1 - s))
+    assert np.sqrt(np.mean(resid**2)) == pytest.approx(bridge, rel=0.1)
+
+
+def test_same_seed_same_road_and_different_seed_different_road():
+    run = RunConfig(duration_s=3.0, warmup_s=0.0)
+    a = iso8608_road(RoadConfig(seed=5), PAPER, run).elevation_m
+    b = iso8608_road(RoadConfig(seed=5), PAPER, run).elevation_m
+    c = iso8608_road(RoadConfig(seed=6), PAPER, run).elevation_m
+    np.testing.assert_array_equal(a, b)
+    assert np.abs(a - c).max() > 1e-3
+    assert np.abs(a[:, 0] - a[:, 1]).max() > 1e-3  # independent left and right tracks
+
+
+def test_identical_left_and_right_tracks_give_zero_roll():
+    run = RunConfig(duration_s=4.0, warmup_s=0.0)
+    z = iso8608_road(RoadConfig(seed=2), PAPER, run).elevation_m
+    z[:, 1], z[:, 3] = z[:, 0], z[:, 2]
+    sig = simulate(SuspensionDesign(), z, PAPER, StrutGeometry(), run)
+    assert np.abs(sig.channel("roll_rad")).max() == 0.0
+    assert np.abs(sig.channel("pitch_rad")).max() > 1e-4
+
+
+def test_ou_path_exact_variance_and_correlation_on_irregular_grid():
+    rng = np.random.default_rng(0)
+    t = np.cumsum(rng.uniform(0.01, 0.5, size=200_001))
+    x = ou_path(t, 1.3, 0.7, rng)
+    assert np.std(x) == pytest.approx(0.7, rel=0.03)
+    dt = np.diff(t)
+    lag1 = np.mean(x[1:] * x[:-1] / np.exp(-1.3 * dt)) / 0.49
+    assert lag1 == pytest.approx(1.0, rel=0.05)
+
+
+def test_correlated_tracks_follow_isotropic_coherence():
+    assert coherence(np.array([0.0]), 2.3)[0] == 1.0
+    coh = coherence(np.array([0.01, 0.1, 1.0]), 2.3)
+    assert np.all(np.diff(coh) < 0) and 0 < coh[-1] < 0.05
+    run = RunConfig(duration_s=200.0, warmup_s=0.0)
+    z = iso8608_road(RoadConfig(seed=1, correlated=True), PAPER, run).elevation_m
+    zi = iso8608_road(RoadConfig(seed=1), PAPER, run).elevation_m
+    # low frequencies dominate the elevation, and there the tracks are nearly coherent
+    assert np.corrcoef(z[:, 0], z[:, 1])[0, 1] > 0.8
+    assert abs(np.corrcoef(zi[:, 0], zi[:, 1])[0, 1]) < 0.5
+    assert np.std(z[:, 1]) == pytest.approx(np.std(z[:, 0]), rel=0.25)
+
+
+def test_csv_round_trip_and_resampling(tmp_path):
+    run = RunConfig(duration_s=2.0, warmup_s=0.0)
+    road = iso8608_road(RoadConfig(seed=4), PAPER, run)
+    path = tmp_path / "road.csv"
+    save_road_csv(road, path)
+    back = load_road_csv(path, run)
+    np.testing.assert_array_equal(back.elevation_m, road.elevation_m)
+    # a coarse CSV is interpolated linearly onto the integrator grid
+    coarse = tmp_path / "coarse.csv"
+    coarse.write_text("time_s,z_fl_m,z_fr_m,z_rl_m,z_rr_m\n0,0,0,0,0\n1,0.01,0.02,0.03,0.04\n2,0,0,0,0\n")
+    r = load_road_csv(coarse, run)
+    np.testing.assert_allclose(r.elevation_m[500], [0.005, 0.01, 0.015, 0.02], rtol=1e-12)
+    np.testing.assert_allclose(r.elevation_m[1000], [0.01, 0.02, 0.03, 0.04], rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        ("0,0,0,0,0\n1,0,0,0\n", ":2"),
+        ("0,0,0,0,0\n0,0,0,0,0\n3,0,0,0,0\n", "time_s row"),
+        ("0,0,0,0,0\n1,0,0,0,0\n", "time_s span"),
+        ("0,0,0,0,0\n2,0,nan,0,0\n3,0,0,0,0\n", "road"),
+        ("0,0,0,0,0\n", "road"),
+    ],
+)
+def test_bad_csv_is_rejected_with_the_offending_field(tmp_path, text, field):
+    path = tmp_path / "road.csv"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        load_road_csv(path, RunConfig(duration_s=2.0, warmup_s=0.0))
+    assert field in str(err.value)
