@@ -1,0 +1,144 @@
+"""The paper's strut-tuning problem: six variables, eq. 19 objective, eq. 20 constraints.
+
+Variables (SI, paper Table 2 box): front and rear precharge pressure p_a (Pa), gas
+volume V_a (m^3) and orifice diameter D_d (m), in the order of
+:data:`hp_sim.config.SuspensionDesign.VECTOR_NAMES`.
+
+Fitness of a design = eq. 19 objective J (0.5/0.3/0.2 against the baseline design on
+the same road) when it meets every constraint; otherwise ``INFEASIBLE_OFFSET * (1 +
+violation)``, far above any feasible J, so an infeasible design never ranks above a
+feasible one and, among infeasible designs, the smaller violation ranks higher.
+violation = sum of the constraint shortfalls (-margin where a margin is negative);
+a topped-out strut (p_a >= p_b, never simulated) adds 1 + (p_a - p_b)/p_b.
+
+The road is fixed for the whole run (common random numbers, model.md "Numerics").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hp_sim.config import TABLE2_BOUNDS, SuspensionDesign, TwinConfig
+from hp_sim.metrics import RideMetrics, evaluate_designs, objective
+from hp_sim.model import static_gas_pressure_pa, topped_out, validate_designs
+from hp_sim.road import RoadProfile, iso8608_road
+
+INFEASIBLE_OFFSET = 1.0e6
+BOUNDS_SI = np.array([TABLE2_BOUNDS[n.split(".")[1]] for n in SuspensionDesign.VECTOR_NAMES], dtype=float)
+
+#: What the paper reports for KOA (population 20, 50 iterations), for comparison only.
+PAPER_KOA = {
+    "fitness": 0.4131,
+    "converged_iteration": 26,
+    "design": SuspensionDesign.from_vector([7.0e6, 2.85e-3, 3.0e-3, 7.2e6, 2.31e-3, 3.69e-3]),
+}
+
+
+def constraint_violation(metrics: RideMetrics) -> np.ndarray:
+    """Sum of eq. 20 shortfalls per run (0 when every constraint holds)."""
+    margins = np.stack([metrics.deflection_margin, metrics.wheel_load_margin, metrics.roll_margin, metrics.pitch_margin])
+    return np.maximum(0.0, -margins).sum(axis=0)
+
+
+def fitness(metrics: RideMetrics, baseline: RideMetrics) -> np.ndarray:
+    """Ranked fitness of simulated runs: J when feasible, the infeasible encoding otherwise.
+
+    The single place where metrics become a fitness: the library problem, the ROS
+    optimiser (scoring published telemetry) and the log re-scoring all call it.
+    """
+    j = objective(metrics, baseline)
+    feasible = np.asarray(metrics.feasible, dtype=bool) & np.isfinite(j)
+    if np.any(j[feasible] >= INFEASIBLE_OFFSET):
+        raise ValueError(f"objective J >= {INFEASIBLE_OFFSET:g} for a feasible design: the infeasible encoding no longer separates them")
+    return np.where(feasible, j, INFEASIBLE_OFFSET * (1.0 + constraint_violation(metrics)))
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """Everything known about a batch: fitness for all rows, metrics for the simulated ones."""
+
+    fitness: np.ndarray
+    simulated: np.ndarray  # bool (n,): False for topped-out designs
+    metrics: RideMetrics | None  # rows of the simulated designs, in order
+    objective: np.ndarray  # eq. 19 J (NaN where not simulated)
+
+
+@dataclass(frozen=True)
+class SuspensionProblem:
+    """The six-variable problem on one fixed road; ``evaluate`` scores a batch in one call."""
+
+    config: TwinConfig = field(default_factory=TwinConfig)
+    road: RoadProfile | None = None
+    name: str = "suspension"
+
+    def __post_init__(self) -> None:
+        c = self.config
+        if self.road is None:
+            object.__setattr__(self, "road", iso8608_road(c.road, c.vehicle, c.run))
+        base = evaluate_designs(c.design, self.road.elevation_m, c.vehicle, c.strut, c.run)
+        object.__setattr__(self, "_baseline", base)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return SuspensionDesign.VECTOR_NAMES
+
+    @property
+    def bounds(self) -> np.ndarray:
+        return BOUNDS_SI.copy()
+
+    @property
+    def baseline_metrics(self) -> RideMetrics:
+        return self._baseline  # type: ignore[attr-defined]
+
+    def assess(self, X) -> Assessment:
+        c = self.config
+        x = validate_designs(X)
+        top = topped_out(x, c.vehicle, c.strut).any(axis=1)
+        fit = np.empty(x.shape[0])
+        jay = np.full(x.shape[0], np.nan)
+        metrics = None
+        if (~top).any():
+            metrics = evaluate_designs(x[~top], self.road.elevation_m, c.vehicle, c.strut, c.run)
+            fit[~top] = fitness(metrics, self.baseline_metrics)
+            jay[~top] = objective(metrics, self.baseline_metrics)
+        if top.any():
+            pb = static_gas_pressure_pa(c.vehicle, c.strut)
+            pa = np.stack([x[top, 0], x[top, 0], x[top, 3], x[top, 3]], axis=1)
+            fit[top] = INFEASIBLE_OFFSET * (2.0 + np.max((pa - pb) / pb, axis=1))
+        return Assessment(fit, ~top, metrics, jay)
+
+    def evaluate(self, X) -> np.ndarray:
+        """Fitness (n,) of designs X (n, 6), SI."""
+        return self.assess(X).fitness
+
+    def describe(self, x) -> dict:
+        """Presentation of one design: MPa, L, mm and the p_a V_a product (J)."""
+        return describe_design(x)
+
+
+def describe_design(x) -> dict:
+    d = SuspensionDesign.from_vector(np.asarray(x, dtype=float).ravel())
+    out = {}
+    for axle in ("front", "rear"):
+        s = getattr(d, axle)
+        out[axle] = {
+            "charge_pressure_mpa": s.charge_pressure_pa / 1e6,
+            "gas_volume_l": s.gas_volume_m3 * 1e3,
+            "orifice_diameter_mm": s.orifice_diameter_m * 1e3,
+            "pa_va_product_j": s.charge_pressure_pa * s.gas_volume_m3,
+        }
+    return out
+
+
+__all__ = [
+    "INFEASIBLE_OFFSET",
+    "BOUNDS_SI",
+    "PAPER_KOA",
+    "Assessment",
+    "SuspensionProblem",
+    "constraint_violation",
+    "fitness",
+    "describe_design",
+]

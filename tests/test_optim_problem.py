@@ -1,0 +1,91 @@
+"""The suspension problem: eq. 19 objective, eq. 20 constraints, bounds, batch evaluation."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import hp_optimizer.problem as problem_mod
+from hp_optimizer.optimize import minimize
+from hp_optimizer.problem import INFEASIBLE_OFFSET, PAPER_KOA, SuspensionProblem, constraint_violation, describe_design
+from hp_sim.config import RunConfig, StrutGeometry, SuspensionDesign, TwinConfig
+
+SHORT = TwinConfig(run=RunConfig(duration_s=4.0, warmup_s=1.0))
+
+
+@pytest.fixture(scope="module")
+def prob():
+    return SuspensionProblem(SHORT)
+
+
+def test_bounds_are_table2_in_si(prob):
+    np.testing.assert_allclose(prob.bounds[:, 0], [2.5e6, 2.29e-3, 2.5e-3] * 2)
+    np.testing.assert_allclose(prob.bounds[:, 1], [7.5e6, 6.87e-3, 7.5e-3] * 2)
+    assert prob.names == SuspensionDesign.VECTOR_NAMES
+
+
+def test_baseline_design_scores_exactly_one(prob):
+    assert prob.evaluate([SuspensionDesign().to_vector()])[0] == 1.0
+    assert SuspensionProblem(TwinConfig()).evaluate(np.array(SuspensionDesign().to_vector()))[0] == 1.0
+
+
+def test_infeasible_designs_rank_below_every_feasible_one():
+    # a 30 mm limit travel makes the deflection constraint (f_d / 3 = 10 mm) bite
+    cfg = dataclasses.replace(SHORT, strut=StrutGeometry(limit_travel_m=0.03))
+    p = SuspensionProblem(cfg)
+    rng = np.random.default_rng(3)
+    x = p.bounds[:, 0] + (p.bounds[:, 1] - p.bounds[:, 0]) * rng.random((40, 6))
+    a = p.assess(x)
+    feas = a.metrics.feasible
+    assert 0 < feas.sum() < len(feas)  # both kinds present
+    assert a.fitness[~feas].min() > a.fitness[feas].max()
+    assert np.all(a.fitness[feas] < INFEASIBLE_OFFSET)
+    viol = constraint_violation(a.metrics)
+    assert np.all(viol[feas] == 0) and np.all(viol[~feas] > 0)
+    order = np.argsort(viol[~feas])
+    assert np.all(np.diff(a.fitness[~feas][order]) >= 0)  # smaller violation ranks higher
+
+
+def test_topped_out_struts_are_not_simulated_and_rank_last():
+    cfg = dataclasses.replace(SHORT, strut=StrutGeometry(piston_area_m2=0.02))  # p_b front 6.0 MPa
+    p = SuspensionProblem(cfg)
+    x = np.array([SuspensionDesign().to_vector(), [7.0e6, 4.5e-3, 5e-3, 5e6, 4.5e-3, 5e-3]])
+    a = p.assess(x)
+    assert a.simulated.tolist() == [True, False]
+    assert len(a.metrics) == 1 and np.isnan(a.objective[1])
+    assert a.fitness[1] >= 2 * INFEASIBLE_OFFSET > a.fitness[0]
+
+
+def test_population_is_scored_in_one_batch_call(prob, monkeypatch):
+    calls = []
+    real = problem_mod.evaluate_designs
+
+    def counting(designs, *args, **kw):
+        calls.append(len(np.atleast_2d(designs)))
+        return real(designs, *args, **kw)
+
+    monkeypatch.setattr(problem_mod, "evaluate_designs", counting)
+    x = np.tile(SuspensionDesign().to_vector(), (20, 1))
+    prob.evaluate(x)
+    assert calls == [20]
+
+
+@pytest.mark.parametrize("algorithm", ["koa", "ga", "pso", "gwo"])
+def test_candidates_never_leave_the_bounds(prob, algorithm):
+    lo, hi = prob.bounds[:, 0], prob.bounds[:, 1]
+
+    def checked(x):
+        assert np.all(x >= lo) and np.all(x <= hi)
+        return prob.evaluate(x)
+
+    res = minimize(checked, prob.bounds, algorithm, budget=60, seed=1, pop_size=12)
+    assert res.evaluations == 60
+    assert res.f_best < INFEASIBLE_OFFSET  # the box holds feasible designs and one was found
+
+
+def test_describe_reports_presentation_units_and_pv_product():
+    d = describe_design(PAPER_KOA["design"].to_vector())
+    assert d["front"]["charge_pressure_mpa"] == pytest.approx(7.0)
+    assert d["rear"]["gas_volume_l"] == pytest.approx(2.31)
+    assert d["rear"]["orifice_diameter_mm"] == pytest.approx(3.69)
+    assert d["front"]["pa_va_product_j"] == pytest.approx(7.0e6 * 2.85e-3)
