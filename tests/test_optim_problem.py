@@ -85,7 +85,33 @@ def test_candidates_never_leave_the_bounds(prob, algorithm):
 
 def test_describe_reports_presentation_units_and_pv_product():
     d = describe_design(PAPER_KOA["design"].to_vector())
-    assert d["front"]["charge_pressure_mpa"] == pytest.approx(7.0)
-    assert d["rear"]["gas_volume_l"] == pytest.approx(2.31)
-    assert d["rear"]["orifice_diameter_mm"] == pytest.approx(3.69)
-    assert d["front"]["pa_va_product_j"] == pytest.approx(7.0e6 * 2.85e-3)
+    assert d["front_charge_pressure_mpa"] == pytest.approx(7.0)
+    assert d["rear_gas_volume_l"] == pytest.approx(2.31)
+    assert d["rear_orifice_diameter_mm"] == pytest.approx(3.69)
+    assert d["front_pa_va_product_j"] == pytest.approx(7.0e6 * 2.85e-3)
+
+
+def test_study_command_on_the_suspension_problem_reports_the_paper_beside_ours(tmp_path):
+    import json
+
+    from hp_optimizer.study import main
+
+    out = tmp_path / "study"
+    assert main(["--seeds", "2", "--iterations", "2", "--pop-size", "5", "--duration-s", "4",
+                 "--algorithms", "koa,pso", "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    extras = json.loads((out / "extras.json").read_text())
+    assert summary["budget_per_run"] == 15 and set(summary["algorithms"]) == {"koa", "pso"}
+    assert extras["our_best_fitness"]["koa"] == summary["algorithms"]["koa"]["best"]
+    # the paper's design re-scored independently on the same short run
+    p = SuspensionProblem(TwinConfig(run=RunConfig(duration_s=4.0)))
+    assert extras["paper_design_on_our_model"]["fitness"] == p.evaluate([PAPER_KOA["design"].to_vector()])[0]
+    # eq. 19 from Table 3 (pooled RMS over the four corners)
+    d0, d1 = np.array([0.01, 0.013, 0.0126, 0.0128]), np.array([0.0056, 0.0053, 0.0054, 0.0051])
+    f0, f1 = np.array([8850, 10498, 10179, 9294.0]), np.array([7715, 8753, 9557, 9000.0])
+    rms = lambda v: np.sqrt(np.mean(v**2))  # noqa: E731
+    j = 0.5 * 0.55 / 0.63 + 0.3 * rms(d1) / rms(d0) + 0.2 * rms(f1) / rms(f0)
+    assert extras["eq19_from_paper_table3"] == pytest.approx(j, rel=1e-12)
+    assert j > 0.4131 + 0.3  # the paper's 0.4131 is not reachable from its own table
+    assert "Against the paper" in (out / "summary.md").read_text()
+    assert (out / "convergence.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -117,19 +117,65 @@ class SuspensionProblem:
         """Presentation of one design: MPa, L, mm and the p_a V_a product (J)."""
         return describe_design(x)
 
+    def report_extras(self, summary: dict) -> tuple[dict, str]:
+        """Study add-on: our numbers beside the paper's (see :func:`paper_comparison`)."""
+        return paper_comparison(self, summary)
+
 
 def describe_design(x) -> dict:
+    """Flat presentation of a design vector: MPa, L, mm and p_a V_a (J) per axle."""
     d = SuspensionDesign.from_vector(np.asarray(x, dtype=float).ravel())
     out = {}
     for axle in ("front", "rear"):
         s = getattr(d, axle)
-        out[axle] = {
-            "charge_pressure_mpa": s.charge_pressure_pa / 1e6,
-            "gas_volume_l": s.gas_volume_m3 * 1e3,
-            "orifice_diameter_mm": s.orifice_diameter_m * 1e3,
-            "pa_va_product_j": s.charge_pressure_pa * s.gas_volume_m3,
-        }
+        out[f"{axle}_charge_pressure_mpa"] = s.charge_pressure_pa / 1e6
+        out[f"{axle}_gas_volume_l"] = s.gas_volume_m3 * 1e3
+        out[f"{axle}_orifice_diameter_mm"] = s.orifice_diameter_m * 1e3
+        out[f"{axle}_pa_va_product_j"] = s.charge_pressure_pa * s.gas_volume_m3
     return out
+
+
+def paper_comparison(problem: SuspensionProblem, summary: dict) -> tuple[dict, str]:
+    """Our study next to the paper's KOA result: the paper's design re-scored on our
+    model and road, and eq. 19's arithmetic floor for the paper's own Table 3 ratios."""
+    x_paper = np.array(PAPER_KOA["design"].to_vector())
+    a = problem.assess(x_paper[None, :])
+    # eq. 19 with Table 3's before/after values: accel 0.63 -> 0.55, deflections and loads per corner
+    defl = np.array([[0.01, 0.013, 0.0126, 0.0128], [0.0056, 0.0053, 0.0054, 0.0051]])
+    load = np.array([[8850, 10498, 10179, 9294], [7715, 8753, 9557, 9000]], dtype=float)
+    pooled = lambda v: np.sqrt(np.mean(v**2, axis=1))  # noqa: E731
+    table3_j = 0.5 * 0.55 / 0.63 + 0.3 * (pooled(defl)[1] / pooled(defl)[0]) + 0.2 * (pooled(load)[1] / pooled(load)[0])
+    ours = {k: v["best"] for k, v in summary["algorithms"].items()}
+    data = {
+        "paper_koa_fitness": PAPER_KOA["fitness"],
+        "paper_koa_converged_iteration": PAPER_KOA["converged_iteration"],
+        "paper_koa_design": describe_design(x_paper),
+        "paper_design_on_our_model": {
+            "fitness": float(a.fitness[0]),
+            "feasible": bool(a.metrics.feasible[0]),
+        },
+        "eq19_from_paper_table3": float(table3_j),
+        "our_best_fitness": ours,
+        "note": (
+            "0.4131 cannot come from eq. 19 with the paper's Table 3: its acceleration term alone is "
+            "0.5*0.55/0.63 = 0.437, and all of Table 3 gives the value in eq19_from_paper_table3."
+        ),
+    }
+    lines = [
+        "",
+        "## Against the paper (KOA, population 20, 50 iterations)",
+        "",
+        "| | paper | ours |",
+        "|---|---|---|",
+        f"| best fitness (KOA) | {PAPER_KOA['fitness']} (iteration {PAPER_KOA['converged_iteration']}) | "
+        f"{ours.get('koa', float('nan')):.4f} |",
+        f"| the paper's design on our model and road | — | {data['paper_design_on_our_model']['fitness']:.4f} |",
+        f"| eq. 19 recomputed from the paper's Table 3 | {table3_j:.4f} | — |",
+        "",
+        "Paper's KOA design: front 7 MPa / 2.85 L / 3 mm (p_a V_a = 19 950 J), "
+        "rear 7.2 MPa / 2.31 L / 3.69 mm (16 632 J). " + data["note"],
+    ]
+    return data, "\n".join(lines) + "\n"
 
 
 __all__ = [
@@ -141,4 +187,5 @@ __all__ = [
     "constraint_violation",
     "fitness",
     "describe_design",
+    "paper_comparison",
 ]

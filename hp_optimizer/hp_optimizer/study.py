@@ -22,8 +22,9 @@ whose best-so-far fitness f_g satisfies f_g - f_final <= 1e-6 * |f_final|, f_fin
 being the run's final best. (f_final = 0 requires f_g = 0; a run whose final best
 is not finite has no convergence generation.)
 
-Command line (test problems for now)::
+Command line::
 
+    python -m hp_optimizer.study --seeds 10 --out runs/study-suspension   # the paper's problem
     python -m hp_optimizer.study --problem ackley --seeds 10 --out runs/study-ackley
 """
 
@@ -428,13 +429,27 @@ def print_progress(p: StudyProgress, stream: TextIO | None = None) -> None:
 # command line
 # ---------------------------------------------------------------------------
 
-PROBLEM_CHOICES = tuple(sorted(TEST_FUNCTIONS))
+PROBLEM_CHOICES = ("suspension",) + tuple(sorted(TEST_FUNCTIONS))
 
 
 def build_problem(name: str, args: argparse.Namespace) -> Problem:
     """The problem object for a ``--problem`` choice (add new choices here)."""
     if name in TEST_FUNCTIONS:
         return TEST_FUNCTIONS[name](args.dim)
+    if name == "suspension":
+        from hp_sim.config import ConfigError, RoadConfig, RunConfig, TwinConfig, VehicleParams
+
+        from .problem import SuspensionProblem
+
+        try:
+            cfg = TwinConfig(
+                vehicle=VehicleParams.preset(args.preset),
+                road=RoadConfig(iso_class=args.road_class, seed=args.road_seed),
+                run=RunConfig(duration_s=args.duration_s),
+            )
+        except ConfigError as exc:
+            raise OptimizerInputError(str(exc)) from None
+        return SuspensionProblem(cfg)
     raise OptimizerInputError(f"--problem: unknown {name!r}; choose one of {PROBLEM_CHOICES}")
 
 
@@ -442,7 +457,11 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m hp_optimizer.study", description=(
         "Compare KOA, GA, PSO and GWO (or any registered algorithms) over several seeds; "
         "writes summary.json, convergence.png and summary.md."))
-    ap.add_argument("--problem", choices=PROBLEM_CHOICES, default="ackley", help="problem to optimise")
+    ap.add_argument("--problem", choices=PROBLEM_CHOICES, default="suspension", help="problem to optimise")
+    ap.add_argument("--preset", default="paper", help="suspension: vehicle preset, paper or realistic")
+    ap.add_argument("--road-class", default="C", help="suspension: ISO 8608 road class (default C)")
+    ap.add_argument("--road-seed", type=int, default=0, help="suspension: road seed, fixed for every run (default 0)")
+    ap.add_argument("--duration-s", type=float, default=20.0, help="suspension: simulated seconds per design (default 20)")
     ap.add_argument("--dim", type=int, default=30, help="dimension of the test functions (default 30)")
     ap.add_argument("--algorithms", default=",".join(DEFAULT_ALGORITHMS),
                     help="comma-separated: koa, ga, pso, gwo, random (default koa,ga,pso,gwo)")
@@ -481,7 +500,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error(str(exc))
     out = args.out if args.out is not None else Path("runs") / f"study-{args.problem}"
     paths = write_report(study, out)
-    print(write_markdown(study))
+    text = write_markdown(study)
+    extras = getattr(problem, "report_extras", None)
+    if callable(extras):  # e.g. the suspension problem's comparison with the paper
+        data, md = extras(summarize(study))
+        (out / "extras.json").write_text(json.dumps(_jsonable(data), indent=2, allow_nan=False) + "\n")
+        text += md
+        paths["markdown"].write_text(text)
+        paths["extras"] = out / "extras.json"
+    print(text)
     for kind, p in paths.items():
         print(f"{kind}: {p}")
     return 0
