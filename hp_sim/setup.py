@@ -22,6 +22,8 @@ setup(
         "console_scripts": [
             # `ros2 run hp_sim <name>`; each is a thin rclpy adapter.
             "heartbeat = hp_sim.nodes.heartbeat:main",
+            # Command-line tools (no ROS needed).
+            "hp-sim-run = hp_sim.cli:main",
         ],
     },
 )

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Bootstrap of the hp-twin workspace: everything a fresh machine needs, nothing else.
 #
-#   1. python  check that a CPython 3.11 with venv and headers is there
+#   1. python  check that a CPython 3.11 with venv and headers is there (and, to build,
+#              cmake, make and a C/C++ compiler)
 #   2. venv    create ros2_ws/.venv and pip-install ros2_ws/requirements.txt (pinned)
 #   3. fixup   rewrite the wheels' build-machine paths in <venv>/share/*/cmake/*.cmake
 #   4. build   colcon build --symlink-install of ros2_ws/src (hp_msgs, hp_sim, hp_optimizer)
@@ -40,7 +41,7 @@ for arg in "$@"; do
         --force) FORCE=1 ;;
         --clean) CLEAN=1 ;;
         --quiet) QUIET=1 ;;
-        -h|--help) sed -n '2,20p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        -h|--help) sed -n '2,/^set -euo/p' "${BASH_SOURCE[0]}" | sed '$d' | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) echo "bootstrap: unknown option '$arg' (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -179,6 +180,10 @@ if [[ -f "$WS/install/setup.bash" ]] && stamp_current "$BUILD_STAMP" "$build_key
 else
     did_work=1
     t0=$SECONDS
+    for tool in cmake make cc c++; do
+        command -v "$tool" >/dev/null 2>&1 \
+            || fail "build tools" "" "'$tool' is not on PATH; the interface build needs CMake >= 3.16, make and a C/C++ compiler (Debian: apt-get install cmake build-essential)."
+    done
     say "[build] colcon build --symlink-install (log: $LOG_DIR/colcon.log)"
     rm -f "$BUILD_STAMP"
     build_env=(
@@ -196,6 +201,7 @@ else
         --base-paths "$WS/src" --build-base "$WS/build" --install-base "$WS/install" \
         --symlink-install --event-handlers console_direct- console_cohesion+ \
         --cmake-args -DPython3_EXECUTABLE="$VENV/bin/python" -DBUILD_TESTING=OFF
+    echo "$build_key" >"$BUILD_STAMP"
     say "[build] done in $((SECONDS - t0)) s"
 fi
 
