@@ -35,6 +35,13 @@ PAPER_KOA = {
     "design": SuspensionDesign.from_vector([7.0e6, 2.85e-3, 3.0e-3, 7.2e6, 2.31e-3, 3.69e-3]),
 }
 
+#: The paper's Table 3 (RMS before / after optimisation); corners FL, FR, RL, RR.
+PAPER_TABLE3 = {
+    "accel_cg_rms_m_s2": (0.63, 0.55),
+    "deflection_rms_m": ((0.01, 0.013, 0.0126, 0.0128), (0.0056, 0.0053, 0.0054, 0.0051)),
+    "wheel_load_rms_n": ((8850.0, 10498.0, 10179.0, 9294.0), (7715.0, 8753.0, 9557.0, 9000.0)),
+}
+
 
 def constraint_violation(metrics: RideMetrics) -> np.ndarray:
     """Sum of eq. 20 shortfalls per run (0 when every constraint holds)."""
@@ -140,11 +147,12 @@ def paper_comparison(problem: SuspensionProblem, summary: dict) -> tuple[dict, s
     model and road, and eq. 19's arithmetic floor for the paper's own Table 3 ratios."""
     x_paper = np.array(PAPER_KOA["design"].to_vector())
     a = problem.assess(x_paper[None, :])
-    # eq. 19 with Table 3's before/after values: accel 0.63 -> 0.55, deflections and loads per corner
-    defl = np.array([[0.01, 0.013, 0.0126, 0.0128], [0.0056, 0.0053, 0.0054, 0.0051]])
-    load = np.array([[8850, 10498, 10179, 9294], [7715, 8753, 9557, 9000]], dtype=float)
-    pooled = lambda v: np.sqrt(np.mean(v**2, axis=1))  # noqa: E731
-    table3_j = 0.5 * 0.55 / 0.63 + 0.3 * (pooled(defl)[1] / pooled(defl)[0]) + 0.2 * (pooled(load)[1] / pooled(load)[0])
+    # eq. 19 with Table 3's before/after values (deflections and loads pooled over corners)
+    acc = PAPER_TABLE3["accel_cg_rms_m_s2"]
+    defl = np.array(PAPER_TABLE3["deflection_rms_m"])
+    load = np.array(PAPER_TABLE3["wheel_load_rms_n"])
+    pooled = np.sqrt(np.mean(defl**2, axis=1)), np.sqrt(np.mean(load**2, axis=1))
+    table3_j = 0.5 * acc[1] / acc[0] + 0.3 * pooled[0][1] / pooled[0][0] + 0.2 * pooled[1][1] / pooled[1][0]
     ours = {k: v["best"] for k, v in summary["algorithms"].items()}
     data = {
         "paper_koa_fitness": PAPER_KOA["fitness"],
@@ -182,6 +190,7 @@ __all__ = [
     "INFEASIBLE_OFFSET",
     "BOUNDS_SI",
     "PAPER_KOA",
+    "PAPER_TABLE3",
     "Assessment",
     "SuspensionProblem",
     "constraint_violation",
