@@ -56,7 +56,8 @@ fail() {
         echo "bootstrap: step '$step' FAILED."
         if [[ -n "$log" && -f "$log" ]]; then
             echo "bootstrap: last lines of its log ($log):"
-            tail -n 25 "$log" | sed 's/^/    | /'
+            # (pip's notes about this machine's optional local package mirrors are noise here)
+            grep -v "is ignored: it is neither a file nor a directory" "$log" | tail -n 25 | sed 's/^/    | /'
             echo "bootstrap: full log: $log"
         fi
         echo "bootstrap: what to do: $hint"
@@ -133,7 +134,7 @@ else
             "could not create the venv; check disk space (df -h $WS) and that '$BASE_PYTHON -m venv' works." \
             "$BASE_PYTHON" -m venv "$VENV"
     fi
-    say "[pip] installing ros2_ws/requirements.txt (first time: about a minute; log: $LOG_DIR/pip.log)"
+    say "[pip] installing ros2_ws/requirements.txt (into a new venv: 1-2 min; log: $LOG_DIR/pip.log)"
     rm -f "$PIP_STAMP" "$BUILD_STAMP"
     run_logged "pip install" "$LOG_DIR/pip.log" \
         "read the log: a version pinned in $REQUIREMENTS may be missing from the package index, or the network/disk failed. Fix the pin (pip index versions NAME) and re-run $WS/bootstrap.sh." \
