@@ -39,6 +39,7 @@ __all__ = [
     "field_type_dependencies",
     "ros2msg_schema",
     "split_ros2msg_schema",
+    "type_description_hash",
 ]
 
 #: The line that separates the definitions in a ``ros2msg`` schema (80 ``=``).
@@ -254,3 +255,30 @@ def split_ros2msg_schema(schema: str) -> tuple[str, dict[str, str]]:
             raise SchemaError(f"schema lists dependency {name!r} twice")
         deps[name] = body
     return root, deps
+
+
+def type_description_hash(
+    type_name: str, prefixes: Iterable[os.PathLike[str] | str] | None = None
+) -> str:
+    """The ``RIHS01_...`` type hash of a message type, as rosbag2 stores it per topic.
+
+    Read from the ``share/pkg/<namespace>/<File>.json`` type description that rosidl
+    installs next to each interface file. Returns ``""`` (rosbag2's "unknown") when the
+    package is found but has no such file (interfaces built by an older rosidl); raises
+    SchemaError for a malformed name or a package that is not installed.
+    """
+    import json
+
+    name = parse_interface_name(type_name)
+    share = find_package_share(name.package, ament_prefixes(prefixes))
+    path = share / name.namespace / (name.file_stem + ".json")
+    try:
+        description = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return ""
+    except (OSError, ValueError) as exc:
+        raise SchemaError(f"type {name}: cannot read its type description {path}: {exc}") from exc
+    for entry in description.get("type_hashes", []):
+        if entry.get("type_name") == str(name):
+            return str(entry.get("hash_string", ""))
+    return ""
