@@ -4,7 +4,8 @@ ROS 2 tests (marked ``@pytest.mark.ros``) use the ``ros`` fixture: a private rcl
 per test, in a ROS_DOMAIN_ID that no other test module on this machine holds at the same
 time, with localhost-only discovery, plus bounded waiting helpers (no bare sleeps).
 
-Without rclpy (plain python outside ``ros2_ws/env.sh``) the ros-marked tests are skipped;
+Without rclpy and the built hp_msgs (a python outside ``ros2_ws/env.sh``) the ros-marked
+tests are skipped;
 ``ros2_ws/hp-twin test`` sets HP_TWIN_REQUIRE_ROS=1, and then they fail instead.
 """
 
@@ -28,23 +29,26 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 TEST_DOMAIN_IDS = range(1, 101)
 
 
-def _rclpy_import_error() -> str | None:
+def _ros_import_error() -> str | None:
+    """Why rclpy or the workspace's hp_msgs does not import here, or None when both do."""
     try:
         import rclpy  # noqa: F401
+
+        from hp_msgs.msg import StrutParams  # noqa: F401  (a class: hp_msgs/ alone is a namespace package)
     except Exception as exc:  # ImportError, or a missing shared library (OSError)
         return f"{type(exc).__name__}: {exc}"
     return None
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Skip ros-marked tests when rclpy is missing, unless HP_TWIN_REQUIRE_ROS=1 says it must be there."""
+    """Skip ros-marked tests when rclpy or hp_msgs is missing, unless HP_TWIN_REQUIRE_ROS=1."""
     ros_items = [item for item in items if item.get_closest_marker("ros") is not None]
     if not ros_items or os.environ.get("HP_TWIN_REQUIRE_ROS") == "1":
-        return  # required: a missing rclpy then fails those tests at their import
-    error = _rclpy_import_error()
+        return  # required: a missing rclpy or hp_msgs then fails those tests at their import
+    error = _ros_import_error()
     if error is None:
         return
-    skip = pytest.mark.skip(reason=f"needs rclpy from ros2_ws/env.sh ({error}); run ros2_ws/hp-twin test")
+    skip = pytest.mark.skip(reason=f"needs rclpy and the built hp_msgs ({error}); run ros2_ws/hp-twin test")
     for item in ros_items:
         item.add_marker(skip)
 
