@@ -24,6 +24,11 @@ setup(
             "heartbeat = hp_sim.nodes.heartbeat:main",
             # Command-line tools (no ROS needed).
             "hp-sim-run = hp_sim.cli:main",
+            # MCAP logging (hp_sim.bag): recorder and player nodes, offline recover and score.
+            "hp-record = hp_sim.bag.recorder:main",
+            "hp-play = hp_sim.bag.player:main",
+            "hp-recover = hp_sim.bag.recover:main",
+            "hp-score = hp_sim.bag.score:main",
         ],
     },
 )

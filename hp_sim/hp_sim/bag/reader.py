@@ -41,7 +41,8 @@ from ..config import ConfigError, VehicleParams
 from ..road import RoadProfile
 from ..signals import RideSignals
 from .qos import QosError, QosProfile, parse_offered_qos
-from .ride_codec import RIDE_STATE_TYPE, ROAD_EXCITATION_TYPE, ride_state_rows, road_sample
+from .ride_codec import RIDE_STATE_TYPE, ROAD_EXCITATION_TYPE, ride_state_rows, road_sample, rows_from_fields
+from .schema import DELIMITER
 from .run_config import RUN_CONFIG_RECORD, RunConfigRecord, parse_run_config
 
 __all__ = [
@@ -280,6 +281,20 @@ class BagReader:
     def message_count(self) -> int:
         return sum(t.message_count for t in self.topics.values())
 
+    @property
+    def start_ns(self) -> int:
+        """Earliest log time of any message (0 for an empty bag)."""
+        times = [f.summary.statistics.message_start_time for f in self._files
+                 if f.summary.statistics and f.summary.statistics.message_count]
+        return min(times, default=0)
+
+    @property
+    def end_ns(self) -> int:
+        """Latest log time of any message (0 for an empty bag)."""
+        times = [f.summary.statistics.message_end_time for f in self._files
+                 if f.summary.statistics and f.summary.statistics.message_count]
+        return max(times, default=0)
+
     def topics_of_type(self, type_name: str) -> list[str]:
         return [t.name for t in self.topics.values() if t.type_name == type_name]
 
@@ -377,6 +392,76 @@ class BagReader:
 
 
 # --------------------------------------------------------------------------- telemetry
+_CDR_PRIMITIVES = {
+    "float64": "<f8", "float32": "<f4", "int64": "<i8", "uint64": "<u8", "int32": "<i4", "uint32": "<u4",
+    "int16": "<i2", "uint16": "<u2", "int8": "i1", "uint8": "u1", "byte": "u1", "char": "u1", "bool": "u1",
+}
+_FIXED_ARRAY = re.compile(r"^([a-z0-9]+)(?:\[(\d+)\])?$")
+
+
+def _fixed_layout(schema_text: str) -> list[tuple[str, str, int]] | None:
+    """(name, numpy format, count) of the fields after a leading Header, when the root message
+    is a Header followed by fixed-size primitives and fixed arrays only; else None."""
+    root = schema_text.split(f"\n{DELIMITER}\n", 1)[0]
+    fields: list[tuple[str, str, int]] = []
+    first = True
+    for raw in root.splitlines():
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        if "=" in line:
+            continue  # a constant: not serialised
+        parts = line.split()  # type, name[, default value]
+        if len(parts) < 2:
+            return None
+        type_token, name = parts[0], parts[1]
+        if first:
+            if type_token not in ("std_msgs/Header", "std_msgs/msg/Header"):
+                return None
+            first = False
+            continue
+        match = _FIXED_ARRAY.match(type_token)
+        if match is None or match.group(1) not in _CDR_PRIMITIVES:
+            return None
+        fields.append((name, _CDR_PRIMITIVES[match.group(1)], int(match.group(2) or 1)))
+    return None if first else fields
+
+
+def _decode_fixed(datas: Sequence[bytes], layout: list[tuple[str, str, int]]) -> dict[str, np.ndarray] | None:
+    """Vectorised CDR (little-endian) decode of messages with a :func:`_fixed_layout`.
+
+    Returns column arrays by field name, plus ``header.stamp_ns``; None when a message is not
+    little-endian CDR (the caller then uses the generic decoder)."""
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i, d in enumerate(datas):
+        if len(d) < 16 or d[0] != 0 or d[1] != 1:
+            return None
+        groups.setdefault((int.from_bytes(d[12:16], "little"), len(d)), []).append(i)
+    n = len(datas)
+    out: dict[str, np.ndarray] = {"header.stamp_ns": np.empty(n, dtype=np.int64)}
+    for name, fmt, count in layout:
+        out[name] = np.empty((n, count) if count > 1 else n, dtype=np.dtype(fmt))
+    for (frame_len, size), members in groups.items():
+        cursor = 8 + 4 + frame_len  # after encapsulation: stamp, string length, string bytes
+        names, formats, offsets = ["sec", "nanosec"], ["<i4", "<u4"], [4, 8]
+        for name, fmt, count in layout:
+            width = np.dtype(fmt).itemsize
+            cursor = -(-cursor // width) * width
+            names.append(name)
+            formats.append((fmt, (count,)) if count > 1 else fmt)
+            offsets.append(4 + cursor)
+            cursor += width * count
+        if 4 + cursor > size or size - (4 + cursor) > 8:
+            return None  # not the layout we computed: leave it to the generic decoder
+        dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": size})
+        block = np.frombuffer(b"".join(datas[i] for i in members), dtype=dtype)
+        idx = np.asarray(members)
+        out["header.stamp_ns"][idx] = block["sec"].astype(np.int64) * 1_000_000_000 + block["nanosec"]
+        for name, _fmt, _count in layout:
+            out[name][idx] = block[name]
+    return out
+
+
 @dataclass(frozen=True)
 class SampleGap:
     """Samples ``first .. last`` (inclusive) of a run that are not in the log."""
@@ -468,14 +553,22 @@ def read_ride_signals(
             step_s = step_s if step_s is not None else cfg.run.step_s
         if not (isinstance(step_s, (int, float)) and step_s > 0):
             raise BagError(f"step_s = {step_s!r}: expected a sample period > 0 s")
-        pairs = list(reader.decoded_messages([name]))
-        if not pairs:
+        raw = list(reader.messages([name]))
+        if not raw:
             raise BagError(f"{reader.path}: topic {name!r} has no messages")
+        log_times = np.array([m.log_time_ns for m in raw], dtype=np.int64)
+        layout = _fixed_layout(reader.topics[name].schema_text)
+        columns = _decode_fixed([m.data for m in raw], layout) if layout is not None else None
         try:
-            index, stamps, rows = ride_state_rows((m for _, m in pairs), vehicle.static_strut_load_n())
-        except (ValueError, TypeError, AttributeError) as exc:
+            if columns is not None:  # fast path: one numpy view per frame_id length
+                index = columns["sample_index"].astype(np.uint64)
+                stamps = columns["header.stamp_ns"]
+                rows = rows_from_fields(columns, vehicle.static_strut_load_n())
+            else:
+                decoded = (obj for _, obj in reader.decoded_messages([name]))
+                index, stamps, rows = ride_state_rows(decoded, vehicle.static_strut_load_n())
+        except (ValueError, TypeError, AttributeError, KeyError) as exc:
             raise BagError(f"{reader.path}: topic {name!r}: {exc}") from None
-        log_times = np.array([m.log_time_ns for m, _ in pairs], dtype=np.int64)
     finally:
         if own:
             reader.close()

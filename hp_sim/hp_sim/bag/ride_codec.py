@@ -24,7 +24,7 @@ lazily, everything else is plain Python + numpy.
 
 from __future__ import annotations
 
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -39,6 +39,7 @@ __all__ = [
     "set_stamp",
     "ride_state_row",
     "ride_state_rows",
+    "rows_from_fields",
     "fill_ride_state",
     "ride_state_message",
     "fill_road_excitation",
@@ -147,6 +148,26 @@ def ride_state_rows(
         rows[:, _ARRAY_INDEX] = np.asarray(arrays, dtype=float)
         rows[:, _FORCE : _FORCE + 4] += sl
     return np.asarray(index, dtype=np.uint64), np.asarray(stamps, dtype=np.int64), rows
+
+
+def rows_from_fields(fields: Mapping[str, np.ndarray], static_strut_load_n: Sequence[float]) -> np.ndarray:
+    """Telemetry rows (n, N_ALL) from column arrays of RideState fields.
+
+    ``fields[name]``: (n,) for the float64 fields, (n, 4) for the [4] fields (contact as
+    bool or 0/1), keyed by RideState field name (what a vectorised CDR decoder yields).
+    """
+    sl = _static_load(static_strut_load_n)
+    n = int(np.asarray(fields[RIDE_STATE_SCALARS[0][0]]).shape[0])
+    rows = np.empty((n, N_ALL))
+    for f, k in RIDE_STATE_SCALARS:
+        rows[:, k] = fields[f]
+    for f, k in RIDE_STATE_CORNER_ARRAYS:
+        values = np.asarray(fields[f])
+        if values.shape != (n, 4):
+            raise ValueError(f"RideState.{f} columns have shape {values.shape}: expected ({n}, 4)")
+        rows[:, k : k + 4] = values
+    rows[:, _FORCE : _FORCE + 4] += sl
+    return rows
 
 
 def fill_ride_state(

@@ -1,0 +1,377 @@
+"""Recorder node (``hp-record``): chosen topics, received raw, into a rosbag2 MCAP bag.
+
+* Topics: by default every topic whose type is ``hp_msgs/*``, ``sensor_msgs/msg/Imu`` or
+  ``diagnostic_msgs/msg/DiagnosticArray``, and ``/clock``; or the topics named; or all. They
+  are discovered at run time (a topic that appears later is picked up within one discovery
+  period) and subscribed with ``raw=True``: the CDR bytes go to the file as received, never
+  deserialised.
+* QoS: the subscription adapts to what the topic's publishers offer (reliable only if all
+  are, transient-local only if all are; see :func:`hp_sim.bag.qos.adapt_to_offers`), and the
+  offered profiles are stored in the channel metadata.
+* Times, in the node's clock (sim time when ``use_sim_time`` is set): log time = receive
+  time; publish time = the message's ``header.stamp`` when its type starts with a
+  ``std_msgs/Header``, else the sender's timestamp (system clock runs) or the receive time.
+* The bag is finished on every exit path: SIGINT, SIGTERM, ``--duration-s`` elapsed, or an
+  exception (which is then re-raised).
+
+Usage::
+
+    hp-record -o runs/my_bag [--topics /ride_state /road ...] [--all] [--config twin.yaml]
+              [--meta seed=3] [--max-file-size-mb 512] [--max-file-duration-s 60]
+              [--ros-args -p use_sim_time:=true]
+
+:class:`Recorder` is the same logic attached to an existing node (for in-process use).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import re
+import signal
+import struct
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from .qos import QosProfile, adapt_to_offers, qos_to_yaml
+from .run_config import RUN_CONFIG_RECORD, run_config_metadata
+from .schema import SchemaError, ros2msg_schema
+from .writer import BagWriter
+
+__all__ = [
+    "DEFAULT_TYPE_PREFIXES",
+    "DEFAULT_TOPICS",
+    "TopicSelection",
+    "Recorder",
+    "starts_with_header",
+    "header_stamp_ns",
+    "main",
+]
+
+#: Types recorded by default (prefix match) ...
+DEFAULT_TYPE_PREFIXES = ("hp_msgs/", "sensor_msgs/msg/Imu", "diagnostic_msgs/msg/DiagnosticArray")
+#: ... and topics recorded by default whatever their type.
+DEFAULT_TOPICS = ("/clock",)
+#: Messages taken from one subscription per wake-up before other work gets a turn.
+DRAIN_LIMIT = 2000
+_HEADER_TYPES = {"std_msgs/Header", "std_msgs/msg/Header"}
+
+
+def starts_with_header(schema_text: str) -> bool:
+    """True when a ``ros2msg`` definition's first field is a ``std_msgs/Header``."""
+    for raw in schema_text.splitlines():
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        if line.startswith("=" * 10):
+            return False
+        return line.split()[0] in _HEADER_TYPES
+    return False
+
+
+def header_stamp_ns(data: bytes) -> int | None:
+    """``header.stamp`` of a CDR message whose first field is a Header, in ns (None if unreadable)."""
+    if len(data) < 12 or data[0] != 0:
+        return None
+    fmt = "<iI" if data[1] & 1 else ">iI"  # encapsulation 0x0001/0x0003 little-endian, 0x0000/0x0002 big
+    sec, nanosec = struct.unpack_from(fmt, data, 4)
+    if sec < 0 or nanosec >= 1_000_000_000:
+        return None
+    return sec * 1_000_000_000 + nanosec
+
+
+@dataclass(frozen=True)
+class TopicSelection:
+    """Which topics to record: ``topics`` by name (absolute), else all (``all_topics``), else
+    the defaults; ``exclude`` (a regular expression on the name) drops matches."""
+
+    topics: tuple[str, ...] = ()
+    all_topics: bool = False
+    exclude: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.exclude is not None:
+            try:
+                re.compile(self.exclude)
+            except re.error as exc:
+                raise ValueError(f"exclude = {self.exclude!r}: not a regular expression ({exc})") from None
+        bad = [t for t in self.topics if not t.startswith("/")]
+        if bad:
+            raise ValueError(f"topics {bad!r}: expected absolute names (starting with '/')")
+
+    def wants(self, topic: str, type_name: str) -> bool:
+        if self.exclude is not None and re.search(self.exclude, topic):
+            return False
+        if self.topics:
+            return topic in self.topics
+        if self.all_topics:
+            return topic not in ("/rosout", "/parameter_events")
+        return topic in DEFAULT_TOPICS or type_name.startswith(DEFAULT_TYPE_PREFIXES)
+
+
+def _message_class(type_name: str) -> Any:
+    package, namespace, name = type_name.split("/")
+    module = importlib.import_module(f"{package}.{namespace}")
+    return getattr(module, name)
+
+
+def _qos_from_rclpy(q: Any) -> QosProfile:
+    def t(d: Any) -> dict[str, int]:
+        ns = int(d.nanoseconds)
+        return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+    return QosProfile.from_dict({
+        "history": int(q.history), "depth": int(q.depth), "reliability": int(q.reliability),
+        "durability": int(q.durability), "deadline": t(q.deadline), "lifespan": t(q.lifespan),
+        "liveliness": int(q.liveliness), "liveliness_lease_duration": t(q.liveliness_lease_duration),
+        "avoid_ros_namespace_conventions": bool(q.avoid_ros_namespace_conventions),
+    })
+
+
+def _rclpy_qos(p: QosProfile) -> Any:
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(
+        history=HistoryPolicy[p.history.upper()],
+        depth=max(1, p.depth),
+        reliability=ReliabilityPolicy[p.reliability.upper()],
+        durability=DurabilityPolicy[p.durability.upper()],
+    )
+
+
+@dataclass
+class _Recorded:
+    topic: str
+    type_name: str
+    topic_id: int
+    header: bool
+    subscription: Any = None
+    count: int = 0
+
+
+@dataclass
+class Recorder:
+    """Records the selected topics of the ROS graph that ``node`` sees into ``writer``.
+
+    Creating it starts a discovery timer on ``node`` (period ``discovery_period_s``) that
+    subscribes to new matching topics and closes chunks that have been open too long; the
+    node's executor must spin. ``queue_depth``: history depth of best-effort subscriptions
+    (reliable ones keep all, so a slow recorder slows the publisher instead of losing
+    messages). ``close()`` removes the subscriptions (it does not finish the writer).
+    """
+
+    node: Any
+    writer: BagWriter
+    selection: TopicSelection = field(default_factory=TopicSelection)
+    discovery_period_s: float = 0.2
+    queue_depth: int = 1000
+    log: Callable[[str], None] | None = None
+
+    def __post_init__(self) -> None:
+        if not 0.01 <= self.discovery_period_s <= 60.0:
+            raise ValueError(f"discovery_period_s = {self.discovery_period_s}: expected 0.01 .. 60 s")
+        if not 1 <= self.queue_depth <= 1_000_000:
+            raise ValueError(f"queue_depth = {self.queue_depth}: expected 1 .. 1000000")
+        self._recorded: dict[str, _Recorded] = {}
+        self._skipped: set[str] = set()
+        self._clock = self.node.get_clock()
+        self._log = self.log or (lambda text: self.node.get_logger().info(text))
+        from rclpy.clock import Clock, ClockType
+
+        # steady clock: with use_sim_time the node clock stands still until /clock arrives
+        self._timer = self.node.create_timer(self.discovery_period_s, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.discover()
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages recorded per topic so far."""
+        return {name: r.count for name, r in self._recorded.items()}
+
+    @property
+    def topics(self) -> list[str]:
+        return list(self._recorded)
+
+    def _tick(self) -> None:
+        self.discover()
+        self.writer.flush_if_due()
+
+    def discover(self) -> None:
+        """Subscribe to every matching topic that has a publisher and is not recorded yet."""
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self._recorded or topic in self._skipped:
+                continue
+            if len(types) != 1:
+                if any(self.selection.wants(topic, t) for t in types):
+                    self._skip(topic, f"it has several types ({', '.join(types)})")
+                continue
+            type_name = types[0]
+            if not self.selection.wants(topic, type_name):
+                continue
+            offers = [_qos_from_rclpy(i.qos_profile) for i in self.node.get_publishers_info_by_topic(topic)]
+            if not offers:
+                continue  # wait for a publisher: its QoS decides ours
+            self._subscribe(topic, type_name, offers)
+
+    def _skip(self, topic: str, why: str) -> None:
+        self._skipped.add(topic)
+        self.node.get_logger().warning(f"not recording {topic}: {why}")
+
+    def _subscribe(self, topic: str, type_name: str, offers: list[QosProfile]) -> None:
+        try:
+            msg_class = _message_class(type_name)
+            schema = ros2msg_schema(type_name)
+        except (ImportError, AttributeError, ValueError, SchemaError) as exc:
+            self._skip(topic, f"type {type_name} is not available here ({exc})")
+            return
+        tid = self.writer.add_topic(topic, type_name, offers, schema_text=schema)
+        rec = _Recorded(topic, type_name, tid, starts_with_header(schema))
+        qos = adapt_to_offers(offers, self.queue_depth)
+        rec.subscription = self.node.create_subscription(
+            msg_class, topic, self._callback(rec), _rclpy_qos(qos), raw=True
+        )
+        self._recorded[topic] = rec
+        self._log(f"recording {topic} [{type_name}] ({qos.reliability}, {qos.durability}, {qos.history})")
+
+    def _callback(self, rec: _Recorded) -> Callable[[bytes, Any], None]:
+        write = self.writer.write
+        clock = self._clock
+        tid = rec.topic_id
+        header = rec.header
+
+        def store(data: bytes, info: Any, sim: bool) -> None:
+            if sim:
+                log_ns = clock.now().nanoseconds
+            else:
+                log_ns = info["received_timestamp"] or time.time_ns()
+            pub_ns = header_stamp_ns(data) if header else None
+            if pub_ns is None:
+                pub_ns = info["source_timestamp"] if not sim and info["source_timestamp"] else log_ns
+            write(tid, data, log_ns, pub_ns)
+
+        def on_message(data: bytes, info: Any) -> None:
+            sim = clock.ros_time_is_active
+            store(data, info, sim)
+            n = 1
+            sub = rec.subscription
+            with sub.handle:  # take what else is waiting, without a trip through the executor
+                while n < DRAIN_LIMIT:
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                    if taken is None:
+                        break
+                    store(taken[0], taken[1], sim)
+                    n += 1
+            rec.count += n
+
+        return on_message
+
+    def close(self) -> None:
+        self.node.destroy_timer(self._timer)
+        for rec in self._recorded.values():
+            if rec.subscription is not None:
+                self.node.destroy_subscription(rec.subscription)
+                rec.subscription = None
+
+
+# --------------------------------------------------------------------------- CLI
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="hp-record", description="Record ROS 2 topics into a rosbag2 MCAP bag directory.")
+    ap.add_argument("-o", "--output", help="bag directory to create (default: rosbag2_<date>-<time>)")
+    ap.add_argument("--topics", nargs="+", default=(), metavar="TOPIC", help="record only these topics")
+    ap.add_argument("--all", action="store_true", help="record every topic (except /rosout, /parameter_events)")
+    ap.add_argument("--exclude", help="regular expression: do not record matching topic names")
+    ap.add_argument("--config", help="TwinConfig YAML of the run, stored as the run-configuration record")
+    ap.add_argument("--meta", action="append", default=[], metavar="KEY=VALUE",
+                    help=f"extra entry of the '{RUN_CONFIG_RECORD}' record (e.g. seed=3, optimizer='{{...}}')")
+    ap.add_argument("--max-file-size-mb", type=float, default=0.0, help="split files at this size (0: no limit)")
+    ap.add_argument("--max-file-duration-s", type=float, default=0.0, help="split files at this log-time span (0: no limit)")
+    ap.add_argument("--chunk-size-kb", type=int, default=256, help="uncompressed chunk size (KiB)")
+    ap.add_argument("--chunk-interval-s", type=float, default=1.0, help="close a chunk after this wall time")
+    ap.add_argument("--discovery-period-s", type=float, default=0.2, help="how often to look for new topics")
+    ap.add_argument("--queue-depth", type=int, default=1000, help="history depth of best-effort subscriptions")
+    ap.add_argument("--duration-s", type=float, default=0.0, help="stop after this wall time (0: until SIGINT/SIGTERM)")
+    return ap
+
+
+def _run_config(args: argparse.Namespace) -> dict[str, str] | None:
+    from ..config import load_yaml
+
+    extra: dict[str, str] = {}
+    for item in args.meta:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--meta {item!r}: expected KEY=VALUE")
+        extra[key] = value
+    if args.config is None and not extra:
+        return None
+    config = load_yaml(args.config) if args.config else None
+    return run_config_metadata(config, extra=extra)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.utilities import remove_ros_args
+
+    args_in = list(sys.argv if argv is None else ["hp-record", *argv])
+    args = _parser().parse_args(remove_ros_args(args_in)[1:])
+    try:
+        run_config = _run_config(args)
+        selection = TopicSelection(tuple(args.topics), args.all, args.exclude)
+    except ValueError as exc:
+        print(f"hp-record: error: {exc}", file=sys.stderr)
+        return 2
+    output = Path(args.output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
+
+    stop = {"signal": None}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop["signal"] = signal.Signals(signum).name
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=args_in, signal_handler_options=SignalHandlerOptions.NO)
+    node = recorder = writer = None
+    try:
+        try:
+            writer = BagWriter(
+                output, chunk_size_bytes=args.chunk_size_kb * 1024, chunk_interval_s=args.chunk_interval_s,
+                max_file_bytes=int(args.max_file_size_mb * 2**20), max_file_duration_s=args.max_file_duration_s,
+                run_config=run_config,
+            )
+        except ValueError as exc:
+            print(f"hp-record: error: {exc}", file=sys.stderr)
+            return 2
+        node = Node("hp_recorder")
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        recorder = Recorder(node, writer, selection, args.discovery_period_s, args.queue_depth)
+        node.get_logger().info(f"recording into {output}")
+        deadline = time.monotonic() + args.duration_s if args.duration_s > 0 else None
+        while stop["signal"] is None and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+            if deadline is not None and time.monotonic() >= deadline:
+                stop["signal"] = "duration"
+        return 0
+    finally:
+        if recorder is not None:
+            recorder.close()
+        if writer is not None:
+            summary = writer.finish()
+            print(
+                f"hp-record: {summary.message_count} messages on {len(summary.topics)} topics "
+                f"in {len(summary.files)} file(s) -> {output} (stopped by {stop['signal'] or 'an error'})",
+                file=sys.stderr, flush=True,
+            )
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
