@@ -175,7 +175,11 @@ mapfile -t build_inputs < <(
         find ros2_ws/src -maxdepth 1 -mindepth 1
     } | LC_ALL=C sort | sed "s|^|$REPO/|"
 )
-build_key="$(hash_files "${build_inputs[@]}" "$WS/bootstrap.sh" "$PIP_STAMP")"
+# The python packages are symlink-installed, so their files' contents need no rebuild, but
+# a file added or removed (a data file that setup.py installs, say) does: hash their names.
+python_tree="$(cd "$REPO" && find hp_sim hp_optimizer \( -name __pycache__ -o -name '*.egg-info' \) -prune \
+    -o -type f ! -name '*.pyc' -print | LC_ALL=C sort | sha256sum | cut -d' ' -f1)"
+build_key="$(hash_files "${build_inputs[@]}" "$WS/bootstrap.sh" "$PIP_STAMP")-$python_tree"
 if [[ -f "$WS/install/setup.bash" ]] && stamp_current "$BUILD_STAMP" "$build_key"; then
     :
 else
