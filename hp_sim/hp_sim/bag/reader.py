@@ -26,7 +26,7 @@ import struct
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Iterator, Sequence
 
 import numpy as np
 import yaml
@@ -38,12 +38,14 @@ from mcap.data_stream import ReadDataStream
 from mcap_ros2.decoder import DecoderFactory
 
 from ..config import ConfigError, VehicleParams
-from ..road import RoadProfile
 from ..signals import RideSignals
 from .qos import QosError, QosProfile, parse_offered_qos
 from .ride_codec import RIDE_STATE_TYPE, ROAD_EXCITATION_TYPE, ride_state_rows, road_sample, rows_from_fields
 from .schema import DELIMITER
 from .run_config import RUN_CONFIG_RECORD, RunConfigRecord, parse_run_config
+
+if TYPE_CHECKING:  # hp_sim.road pulls in scipy: imported where a road is read
+    from ..road import RoadProfile
 
 __all__ = [
     "BagError",
@@ -589,7 +591,7 @@ def read_ride_signals(
     return RideLog(name, signals, index, stamps, log_times, float(step_s), tuple(gaps), duplicates, reordered)
 
 
-def read_road_profile(source: BagReader | str | os.PathLike[str], topic: str | None = None) -> RoadProfile:
+def read_road_profile(source: BagReader | str | os.PathLike[str], topic: str | None = None) -> "RoadProfile":
     """The road topic (``hp_msgs/msg/RoadExcitation``) as a RoadProfile on its sample grid.
 
     Samples must run 0, 1, 2, ... without a gap or a repeat (in any arrival order) and share
@@ -622,5 +624,7 @@ def read_road_profile(source: BagReader | str | os.PathLike[str], topic: str | N
             f"position {k} holds sample {int(index[k])} (missing or repeated samples)"
         )
     period = periods.pop()
+    from ..road import RoadProfile
+
     return RoadProfile(index * period, np.stack([s[2] for s in samples]))
 

@@ -26,11 +26,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-import numpy as np
+from typing import TYPE_CHECKING
 
 from ..config import ConfigError, TwinConfig, load_yaml
-from ..metrics import RideMetrics, comfort_reading, objective, ride_metrics
 from .reader import BagError, BagReader, RideLog, read_ride_signals
+
+if TYPE_CHECKING:  # hp_sim.metrics loads the integrator (numba): imported once a log has been read
+    from ..metrics import RideMetrics
 
 __all__ = ["ScoredRun", "score_log", "score_bag", "main"]
 
@@ -43,7 +45,7 @@ class ScoredRun:
     topic: str
     samples: int
     config: TwinConfig
-    metrics: RideMetrics
+    metrics: "RideMetrics"
 
 
 def _config(reader: BagReader, override: TwinConfig | None) -> TwinConfig:
@@ -68,6 +70,8 @@ def score_log(reader: BagReader, topic: str | None = None, config: TwinConfig | 
             f"{reader.path}: topic {log.topic!r} has samples 0..{n - 1} ({n}) but the run has {n_expected} "
             f"({cfg.run.duration_s:g} s at {cfg.run.step_s:g} s); refusing to score a partial run"
         )
+    from ..metrics import ride_metrics
+
     try:
         metrics = ride_metrics(log.signals, cfg.vehicle, cfg.strut, cfg.run)
     except ValueError as exc:
@@ -75,7 +79,7 @@ def score_log(reader: BagReader, topic: str | None = None, config: TwinConfig | 
     return ScoredRun(reader.path, log.topic, n, cfg, metrics)
 
 
-def _fitness(metrics: RideMetrics, baseline: RideMetrics) -> float | None:
+def _fitness(metrics: "RideMetrics", baseline: "RideMetrics") -> float | None:
     try:
         from hp_optimizer.problem import fitness
     except ImportError:
@@ -102,6 +106,8 @@ def score_bag(
     if baseline is not None:
         with BagReader(baseline) as reader:
             base = score_log(reader, baseline_topic, config)
+    from ..metrics import comfort_reading, objective
+
     row = run.metrics.row(0)
     out: dict[str, Any] = {
         "bag": str(run.source),
