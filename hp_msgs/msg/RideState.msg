@@ -52,9 +52,8 @@ float64[4] deflection_rate_m_s
 # ground [N]. Typical RMS about 1e4 N; static wheel load about 1.2e5 .. 1.3e5 N.
 float64[4] wheel_dynamic_load_n
 
-# Total strut force on the body, its static share m_i*g included (gas spring + damper +
-# stops), positive = pushing the body up (and the wheel down) [N]; about 1.21e5 N front
-# and 1.30e5 N rear at rest (what a load cell in the strut would read).
+# Strut force on the body minus the strut's static share m_i*g (gas spring + damper +
+# stops), positive = pushing the body up (and the wheel down) [N].
 float64[4] strut_force_n
 
 # Absolute gas pressure in each strut's accumulator [Pa]; about 1.27e7 .. 1.37e7 Pa at
