@@ -2,9 +2,10 @@
 
 * Timing: message k goes out at ``t0 + (log_time_k - log_time_start) / rate`` (wall
   clock), or with ``--fast`` as fast as the subscribers take them: publishers are then
-  reliable and keep-all, and after every ``--batch`` messages the player waits until every
-  matched subscription has acknowledged them (so nothing is lost to a subscriber with
-  reliable QoS and a queue of at least ``--batch``).
+  reliable and keep-all, so DDS resends until every reliable keep-all subscriber has every
+  message (a keep-last subscriber needs a queue deep enough for the burst). At the end of
+  every pass the player waits (bounded) for the reliable subscribers' acknowledgements,
+  then goes on or exits, so nothing is still in flight when it stops.
 * QoS: each topic is offered with what its publishers offered when recorded (reliability,
   durability; history keep-last with the recorded depth, at least 10).
 * ``--clock``: publish ``/clock`` (rosgraph_msgs/Clock) = the log time of each message just
@@ -48,7 +49,6 @@ class PlayOptions:
     clock: bool = False
     wait_for_subscribers: int = 0
     wait_timeout_s: float = 10.0
-    batch: int = 100
     ack_timeout_s: float = 10.0
 
     def __post_init__(self) -> None:
@@ -60,8 +60,6 @@ class PlayOptions:
             raise ValueError(f"wait_for_subscribers = {self.wait_for_subscribers!r}: expected 0 .. 1000")
         if not self.wait_timeout_s > 0 or not self.ack_timeout_s > 0:
             raise ValueError("wait_timeout_s and ack_timeout_s must be > 0 s")
-        if not 1 <= self.batch <= 100_000:
-            raise ValueError(f"batch = {self.batch!r}: expected 1 .. 100000")
 
 
 @dataclass
@@ -186,7 +184,6 @@ class Player:
         while True:
             t0 = time.monotonic()
             last_clock = None
-            pending = 0
             for msg in self.reader.messages(self._topics):
                 if self.stop.is_set():
                     result.stopped_by = "stopped"
@@ -204,13 +201,7 @@ class Player:
                     last_clock = msg.log_time_ns
                 self._publishers[msg.topic].publish(msg.data)
                 result.published[self._names[msg.topic]] += 1
-                if opts.fast:
-                    pending += 1
-                    if pending >= opts.batch:
-                        self._wait_acked()
-                        pending = 0
-            if opts.fast and pending:
-                self._wait_acked()
+            self._wait_acked()  # reliable subscribers have everything before we go on or exit
             result.loops += 1
             if not opts.loop:
                 return result
@@ -220,7 +211,7 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="hp-play", description="Publish the topics of a rosbag2 MCAP bag.")
     ap.add_argument("bag", help="bag directory or .mcap file")
     ap.add_argument("-r", "--rate", type=float, default=1.0, help="playback speed factor (default 1)")
-    ap.add_argument("--fast", action="store_true", help="as fast as the subscribers acknowledge (ignores --rate)")
+    ap.add_argument("--fast", action="store_true", help="as fast as the subscribers take them (ignores --rate)")
     ap.add_argument("--topics", nargs="+", default=(), metavar="TOPIC", help="play only these topics")
     ap.add_argument("--remap", nargs="+", default=(), metavar="FROM:=TO", help="publish FROM's messages on TO")
     ap.add_argument("--start-offset-s", type=float, default=0.0, help="skip this much of the log's start")
@@ -229,7 +220,6 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
                     help="before playing, wait until every topic has N subscriptions")
     ap.add_argument("--wait-timeout-s", type=float, default=10.0, help="how long to wait for them")
-    ap.add_argument("--batch", type=int, default=100, help="--fast: messages between acknowledgement waits")
     return ap
 
 
@@ -242,7 +232,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         options = PlayOptions(
             rate=args.rate, fast=args.fast, topics=tuple(args.topics), remap=parse_remaps(args.remap),
             start_offset_s=args.start_offset_s, loop=args.loop, clock=args.clock,
-            wait_for_subscribers=args.wait_for_subscribers, wait_timeout_s=args.wait_timeout_s, batch=args.batch,
+            wait_for_subscribers=args.wait_for_subscribers, wait_timeout_s=args.wait_timeout_s,
         )
         reader = BagReader(args.bag)
     except (BagError, ValueError, OSError) as exc:

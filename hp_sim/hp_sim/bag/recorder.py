@@ -9,7 +9,8 @@
   are, transient-local only if all are; see :func:`hp_sim.bag.qos.adapt_to_offers`), and the
   offered profiles are stored in the channel metadata.
 * Times, in the node's clock (sim time when ``use_sim_time`` is set): log time = receive
-  time; publish time = the message's ``header.stamp`` when its type starts with a
+  time (when the recorder takes the message; non-decreasing, so log-time order is arrival
+  order); publish time = the message's ``header.stamp`` when its type starts with a
   ``std_msgs/Header``, else the sender's timestamp (system clock runs) or the receive time.
 * The bag is finished on every exit path: SIGINT, SIGTERM, ``--duration-s`` elapsed, or an
   exception (which is then re-raised).
@@ -177,6 +178,7 @@ class Recorder:
             raise ValueError(f"queue_depth = {self.queue_depth}: expected 1 .. 1000000")
         self._recorded: dict[str, _Recorded] = {}
         self._skipped: set[str] = set()
+        self._last_log_ns = [0]  # latest log time written (shared by all topics)
         self._clock = self.node.get_clock()
         self._log = self.log or (lambda text: self.node.get_logger().info(text))
         from rclpy.clock import Clock, ClockType
@@ -240,12 +242,16 @@ class Recorder:
         clock = self._clock
         tid = rec.topic_id
         header = rec.header
+        last = self._last_log_ns
 
         def store(data: bytes, info: Any, sim: bool) -> None:
-            if sim:
-                log_ns = clock.now().nanoseconds
-            else:
-                log_ns = info["received_timestamp"] or time.time_ns()
+            # receive time = when the recorder takes the message, in the node's clock, kept
+            # non-decreasing so that log-time order is arrival order (DDS's own reception
+            # stamps are not: a resent sample is delivered in order but stamped late)
+            log_ns = clock.now().nanoseconds if sim else time.time_ns()
+            if log_ns < last[0]:
+                log_ns = last[0]
+            last[0] = log_ns
             pub_ns = header_stamp_ns(data) if header else None
             if pub_ns is None:
                 pub_ns = info["source_timestamp"] if not sim and info["source_timestamp"] else log_ns
@@ -266,6 +272,16 @@ class Recorder:
             rec.count += n
 
         return on_message
+
+    def drain(self, executor: Any, quiet_s: float = 0.1, limit_s: float = 2.0) -> None:
+        """Take what has already arrived: spin until nothing came for ``quiet_s`` (at most ``limit_s``)."""
+        end = time.monotonic() + limit_s
+        total, quiet_since = sum(self.counts.values()), time.monotonic()
+        while time.monotonic() < end and time.monotonic() - quiet_since < quiet_s:
+            executor.spin_once(timeout_sec=0.01)
+            now_total = sum(self.counts.values())
+            if now_total != total:
+                total, quiet_since = now_total, time.monotonic()
 
     def close(self) -> None:
         self.node.destroy_timer(self._timer)
@@ -355,6 +371,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             executor.spin_once(timeout_sec=0.05)
             if deadline is not None and time.monotonic() >= deadline:
                 stop["signal"] = "duration"
+        recorder.drain(executor)
         return 0
     finally:
         if recorder is not None:
