@@ -19,6 +19,9 @@ setup(
     description="KOA, GA, PSO and GWO optimisers for the hp-twin suspension study.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            # `ros2 run hp_optimizer optimizer`: the thin rclpy adapter over the optimisers.
+            "optimizer = hp_optimizer.nodes.optimizer_node:main",
+        ],
     },
 )

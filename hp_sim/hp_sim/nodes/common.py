@@ -133,6 +133,16 @@ def check_parameters(specs: Sequence[ParameterSpec], parameters: list[Parameter]
     return SetParametersResult(successful=True)
 
 
+def spin_once(executor: Any, timeout_s: float) -> None:
+    """One executor turn. A callback interrupted by the shutdown (SIGINT/SIGTERM) may make
+    the EventsExecutor raise RuntimeError; that is the end of spinning, not an error."""
+    try:
+        executor.spin_once(timeout_sec=timeout_s)
+    except RuntimeError:
+        if rclpy.ok():
+            raise
+
+
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None, name: str, num_threads: int = 0) -> int:
     """Init rclpy with ``args`` (or sys.argv), build the node, spin it until SIGINT/SIGTERM
     (rclpy's handlers) or until the node sets ``finished``, then clean up.
@@ -152,7 +162,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None, name: st
         executor.add_node(node)
         try:
             while rclpy.ok() and not getattr(node, "finished", False):
-                executor.spin_once(timeout_sec=0.2)
+                spin_once(executor, 0.2)
         finally:
             executor.shutdown()
         code = int(getattr(node, "exit_code", 0))

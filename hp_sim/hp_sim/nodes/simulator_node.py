@@ -92,7 +92,7 @@ from ..metrics import PITCH_LIMIT_RAD, ROLL_LIMIT_RAD, RideMetrics, evaluate_des
 from ..model import pack_parameters, static_gas_pressure_pa, topped_out
 from ..road import RoadProfile, iso8608_road, load_road_csv
 from ..signals import ALL_CHANNELS, N_METRIC, RideSignals, group_start
-from .common import ParameterSpec, check_parameters, declare, latched_qos, stream_qos
+from .common import ParameterSpec, check_parameters, declare, latched_qos, spin_once, stream_qos
 from .convert import (
     DESIGN_PARAMETERS,
     DESIGN_UNITS,
@@ -663,7 +663,7 @@ def main(args: Sequence[str] | None = None) -> int:
         live.add_node(node)
         try:
             while rclpy.ok():
-                live.spin_once(timeout_sec=0.2)
+                spin_once(live, 0.2)
         finally:
             node.close_episodes()
             worker.shutdown(timeout_sec=5.0)
