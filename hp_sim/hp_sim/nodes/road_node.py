@@ -20,8 +20,8 @@ counting from 0 in every stream, ``header.stamp`` = stream time (continuing acro
 restarts, so it never runs backwards). Paced at real time x ``rate_factor``: a timer
 publishes every sample that is due, so the average rate is exact and a late tick catches
 up. Reliable, deep KEEP_LAST QoS (:func:`hp_sim.nodes.common.stream_qos`). The stream
-starts once ``wait_for_subscribers`` subscriptions are matched; at its end it starts
-again if ``loop`` is true. Service ``~/restart`` (std_srvs/Trigger) starts a new stream
+starts once ``wait_for_subscribers`` subscriptions are matched (with ``autostart``, else
+on ``~/restart``); at its end it starts again if ``loop`` is true. Service ``~/restart`` (std_srvs/Trigger) starts a new stream
 at once, with the road parameters then in effect.
 """
 
@@ -63,6 +63,7 @@ PARAMETERS = (
     ParameterSpec("csv_path", "", "Road CSV file for source 'csv' (time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m)"),
     ParameterSpec("rate_factor", 1.0, "Publish at real time x this factor", 0.01, 1000.0),
     ParameterSpec("loop", False, "Start a new stream when one ends"),
+    ParameterSpec("autostart", True, "Start the first stream by itself (else on ~/restart)", read_only=True),
     ParameterSpec("wait_for_subscribers", 1, "Start a stream once this many subscriptions are matched", 0, 100),
     ParameterSpec("frame_id", "road", "header.frame_id of the samples"),
 )
@@ -94,7 +95,7 @@ class RoadNode(Node):
             self.create_subscription(RoadExcitation, "road_in", self._relay, stream_qos())
             self.get_logger().info(f"relaying {self.resolve_topic_name('road_in')} -> {self._publisher.topic_name}")
         else:
-            self._next = WAITING
+            self._next = WAITING if self._p["autostart"] else IDLE
             self._timer = self.create_timer(self._period_s(), self._tick)
             self.create_service(Trigger, "~/restart", self._on_restart)
             n = self._profile.elevation_m.shape[0]

@@ -1,0 +1,127 @@
+"""Helpers of the tests/test_nodes_*.py modules: node processes and bounded waits.
+
+A :class:`NodeProcess` is one console script of the workspace (what ``ros2 run`` starts),
+in its own process group, with its output collected; :class:`Processes` stops every one
+it started (SIGINT, then SIGKILL after a bound) however the test ends.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import pytest
+
+#: Bound of every wait for discovery, start-up and replies on a loaded 2-core machine [s].
+WAIT_S = 60.0
+
+
+def executable(package: str, name: str) -> str:
+    """<prefix>/lib/<package>/<name>, as ``ros2 run`` finds it."""
+    from ament_index_python.packages import get_package_prefix
+
+    path = Path(get_package_prefix(package)) / "lib" / package / name
+    assert os.access(path, os.X_OK), f"{path} is not built: run ros2_ws/bootstrap.sh"
+    return str(path)
+
+
+class NodeProcess:
+    """One node process (console script + ``--ros-args``) with its output collected."""
+
+    def __init__(self, package: str, name: str, ros_args: Sequence[str], env: dict[str, str], args: Sequence[str] = ()):
+        self.label = f"{package}/{name} {' '.join(ros_args)}"
+        cmd = [executable(package, name), *args]
+        if ros_args:
+            cmd += ["--ros-args", *ros_args]
+        self.process = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                        stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        self._lines: list[str] = []
+        self._reader = threading.Thread(target=self._pump, daemon=True)
+        self._reader.start()
+
+    def _pump(self) -> None:
+        for line in self.process.stdout:
+            self._lines.append(line)
+
+    @property
+    def output(self) -> str:
+        return "".join(self._lines)
+
+    @property
+    def pid(self) -> int:
+        return self.process.pid
+
+    def check_alive(self) -> bool:
+        """True while running; fails the test (with the node's output) once it has exited."""
+        code = self.process.poll()
+        if code is not None:
+            pytest.fail(f"{self.label} exited with {code}:\n{self.output}")
+        return True
+
+    def stop(self, sig: int = signal.SIGINT, timeout_s: float = 20.0) -> int:
+        """Send ``sig``, wait (bounded) for the exit; SIGKILL the group if it does not come."""
+        if self.process.poll() is None:
+            self.process.send_signal(sig)
+        try:
+            code = self.process.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.process.pid, signal.SIGKILL)
+            code = self.process.wait(timeout=10)
+            pytest.fail(f"{self.label} did not stop within {timeout_s} s of signal {sig}:\n{self.output}")
+        self._reader.join(timeout=5)
+        return code
+
+    def kill(self) -> None:
+        """SIGKILL the whole process group (a crash) and reap it."""
+        try:
+            os.killpg(self.process.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        self.process.wait(timeout=10)
+
+
+class Processes:
+    """Starts node processes; :meth:`close` stops all of them (bounded)."""
+
+    def __init__(self, env: dict[str, str]) -> None:
+        self.env = env
+        self.started: list[NodeProcess] = []
+
+    def start(self, package: str, name: str, *ros_args: str, args: Sequence[str] = ()) -> NodeProcess:
+        node = NodeProcess(package, name, list(ros_args), self.env, args)
+        self.started.append(node)
+        return node
+
+    def close(self) -> None:
+        for node in self.started:
+            if node.process.poll() is None:
+                node.process.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + 20.0
+        for node in self.started:
+            try:
+                node.process.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                node.kill()
+            try:
+                os.killpg(node.process.pid, signal.SIGKILL)  # anything left in its group
+            except ProcessLookupError:
+                pass
+
+
+def all_alive(*nodes: NodeProcess) -> Callable[[], bool]:
+    """A predicate that fails the test as soon as one of ``nodes`` has exited."""
+    return lambda: all(n.check_alive() for n in nodes)
+
+
+def wait_service(ros: Any, client: Any, nodes: Sequence[NodeProcess], what: str) -> None:
+    alive = all_alive(*nodes)
+    ros.spin_until(lambda: alive() and client.service_is_ready(), WAIT_S, what)
+
+
+def call(ros: Any, client: Any, request: Any, what: str, timeout_s: float = WAIT_S) -> Any:
+    return ros.wait_future(client.call_async(request), timeout_s, what)
