@@ -165,7 +165,7 @@ class OptimizerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._discovery = self.create_timer(p["discovery_period_s"], self._discover)
         self.create_timer(0.02, self._tick)
-        self.create_timer(1.0, self._publish_status)
+        self.create_timer(1.0, self._on_status_timer)
 
         self._sims: dict[str, _Simulator] = {}
         self._quarantine: dict[str, float] = {}  # service name -> monotonic time it may be used again
@@ -234,8 +234,11 @@ class OptimizerNode(Node):
     def _event(self, kind: str, name: str, detail: str = "") -> None:
         self._events.append({"time_s": round(time.monotonic() - self._started, 3), "event": kind, "simulator": name,
                              "detail": detail})
-        log = self.get_logger().warning if kind == "lost" else self.get_logger().info
-        log(f"simulator {name}: {kind}{': ' + detail if detail else ''}")
+        text = f"simulator {name}: {kind}{': ' + detail if detail else ''}"
+        if kind == "found":
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(text)
 
     # ------------------------------------------------------------------ the run
 
@@ -261,9 +264,9 @@ class OptimizerNode(Node):
                 self._quarantine[name] = now + 3.0 * self._p["request_timeout_s"]
                 if name in self._sims:
                     self._lose(name, f"did not answer within {self._p['request_timeout_s']:g} s")
-                else:
-                    self._dispatch.fail(name)
+                elif self._dispatch.fail(name) is not None:
                     self._resubmitted += 1
+            ready = self._ready()
             self._send_work(ready)
         self._advance_recordings(now, ready)
         if self._phase == "finishing" and all(r.outcome is not None for r in self._recordings):
@@ -506,6 +509,9 @@ class OptimizerNode(Node):
         self._phase = "done"
         self.exit_code = 1
         self.finished = True
+
+    def _on_status_timer(self) -> None:
+        self._publish_status()
 
     def _publish_status(self, level: bytes | None = None, message: str = "") -> None:
         pending = 0 if self._dispatch is None else self._dispatch.n_rows

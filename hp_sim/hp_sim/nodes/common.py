@@ -153,11 +153,14 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None, name: st
     node's ``exit_code`` attribute (0 by default), 2 when the node could not be built
     (a parameter it refuses)."""
     rclpy.init(args=list(sys.argv if args is None else args))
-    logger = rclpy.logging.get_logger(name)
     node = None
     code = 0
     try:
-        node = make_node()
+        try:
+            node = make_node()
+        except ValueError as err:  # a parameter or configuration the node refuses (ConfigError included)
+            rclpy.logging.get_logger(name).error(f"cannot start: {err}")
+            return 2
         executor = EventsExecutor() if num_threads == 0 else MultiThreadedExecutor(num_threads=num_threads)
         executor.add_node(node)
         try:
@@ -168,15 +171,12 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None, name: st
         code = int(getattr(node, "exit_code", 0))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as err:  # a parameter or configuration the node refuses (ConfigError included)
-        logger.error(f"cannot start: {err}")
-        code = 2
     finally:
         if node is not None:
             close = getattr(node, "close", None)
             if close is not None:
                 close()
-            code = int(getattr(node, "exit_code", code)) if code == 0 else code
+            code = code or int(getattr(node, "exit_code", 0))
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -651,9 +651,12 @@ def main(args: Sequence[str] | None = None) -> int:
     """
     rclpy.init(args=list(sys.argv if args is None else args))
     node = None
-    code = 0
     try:
-        node = SimulatorNode()
+        try:
+            node = SimulatorNode()
+        except ValueError as err:  # a parameter the node refuses (ConfigError included)
+            rclpy.logging.get_logger("simulator").error(f"cannot start: {err}")
+            return 2
         numba.set_num_threads(1)  # this thread steps one design: a parallel launch only adds overhead
         worker = MultiThreadedExecutor(num_threads=3)
         worker.add_node(node.worker)
@@ -670,15 +673,12 @@ def main(args: Sequence[str] | None = None) -> int:
             live.shutdown()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as err:  # a parameter the node refuses (ConfigError included)
-        rclpy.logging.get_logger("simulator").error(f"cannot start: {err}")
-        code = 2
     finally:
         if node is not None:
             node.close()
             node.destroy_node()
         rclpy.try_shutdown()
-    return code
+    return 0
 
 
 if __name__ == "__main__":
