@@ -1,0 +1,214 @@
+"""hp-launch: descriptions, a real configuration started and stopped, failures, escalation, orphans."""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from hp_sim.launch import Launcher, LaunchConfigError, NodeSpec, LaunchSpec, find_description, load_launch, node_command, parse_launch
+
+WAIT_S = 60.0
+
+
+def _marked_processes(marker: str) -> list[int]:
+    """PIDs of every process on the machine whose environment holds HP_LAUNCH_TEST=marker."""
+    found = []
+    needle = f"HP_LAUNCH_TEST={marker}".encode()
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            env = Path(f"/proc/{entry}/environ").read_bytes()
+        except OSError:
+            continue
+        if needle in env.split(b"\0"):
+            found.append(int(entry))
+    return found
+
+
+# ------------------------------------------------------------------------------ descriptions
+
+
+@pytest.mark.parametrize("bad, field", [
+    ({"nodes": []}, "nodes"),
+    ({"nodes": [{"name": "a", "package": "hp_sim"}]}, "nodes[0].executable"),
+    ({"nodes": [{"name": "a", "package": "hp_sim", "executable": "road", "colour": 1}]}, "nodes[0].colour"),
+    ({"nodes": [{"name": "a", "package": "hp_sim", "executable": "road", "remappings": 3}]}, "nodes[0].remappings"),
+    ({"nodes": [{"name": "a", "package": "hp_sim", "executable": "road", "required": "yes"}]}, "nodes[0].required"),
+    ({"nodes": [{"name": "a", "package": "hp_sim", "executable": "road", "namespace": "/x"},
+                {"name": "a", "package": "hp_sim", "executable": "road", "namespace": "x"}]}, "nodes[1]"),
+    ({"nodez": []}, "nodez"),
+])
+def test_a_bad_description_is_rejected_naming_the_field(bad: dict, field: str) -> None:
+    with pytest.raises(LaunchConfigError) as err:
+        parse_launch(bad, Path("."))
+    assert err.value.field == field
+
+
+def test_the_same_name_in_two_namespaces_is_allowed_and_values_are_expanded(monkeypatch: Any, tmp_path: Path) -> None:
+    monkeypatch.setenv("HP_TEST_SEED", "11")
+    spec = parse_launch({"nodes": [
+        {"name": "road", "package": "hp_sim", "executable": "road", "namespace": "/t1", "parameters": [{"seed": "${HP_TEST_SEED}"}]},
+        {"name": "road", "package": "hp_sim", "executable": "road", "namespace": "/t2", "parameters": [{"file": "p.yaml"}],
+         "remappings": ["road:=/shared/road"]},
+    ]}, tmp_path)
+    assert [n.fully_qualified_name for n in spec.nodes] == ["/t1/road", "/t2/road"]
+    assert spec.nodes[0].parameters[0] == {"seed": "11"}
+    assert spec.nodes[1].parameters[0] == tmp_path / "p.yaml"  # relative to the description
+    assert spec.nodes[1].remappings == (("road", "/shared/road"),)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("name", ["live_twin", "optimization", "two_trucks"])
+def test_shipped_configurations_resolve_to_commands(name: str, tmp_path: Path) -> None:
+    spec = load_launch(name)
+    assert spec.description
+    for node in spec.nodes:
+        cmd = node_command(node, tmp_path)
+        assert os.access(cmd[0], os.X_OK) and cmd[0].endswith(f"/lib/{node.package}/{node.executable}")
+        assert cmd[cmd.index("--ros-args") + 2] == f"__node:={node.name}"
+        for i, arg in enumerate(cmd):
+            if arg == "--params-file":  # inline parameters written for exactly this node
+                data = yaml.safe_load(Path(cmd[i + 1]).read_text())
+                assert list(data) == [node.fully_qualified_name] and "ros__parameters" in data[node.fully_qualified_name]
+    assert find_description(name).name == f"{name}.yaml"
+
+
+def test_an_unknown_description_lists_the_shipped_ones() -> None:
+    with pytest.raises(LaunchConfigError, match="live_twin"):
+        find_description("no_such_configuration")
+
+
+# ------------------------------------------------------------------------------ escalation
+
+
+def test_stop_escalates_from_sigint_to_sigterm_to_sigkill_and_leaves_no_orphans(monkeypatch: Any, tmp_path: Path) -> None:
+    """Nodes that ignore SIGINT (and SIGTERM) are stopped by the next signal; a child they
+    started in their process group does not survive them."""
+    marker = uuid.uuid4().hex
+    script = tmp_path / "stubborn.py"
+    script.write_text(textwrap.dedent("""
+        import signal, subprocess, sys, time
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if "--ignore-term" in sys.argv:
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        subprocess.Popen([sys.executable, "-c", "import time; time.sleep(300)"])  # a grandchild
+        print("ready", flush=True)
+        time.sleep(300)
+    """))
+    wrapper = tmp_path / "stubborn"
+    wrapper.write_text(f"#!/bin/sh\nexec {sys.executable} {script} \"$@\"\n")
+    wrapper.chmod(0o755)
+    monkeypatch.setattr("hp_sim.launch.executable_path", lambda package, executable: wrapper)
+    monkeypatch.setenv("HP_LAUNCH_TEST", marker)
+    spec = LaunchSpec(nodes=(NodeSpec("soft", "x", "stubborn"), NodeSpec("hard", "x", "stubborn", args=("--ignore-term",))))
+    out = io.StringIO()
+    launcher = Launcher(spec, out=out, sigint_timeout_s=0.5, sigterm_timeout_s=0.5)
+
+    def stop_when_ready() -> None:
+        deadline = time.monotonic() + WAIT_S
+        while out.getvalue().count("] ready") < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        launcher.request_stop()
+
+    threading.Thread(target=stop_when_ready, daemon=True).start()
+    start = time.monotonic()
+    code = launcher.run()
+    log = out.getvalue()
+    assert code == 1, log  # neither stopped cleanly
+    assert "still running after SIGINT" in log and "still running after SIGTERM" in log
+    assert re.search(r"failed: soft \(exit -15 when stopped\), hard \(exit -9 when stopped\)", log), log
+    assert time.monotonic() - start < WAIT_S
+    assert _marked_processes(marker) == []  # grandchildren included
+
+
+# ------------------------------------------------------------------------------ real nodes
+
+
+def _launch(description: Path, env: dict[str, str], log_dir: Path) -> subprocess.Popen:
+    from nodes_support import executable
+
+    return subprocess.Popen([executable("hp_sim", "hp-launch"), str(description), "--log-dir", str(log_dir),
+                             "--sigint-timeout", "15"], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+
+
+def _collect(process: subprocess.Popen) -> tuple[list[str], threading.Thread]:
+    lines: list[str] = []
+    thread = threading.Thread(target=lambda: lines.extend(process.stdout), daemon=True)
+    thread.start()
+    return lines, thread
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(240)
+def test_the_launcher_starts_and_stops_a_configuration_cleanly(ros: Any, tmp_path: Path) -> None:
+    marker = uuid.uuid4().hex
+    description = tmp_path / "twin.yaml"
+    description.write_text(yaml.safe_dump({"description": "test twin", "nodes": [
+        {"name": "road", "namespace": "/lt", "package": "hp_sim", "executable": "road",
+         "parameters": [{"duration_s": 2.0, "loop": True, "rate_factor": 2.0}]},
+        {"name": "simulator", "namespace": "/lt", "package": "hp_sim", "executable": "simulator",
+         "parameters": [{"duration_s": 2.0, "warmup_s": 0.5, "publish_decimation": 20}]},
+    ]}))
+    env = dict(ros.env, HP_LAUNCH_TEST=marker)
+    process = _launch(description, env, tmp_path / "logs")
+    lines, reader = _collect(process)
+    try:
+        from hp_msgs.msg import RunMetrics
+        from hp_sim.nodes.common import latched_qos
+
+        node = ros.node("launch_watch")
+        metrics: list[Any] = []
+        node.create_subscription(RunMetrics, "/lt/run_metrics", metrics.append, latched_qos(10))
+        ros.spin_until(lambda: process.poll() is None and len(metrics) >= 1, WAIT_S, "a live run of the launched twin")
+        assert metrics[0].samples_scored == 1500
+        pids = [int(p) for p in re.findall(r"started /lt/\w+ \(pid (\d+)\)", "".join(lines))]
+        assert len(pids) == 2 and set(pids) <= set(_marked_processes(marker))
+    finally:
+        process.send_signal(signal.SIGINT)  # what Ctrl-C does
+        code = process.wait(timeout=WAIT_S)
+        reader.join(timeout=10)
+    text = "".join(lines)
+    assert code == 0, text
+    assert "[lt/road]" in text and "[lt/simulator]" in text and "all nodes stopped cleanly" in text
+    assert "live run scored" in (tmp_path / "logs" / "lt_simulator.log").read_text()
+    assert _marked_processes(marker) == []
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(240)
+def test_the_launcher_exits_non_zero_when_a_node_fails(ros: Any, tmp_path: Path) -> None:
+    marker = uuid.uuid4().hex
+    description = tmp_path / "broken.yaml"
+    description.write_text(yaml.safe_dump({"nodes": [
+        {"name": "road", "namespace": "/lf", "package": "hp_sim", "executable": "road"},
+        {"name": "simulator", "namespace": "/lf", "package": "hp_sim", "executable": "simulator",
+         "parameters": [{"duration_s": 2.0, "warmup_s": 3.0}]},  # warm-up longer than the run: refused
+    ]}))
+    process = _launch(description, dict(ros.env, HP_LAUNCH_TEST=marker), tmp_path / "logs")
+    lines, reader = _collect(process)
+    try:
+        code = process.wait(timeout=2 * WAIT_S)
+    finally:
+        if process.poll() is None:
+            process.kill()
+        reader.join(timeout=10)
+    text = "".join(lines)
+    assert code == 1, text
+    assert re.search(r"\[lf/simulator\] .*cannot start: warmup_s = 3\.0", text), text
+    assert "lf/simulator exited with 2: stopping every node" in text and "failed: lf/simulator (exit 2)" in text
+    assert _marked_processes(marker) == []  # the road node was stopped too
