@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from typing import Any
 
 import numpy as np
@@ -123,7 +124,12 @@ def _run_stream(ros: Any, listener: Listener, clients: dict[str, Any], twin: Any
     reply = call(ros, clients["restart"], Trigger.Request(), "road restart")
     assert reply.success, reply.message
     alive = all_alive(*twin.values())
-    ros.spin_until(lambda: alive() and len(listener.metrics) > before, WAIT_S, "the live run's RunMetrics")
+    deadline = time.monotonic() + WAIT_S
+    while alive() and len(listener.metrics) <= before:
+        if time.monotonic() > deadline:
+            pytest.fail("no RunMetrics of the live run within the bound; simulator:\n" + twin["sim"].output[-3000:]
+                        + "\nroad:\n" + twin["road"].output[-2000:])
+        ros.executor.spin_once(timeout_sec=0.05)
     return listener.metrics[-1]
 
 
@@ -213,10 +219,13 @@ def test_live_topics_have_the_right_types_and_plausible_values(ros: Any, twin: A
         f = np.array([imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z])
         assert np.linalg.norm(f) == pytest.approx(9.81 + s.body_accel_cg_m_s2, rel=1e-12)
 
-    # /clock: the ride states' simulation time
+    # /clock: the ride states' simulation time (a slow subscriber may miss some: only the
+    # latest time matters, so the publisher keeps a shallow history)
+    state_times = [s.header.stamp.sec * 10**9 + s.header.stamp.nanosec for s in states]
+    ros.spin_until(lambda: listener.clock and listener.clock[-1].clock == states[-1].header.stamp, WAIT_S,
+                   "/clock to reach the last ride state's time")
     clocks = [c.clock.sec * 10**9 + c.clock.nanosec for c in listener.clock]
-    state_times = {s.header.stamp.sec * 10**9 + s.header.stamp.nanosec for s in states}
-    assert len(clocks) >= len(expected) and state_times <= set(clocks)
+    assert set(clocks) <= set(state_times) and len(clocks) >= 10
     assert all(b > a for a, b in zip(clocks, clocks[1:]))
 
     # /diagnostics: the four statuses of the simulator
@@ -244,8 +253,9 @@ def test_live_and_episode_metrics_agree(ros: Any, twin: Any) -> None:
     result, feedback, _ = _episode(ros, clients["episode"], SuspensionParams(), _settings())
     assert result.success, result.reason
     _assert_same_metrics(live, result.metrics)
-    assert feedback and feedback[-1].progress_fraction == pytest.approx(1.0)
-    assert [f.samples_done for f in feedback] == sorted(f.samples_done for f in feedback)
+    # feedback is lossy (a shallow topic of its own): what arrives is in order and in range
+    assert feedback and [f.samples_done for f in feedback] == sorted(f.samples_done for f in feedback)
+    assert all(0 < f.progress_fraction <= 1 and f.sim_time_s == pytest.approx(f.samples_done * STEP_S) for f in feedback)
 
 
 def test_set_parameters_take_effect_for_the_next_run(ros: Any, twin: Any) -> None:
