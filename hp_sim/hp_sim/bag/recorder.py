@@ -56,8 +56,13 @@ __all__ = [
 DEFAULT_TYPE_PREFIXES = ("hp_msgs/", "sensor_msgs/msg/Imu", "diagnostic_msgs/msg/DiagnosticArray")
 #: ... and topics recorded by default whatever their type.
 DEFAULT_TOPICS = ("/clock",)
-#: Messages taken from one subscription per wake-up before other work gets a turn.
-DRAIN_LIMIT = 2000
+#: Messages taken from one subscription per wake-up before other work gets a turn ...
+DRAIN_LIMIT = 5000
+#: ... and the longest such a turn lasts [s]; a turn ends after LINGER_IDLE_S without a
+#: message (polled every LINGER_POLL_S).
+LINGER_MAX_S = 0.005
+LINGER_IDLE_S = 0.0005
+LINGER_POLL_S = 0.0001
 _HEADER_TYPES = {"std_msgs/Header", "std_msgs/msg/Header"}
 
 
@@ -258,15 +263,32 @@ class Recorder:
             write(tid, data, log_ns, pub_ns)
 
         def on_message(data: bytes, info: Any) -> None:
+            # Take what else is waiting without a trip through the executor (a wake-up there
+            # costs more than several messages), and linger briefly while messages keep
+            # coming; return within LINGER_MAX_S so timers and /clock get their turn.
             sim = clock.ros_time_is_active
             store(data, info, sim)
             n = 1
             sub = rec.subscription
-            with sub.handle:  # take what else is waiting, without a trip through the executor
+            take = sub.handle.take_message
+            msg_type = sub.msg_type
+            now = time.perf_counter
+            deadline = now() + LINGER_MAX_S
+            idle_since = None
+            with sub.handle:
                 while n < DRAIN_LIMIT:
-                    taken = sub.handle.take_message(sub.msg_type, True)
+                    taken = take(msg_type, True)
                     if taken is None:
-                        break
+                        t = now()
+                        if t >= deadline:
+                            break
+                        if idle_since is None:
+                            idle_since = t
+                        elif t - idle_since >= LINGER_IDLE_S:
+                            break
+                        time.sleep(LINGER_POLL_S)
+                        continue
+                    idle_since = None
                     store(taken[0], taken[1], sim)
                     n += 1
             rec.count += n

@@ -32,12 +32,12 @@ from mcap.data_stream import ReadDataStream
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
-from mcap.writer import CompressionType, IndexType, Writer
 
 from .qos import QosError, parse_offered_qos
 from .reader import _DAMAGE, MCAP_MAGIC, BagError, bag_files, check_mcap_file
 from .schema import SchemaError, type_description_hash
-from .writer import LIBRARY, FileSummary, TopicSummary, _DirectFile, _dump_yaml, bag_metadata_dict
+from .mcap_file import McapFileWriter
+from .writer import LIBRARY, FileSummary, TopicSummary, _dump_yaml, bag_metadata_dict
 
 __all__ = ["RecoveryResult", "recover_file", "recover_bag", "write_bag_metadata", "main"]
 
@@ -71,7 +71,7 @@ class RecoveryResult:
 class _Copy:
     """Records seen so far and the output writer they go to."""
 
-    out: Writer
+    out: McapFileWriter
     schemas: dict[int, int] = field(default_factory=dict)  # source schema id -> output id
     channels: dict[int, int] = field(default_factory=dict)  # source channel id -> output id
     pending: dict[int, Channel] = field(default_factory=dict)  # channels whose schema is unseen
@@ -85,7 +85,8 @@ class _Copy:
     def schema(self, s: Schema) -> None:
         if s.id not in self.schemas:
             self.schema_records[s.id] = s
-            self.schemas[s.id] = self.out.register_schema(s.name, s.encoding, s.data)
+            self.schemas[s.id] = len(self.schemas) + 1
+            self.out.register_schema(self.schemas[s.id], s.name, s.encoding, s.data)
             for cid, ch in list(self.pending.items()):
                 if ch.schema_id == s.id:
                     del self.pending[cid]
@@ -98,15 +99,14 @@ class _Copy:
             self.pending[c.id] = c
             return
         self.channel_records[c.id] = c
-        self.channels[c.id] = self.out.register_channel(
-            c.topic, c.message_encoding, self.schemas.get(c.schema_id, 0), dict(c.metadata)
-        )
+        self.channels[c.id] = len(self.channels) + 1
+        self.out.register_channel(self.channels[c.id], self.schemas.get(c.schema_id, 0), c.topic, c.message_encoding, dict(c.metadata))
 
     def message(self, m: Message) -> bool:
         cid = self.channels.get(m.channel_id)
         if cid is None:
             return False
-        self.out.add_message(cid, m.log_time, m.data, m.publish_time, m.sequence)
+        self.out.add_message(cid, m.log_time, m.publish_time, bytes(m.data), m.sequence)
         self.counts[m.channel_id] = self.counts.get(m.channel_id, 0) + 1
         if self.messages == 0:
             self.start_ns = self.end_ns = m.log_time
@@ -149,18 +149,25 @@ def recover_file(source: str | os.PathLike[str], output: str | os.PathLike[str])
         finished = True
     except BagError:
         finished = False
+    size = src.stat().st_size
     with src.open("rb") as fh:
         if fh.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
             raise BagError(f"{src}: not an MCAP file (bad magic at the start); nothing to recover")
-        stream = _DirectFile(dst)
+        profile, library = "ros2", f"{LIBRARY} (recovered)"
+        head = fh.read(9)
+        if len(head) == 9 and head[0] == _OP["header"]:
+            length = struct.unpack_from("<Q", head, 1)[0]
+            try:
+                header = _read(Header, fh.read(length), length)
+                profile, library = header.profile or "ros2", f"{LIBRARY} (recovered; was {header.library})"
+            except _DAMAGE:
+                fh.seek(len(MCAP_MAGIC))
+        else:
+            fh.seek(len(MCAP_MAGIC))
+        out = McapFileWriter(dst, profile=profile, library=library)
         try:
-            out = Writer(stream, chunk_size=256 * 1024, compression=CompressionType.ZSTD,  # type: ignore[arg-type]
-                         index_types=IndexType.ALL, enable_crcs=True, enable_data_crcs=True)
             copy = _Copy(out)
-            started = False
             chunks = damaged = 0
-            good_end = fh.tell()
-            size = src.stat().st_size
             while True:
                 good_end = fh.tell()  # everything before this was processed
                 head = fh.read(9)
@@ -171,14 +178,6 @@ def recover_file(source: str | os.PathLike[str], output: str | os.PathLike[str])
                     break  # a record cut short: the writer died while writing it
                 body = fh.read(length)
                 try:
-                    if opcode == _OP["header"] and not started:
-                        header = _read(Header, body, length)
-                        out.start(profile=header.profile or "ros2", library=f"{LIBRARY} (recovered; was {header.library})")
-                        started = True
-                        continue
-                    if not started:
-                        out.start(profile="ros2", library=f"{LIBRARY} (recovered)")
-                        started = True
                     if opcode == _OP["schema"]:
                         copy.schema(_read(Schema, body, length))
                     elif opcode == _OP["channel"]:
@@ -207,8 +206,6 @@ def recover_file(source: str | os.PathLike[str], output: str | os.PathLike[str])
                         break  # the summary that follows is rebuilt by the new writer
                 except _DAMAGE:
                     break  # a record that does not parse: the data ends here
-            if not started:
-                out.start(profile="ros2", library=f"{LIBRARY} (recovered)")
             topics = _topic_summaries(copy.schema_records, copy.channel_records, copy.counts)
             own = bag_metadata_dict(
                 [FileSummary(dst, copy.messages, copy.start_ns, copy.end_ns)], topics,
@@ -217,10 +214,9 @@ def recover_file(source: str | os.PathLike[str], output: str | os.PathLike[str])
             out.add_metadata("rosbag2", {"serialized_metadata": _dump_yaml(own)})
             out.finish()
         except BaseException:
-            stream.close()
+            out.close()
             dst.unlink(missing_ok=True)
             raise
-        stream.close()
     dropped = 0 if finished else max(0, size - good_end)
     return RecoveryResult(src, dst, copy.messages, chunks, damaged, dropped, finished)
 

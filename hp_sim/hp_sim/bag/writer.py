@@ -33,8 +33,8 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import yaml
-from mcap.writer import CompressionType, IndexType, Writer
 
+from .mcap_file import McapFileWriter
 from .qos import QosProfile, parse_offered_qos, qos_to_dicts, qos_to_yaml
 from .run_config import RUN_CONFIG_RECORD
 from .schema import ros2msg_schema, type_description_hash
@@ -60,37 +60,6 @@ LIBRARY = "hp-twin hp_sim.bag.writer"
 
 class BagWriterError(ValueError):
     """A bad argument to the writer (the message names it) or a write after finish()."""
-
-
-class _DirectFile:
-    """An append-only file without a user-space buffer: ``write`` hands bytes to the OS."""
-
-    def __init__(self, path: Path) -> None:
-        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-        self._pos = 0
-
-    def write(self, data: bytes | bytearray | memoryview) -> int:
-        view = memoryview(data)
-        total = len(view)
-        while view:
-            n = os.write(self._fd, view)
-            view = view[n:]
-        self._pos += total
-        return total
-
-    def tell(self) -> int:
-        return self._pos
-
-    def flush(self) -> None:  # nothing buffered
-        pass
-
-    def fsync(self) -> None:
-        os.fsync(self._fd)
-
-    def close(self) -> None:
-        if self._fd >= 0:
-            os.close(self._fd)
-            self._fd = -1
 
 
 @dataclass(frozen=True)
@@ -137,8 +106,7 @@ class _Topic:
 @dataclass
 class _OpenFile:
     path: Path
-    stream: _DirectFile
-    mcap: Writer
+    mcap: McapFileWriter
     schema_ids: dict[str, int] = field(default_factory=dict)
     channel_ids: list[int] = field(default_factory=list)  # by topic id; 0 = not registered
     topic_counts: list[int] = field(default_factory=list)
@@ -325,17 +293,12 @@ class BagWriter:
         if f.message_count:
             if self._max_duration_ns and log_time_ns - f.start_ns >= self._max_duration_ns:
                 f = self._split()
-            elif self._max_bytes and f.stream.tell() >= self._max_bytes:
+            elif self._max_bytes and f.mcap.size >= self._max_bytes:
                 f = self._split()
         topic = self._topics[topic_id]
-        channel = f.channel_ids[topic_id]
-        before = f.stream.tell()
-        f.mcap.add_message(
-            channel_id=channel,
-            log_time=log_time_ns,
-            data=data,
-            publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
-            sequence=topic.count & 0xFFFFFFFF,
+        closed = f.mcap.add_message(
+            f.channel_ids[topic_id], log_time_ns, log_time_ns if publish_time_ns is None else publish_time_ns,
+            data, topic.count & 0xFFFFFFFF,
         )
         topic.count += 1
         f.topic_counts[topic_id] += 1
@@ -346,7 +309,7 @@ class BagWriter:
         elif log_time_ns > f.end_ns:
             f.end_ns = log_time_ns
         f.message_count += 1
-        if f.stream.tell() != before:  # the add closed a chunk (size reached)
+        if closed:  # the chunk reached its size
             self._chunk_opened = None
         elif self._chunk_opened is None:
             self._chunk_opened = self._clock()
@@ -402,17 +365,8 @@ class BagWriter:
     def _open_file(self) -> None:
         index = len(self._done)
         path = self.path / f"{self._name}_{index}.mcap"
-        stream = _DirectFile(path)
-        mcap = Writer(
-            stream,  # type: ignore[arg-type]  # any object with write/tell/flush
-            chunk_size=self._chunk_size,
-            compression=CompressionType.ZSTD,
-            index_types=IndexType.ALL,
-            enable_crcs=True,
-            enable_data_crcs=True,
-        )
-        mcap.start(profile="ros2", library=LIBRARY)
-        f = _OpenFile(path, stream, mcap)
+        mcap = McapFileWriter(path, profile="ros2", library=LIBRARY, chunk_size=self._chunk_size)
+        f = _OpenFile(path, mcap)
         self._file = f
         for name, record in self._metadata.items():
             mcap.add_metadata(name, record)
@@ -425,11 +379,12 @@ class BagWriter:
         topic = self._topics[tid]
         schema_id = f.schema_ids.get(topic.type_name)
         if schema_id is None:
-            schema_id = f.mcap.register_schema(topic.type_name, "ros2msg", topic.schema_text.encode("utf-8"))
+            schema_id = len(f.schema_ids) + 1
+            f.mcap.register_schema(schema_id, topic.type_name, "ros2msg", topic.schema_text.encode("utf-8"))
             f.schema_ids[topic.type_name] = schema_id
-        f.channel_ids[tid] = f.mcap.register_channel(
-            topic.name, "cdr", schema_id, {"offered_qos_profiles": topic.qos_text}
-        )
+        channel_id = sum(1 for c in f.channel_ids if c) + 1
+        f.mcap.register_channel(channel_id, schema_id, topic.name, "cdr", {"offered_qos_profiles": topic.qos_text})
+        f.channel_ids[tid] = channel_id
 
     def _file_summary(self, f: _OpenFile) -> FileSummary:
         return FileSummary(f.path, f.message_count, f.start_ns, f.end_ns)
@@ -449,7 +404,7 @@ class BagWriter:
             f.mcap.add_metadata("rosbag2", {"serialized_metadata": _dump_yaml(own)})
             f.mcap.finish()
         finally:
-            f.stream.close()
+            f.mcap.close()
         self._done.append(self._file_summary(f))
         self._done_counts.append(list(f.topic_counts))
 
