@@ -205,7 +205,10 @@ def test_record_default_topics_raw_and_finish_on_signal(ros: Any, tmp_path: Path
             msg = r.deserialize(bytes(next(r.messages(connections=[dconn]))[2]), "diagnostic_msgs/msg/DiagnosticArray")
             assert msg.status[0].message == "bump stop"
     with mcap_file.open("rb") as fh:  # the mcap ros2 decoder
-        decoded = [(c.topic, d) for _, c, _, d in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages(log_time_order=False)]
+        mcap_reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        channels = mcap_reader.get_summary().channels.values()
+        assert all(c.metadata["topic_type_hash"].startswith("RIHS01_") for c in channels)
+        decoded = [(c.topic, d) for _, c, _, d in mcap_reader.iter_decoded_messages(log_time_order=False)]
     assert [d.sample_index for t, d in decoded if t == "/ride_state"] == list(range(500))
     assert [d.linear_acceleration.z for t, d in decoded if t == "/truck/imu"] == [9.81 + imus.index(p) for p in imu_got]
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
@@ -214,6 +217,46 @@ def test_record_default_topics_raw_and_finish_on_signal(ros: Any, tmp_path: Path
     qos = {t["topic_metadata"]["name"]: parse_offered_qos(t["topic_metadata"]["offered_qos_profiles"]) for t in meta["topics_with_message_count"]}
     assert qos["/truck/imu"][0].reliability == "best_effort" and qos["/ride_state"][0].reliability == "reliable"
     assert all(t["topic_metadata"]["type_description_hash"].startswith("RIHS01_") for t in meta["topics_with_message_count"])
+
+
+def test_an_exception_while_recording_still_finishes_the_bag(ros: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import threading
+
+    from hp_msgs.msg import RideState
+
+    from hp_sim.bag import recorder as recorder_module
+    from hp_sim.bag.writer import BagWriter
+
+    original = BagWriter.write
+    calls = {"n": 0}
+
+    def failing_write(self, *args, **kwargs):  # the 51st message hits a fault (disk, bug, ...)
+        calls["n"] += 1
+        if calls["n"] > 50:
+            raise RuntimeError("injected fault while writing")
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(BagWriter, "write", failing_write)
+    node = ros.node("bag_test_fault")
+    pub = node.create_publisher(RideState, "/ride_state", reliable())
+    payloads = ride_payloads(100, seed=9)
+
+    def publish_when_matched() -> None:
+        deadline = time.monotonic() + 30
+        while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)  # a helper thread polling the match (bounded)
+        for data in payloads:
+            pub.publish(data)
+
+    thread = threading.Thread(target=publish_when_matched, daemon=True)
+    thread.start()
+    with pytest.raises(RuntimeError, match="injected fault"):
+        recorder_module.main(["-o", str(tmp_path / "bag"), "--topics", "/ride_state", "--duration-s", "30"])
+    thread.join(timeout=10)
+    with BagReader(tmp_path / "bag") as r:  # finished: footer, summary, metadata.yaml
+        assert [m.data for m in r.messages()] == payloads[:50]
+    with AnyReader([tmp_path / "bag"]) as r:
+        assert r.message_count == 50
 
 
 def test_sigkill_leaves_a_file_that_recover_repairs(ros: Any, tmp_path: Path) -> None:

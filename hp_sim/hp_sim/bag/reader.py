@@ -57,6 +57,7 @@ __all__ = [
     "RideLog",
     "bag_files",
     "check_mcap_file",
+    "count_ride_runs",
     "read_ride_signals",
     "read_road_profile",
     "read_run_config",
@@ -536,12 +537,16 @@ def read_ride_signals(
     *,
     vehicle: VehicleParams | None = None,
     step_s: float | None = None,
+    run: int | None = None,
 ) -> RideLog:
     """The ride-state topic as :class:`RideLog`.
 
     ``topic``: default the one ``hp_msgs/msg/RideState`` topic of the log. ``vehicle``
     (static strut loads, to restore the absolute strut force) and ``step_s`` (sample
     period) default to the log's run configuration; BagError if neither is available.
+    ``run``: when the topic holds several runs one after the other (each starting again
+    at sample 0, e.g. successive episodes), read only run ``run`` (negative counts from the
+    end; see :func:`count_ride_runs`); None reads the whole topic as one run.
     """
     reader, own = _source(source)
     try:
@@ -558,6 +563,11 @@ def read_ride_signals(
         raw = list(reader.messages([name]))
         if not raw:
             raise BagError(f"{reader.path}: topic {name!r} has no messages")
+        if run is not None:
+            runs = _split_runs(reader, name, raw)
+            if not -len(runs) <= run < len(runs):
+                raise BagError(f"{reader.path}: topic {name!r} holds {len(runs)} runs; run = {run} is out of range")
+            raw = runs[run]
         log_times = np.array([m.log_time_ns for m in raw], dtype=np.int64)
         layout = _fixed_layout(reader.topics[name].schema_text)
         columns = _decode_fixed([m.data for m in raw], layout) if layout is not None else None
@@ -567,7 +577,8 @@ def read_ride_signals(
                 stamps = columns["header.stamp_ns"]
                 rows = rows_from_fields(columns, vehicle.static_strut_load_n())
             else:
-                decoded = (obj for _, obj in reader.decoded_messages([name]))
+                decode = reader._decoder(name)
+                decoded = (decode(m.data) for m in raw)
                 index, stamps, rows = ride_state_rows(decoded, vehicle.static_strut_load_n())
         except (ValueError, TypeError, AttributeError, KeyError) as exc:
             raise BagError(f"{reader.path}: topic {name!r}: {exc}") from None
@@ -589,6 +600,29 @@ def read_ride_signals(
     gaps.extend(SampleGap(int(index[j]) + 1, int(index[j + 1]) - 1) for j in jumps)
     signals = RideSignals(index.astype(float) * float(step_s), rows[np.newaxis])
     return RideLog(name, signals, index, stamps, log_times, float(step_s), tuple(gaps), duplicates, reordered)
+
+
+def _split_runs(reader: BagReader, name: str, raw: list) -> list[list]:
+    """Messages of a ride-state topic in log order, cut wherever sample_index falls back to 0."""
+    layout = _fixed_layout(reader.topics[name].schema_text)
+    if layout is not None:
+        index = _decode_fixed([m.data for m in raw], layout)["sample_index"].astype(np.int64)
+    else:
+        index = np.array([int(obj.sample_index) for _, obj in reader.decoded_messages([name])], dtype=np.int64)
+    starts = [0] + [int(k) for k in np.flatnonzero((index[1:] == 0) & (index[:-1] != 0)) + 1]
+    return [raw[a:b] for a, b in zip(starts, starts[1:] + [len(raw)])]
+
+
+def count_ride_runs(source: BagReader | str | os.PathLike[str], topic: str | None = None) -> int:
+    """How many runs (each starting at sample 0) the ride-state topic holds, in log order."""
+    reader, own = _source(source)
+    try:
+        name = reader.single_topic(RIDE_STATE_TYPE, topic)
+        raw = list(reader.messages([name]))
+        return len(_split_runs(reader, name, raw)) if raw else 0
+    finally:
+        if own:
+            reader.close()
 
 
 def read_road_profile(source: BagReader | str | os.PathLike[str], topic: str | None = None) -> "RoadProfile":

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from .qos import QosProfile, adapt_to_offers, qos_to_yaml
+from .qos import QosProfile, adapt_to_offers
 from .run_config import RUN_CONFIG_RECORD, run_config_metadata
 from .schema import SchemaError, ros2msg_schema
 from .writer import BagWriter

@@ -131,10 +131,12 @@ def _topic_summaries(schemas: dict[int, Schema], channels: dict[int, Channel], c
             qos = tuple(parse_offered_qos(ch.metadata.get("offered_qos_profiles", "")))
         except QosError:
             qos = ()
-        try:
-            hash_text = type_description_hash(type_name) if type_name else ""
-        except SchemaError:
-            hash_text = ""
+        hash_text = ch.metadata.get("topic_type_hash", "")
+        if not hash_text and type_name:
+            try:
+                hash_text = type_description_hash(type_name)
+            except SchemaError:
+                hash_text = ""
         out.append((TopicSummary(ch.topic, type_name, counts.get(cid, 0), qos, hash_text), counts.get(cid, 0)))
     return out
 

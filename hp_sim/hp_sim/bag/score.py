@@ -24,9 +24,7 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
-
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Sequence
 
 from ..config import ConfigError, TwinConfig, load_yaml
 from .reader import BagError, BagReader, RideLog, read_ride_signals

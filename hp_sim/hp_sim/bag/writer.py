@@ -7,7 +7,7 @@ the ``mcap`` tools open it as a directory or file by file. Every file has
 * header profile ``ros2``; one schema per type, ``ros2msg`` encoding, the full definition
   with its dependencies (:func:`hp_sim.bag.schema.ros2msg_schema`);
 * channels with message encoding ``cdr`` and the metadata ``offered_qos_profiles`` (the
-  rosbag2 YAML string);
+  rosbag2 YAML string) and ``topic_type_hash`` (``RIHS01_...``);
 * messages in zstd-compressed chunks of modest size; a chunk is also closed once it has been
   open for ``chunk_interval_s`` of wall time, so a killed writer loses at most that much;
 * a data-section CRC and a summary, and MCAP metadata records: the run configuration
@@ -383,7 +383,10 @@ class BagWriter:
             f.mcap.register_schema(schema_id, topic.type_name, "ros2msg", topic.schema_text.encode("utf-8"))
             f.schema_ids[topic.type_name] = schema_id
         channel_id = sum(1 for c in f.channel_ids if c) + 1
-        f.mcap.register_channel(channel_id, schema_id, topic.name, "cdr", {"offered_qos_profiles": topic.qos_text})
+        metadata = {"offered_qos_profiles": topic.qos_text}
+        if topic.type_hash:
+            metadata["topic_type_hash"] = topic.type_hash  # as rosbag2's MCAP plugin stores it
+        f.mcap.register_channel(channel_id, schema_id, topic.name, "cdr", metadata)
         f.channel_ids[tid] = channel_id
 
     def _file_summary(self, f: _OpenFile) -> FileSummary:
