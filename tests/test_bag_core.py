@@ -29,7 +29,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from hp_sim.bag import reader as reader_module
 from hp_sim.bag.qos import INFINITE_NS, QosError, QosProfile, adapt_to_offers, parse_offered_qos, qos_to_yaml
-from hp_sim.bag.reader import BagError, BagReader, check_mcap_file, read_ride_signals, read_road_profile
+from hp_sim.bag.reader import BagError, BagReader, check_mcap_file, count_ride_runs, read_ride_signals, read_road_profile
 from hp_sim.bag.recover import recover_bag, recover_file
 from hp_sim.bag.ride_codec import (
     RIDE_STATE_CORNER_ARRAYS,
@@ -313,6 +313,32 @@ def test_missing_repeated_and_reordered_samples_are_reported(cdr: Cdr, tmp_path:
     assert np.array_equal(log.signals.data[0, :, 0], rows[[1, 2, 3, 4, 5, 6, 9, 10], 0])
     with pytest.raises(BagError, match="3 samples missing in 2 gaps .*refusing to score a partial run"):
         score_bag(tmp_path / "b")
+
+
+def test_successive_runs_on_one_topic_are_read_one_by_one(cdr: Cdr, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    rows = random_rows(30, seed=5)
+    cfg = TwinConfig(run=RunConfig(duration_s=0.01, warmup_s=0.0))
+    lengths = (10, 10, 7)  # three episodes recorded one after the other, each from sample 0
+    with BagWriter(tmp_path / "b", run_config=run_config_metadata(cfg)) as w:
+        tid = add_ride_topic(w)
+        t = 0
+        for r, n in enumerate(lengths):
+            for k in range(n):
+                w.write(tid, cdr.ride_state(rows[10 * r + k], k, k * 1_000_000, SL), t)
+                t += 1
+    for fast in (True, False):
+        if not fast:
+            monkeypatch.setattr(reader_module, "_decode_fixed", lambda *a: None)
+        assert count_ride_runs(tmp_path / "b") == 3
+        for r, n in enumerate(lengths):
+            log = read_ride_signals(tmp_path / "b", run=r)
+            assert log.complete and log.sample_index.tolist() == list(range(n))
+            assert np.allclose(log.signals.data[0], rows[10 * r : 10 * r + n], rtol=1e-15, atol=4 * np.spacing(max(SL)))
+        assert np.array_equal(read_ride_signals(tmp_path / "b", run=-1).signals.data[0, :, :5], rows[20:27, :5])
+        whole = read_ride_signals(tmp_path / "b")  # all runs as one: repeats reported
+        assert whole.duplicates == tuple(range(10)) and not whole.complete
+        with pytest.raises(BagError, match="holds 3 runs; run = 3"):
+            read_ride_signals(tmp_path / "b", run=3)
 
 
 def test_road_topic_round_trip_and_gap(cdr: Cdr, tmp_path: Path) -> None:

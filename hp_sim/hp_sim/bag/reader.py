@@ -605,10 +605,12 @@ def read_ride_signals(
 def _split_runs(reader: BagReader, name: str, raw: list) -> list[list]:
     """Messages of a ride-state topic in log order, cut wherever sample_index falls back to 0."""
     layout = _fixed_layout(reader.topics[name].schema_text)
-    if layout is not None:
-        index = _decode_fixed([m.data for m in raw], layout)["sample_index"].astype(np.int64)
+    columns = _decode_fixed([m.data for m in raw], layout) if layout is not None else None
+    if columns is not None:
+        index = columns["sample_index"].astype(np.int64)
     else:
-        index = np.array([int(obj.sample_index) for _, obj in reader.decoded_messages([name])], dtype=np.int64)
+        decode = reader._decoder(name)
+        index = np.array([int(decode(m.data).sample_index) for m in raw], dtype=np.int64)
     starts = [0] + [int(k) for k in np.flatnonzero((index[1:] == 0) & (index[:-1] != 0)) + 1]
     return [raw[a:b] for a, b in zip(starts, starts[1:] + [len(raw)])]
 
