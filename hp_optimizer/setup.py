@@ -22,6 +22,10 @@ setup(
         "console_scripts": [
             # `ros2 run hp_optimizer optimizer`: the thin rclpy adapter over the optimisers.
             "optimizer = hp_optimizer.nodes.optimizer_node:main",
+            # the main job (`hp-twin main`) and the report over any log of the twin's topics
+            "hp-main-job = hp_optimizer.main_job:main",
+            "hp-report = hp_optimizer.analysis:main",
+            "hp-study = hp_optimizer.study:main",
         ],
     },
 )
