@@ -173,7 +173,7 @@ class Recorder:
     writer: BagWriter
     selection: TopicSelection = field(default_factory=TopicSelection)
     discovery_period_s: float = 0.2
-    queue_depth: int = 1000
+    queue_depth: int = 10000
     log: Callable[[str], None] | None = None
 
     def __post_init__(self) -> None:
@@ -328,7 +328,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--chunk-size-kb", type=int, default=256, help="uncompressed chunk size (KiB)")
     ap.add_argument("--chunk-interval-s", type=float, default=1.0, help="close a chunk after this wall time")
     ap.add_argument("--discovery-period-s", type=float, default=0.2, help="how often to look for new topics")
-    ap.add_argument("--queue-depth", type=int, default=1000, help="history depth of best-effort subscriptions")
+    ap.add_argument("--queue-depth", type=int, default=10000, help="history depth of best-effort subscriptions")
     ap.add_argument("--duration-s", type=float, default=0.0, help="stop after this wall time (0: until SIGINT/SIGTERM)")
     return ap
 
