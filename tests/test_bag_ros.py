@@ -143,10 +143,11 @@ def test_record_default_topics_raw_and_finish_on_signal(ros: Any, tmp_path: Path
     node = ros.node("bag_test_pub")
     ride = node.create_publisher(RideState, "/ride_state", reliable())
     diag = node.create_publisher(DiagnosticArray, "/diagnostics", reliable(depth=50, transient=True))
-    imu = node.create_publisher(Imu, "/truck/imu", reliable(best_effort=True, depth=50))
     chatter = node.create_publisher(String, "/chatter", reliable())  # not a default topic
     rec = Proc(ros, tmp_path, "hp-record", ["-o", "bag", "--discovery-period-s", "0.1"], script=True)
-    wait_matched(ros, [ride, diag, imu], "the recorder to subscribe to /ride_state, /diagnostics, /truck/imu")
+    wait_matched(ros, [ride, diag], "the recorder to subscribe to /ride_state and /diagnostics")
+    imu = node.create_publisher(Imu, "/truck/imu", reliable(best_effort=True, depth=50))  # appears later
+    wait_matched(ros, [imu], "the recorder to discover /truck/imu while running")
 
     rides = ride_payloads(500)
     diags = []
@@ -466,6 +467,58 @@ def test_log_times_follow_sim_time(ros: Any, tmp_path: Path) -> None:
     assert np.all(log_times >= 1000 * 10**9 + 40_000_000) and np.all(log_times <= last_tick_ns)
     clock_times = [t for t, _, _ in got["/clock"]]
     assert clock_times == sorted(clock_times) and clock_times[-1] <= last_tick_ns
+
+
+def test_player_selects_remaps_offsets_clocks_and_loops(ros: Any, tmp_path: Path) -> None:
+    import threading
+
+    from hp_msgs.msg import RideState
+    from rosgraph_msgs.msg import Clock
+
+    from hp_sim.bag.player import Player, PlayOptions
+    from hp_sim.bag.writer import BagWriter
+
+    payloads = ride_payloads(100, seed=2)
+    with BagWriter(tmp_path / "src") as w:  # /ride_state every 1 ms from t = 5 s, /other beside it
+        ride = w.add_topic("/ride_state", "hp_msgs/msg/RideState")
+        other = w.add_topic("/other", "hp_msgs/msg/RideState")
+        for k, data in enumerate(payloads):
+            w.write(ride, data, 5 * 10**9 + k * 1_000_000)
+            w.write(other, data, 5 * 10**9 + k * 1_000_000 + 1)
+    node = ros.node("bag_test_play")
+    got: list[bytes] = []
+    clocks: list[int] = []
+    node.create_subscription(RideState, "/replayed", lambda m: got.append(m), reliable(), raw=True)
+    node.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec), reliable(depth=100))
+
+    def play(options: PlayOptions, stop: threading.Event | None = None) -> tuple[threading.Thread, dict]:
+        out: dict = {"reader": BagReader(tmp_path / "src")}
+        player = Player(ros.node(f"player_{len(ros.nodes)}"), out["reader"], options, stop)
+        thread = threading.Thread(target=lambda: out.setdefault("result", player.play()), daemon=True)
+        thread.start()
+        return thread, out
+
+    opts = PlayOptions(rate=5.0, topics=("/ride_state",), remap=(("/ride_state", "/replayed"),),
+                       start_offset_s=0.05, clock=True, wait_for_subscribers=1)
+    thread, out = play(opts)
+    ros.spin_until(lambda: not thread.is_alive(), 30.0, "the player to finish")
+    ros.spin_until(lambda: len(got) >= 50 and len(clocks) >= 50, 10.0, "the replayed messages and clock")
+    out["reader"].close()
+    assert got == payloads[50:]  # selected, remapped, from the offset on, bytes as recorded
+    assert out["result"].published == {"/replayed": 50} and out["result"].loops == 1
+    assert clocks == [5 * 10**9 + k * 1_000_000 for k in range(50, 100)]  # /clock = log time
+    assert not [i for i in node.get_publishers_info_by_topic("/other") if i.node_name.startswith("player_")]
+
+    got.clear()
+    stop = threading.Event()
+    thread, out = play(PlayOptions(rate=20.0, topics=("/ride_state",), remap=(("/ride_state", "/replayed"),),
+                                   loop=True, wait_for_subscribers=1), stop)
+    ros.spin_until(lambda: len(got) >= 150, 30.0, "one and a half passes of the loop")
+    stop.set()
+    ros.spin_until(lambda: not thread.is_alive(), 10.0, "the player to stop")
+    out["reader"].close()
+    assert out["result"].loops >= 1 and out["result"].stopped_by == "stopped"
+    assert got[:150] == payloads + payloads[:50]
 
 
 def test_player_refuses_damaged_logs(ros: Any, tmp_path: Path) -> None:

@@ -3,9 +3,9 @@
 * Timing: message k goes out at ``t0 + (log_time_k - log_time_start) / rate`` (wall
   clock), or with ``--fast`` as fast as the subscribers take them: publishers are then
   reliable and keep-all, so DDS resends until every reliable keep-all subscriber has every
-  message (a keep-last subscriber needs a queue deep enough for the burst). At the end of
-  every pass the player waits (bounded) for the reliable subscribers' acknowledgements,
-  then goes on or exits, so nothing is still in flight when it stops.
+  message (a keep-last subscriber needs a queue deep enough for the burst). Before it
+  exits at the end of the log, the player waits (bounded) for the reliable subscribers'
+  acknowledgements, so nothing is still in flight when it stops.
 * QoS: each topic is offered with what its publishers offered when recorded (reliability,
   durability; history keep-last with the recorded depth, at least 10).
 * ``--clock``: publish ``/clock`` (rosgraph_msgs/Clock) = the log time of each message just
@@ -201,9 +201,9 @@ class Player:
                     last_clock = msg.log_time_ns
                 self._publishers[msg.topic].publish(msg.data)
                 result.published[self._names[msg.topic]] += 1
-            self._wait_acked()  # reliable subscribers have everything before we go on or exit
             result.loops += 1
             if not opts.loop:
+                self._wait_acked()  # reliable subscribers have everything before we exit
                 return result
 
 
