@@ -34,6 +34,7 @@ from .model import (
     P_IR,
     P_MS,
     evaluate,
+    evaluate_work,
     pack_parameters,
 )
 from .signals import N_ALL, N_METRIC, RideSignals
@@ -148,14 +149,7 @@ def telemetry_at(states, road, p, n_out):
     """Telemetry (n, n_out) of one design at given states (n, 14) and road (n, 4)."""
     n = states.shape[0]
     out = np.empty((n, n_out))
-    acc = np.empty(7)
-    y = np.empty(4)
-    v = np.empty(4)
-    f = np.empty(4)
-    kk = np.empty(4)
-    cc = np.empty(4)
-    fg = np.empty(4)
-    ct = np.empty(4)
+    acc, y, v, f, kk, cc, fg, ct = evaluate_work()
     for k in range(n):
         evaluate(states[k], road, k, p, acc, y, v, f, kk, cc, fg, ct)
         _record(states[k], road, k, p, acc, y, v, f, fg, ct, out, k, n_out)
@@ -171,14 +165,7 @@ def _advance_one(u, p, road, h, out, n_out):
         lev[i, 0] = 1.0
         lev[i, 1] = p[C_LS + i]
         lev[i, 2] = p[C_LT + i]
-    acc = np.empty(7)
-    y = np.empty(4)
-    v = np.empty(4)
-    f = np.empty(4)
-    kk = np.empty(4)
-    cc = np.empty(4)
-    fg = np.empty(4)
-    ct = np.empty(4)
+    acc, y, v, f, kk, cc, fg, ct = evaluate_work()
     e = np.empty(4)
     k1q = np.empty(7)
     k1w = np.empty(7)

@@ -238,16 +238,16 @@ def evaluate(u, road, k, p, acc, y, v, f, kk, cc, fg, contact):
 
 
 @njit(cache=True, error_model="numpy")
+def evaluate_work():
+    """Work arrays of :func:`evaluate`: acc (7,), then y, v, f, kk, cc, fg, contact (4,)."""
+    return (np.empty(7), np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4),
+            np.empty(4))
+
+
+@njit(cache=True, error_model="numpy")
 def rhs(u, zg, p):
     """du/dt of the 7-DOF model for one design (state u (14,), road zg (4,), params p)."""
-    acc = np.empty(7)
-    y = np.empty(4)
-    v = np.empty(4)
-    f = np.empty(4)
-    kk = np.empty(4)
-    cc = np.empty(4)
-    fg = np.empty(4)
-    ct = np.empty(4)
+    acc, y, v, f, kk, cc, fg, ct = evaluate_work()
     evaluate(u, zg.reshape(1, 4), 0, p, acc, y, v, f, kk, cc, fg, ct)
     du = np.empty(N_STATE)
     du[:7] = u[7:]
