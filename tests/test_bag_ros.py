@@ -149,7 +149,7 @@ def test_record_default_topics_raw_and_finish_on_signal(ros: Any, tmp_path: Path
     imu = node.create_publisher(Imu, "/truck/imu", reliable(best_effort=True, depth=50))  # appears later
     wait_matched(ros, [imu], "the recorder to discover /truck/imu while running")
 
-    rides = ride_payloads(500)
+    rides = ride_payloads(1500)  # 500 before the signal, then a 1 kHz stream during it
     diags = []
     for k in range(20):
         d = DiagnosticArray()
@@ -162,7 +162,7 @@ def test_record_default_topics_raw_and_finish_on_signal(ros: Any, tmp_path: Path
         m.header.stamp.sec, m.linear_acceleration.z = 200 + k, 9.81 + k
         imus.append(serialize_message(m))
     t_start = time.time_ns()
-    publish_all(ros, ride, rides)
+    publish_all(ros, ride, rides[:500])
     publish_all(ros, diag, diags)
     for data in imus:  # best effort: published at a pace the recorder keeps up with
         imu.publish(data)
@@ -174,25 +174,38 @@ def test_record_default_topics_raw_and_finish_on_signal(ros: Any, tmp_path: Path
              for i in node.get_subscriptions_info_by_topic(t) if i.node_name == "hp_recorder"}
     assert infos["diagnostic_msgs/msg/DiagnosticArray"].durability.name == "TRANSIENT_LOCAL"
     assert infos["sensor_msgs/msg/Imu"].reliability.name == "BEST_EFFORT"
-    rec.signal(sig)
+    sent = {"n": 500}
+
+    def stream() -> None:
+        if sent["n"] < len(rides):
+            ride.publish(rides[sent["n"]])
+            sent["n"] += 1
+
+    timer = node.create_timer(0.001, stream)
+    ros.spin_until(lambda: sent["n"] >= 600, 20.0, "the stream to be under way")
+    rec.signal(sig)  # while messages are still arriving
+    ros.spin_until(lambda: rec.p.poll() is not None, 30.0, "the recorder to stop")
+    node.destroy_timer(timer)
     assert rec.wait() == 0, rec.stderr
     assert "hp-record: " in rec.stderr and f"stopped by {signal.Signals(sig).name}" in rec.stderr
 
     bag = tmp_path / "bag"
     got = by_topic(bag)
     assert set(got) == {"/ride_state", "/diagnostics", "/truck/imu"}
-    assert [p for _, _, p in got["/ride_state"]] == rides  # count, order, bytes
+    n_ride = len(got["/ride_state"])
+    assert [p for _, _, p in got["/ride_state"]] == rides[:n_ride]  # order and bytes, no gap
+    assert 600 <= n_ride <= sent["n"]  # everything before the signal, and what came during it
     assert [p for _, _, p in got["/diagnostics"]] == diags
     imu_got = [p for _, _, p in got["/truck/imu"]]
     positions = [imus.index(p) for p in imu_got]
     assert positions == sorted(positions) and len(imu_got) >= 27  # best effort: in order, (almost) all
     # times: receive time on the system clock; publish time from header.stamp
     log_times = [t for t, _, _ in got["/ride_state"]]
-    assert t_start <= log_times[0] and log_times == sorted(log_times) and log_times[-1] <= t_end + 10**9
-    assert [pt for _, pt, _ in got["/ride_state"]] == [k * 1_000_000 for k in range(500)]
+    assert t_start <= log_times[0] <= t_end and log_times == sorted(log_times) and log_times[-1] <= time.time_ns()
+    assert [pt for _, pt, _ in got["/ride_state"]] == [k * 1_000_000 for k in range(n_ride)]
     assert [pt for _, pt, _ in got["/diagnostics"]] == [(100 + k) * 10**9 for k in range(20)]
 
-    expected = {"/ride_state": ("hp_msgs/msg/RideState", rides), "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", diags),
+    expected = {"/ride_state": ("hp_msgs/msg/RideState", rides[:n_ride]), "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", diags),
                 "/truck/imu": ("sensor_msgs/msg/Imu", imu_got)}
     (mcap_file,) = sorted(bag.glob("*.mcap"))
     for source in (bag, mcap_file):  # the independent reader, as a directory and as a file
@@ -210,7 +223,7 @@ def test_record_default_topics_raw_and_finish_on_signal(ros: Any, tmp_path: Path
         channels = mcap_reader.get_summary().channels.values()
         assert all(c.metadata["topic_type_hash"].startswith("RIHS01_") for c in channels)
         decoded = [(c.topic, d) for _, c, _, d in mcap_reader.iter_decoded_messages(log_time_order=False)]
-    assert [d.sample_index for t, d in decoded if t == "/ride_state"] == list(range(500))
+    assert [d.sample_index for t, d in decoded if t == "/ride_state"] == list(range(n_ride))
     assert [d.linear_acceleration.z for t, d in decoded if t == "/truck/imu"] == [9.81 + imus.index(p) for p in imu_got]
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}

@@ -295,7 +295,7 @@ class Recorder:
 
         return on_message
 
-    def drain(self, executor: Any, quiet_s: float = 0.1, limit_s: float = 2.0) -> None:
+    def drain(self, executor: Any, quiet_s: float = 0.1, limit_s: float = 0.5) -> None:
         """Take what has already arrived: spin until nothing came for ``quiet_s`` (at most ``limit_s``)."""
         end = time.monotonic() + limit_s
         total, quiet_since = sum(self.counts.values()), time.monotonic()
