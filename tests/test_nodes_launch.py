@@ -185,7 +185,7 @@ def test_the_launcher_starts_and_stops_a_configuration_cleanly(ros: Any, tmp_pat
     text = "".join(lines)
     assert code == 0, text
     assert "[lt/road]" in text and "[lt/simulator]" in text and "all nodes stopped cleanly" in text
-    assert "live run scored" in (tmp_path / "logs" / "lt_simulator.log").read_text()
+    assert "ready: live on /lt/road" in (tmp_path / "logs" / "lt_simulator.log").read_text()  # per-node log file
     assert _marked_processes(marker) == []
 
 
