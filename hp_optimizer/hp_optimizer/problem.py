@@ -21,11 +21,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hp_sim.config import TABLE2_BOUNDS, SuspensionDesign, TwinConfig
+# The encoding itself lives in hp_sim (the simulator reports it in EvaluateBatch without
+# depending on this package); fitness() below is the entry point everything calls.
+from hp_sim.constraints import INFEASIBLE_OFFSET, constraint_violation, ranked_fitness, topped_out_fitness
 from hp_sim.metrics import RideMetrics, evaluate_designs, objective
-from hp_sim.model import static_gas_pressure_pa, topped_out, validate_designs
+from hp_sim.model import topped_out, validate_designs
 from hp_sim.road import RoadProfile, iso8608_road
 
-INFEASIBLE_OFFSET = 1.0e6
 BOUNDS_SI = np.array([TABLE2_BOUNDS[n.split(".")[1]] for n in SuspensionDesign.VECTOR_NAMES], dtype=float)
 
 #: What the paper reports for KOA (population 20, 50 iterations), for comparison only.
@@ -43,12 +45,6 @@ PAPER_TABLE3 = {
 }
 
 
-def constraint_violation(metrics: RideMetrics) -> np.ndarray:
-    """Sum of eq. 20 shortfalls per run (0 when every constraint holds)."""
-    margins = np.stack([metrics.deflection_margin, metrics.wheel_load_margin, metrics.roll_margin, metrics.pitch_margin])
-    return np.maximum(0.0, -margins).sum(axis=0)
-
-
 def fitness(metrics: RideMetrics, baseline: RideMetrics) -> np.ndarray:
     """Ranked fitness of simulated runs: J when feasible, the infeasible encoding otherwise.
 
@@ -59,7 +55,7 @@ def fitness(metrics: RideMetrics, baseline: RideMetrics) -> np.ndarray:
     feasible = np.asarray(metrics.feasible, dtype=bool) & np.isfinite(j)
     if np.any(j[feasible] >= INFEASIBLE_OFFSET):
         raise ValueError(f"objective J >= {INFEASIBLE_OFFSET:g} for a feasible design: the infeasible encoding no longer separates them")
-    return np.where(feasible, j, INFEASIBLE_OFFSET * (1.0 + constraint_violation(metrics)))
+    return ranked_fitness(j, metrics)
 
 
 @dataclass(frozen=True)
@@ -111,9 +107,7 @@ class SuspensionProblem:
             fit[~top] = fitness(metrics, self.baseline_metrics)
             jay[~top] = objective(metrics, self.baseline_metrics)
         if top.any():
-            pb = static_gas_pressure_pa(c.vehicle, c.strut)
-            pa = np.stack([x[top, 0], x[top, 0], x[top, 3], x[top, 3]], axis=1)
-            fit[top] = INFEASIBLE_OFFSET * (2.0 + np.max((pa - pb) / pb, axis=1))
+            fit[top] = topped_out_fitness(x[top], c.vehicle, c.strut)
         return Assessment(fit, ~top, metrics, jay)
 
     def evaluate(self, X) -> np.ndarray:

@@ -126,9 +126,9 @@ def ranked_fitness(objective: np.ndarray, metrics: RideMetrics) -> np.ndarray:
     constraint holds, else ``INFEASIBLE_OFFSET * (1 + violation)`` (so an infeasible
     design never ranks above a feasible one, and a smaller violation ranks higher).
 
-    The encoding of :func:`hp_optimizer.problem.fitness` (a test keeps the two equal);
-    the simulator reports it in EvaluateBatch responses without depending on the
-    optimiser package.
+    :func:`hp_optimizer.problem.fitness` (the entry point everything scores through) uses
+    it; it lives here so that the simulator can report it in EvaluateBatch responses
+    without depending on the optimiser package.
     """
     j = np.asarray(objective, dtype=float)
     feasible = np.asarray(metrics.feasible, dtype=bool) & np.isfinite(j)
@@ -137,7 +137,8 @@ def ranked_fitness(objective: np.ndarray, metrics: RideMetrics) -> np.ndarray:
 
 def topped_out_fitness(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np.ndarray:
     """Fitness of designs with a topped-out strut (never simulated): above every
-    simulated infeasible design, ``INFEASIBLE_OFFSET * (2 + max (p_a - p_b) / p_b)``."""
+    simulated infeasible design, ``INFEASIBLE_OFFSET * (2 + max (p_a - p_b) / p_b)``
+    (what :meth:`hp_optimizer.problem.SuspensionProblem.assess` gives them)."""
     x = design_matrix(designs)
     pb = static_gas_pressure_pa(vehicle, strut)
     pa = np.stack([x[:, 0], x[:, 0], x[:, 3], x[:, 3]], axis=1)
