@@ -374,20 +374,31 @@ def test_every_kind_of_bad_request_is_rejected_and_leaves_state_unchanged(ros: A
     assert not scored.success and "designs[1].rear.gas_volume_m3" in scored.reason and not scored.metrics
 
 
-def test_episode_feedback_and_cancel(ros: Any, twin: Any) -> None:
+def test_episode_feedback_telemetry_and_cancel(ros: Any, twin: Any) -> None:
     from action_msgs.msg import GoalStatus
 
-    from hp_msgs.msg import SuspensionParams
+    from hp_msgs.msg import RideState, SuspensionParams
+    from hp_sim.nodes.common import stream_qos
 
     node = ros.node("cancel_test")
     clients = _clients(ros, node, "/twin")
     _ready(ros, clients, twin, ())
-    # a long run with full-rate telemetry: slow enough to be cancelled after its first chunk
+    states: list[Any] = []
+    node.create_subscription(RideState, "/twin/episode/ride_state", states.append, stream_qos())
+    alive = all_alive(*twin.values())
+    ros.spin_until(lambda: alive() and node.count_publishers("/twin/episode/ride_state") >= 1, WAIT_S,
+                   "the episode telemetry publisher")
+    # a long run with full-rate telemetry to a subscriber: slow enough to be cancelled after its first chunk
     result, feedback, status = _episode(ros, clients["episode"], SuspensionParams(),
                                         _settings(duration_s=60.0, publish_telemetry=True), cancel_after_feedback=True)
     assert status == GoalStatus.STATUS_CANCELED
     assert not result.success and "cancelled" in result.reason
     assert 0 < feedback[0].progress_fraction < 1 and feedback[0].samples_done > 0
+    done = int(result.reason.split("after ")[1].split(" of")[0])
+    assert 0 < done < 60000
+    ros.spin_until(lambda: len(states) >= done, WAIT_S, "the cancelled episode's telemetry")
+    assert [s.sample_index for s in states] == list(range(done))  # every sample, in order, none after the cancel
+    assert states[0].header.stamp.sec == 0 and states[1].header.stamp.nanosec == 1_000_000
 
 
 def test_a_road_from_csv_drives_the_simulator(ros: Any, ros_domain_id: int, tmp_path: Any) -> None:

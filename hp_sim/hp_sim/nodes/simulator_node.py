@@ -26,6 +26,13 @@ identity (it documents and tests why); orientation = roll-pitch quaternion with 
 angular velocity = body rates, linear acceleration = specific force (vertical body
 acceleration plus g, rotated into the body frame). Covariances are unknown (zeros).
 
+Threads: the live path runs on rclpy's EventsExecutor (the only executor of this rclpy
+that keeps up with 1 kHz in Python); the episode action, the batch service and the episode
+publishers belong to a second node, ``<name>_worker`` in the same namespace, spun by a
+MultiThreadedExecutor in its own thread, so a long episode or batch never blocks the
+parameter services. (The integrator holds the GIL while it steps, so a big batch does delay
+live samples; they queue and are caught up, none is lost.)
+
 Episode mode: action ``run_episode`` (hp_msgs/RunEpisode) runs one complete run as fast as
 possible in chunks of ``episode_chunk_s`` (feedback after each; a cancel is honoured
 between chunks); with ``settings.publish_telemetry`` every sample goes out on
@@ -544,7 +551,7 @@ class SimulatorNode(Node):
         rows = np.empty((1, n, N_METRIC))
         chunk = max(1, int(round(self._p["episode_chunk_s"] / run.step_s)))
         rates = road.elevation_rate_m_s if publish else None
-        step_ns = run.step_s * 1e9
+        msgs = (RoadExcitation(), RideState())  # reused: publish() serialises at once
         feedback = RunEpisode.Feedback()
         for start in range(0, n, chunk):
             if goal_handle.is_cancel_requested or self._closing.is_set():
@@ -560,15 +567,13 @@ class SimulatorNode(Node):
             out = stepper.advance(road.elevation_m[start : start + m + 1])
             rows[0, start : start + m] = out[0, :, :N_METRIC]
             if publish:
-                for j in range(m):
-                    k = start + j
-                    self._publish_episode_sample(k, road, rates, out[0, j], int(round(k * step_ns)), run.step_s, config)
+                self._publish_episode_samples(range(start, start + m), out[0], road, rates, run.step_s, config, msgs)
             feedback.samples_done = start + m
             feedback.sim_time_s = (start + m) * run.step_s
             feedback.progress_fraction = (start + m) / n
             goal_handle.publish_feedback(feedback)
         if publish:  # the road's last sample (the run reads n + 1)
-            self._publish_episode_sample(n, road, rates, None, int(round(n * step_ns)), run.step_s, config)
+            self._publish_episode_samples(range(n, n + 1), None, road, rates, run.step_s, config, msgs)
         metrics = ride_metrics(RideSignals(np.arange(n) * run.step_s, rows), config.vehicle, config.strut, run)
         baseline = self._baseline_for(config, road)
         result.metrics = metrics_to_msg(metrics, 0, design, config, float(objective(metrics, baseline)[0]), goal.settings)
@@ -577,15 +582,23 @@ class SimulatorNode(Node):
         goal_handle.succeed()
         return result
 
-    def _publish_episode_sample(self, k: int, road: RoadProfile, rates: np.ndarray, row: np.ndarray | None,
-                                stamp_ns: int, step_s: float, config: TwinConfig) -> None:
-        sample = fill_road_excitation(RoadExcitation(), road.elevation_m[k], rates[k], sample_index=k, stamp_ns=stamp_ns,
-                                      sample_period_s=step_s, vehicle_speed_m_s=config.road.speed_m_s)
-        self._episode_road_pub.publish(sample)
-        if row is not None:
-            self._episode_state_pub.publish(fill_ride_state(
-                RideState(), row, sample_index=k, stamp_ns=stamp_ns, static_strut_load_n=self._static_load,
-                frame_id=self._p["frame_id"]))
+    def _publish_episode_samples(self, samples: range, rows: np.ndarray | None, road: RoadProfile, rates: np.ndarray,
+                                 step_s: float, config: TwinConfig, msgs: tuple[RoadExcitation, RideState]) -> None:
+        """Publish road samples ``samples`` and, with ``rows`` (telemetry from ``samples[0]``
+        on), their ride states; a topic nobody subscribes to is skipped (checked per chunk)."""
+        road_msg, state_msg = msgs
+        to_road = self._episode_road_pub.get_subscription_count() > 0
+        to_state = rows is not None and self._episode_state_pub.get_subscription_count() > 0
+        for j, k in enumerate(samples):
+            stamp_ns = int(round(k * step_s * 1e9))
+            if to_road:
+                self._episode_road_pub.publish(fill_road_excitation(
+                    road_msg, road.elevation_m[k], rates[k], sample_index=k, stamp_ns=stamp_ns, sample_period_s=step_s,
+                    vehicle_speed_m_s=config.road.speed_m_s))
+            if to_state:
+                self._episode_state_pub.publish(fill_ride_state(
+                    state_msg, rows[j], sample_index=k, stamp_ns=stamp_ns, static_strut_load_n=self._static_load,
+                    frame_id=self._p["frame_id"]))
 
     def _on_evaluate_batch(self, request: EvaluateBatch.Request, response: EvaluateBatch.Response):
         try:
