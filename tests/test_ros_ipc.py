@@ -105,6 +105,11 @@ def run_peer(road_topic: str, state_topic: str, service_prefix: str) -> int:
             rclpy.spin_once(node, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # SIGINT can shut the context down inside spin_once (RCLError "context is not
+        # valid"); that is the requested stop. Anything while the context is valid is real.
+        if node.context.ok():
+            raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -113,6 +113,7 @@ class _Monitor:
 
         from hp_msgs.action import RunEpisode
         from hp_msgs.msg import OptimizerProgress
+        from hp_sim.nodes.common import latched_qos
 
         self._rclpy = rclpy
         self.context = rclpy.Context()
@@ -124,7 +125,10 @@ class _Monitor:
         self._done_before = 0
         self._started = time.monotonic()
         self._last_print = 0.0
-        self.node.create_subscription(OptimizerProgress, f"/{NAMESPACE}/optimizer_progress", self._on_progress, 100)
+        # transient local, like the publisher: a late match still delivers the last generations
+        self.node.create_subscription(OptimizerProgress, f"/{NAMESPACE}/optimizer_progress", self._on_progress,
+                                      latched_qos(100))
+        self.finished: set[str] = set()
         self._episodes = ActionClient(self.node, RunEpisode, f"/{NAMESPACE}/run_episode")
         self._goal_type = RunEpisode.Goal
 
@@ -136,6 +140,10 @@ class _Monitor:
         elapsed = time.monotonic() - self._started
         left = elapsed / done * (self._total - done) if done else float("nan")
         final = msg.evaluations >= msg.budget
+        if final:
+            if msg.algorithm in self.finished:
+                return  # a repeat from the publisher's history
+            self.finished.add(msg.algorithm)
         if final or time.monotonic() - self._last_print > 1.0:
             self._last_print = time.monotonic()
             print(f"  {msg.algorithm.upper():4s} generation {msg.generation:3d}  evaluations {msg.evaluations:5d}/{msg.budget}"
@@ -144,6 +152,12 @@ class _Monitor:
     def spin_while(self, alive) -> None:
         while alive():
             self.executor.spin_once(timeout_sec=0.1)
+
+    def drain(self, algorithm: str, timeout_s: float = 3.0) -> None:
+        """Spin until the final progress message of ``algorithm`` was printed (bounded)."""
+        deadline = time.monotonic() + timeout_s
+        while algorithm not in self.finished and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
 
     def run_episode(self, design: SuspensionDesign, cfg: TwinConfig, preset: str, timeout_s: float = 300.0):
         from hp_sim.nodes.convert import config_to_settings, design_to_msg
@@ -209,6 +223,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             job = _Background(_optimizer_node(args, algo, out), run_dir / "logs", f"optimizer_{algo}")
             monitor.spin_while(job.thread.is_alive)
             code = job.stop()
+            monitor.drain(algo)
             if code != 0 or not (out / "result.json").exists():
                 raise RuntimeError(f"the {algo} optimiser failed (exit {code}); see {run_dir / 'logs'}")
             r = json.loads((out / "result.json").read_text())
