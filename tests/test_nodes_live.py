@@ -36,7 +36,8 @@ def twin(ros_domain_id: int) -> Any:
     wide = procs.start("hp_sim", "simulator", "-r", "__ns:=/wide", *run, "-p", "enforce_table2:=false",
                        "-p", "publish_clock:=false")
     road = procs.start("hp_sim", "road", "-r", "__ns:=/twin", "-p", f"duration_s:={DURATION_S}", "-p", f"seed:={SEED}",
-                       "-p", "rate_factor:=3.0", "-p", "autostart:=false")
+                       "-p", "rate_factor:=3.0", "-p", "autostart:=false",
+                       "-p", "wait_for_subscribers:=2")  # the simulator and the test's Listener
     try:
         yield {"sim": sim, "wide": wide, "road": road}
     finally:
@@ -442,5 +443,70 @@ def test_a_road_from_csv_drives_the_simulator(ros: Any, ros_domain_id: int, tmp_
         assert result.success, result.reason
         _assert_same_metrics(metrics[-1], result.metrics)
         assert metrics[-1].rms_deflection_pooled_m > 1e-4  # the bumps moved the struts
+    finally:
+        procs.close()
+
+
+def _road_samples(n: int, period_s: float = STEP_S) -> list[Any]:
+    from hp_msgs.msg import RoadExcitation
+    from hp_sim.bag.ride_codec import fill_road_excitation
+
+    z = 0.01 * np.sin(np.arange(n)[:, None] * 0.05 + np.arange(4)[None, :])
+    return [fill_road_excitation(RoadExcitation(), z[k], np.zeros(4), sample_index=k, stamp_ns=k * 1_000_000,
+                                 sample_period_s=period_s, vehicle_speed_m_s=20.0) for k in range(n)]
+
+
+def test_a_lost_road_sample_stops_the_live_run_and_is_reported(ros: Any, twin: Any) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from hp_msgs.msg import RoadExcitation
+    from hp_sim.nodes.common import stream_qos
+
+    node = ros.node("gap_test")
+    diagnostics: list[Any] = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 100)
+    pub = node.create_publisher(RoadExcitation, "/twin/road", stream_qos())
+    alive = all_alive(*twin.values())
+    ros.spin_until(lambda: alive() and pub.get_subscription_count() >= 1, WAIT_S, "the simulator's road subscription")
+    samples = _road_samples(40)
+    for msg in samples[:21] + samples[22:]:  # sample 21 never sent
+        pub.publish(msg)
+
+    def reported() -> bool:
+        return any(st.name == "/twin/simulator: live run" and st.level == b"\x02" and "expected 21" in st.message
+                   for a in diagnostics for st in a.status)
+
+    ros.spin_until(lambda: alive() and reported(), WAIT_S, "an ERROR status naming the lost sample")
+    status = next(st for a in diagnostics for st in a.status if st.name == "/twin/simulator: live run" and st.level == b"\x02")
+    values = {kv.key: kv.value for kv in status.values}
+    assert int(values["lost_or_reordered_total"]) >= 1
+    assert "road stream: stopped: sample 22 arrived, expected 21" in twin["sim"].output
+
+
+def test_the_road_node_relays_a_replayed_road_topic_in_order(ros: Any, ros_domain_id: int) -> None:
+    from hp_msgs.msg import RoadExcitation
+    from hp_sim.nodes.common import stream_qos
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    procs = Processes(env)
+    try:
+        relay = procs.start("hp_sim", "road", "-r", "__ns:=/relay", "-p", "source:=topic")
+        node = ros.node("relay_test")
+        got: list[Any] = []
+        node.create_subscription(RoadExcitation, "/relay/road", got.append, stream_qos())
+        pub = node.create_publisher(RoadExcitation, "/relay/road_in", stream_qos())
+        alive = all_alive(relay)
+        ros.spin_until(lambda: alive() and pub.get_subscription_count() >= 1 and node.count_publishers("/relay/road") >= 1,
+                       WAIT_S, "the relay's endpoints")
+        samples = _road_samples(500)
+        for msg in samples:
+            pub.publish(msg)
+        ros.spin_until(lambda: alive() and len(got) >= len(samples), WAIT_S, "every relayed sample")
+        assert [m.sample_index for m in got] == list(range(len(samples)))
+        np.testing.assert_array_equal([m.elevation_m for m in got], [m.elevation_m for m in samples])
+        assert got[7].header.stamp == samples[7].header.stamp
+        pub.publish(samples[3])  # out of order: relayed, and reported
+        ros.spin_until(lambda: alive() and len(got) > len(samples) and "arrived, expected 500" in relay.output,
+                       WAIT_S, "the relay to report the reordered sample")
     finally:
         procs.close()

@@ -366,9 +366,7 @@ class SimulatorNode(Node):
         if k != live.expected:
             self._counters.lost += 1
             self._total_lost += 1
-            self._live = None
-            self._live_status = f"stopped: sample {k} arrived, expected {live.expected} (lost or reordered)"
-            self.get_logger().error(f"road stream: {self._live_status}")
+            self._end_live(f"stopped: sample {k} arrived, expected {live.expected} (lost or reordered)")
             return
         n = live.road.shape[0] - 1
         self._pair[0] = self._pair[1]
@@ -376,9 +374,7 @@ class SimulatorNode(Node):
         try:
             row = live.stepper.advance(self._pair)[0, 0]
         except SimulationError as err:
-            self._live = None
-            self._live_status = f"stopped: {err}"
-            self.get_logger().error(self._live_status)
+            self._end_live(f"stopped: {err}")
             return
         sample = k - 1
         if k <= n:
@@ -391,18 +387,25 @@ class SimulatorNode(Node):
         if k == n:
             self._score_live(live)
 
+    def _end_live(self, status: str | None = None) -> None:
+        """Close the live run (if any); the next stream's time continues after its last sample.
+        ``status``: why it stopped (an error, logged and reported)."""
+        live, self._live = self._live, None
+        if live is not None:
+            self._clock_offset_ns += int(round((live.expected - 1) * live.config.run.step_s * 1e9))
+        if status is not None:
+            self._live_status = status
+            self.get_logger().error(f"road stream: {status}")
+
     def _start_live(self, period_s: float, z: np.ndarray) -> None:
         if self._live is not None and not self._live.scored:
             self.get_logger().warning(f"new road stream: the unfinished run stops after {self._live.expected - 1} samples")
-        if self._live is not None:
-            self._clock_offset_ns += int(round((self._live.expected - 1) * self._live.config.run.step_s * 1e9))
+        self._end_live()
         try:
             run = RunConfig(step_s=period_s, duration_s=self._base.run.duration_s, warmup_s=self._base.run.warmup_s)
             stepper = BatchStepper(self._design, self._vehicle, self._base.strut, period_s, full=True)
         except ValueError as err:
-            self._live = None
-            self._live_status = f"cannot run this stream: {err}"
-            self.get_logger().error(self._live_status)
+            self._end_live(f"cannot run this stream: {err}")
             return
         config = dataclasses.replace(self._base, run=run, design=self._design)
         road = np.empty((run.n_steps + 1, 4))
