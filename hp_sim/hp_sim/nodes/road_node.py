@@ -31,6 +31,7 @@ import time
 from typing import Any, Sequence
 
 import numpy as np
+import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rcl_interfaces.msg import SetParametersResult
@@ -151,8 +152,13 @@ class RoadNode(Node):
         n = self._z.shape[0]
         elapsed_s = (time.monotonic_ns() - self._start_ns) * 1e-9
         due = min(n, int(elapsed_s * self._p["rate_factor"] / self._step) + 1, self._next + MAX_BURST)
-        for k in range(self._next, due):
-            self._publisher.publish(self._sample(k, self._z[k], self._rates[k]))
+        try:
+            for k in range(self._next, due):
+                self._publisher.publish(self._sample(k, self._z[k], self._rates[k]))
+        except RuntimeError:  # RCLError: the context went down (SIGINT/SIGTERM) during this tick
+            if rclpy.ok(context=self.context):
+                raise
+            return
         self._next = max(self._next, due)
         if self._next >= n:
             self._stream_offset += n

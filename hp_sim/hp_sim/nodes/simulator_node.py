@@ -356,6 +356,13 @@ class SimulatorNode(Node):
     # ------------------------------------------------------------------ live mode
 
     def _on_road(self, msg: RoadExcitation) -> None:
+        try:
+            self._step_live(msg)
+        except RuntimeError:  # RCLError: SIGINT/SIGTERM shut the context down while publishing
+            if rclpy.ok(context=self.context):
+                raise
+
+    def _step_live(self, msg: RoadExcitation) -> None:
         k, period_s, z = road_sample(msg)
         if k == 0:
             self._start_live(period_s, z)
@@ -528,7 +535,11 @@ class SimulatorNode(Node):
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = statuses
-        self._diag_pub.publish(array)
+        try:
+            self._diag_pub.publish(array)
+        except RuntimeError:  # the context went down (SIGINT/SIGTERM) during this callback
+            if rclpy.ok(context=self.context):
+                raise
 
     # ------------------------------------------------------------------ episodes and batches
 
@@ -686,6 +697,7 @@ def main(args: Sequence[str] | None = None) -> int:
         finally:
             node.close_episodes()
             worker.shutdown(timeout_sec=5.0)
+            thread.join(timeout=10.0)  # no executor thread may touch the entities destroyed below
             live.shutdown()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
