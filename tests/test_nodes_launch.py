@@ -162,7 +162,8 @@ def test_the_launcher_starts_and_stops_a_configuration_cleanly(ros: Any, tmp_pat
         {"name": "road", "namespace": "/lt", "package": "hp_sim", "executable": "road",
          "parameters": [{"duration_s": 2.0, "loop": True, "rate_factor": 2.0}]},
         {"name": "simulator", "namespace": "/lt", "package": "hp_sim", "executable": "simulator",
-         "parameters": [{"duration_s": 2.0, "warmup_s": 0.5, "publish_decimation": 20}]},
+         "parameters": [{"duration_s": 2.0, "warmup_s": 0.5, "publish_decimation": 20}],
+         "remappings": {"run_metrics": "/lt/metrics_remapped"}},
     ]}))
     env = dict(ros.env, HP_LAUNCH_TEST=marker)
     process = _launch(description, env, tmp_path / "logs")
@@ -173,7 +174,7 @@ def test_the_launcher_starts_and_stops_a_configuration_cleanly(ros: Any, tmp_pat
 
         node = ros.node("launch_watch")
         metrics: list[Any] = []
-        node.create_subscription(RunMetrics, "/lt/run_metrics", metrics.append, latched_qos(10))
+        node.create_subscription(RunMetrics, "/lt/metrics_remapped", metrics.append, latched_qos(10))
         ros.spin_until(lambda: process.poll() is None and len(metrics) >= 1, WAIT_S, "a live run of the launched twin")
         assert metrics[0].samples_scored == 1500
         pids = [int(p) for p in re.findall(r"started /lt/\w+ \(pid (\d+)\)", "".join(lines))]
@@ -212,3 +213,25 @@ def test_the_launcher_exits_non_zero_when_a_node_fails(ros: Any, tmp_path: Path)
     assert re.search(r"\[lf/simulator\] .*cannot start: warmup_s = 3\.0", text), text
     assert "lf/simulator exited with 2: stopping every node" in text and "failed: lf/simulator (exit 2)" in text
     assert _marked_processes(marker) == []  # the road node was stopped too
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+def test_nodes_exit_cleanly_on_sigterm(ros: Any) -> None:
+    """SIGTERM (what a supervisor sends) stops every node with exit code 0, like SIGINT."""
+    from nodes_support import Processes, all_alive
+
+    procs = Processes(ros.env)
+    try:
+        nodes = [procs.start("hp_sim", "simulator", "-r", "__ns:=/term"),
+                 procs.start("hp_sim", "road", "-r", "__ns:=/term", "-p", "loop:=true", "-p", "duration_s:=1.0"),
+                 procs.start("hp_optimizer", "optimizer", "-r", "__ns:=/term", "-p", "simulator_filter:=^/nothing/")]
+        node = ros.node("term_watch")
+        alive = all_alive(*nodes)
+        ros.spin_until(lambda: alive() and node.count_publishers("/term/ride_state") >= 1
+                       and node.count_publishers("/term/optimizer_progress") >= 1
+                       and node.count_publishers("/term/road") >= 1, WAIT_S, "the three nodes")
+        codes = [n.stop(signal.SIGTERM) for n in nodes]
+        assert codes == [0, 0, 0], [n.output for n in nodes]
+    finally:
+        procs.close()

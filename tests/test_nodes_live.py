@@ -239,6 +239,16 @@ def test_live_topics_have_the_right_types_and_plausible_values(ros: Any, twin: A
     assert values["front_charge_pressure_pa"] < values["front_static_pressure_pa"]
     assert metrics.feasible == (statuses["/twin/simulator: constraints"].message.startswith("last scored run meets"))
 
+    # the road node's samples are the library's ISO 8608 road for its seed, bit for bit
+    from hp_sim.config import RoadConfig, RunConfig
+    from hp_sim.road import iso8608_road
+
+    road = iso8608_road(RoadConfig(seed=SEED), VehicleParams(), RunConfig(duration_s=DURATION_S, warmup_s=0.0))
+    ros.spin_until(lambda: len(listener.road) >= N_STEPS + 1, WAIT_S, "the road stream")
+    stream = listener.road[-(N_STEPS + 1):]
+    assert [r.sample_index for r in stream] == list(range(N_STEPS + 1))
+    np.testing.assert_array_equal([r.elevation_m for r in stream], road.elevation_m)
+
     # run metrics: the baseline scores objective 1 on its own road
     assert metrics.samples_scored == N_STEPS - int(WARMUP_S / STEP_S)
     assert metrics.objective == pytest.approx(1.0, abs=1e-15)
@@ -403,14 +413,18 @@ def test_episode_feedback_telemetry_and_cancel(ros: Any, twin: Any) -> None:
 
 
 def test_a_road_from_csv_drives_the_simulator(ros: Any, ros_domain_id: int, tmp_path: Any) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+
     from hp_msgs.msg import RoadExcitation, RunMetrics, SuspensionParams
     from hp_sim.config import RunConfig
     from hp_sim.nodes.common import latched_qos, stream_qos
     from hp_sim.road import load_road_csv
 
-    # a road of bumps and a dip, coarser than the integrator grid (linearly resampled)
+    # a road of waves, coarser than the integrator grid (linearly resampled), with a 0.6 m
+    # block under the front-left wheel at 2 s that drives the struts onto their stops
     t = np.linspace(0.0, DURATION_S, 301)
-    z = np.stack([0.02 * np.sin(2 * np.pi * 1.3 * t), 0.015 * np.sin(2 * np.pi * 0.9 * t + 1),
+    kerb = 0.6 * ((t >= 2.0) & (t < 2.2))
+    z = np.stack([0.02 * np.sin(2 * np.pi * 1.3 * t) + kerb, 0.015 * np.sin(2 * np.pi * 0.9 * t + 1),
                   0.02 * np.sin(2 * np.pi * 1.3 * (t - 0.27)), -0.01 * np.cos(2 * np.pi * 2.1 * t)], axis=1)
     path = tmp_path / "road.csv"
     path.write_text("time_s,z_fl_m,z_fr_m,z_rl_m,z_rr_m\n" + "".join(
@@ -425,6 +439,8 @@ def test_a_road_from_csv_drives_the_simulator(ros: Any, ros_domain_id: int, tmp_
         node = ros.node("csv_test")
         metrics: list[Any] = []
         road: list[Any] = []
+        diagnostics: list[Any] = []
+        node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 100)
         node.create_subscription(RunMetrics, "/csv/run_metrics", metrics.append, latched_qos(10))
         node.create_subscription(RoadExcitation, "/csv/road", road.append, stream_qos())
         alive = all_alive(sim)
@@ -442,7 +458,15 @@ def test_a_road_from_csv_drives_the_simulator(ros: Any, ros_domain_id: int, tmp_
         result, _, _ = _episode(ros, clients["episode"], SuspensionParams(), _settings())  # episodes read road_csv
         assert result.success, result.reason
         _assert_same_metrics(metrics[-1], result.metrics)
-        assert metrics[-1].rms_deflection_pooled_m > 1e-4  # the bumps moved the struts
+        assert metrics[-1].rms_deflection_pooled_m > 1e-4  # the waves moved the struts
+        assert sum(metrics[-1].bump_stop_contact_time_s) > 0.0  # the block put struts on their stops ...
+        ros.spin_until(lambda: alive() and any(
+            st.name == "/csv/simulator: bump stops" and st.level == b"\x01"
+            for a in diagnostics for st in a.status), WAIT_S, "a bump-stop WARN on /diagnostics")
+        status = next(st for a in diagnostics for st in a.status
+                      if st.name == "/csv/simulator: bump stops" and st.level == b"\x01")
+        values = {kv.key: int(kv.value) for kv in status.values}
+        assert sum(values.values()) > 0  # ... and that was reported
     finally:
         procs.close()
 
