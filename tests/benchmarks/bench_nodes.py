@@ -10,7 +10,7 @@ library-only ``minimize`` on the same road; prints both times, their ratio (targ
 and whether the two best designs are identical.
 
 ``live``: road node -> simulator at 1 kHz in real time for ``--seconds``; a subscriber in
-this process takes every ride state (raw, EventsExecutor) and prints the achieved rate
+this process takes every ride state (raw, with its DDS timestamps) and prints the achieved rate
 and the p50 / p99 / max deviation of the publish period (DDS source timestamps) and of
 the receive period from the nominal 1 ms.
 
@@ -123,7 +123,7 @@ def bench_paper(args: argparse.Namespace) -> None:
 
 def bench_live(args: argparse.Namespace) -> None:
     import rclpy
-    from rclpy.experimental import EventsExecutor
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
 
     from hp_msgs.msg import RideState
@@ -142,7 +142,7 @@ def bench_live(args: argparse.Namespace) -> None:
         received.append(info["received_timestamp"])
 
     node.create_subscription(RideState, "/bench_live/ride_state", on_state, stream_qos(), raw=True)
-    executor = EventsExecutor()
+    executor = SingleThreadedExecutor()  # the EventsExecutor does not pass MessageInfo (the DDS timestamps)
     executor.add_node(node)
     try:
         _spin_until(executor, lambda: node.count_publishers("/bench_live/ride_state") >= 1, WAIT_S, "the simulator")
@@ -155,7 +155,10 @@ def bench_live(args: argparse.Namespace) -> None:
         node.destroy_node()
         rclpy.try_shutdown()
     nominal_ms = 1.0 * args.decimation
-    for label, stamps in (("publish (source timestamps)", source), ("receive", received)):
+    skip = int(round(args.settle_s / (nominal_ms * 1e-3)))
+    print(f"the first {args.settle_s:g} s of ride states went out in {(source[skip] - source[0]) * 1e-9:.3f} s "
+          f"(a start-up lag caught up); the figures below leave that part out")
+    for label, stamps in (("publish (source timestamps)", source[skip:]), ("receive", received[skip:])):
         t = np.array(stamps, dtype=np.int64)
         span_s = (t[-1] - t[0]) * 1e-9
         dev_ms = np.abs(np.diff(t) * 1e-6 - nominal_ms)
@@ -232,6 +235,7 @@ def main(argv: list[str] | None = None) -> None:
     p = sub.add_parser("live")
     p.add_argument("--seconds", type=float, default=60.0)
     p.add_argument("--decimation", type=int, default=1)
+    p.add_argument("--settle-s", type=float, default=1.0, help="start of the stream left out of the figures [s]")
     p = sub.add_parser("scaling")
     p.add_argument("--designs", type=int, default=20)
     p.add_argument("--repeats", type=int, default=3)
