@@ -45,7 +45,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.action import ActionClient
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rcl_interfaces.msg import SetParametersResult
 
 from hp_msgs.action import RunEpisode
 from hp_msgs.msg import OptimizerProgress, RideState, RunMetrics, RunSettings

@@ -30,7 +30,7 @@ import yaml
 
 from hp_msgs.msg import ConstraintResult, RunMetrics, RunSettings, StrutParams, SuspensionParams
 
-from ..config import ConfigError, RoadConfig, RunConfig, SuspensionDesign, TwinConfig, VehicleParams, strut_design
+from ..config import ConfigError, RunConfig, SuspensionDesign, TwinConfig, VehicleParams, strut_design
 from ..constraints import ConstraintRow, constraint_rows, margins_from_rows, precharge_rows
 from ..metrics import RideMetrics
 

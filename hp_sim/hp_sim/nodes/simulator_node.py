@@ -56,7 +56,6 @@ the constraints of the last scored run plus the running pitch/roll maxima.
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 import threading
 import time
@@ -82,7 +81,7 @@ from hp_msgs.action import RunEpisode
 from hp_msgs.msg import RideState, RoadExcitation, RunMetrics
 from hp_msgs.srv import EvaluateBatch, GetSuspensionParams, SetSuspensionParams
 
-from ..bag.ride_codec import fill_ride_state, fill_road_excitation, road_sample, set_stamp
+from ..bag.ride_codec import fill_ride_state, fill_road_excitation, road_sample
 from ..config import (
     ISO8608_GQ_M3,
     TABLE2_BOUNDS,
