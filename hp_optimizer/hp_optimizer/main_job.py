@@ -146,8 +146,23 @@ class _Monitor:
             self.finished.add(msg.algorithm)
         if final or time.monotonic() - self._last_print > 1.0:
             self._last_print = time.monotonic()
-            print(f"  {msg.algorithm.upper():4s} generation {msg.generation:3d}  evaluations {msg.evaluations:5d}/{msg.budget}"
-                  f"  best fitness {msg.best_fitness:.6f}  elapsed {elapsed:5.0f} s  time left ~{left:4.0f} s", flush=True)
+            self._line(msg.algorithm, msg.generation, msg.evaluations, msg.budget, msg.best_fitness, elapsed, left)
+
+    @staticmethod
+    def _line(algorithm, generation, evaluations, budget, best, elapsed, left) -> None:
+        print(f"  {algorithm.upper():4s} generation {generation:3d}  evaluations {evaluations:5d}/{budget}"
+              f"  best fitness {best:.6f}  elapsed {elapsed:5.0f} s  time left ~{left:4.0f} s", flush=True)
+
+    def final_line(self, result: dict) -> None:
+        """The last progress line from the optimiser's result when its topic was missed
+        (a run so short that it ended before discovery matched us)."""
+        if result["algorithm"] in self.finished:
+            return
+        self.finished.add(result["algorithm"])
+        done = self._done_before + result["evaluations"]
+        elapsed = time.monotonic() - self._started
+        self._line(result["algorithm"], result["generations"], result["evaluations"], result["budget"],
+                   result["best"]["fitness"], elapsed, elapsed / done * (self._total - done))
 
     def spin_while(self, alive) -> None:
         while alive():
@@ -228,6 +243,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise RuntimeError(f"the {algo} optimiser failed (exit {code}); see {run_dir / 'logs'}")
             r = json.loads((out / "result.json").read_text())
             results["algorithms"][algo] = r
+            monitor.final_line(r)
             monitor.algorithm_finished(r["evaluations"])
         winner = min(results["algorithms"], key=lambda a: results["algorithms"][a]["best"]["fitness"])
         best = results["algorithms"][winner]["best"]
