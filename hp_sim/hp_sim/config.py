@@ -142,11 +142,6 @@ class VehicleParams(_Config):
     def half_track_m(self) -> float:
         return 0.5 * self.track_width_m
 
-    @property
-    def axle_delay_s_per_m_s(self) -> float:
-        """Front-to-rear delay times speed (the wheelbase), for the road generator."""
-        return self.wheelbase_m
-
     def static_strut_load_n(self) -> tuple[float, float, float, float]:
         """Sprung weight carried by each strut at rest, FL FR RL RR (N)."""
         w = self.sprung_mass_kg * self.gravity_m_s2 / (2.0 * self.wheelbase_m)
