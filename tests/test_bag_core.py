@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bag_support import complete_chunk_messages
 import yaml
 from mcap.reader import make_reader
-from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -380,19 +380,6 @@ def test_writer_rejects_bad_arguments(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------------------ recovery, damage
-def _messages_in_complete_chunks(path: Path) -> list[bytes]:
-    """Independent count: payloads of the chunks a stream reader gets through before the cut."""
-    out: list[bytes] = []
-    with path.open("rb") as fh:
-        try:
-            for record in StreamReader(fh, validate_crcs=True).records:
-                if type(record).__name__ == "Message":
-                    out.append(bytes(record.data))
-        except Exception:  # the stream ends inside a record: that is where the writer died
-            pass
-    return out
-
-
 def test_recover_saves_every_completed_chunk(cdr: Cdr, tmp_path: Path) -> None:
     rows = random_rows(1500, seed=11)
     msgs = [cdr.ride_state(row, k, k, SL) for k, row in enumerate(rows)]
@@ -407,7 +394,7 @@ def test_recover_saves_every_completed_chunk(cdr: Cdr, tmp_path: Path) -> None:
     died = tmp_path / "died.mcap"
     shutil.copyfile(live, died)  # the file as a killed writer leaves it (writes are unbuffered)
     w.finish()
-    expected = _messages_in_complete_chunks(died)
+    expected = complete_chunk_messages(died)
     assert len(expected) >= 1000 and expected == msgs[: len(expected)]
     with pytest.raises(BagError, match="hp-recover"):
         BagReader(died)

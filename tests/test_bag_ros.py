@@ -21,9 +21,9 @@ from typing import Any, Sequence
 
 import numpy as np
 import pytest
+from bag_support import complete_chunk_messages
 import yaml
 from mcap.reader import make_reader
-from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
@@ -115,19 +115,6 @@ def by_topic(path: Path) -> dict[str, list[tuple[int, int, bytes]]]:
     with BagReader(path) as r:
         for m in r.messages():
             out.setdefault(m.topic, []).append((m.log_time_ns, m.publish_time_ns, m.data))
-    return out
-
-
-def complete_chunk_messages(path: Path) -> list[bytes]:
-    """Payloads in the complete chunks of a (possibly unfinished) file, by a stream reader."""
-    out: list[bytes] = []
-    with path.open("rb") as fh:
-        try:
-            for record in StreamReader(fh, validate_crcs=True).records:
-                if type(record).__name__ == "Message":
-                    out.append(bytes(record.data))
-        except Exception:  # the stream stops inside the chunk that was being written
-            pass
     return out
 
 
