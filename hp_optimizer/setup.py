@@ -6,7 +6,7 @@ PACKAGE = "hp_optimizer"
 
 setup(
     name=PACKAGE,
-    version="0.1.0",
+    version="0.2.0",
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
@@ -16,15 +16,11 @@ setup(
     zip_safe=True,
     maintainer="hp-twin maintainers",
     maintainer_email="maintainers@users.noreply.hptwin.example",
-    description="KOA, GA, PSO and GWO optimisers for the hp-twin suspension study.",
+    description="Optimiser core of hp-twin: KOA, GA, PSO, GWO behind one ask/tell protocol (no ROS).",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            # `ros2 run hp_optimizer optimizer`: the thin rclpy adapter over the optimisers.
-            "optimizer = hp_optimizer.nodes.optimizer_node:main",
-            # the main job (`hp-twin main`) and the report over any log of the twin's topics
-            "hp-main-job = hp_optimizer.main_job:main",
-            "hp-report = hp_optimizer.analysis:main",
+            # the library study (every algorithm over several seeds, no ROS)
             "hp-study = hp_optimizer.study:main",
         ],
     },

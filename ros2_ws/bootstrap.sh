@@ -5,7 +5,8 @@
 #              cmake, make and a C/C++ compiler)
 #   2. venv    create ros2_ws/.venv and pip-install ros2_ws/requirements.txt (pinned)
 #   3. fixup   rewrite the wheels' build-machine paths in <venv>/share/*/cmake/*.cmake
-#   4. build   colcon build --symlink-install of ros2_ws/src (hp_msgs, hp_sim, hp_optimizer)
+#   4. build   colcon build --symlink-install of ros2_ws/src (hp_msgs, hp_sim, hp_optimizer,
+#              hp_bag, hp_ros, hp_bringup)
 #   5. env     write ros2_ws/env.sh (source it to get the venv + ROS 2 environment)
 #
 # Idempotent: steps 2 and 4 are skipped when the stamp of their inputs is unchanged, so a
@@ -79,7 +80,7 @@ hash_files() {
     local f
     for f in "$@"; do
         printf '%s\n' "${f#"$REPO"/}"
-        if [[ -L "$f" ]]; then readlink "$f"; else cat "$f"; fi
+        if [[ -L "$f" ]]; then readlink "$f"; elif [[ -d "$f" ]]; then echo "(directory)"; else cat "$f"; fi
     done | sha256sum | cut -d' ' -f1
 }
 
@@ -165,19 +166,22 @@ if (( ${#leaky[@]} > 0 )); then
 fi
 
 # ---------------------------------------------------------------- 4. colcon build
+# The ament_python packages (paths from the repository root), in dependency order.
+PYTHON_PACKAGES=(hp_sim hp_optimizer ros2_ws/src/hp_bag ros2_ws/src/hp_ros ros2_ws/src/hp_bringup)
 build_inputs=()
 mapfile -t build_inputs < <(
     cd "$REPO" && {
         find hp_msgs -type f ! -path '*/__pycache__/*'
-        for pkg in hp_sim hp_optimizer; do
-            printf '%s\n' "$pkg/package.xml" "$pkg/setup.py" "$pkg/setup.cfg" "$pkg/resource/$pkg"
+        for pkg in "${PYTHON_PACKAGES[@]}"; do
+            name="$(basename "$pkg")"
+            printf '%s\n' "$pkg/package.xml" "$pkg/setup.py" "$pkg/setup.cfg" "$pkg/resource/$name"
         done
         find ros2_ws/src -maxdepth 1 -mindepth 1
     } | LC_ALL=C sort | sed "s|^|$REPO/|"
 )
 # The python packages are symlink-installed, so their files' contents need no rebuild, but
 # a file added or removed (a data file that setup.py installs, say) does: hash their names.
-python_tree="$(cd "$REPO" && find hp_sim hp_optimizer \( -name __pycache__ -o -name '*.egg-info' \) -prune \
+python_tree="$(cd "$REPO" && find "${PYTHON_PACKAGES[@]}" \( -name __pycache__ -o -name '*.egg-info' \) -prune \
     -o -type f ! -name '*.pyc' -print | LC_ALL=C sort | sha256sum | cut -d' ' -f1)"
 build_key="$(hash_files "${build_inputs[@]}" "$WS/bootstrap.sh" "$PIP_STAMP")-$python_tree"
 if [[ -f "$WS/install/setup.bash" ]] && stamp_current "$BUILD_STAMP" "$build_key"; then

@@ -177,18 +177,6 @@ def hp_msgs_type_names() -> list[str]:
     return names
 
 
-def import_message_class(type_name: str) -> Any:
-    """The rclpy class of ``pkg/msg/Type`` or of a part ``pkg/srv/Name_Request`` etc."""
-    import importlib
-
-    package, namespace, name = type_name.split("/")
-    module = importlib.import_module(f"{package}.{namespace}")
-    if namespace == "msg":
-        return getattr(module, name)
-    stem, _, part = name.rpartition("_")
-    return getattr(getattr(module, stem), part)
-
-
 def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
     """A test taking ``hp_msgs_type`` runs once per hp_msgs message type (by name)."""
     if "hp_msgs_type" in metafunc.fixturenames:
@@ -199,4 +187,6 @@ def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
 @pytest.fixture
 def hp_msgs_class(hp_msgs_type: str) -> Any:
     """The generated rclpy class of the parametrised ``hp_msgs_type``."""
-    return import_message_class(hp_msgs_type)
+    from hp_bag.messages import message_class
+
+    return message_class(hp_msgs_type)

@@ -12,6 +12,7 @@ import signal
 import subprocess
 import threading
 import time
+import tomllib
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -19,6 +20,21 @@ import pytest
 
 #: Bound of every wait for discovery, start-up and replies on a loaded 2-core machine [s].
 WAIT_S = 60.0
+REPO = Path(__file__).resolve().parents[1]
+
+
+def source_roots() -> list[Path]:
+    """The source roots of the workspace's Python packages: pyproject.toml's pytest pythonpath."""
+    config = tomllib.loads((REPO / "pyproject.toml").read_text())
+    return [REPO / p for p in config["tool"]["pytest"]["ini_options"]["pythonpath"]]
+
+
+def source_env(env: dict[str, str]) -> dict[str, str]:
+    """A copy of ``env`` whose PYTHONPATH puts the source tree first (child processes then
+    import the code under test, as pytest does)."""
+    out = dict(env)
+    out["PYTHONPATH"] = os.pathsep.join([*map(str, source_roots()), env.get("PYTHONPATH", "")])
+    return out
 
 
 def executable(package: str, name: str) -> str:

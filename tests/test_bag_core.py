@@ -1,4 +1,4 @@
-"""MCAP bag writer, reader, recovery and offline scoring without ROS (hp_sim.bag).
+"""MCAP bag writer, reader, recovery and offline scoring without ROS (hp_bag).
 
 Message bytes come from an independent CDR serialiser (rosbags) over the repository's own
 hp_msgs definitions, so nothing here needs rclpy or a built workspace. Checked: the files
@@ -21,26 +21,28 @@ from pathlib import Path
 import numpy as np
 import pytest
 from bag_support import complete_chunk_messages
+from nodes_support import source_env
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from hp_sim.bag import reader as reader_module
-from hp_sim.bag.qos import INFINITE_NS, QosError, QosProfile, adapt_to_offers, parse_offered_qos, qos_to_yaml
-from hp_sim.bag.reader import BagError, BagReader, check_mcap_file, count_ride_runs, read_ride_signals, read_road_profile
-from hp_sim.bag.recover import recover_bag, recover_file
-from hp_sim.bag.ride_codec import (
+from hp_ros.telemetry import ride_log as ride_log_module
+from hp_bag.qos import INFINITE_NS, QosError, QosProfile, adapt_to_offers, parse_offered_qos, qos_to_yaml
+from hp_bag.reader import BagError, BagReader, check_mcap_file
+from hp_ros.telemetry.ride_log import count_ride_runs, read_ride_signals, read_road_profile, read_run_config
+from hp_bag.recover import recover_bag, recover_file
+from hp_ros.telemetry.ride_codec import (
     RIDE_STATE_CORNER_ARRAYS,
     RIDE_STATE_SCALARS,
     fill_ride_state,
     fill_road_excitation,
     ride_state_row,
 )
-from hp_sim.bag.run_config import RUN_CONFIG_RECORD, parse_run_config, run_config_metadata
-from hp_sim.bag.score import score_bag
-from hp_sim.bag.writer import BagWriter, BagWriterError
+from hp_ros.telemetry.run_config import RUN_CONFIG_RECORD, parse_run_config, run_config_metadata
+from hp_ros.telemetry.score import score_bag
+from hp_bag.writer import BagWriter, BagWriterError
 from hp_sim.config import ConfigError, RoadConfig, RunConfig, SuspensionDesign, TwinConfig, VehicleParams
 from hp_sim.integrator import simulate
 from hp_sim.metrics import objective, ride_metrics
@@ -203,7 +205,7 @@ def test_bag_opens_in_rosbags_and_mcap_decoder_with_exact_payloads(cdr: Cdr, tmp
     rows = random_rows(300)
     offered = QosProfile("keep_last", 25, "best_effort", "transient_local")
     written: list[tuple[str, int, bytes]] = []
-    with BagWriter(bag, run_config={"seed": "5"}) as w:
+    with BagWriter(bag, metadata={RUN_CONFIG_RECORD: {"seed": "5"}}) as w:
         ride = add_ride_topic(w, qos=[offered])
         chat = w.add_topic("/chatter", "std_msgs/msg/String", [QosProfile()], schema_text="string data\n", type_hash="")
         for k, row in enumerate(rows):
@@ -253,7 +255,7 @@ def test_bag_opens_in_rosbags_and_mcap_decoder_with_exact_payloads(cdr: Cdr, tmp
     with BagReader(bag) as r:  # and our own reader
         assert [(m.topic, m.log_time_ns, m.data) for m in r.messages()] == written
         assert r.start_ns == written[0][1] and r.end_ns == written[-1][1]
-        assert r.run_config().seed == 5
+        assert read_run_config(r).seed == 5
 
 
 def test_split_by_size_and_by_duration(cdr: Cdr, tmp_path: Path) -> None:
@@ -261,7 +263,7 @@ def test_split_by_size_and_by_duration(cdr: Cdr, tmp_path: Path) -> None:
     msgs = [cdr.ride_state(row, k, k * 1_000_000, SL) for k, row in enumerate(rows)]
     for name, kwargs in (("by_size", {"max_file_bytes": 30_000}), ("by_time", {"max_file_duration_s": 0.5})):
         bag = tmp_path / name
-        with BagWriter(bag, chunk_size_bytes=16 * 1024, run_config={"seed": "1"}, **kwargs) as w:
+        with BagWriter(bag, chunk_size_bytes=16 * 1024, metadata={RUN_CONFIG_RECORD: {"seed": "1"}}, **kwargs) as w:
             tid = add_ride_topic(w)
             for k, data in enumerate(msgs):
                 w.write(tid, data, k * 1_000_000)
@@ -272,7 +274,7 @@ def test_split_by_size_and_by_duration(cdr: Cdr, tmp_path: Path) -> None:
         for i, f in enumerate(meta["files"]):
             check_mcap_file(bag / f["path"])
             with BagReader(bag / f["path"]) as r:  # every file stands alone, with the run config
-                assert r.message_count == f["message_count"] and r.run_config().seed == 1
+                assert r.message_count == f["message_count"] and read_run_config(r).seed == 1
             if name == "by_time":
                 assert f["duration"]["nanoseconds"] < 500_000_000
             else:  # a file is closed at the first chunk boundary past the limit
@@ -285,12 +287,12 @@ def test_split_by_size_and_by_duration(cdr: Cdr, tmp_path: Path) -> None:
 def test_vectorised_ride_state_decode_equals_generic_decoder(cdr: Cdr, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     rows = random_rows(400, seed=7)
     cfg = TwinConfig()
-    with BagWriter(tmp_path / "b", run_config=run_config_metadata(cfg)) as w:
+    with BagWriter(tmp_path / "b", metadata={RUN_CONFIG_RECORD: run_config_metadata(cfg)}) as w:
         tid = add_ride_topic(w)
         for k, row in enumerate(rows):  # frame ids of several lengths -> several CDR layouts
             w.write(tid, cdr.ride_state(row, k, 7 * k + 3, SL, frame_id="base_link" + "x" * (k % 5)), k)
     fast = read_ride_signals(tmp_path / "b")
-    monkeypatch.setattr(reader_module, "_decode_fixed", lambda *a: None)
+    monkeypatch.setattr(ride_log_module, "decode_fixed", lambda *a: None)
     slow = read_ride_signals(tmp_path / "b")
     assert np.array_equal(fast.signals.data, slow.signals.data)
     assert np.array_equal(fast.stamp_ns, slow.stamp_ns) and np.array_equal(fast.stamp_ns, 7 * np.arange(400) + 3)
@@ -302,7 +304,7 @@ def test_missing_repeated_and_reordered_samples_are_reported(cdr: Cdr, tmp_path:
     order = [1, 2, 3, 5, 4, 6, 6, 9, 10]  # 0, 7, 8 missing; 6 twice; 5/4 swapped
     rows = random_rows(11)
     cfg = TwinConfig(run=RunConfig(duration_s=0.011, warmup_s=0.0))
-    with BagWriter(tmp_path / "b", run_config=run_config_metadata(cfg)) as w:
+    with BagWriter(tmp_path / "b", metadata={RUN_CONFIG_RECORD: run_config_metadata(cfg)}) as w:
         tid = add_ride_topic(w)
         for t, k in enumerate(order):
             w.write(tid, cdr.ride_state(rows[k], k, k * 1_000_000, SL), t)
@@ -319,7 +321,7 @@ def test_successive_runs_on_one_topic_are_read_one_by_one(cdr: Cdr, tmp_path: Pa
     rows = random_rows(30, seed=5)
     cfg = TwinConfig(run=RunConfig(duration_s=0.01, warmup_s=0.0))
     lengths = (10, 10, 7)  # three episodes recorded one after the other, each from sample 0
-    with BagWriter(tmp_path / "b", run_config=run_config_metadata(cfg)) as w:
+    with BagWriter(tmp_path / "b", metadata={RUN_CONFIG_RECORD: run_config_metadata(cfg)}) as w:
         tid = add_ride_topic(w)
         t = 0
         for r, n in enumerate(lengths):
@@ -328,7 +330,7 @@ def test_successive_runs_on_one_topic_are_read_one_by_one(cdr: Cdr, tmp_path: Pa
                 t += 1
     for fast in (True, False):
         if not fast:
-            monkeypatch.setattr(reader_module, "_decode_fixed", lambda *a: None)
+            monkeypatch.setattr(ride_log_module, "decode_fixed", lambda *a: None)
         assert count_ride_runs(tmp_path / "b") == 3
         for r, n in enumerate(lengths):
             log = read_ride_signals(tmp_path / "b", run=r)
@@ -383,7 +385,7 @@ def test_writer_rejects_bad_arguments(tmp_path: Path) -> None:
 def test_recover_saves_every_completed_chunk(cdr: Cdr, tmp_path: Path) -> None:
     rows = random_rows(1500, seed=11)
     msgs = [cdr.ride_state(row, k, k, SL) for k, row in enumerate(rows)]
-    w = BagWriter(tmp_path / "live", chunk_size_bytes=32 * 1024, run_config={"seed": "9"})
+    w = BagWriter(tmp_path / "live", chunk_size_bytes=32 * 1024, metadata={RUN_CONFIG_RECORD: {"seed": "9"}})
     tid = add_ride_topic(w)
     for k, data in enumerate(msgs[:1000]):
         w.write(tid, data, k)
@@ -403,7 +405,7 @@ def test_recover_saves_every_completed_chunk(cdr: Cdr, tmp_path: Path) -> None:
     assert (result.messages, result.finished) == (len(expected), False)
     with BagReader(tmp_path / "saved.mcap") as r:
         assert [m.data for m in r.messages()] == expected
-        assert r.run_config().seed == 9
+        assert read_run_config(r).seed == 9
     with AnyReader([tmp_path / "saved.mcap"]) as r:
         assert [bytes(raw) for _, _, raw in r.messages()] == expected
 
@@ -434,7 +436,7 @@ def scored_bag(tmp_path_factory: pytest.TempPathFactory, cdr: Cdr) -> tuple[Path
     metrics = ride_metrics(sig, cfg.vehicle, cfg.strut, cfg.run)
     bag = tmp_path_factory.mktemp("score") / "run"
     sl = cfg.vehicle.static_strut_load_n()
-    with BagWriter(bag, run_config=run_config_metadata(cfg, seed=0)) as w:
+    with BagWriter(bag, metadata={RUN_CONFIG_RECORD: run_config_metadata(cfg, seed=0)}) as w:
         run = add_ride_topic(w, "/ride_state")
         base = add_ride_topic(w, "/baseline/ride_state")
         for k in range(sig.data.shape[1]):
@@ -466,8 +468,7 @@ def test_score_equals_the_simulator_metrics(scored_bag) -> None:
 
 
 def _run_cli(module: str, *args: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO / "hp_sim"), str(REPO / "hp_optimizer"), env.get("PYTHONPATH", "")])
+    env = source_env(dict(os.environ))
     return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, env=env, timeout=60)
 
 
@@ -497,7 +498,7 @@ def test_damaged_or_truncated_logs_are_refused_with_one_line(scored_bag, tmp_pat
         with pytest.raises(BagError):
             BagReader(path)
     for name in ("truncated", "flipped chunk byte", "flipped summary byte", "not mcap"):  # the command line
-        res = _run_cli("hp_sim.bag.score", str(cases[name]), "--topic", "/ride_state")
+        res = _run_cli("hp_ros.telemetry.score", str(cases[name]), "--topic", "/ride_state")
         lines = res.stderr.strip().splitlines()
         assert res.returncode == 2 and res.stdout == "", name
         assert len(lines) == 1 and lines[0].startswith("hp-score: error: ") and "Traceback" not in res.stderr, (name, res.stderr)
@@ -505,11 +506,11 @@ def test_damaged_or_truncated_logs_are_refused_with_one_line(scored_bag, tmp_pat
     bad_dir = tmp_path / "bad_dir"
     shutil.copytree(bag, bad_dir)
     (bad_dir / "run_0.mcap").write_bytes(cases["flipped chunk byte"].read_bytes())
-    res = _run_cli("hp_sim.bag.score", str(bad_dir), "--topic", "/ride_state")
+    res = _run_cli("hp_ros.telemetry.score", str(bad_dir), "--topic", "/ride_state")
     assert res.returncode == 2 and "damaged" in res.stderr and len(res.stderr.strip().splitlines()) == 1
     (bad_dir / "run_0.mcap").unlink()
-    res = _run_cli("hp_sim.bag.score", str(bad_dir))
+    res = _run_cli("hp_ros.telemetry.score", str(bad_dir))
     assert res.returncode == 2 and "do not exist" in res.stderr
-    ok = _run_cli("hp_sim.bag.score", str(bag), "--topic", "/ride_state", "--baseline-topic", "/baseline/ride_state")
+    ok = _run_cli("hp_ros.telemetry.score", str(bag), "--topic", "/ride_state", "--baseline-topic", "/baseline/ride_state")
     assert ok.returncode == 0, ok.stderr
     assert_rel(json.loads(ok.stdout)["objective"], objective(scored_bag[2], scored_bag[3])[0])

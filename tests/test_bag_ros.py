@@ -23,14 +23,17 @@ from typing import Any, Sequence
 import numpy as np
 import pytest
 from bag_support import complete_chunk_messages
+from nodes_support import source_env
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
-from hp_sim.bag.qos import parse_offered_qos
-from hp_sim.bag.reader import BagReader, read_road_profile
-from hp_sim.bag.ride_codec import fill_road_excitation, ride_state_message
+from hp_bag.qos import parse_offered_qos
+from hp_bag.reader import BagReader
+from hp_ros.telemetry.ride_log import read_road_profile, read_run_config
+from hp_ros.telemetry.ride_codec import fill_road_excitation, ride_state_message
+from hp_ros.telemetry.run_config import RUN_CONFIG_RECORD, run_config_metadata
 from hp_sim.config import RunConfig, SuspensionDesign, TwinConfig
 from hp_sim.integrator import simulate
 from hp_sim.metrics import objective, ride_metrics
@@ -39,18 +42,23 @@ from hp_sim.road import iso8608_road
 pytestmark = pytest.mark.ros
 
 REPO = Path(__file__).resolve().parents[1]
-SCRIPTS = REPO / "ros2_ws" / "install" / "hp_sim" / "lib" / "hp_sim"
 
 
 # ------------------------------------------------------------------------------ helpers
+def _script(name: str) -> str:
+    """A console script of the workspace by name (hp-record in hp_bag, hp-score in hp_ros)."""
+    found = sorted((REPO / "ros2_ws" / "install").glob(f"*/lib/*/{name}"))
+    assert len(found) == 1, f"console script {name}: found {found}"
+    return str(found[0])
+
+
 class Proc:
-    """A child process (hp_sim.bag module or console script) with its output in files."""
+    """A child process (hp_bag module or console script) with its output in files."""
 
     def __init__(self, ros: Any, tmp: Path, name: str, args: Sequence[str], script: bool = False) -> None:
-        env = dict(ros.env)
-        env["PYTHONPATH"] = os.pathsep.join([str(REPO / "hp_sim"), str(REPO / "hp_optimizer"), env.get("PYTHONPATH", "")])
+        env = source_env(ros.env)
         self.out, self.err = tmp / f"{name}.out", tmp / f"{name}.err"
-        cmd = [str(SCRIPTS / name.split(".")[0])] if script else [sys.executable, "-m", f"hp_sim.bag.{name.split('.')[0]}"]
+        cmd = [_script(name)] if script else [sys.executable, "-m", f"hp_bag.{name.split('.')[0]}"]
         with self.out.open("w") as o, self.err.open("w") as e:
             self.p = subprocess.Popen([*cmd, *args], stdout=o, stderr=e, env=env, cwd=tmp)
 
@@ -226,8 +234,8 @@ def test_an_exception_while_recording_still_finishes_the_bag(ros: Any, tmp_path:
 
     from hp_msgs.msg import RideState
 
-    from hp_sim.bag import recorder as recorder_module
-    from hp_sim.bag.writer import BagWriter
+    from hp_bag import recorder as recorder_module
+    from hp_bag.writer import BagWriter
 
     original = BagWriter.write
     calls = {"n": 0}
@@ -267,7 +275,7 @@ def test_sigkill_leaves_a_file_that_recover_repairs(ros: Any, tmp_path: Path) ->
     node = ros.node("bag_test_kill")
     pub = node.create_publisher(RideState, "/ride_state", reliable())
     rec = Proc(ros, tmp_path, "recorder", ["-o", "bag", "--chunk-size-kb", "16", "--chunk-interval-s", "0.2",
-                                           "--meta", "seed=4"])
+                                           "--meta", "hp_twin.run_config:seed=4"])
     wait_matched(ros, [pub], "the recorder to subscribe")
     payloads = ride_payloads(3000, seed=1)
     publish_all(ros, pub, payloads[:2900])
@@ -290,7 +298,7 @@ def test_sigkill_leaves_a_file_that_recover_repairs(ros: Any, tmp_path: Path) ->
         with AnyReader([source]) as r:
             assert [bytes(raw) for _, _, raw in r.messages()] == saved
     with BagReader(tmp_path / "bag") as r:
-        assert r.run_config().raw["seed"] == "4"
+        assert read_run_config(r).raw["seed"] == "4"
 
 
 def _record_live(ros: Any, tmp: Path, name: str, seconds: float) -> tuple[Path, dict]:
@@ -379,7 +387,8 @@ def test_scoring_a_recorded_run_and_replaying_its_road(ros: Any, tmp_path: Path)
     from rclpy.serialization import serialize_message
 
     cfg = TwinConfig(run=RunConfig(duration_s=2.5, warmup_s=0.5))
-    (tmp_path / "twin.yaml").write_text(yaml.safe_dump(cfg.to_dict()))
+    record = run_config_metadata(cfg, seed=0)
+    (tmp_path / "run_config.yaml").write_text(yaml.safe_dump(record))
     road = iso8608_road(cfg.road, cfg.vehicle, cfg.run)
     design = SuspensionDesign.from_vector([7.0e6, 2.85e-3, 3.0e-3, 7.2e6, 2.31e-3, 3.69e-3])
     sig = simulate([design, cfg.design], road.elevation_m, cfg.vehicle, cfg.strut, cfg.run, full=True)
@@ -399,7 +408,7 @@ def test_scoring_a_recorded_run_and_replaying_its_road(ros: Any, tmp_path: Path)
     node = ros.node("bag_test_score")
     pubs = {t: node.create_publisher(c, t, reliable()) for t, c in
             (("/ride_state", RideState), ("/baseline/ride_state", RideState), ("/road", RoadExcitation))}
-    rec = Proc(ros, tmp_path, "recorder", ["-o", "run", "--config", "twin.yaml", "--meta", "seed=0"])
+    rec = Proc(ros, tmp_path, "recorder", ["-o", "run", "--metadata", f"{RUN_CONFIG_RECORD}=run_config.yaml"])
     wait_matched(ros, list(pubs.values()), "the recorder to subscribe")
     publish_all(ros, pubs["/road"], roads)
     publish_all(ros, pubs["/ride_state"], states(0))
@@ -481,8 +490,8 @@ def test_player_selects_remaps_offsets_clocks_and_loops(ros: Any, tmp_path: Path
     from hp_msgs.msg import RideState
     from rosgraph_msgs.msg import Clock
 
-    from hp_sim.bag.player import Player, PlayOptions
-    from hp_sim.bag.writer import BagWriter
+    from hp_bag.player import Player, PlayOptions
+    from hp_bag.writer import BagWriter
 
     payloads = ride_payloads(100, seed=2)
     with BagWriter(tmp_path / "src") as w:  # /ride_state every 1 ms from t = 5 s, /other beside it
@@ -528,7 +537,7 @@ def test_player_selects_remaps_offsets_clocks_and_loops(ros: Any, tmp_path: Path
 
 
 def test_player_refuses_damaged_logs(ros: Any, tmp_path: Path) -> None:
-    from hp_sim.bag.writer import BagWriter
+    from hp_bag.writer import BagWriter
 
     with BagWriter(tmp_path / "ok") as w:
         tid = w.add_topic("/ride_state", "hp_msgs/msg/RideState")

@@ -20,7 +20,7 @@ def run_folder(tmp_path_factory, ros_domain_id):
 
     out = tmp_path_factory.mktemp("main") / "run"
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    cmd = [sys.executable, "-m", "hp_optimizer.main_job", "--out", str(out), "--population-size", "6",
+    cmd = [sys.executable, "-m", "hp_bringup.main_job", "--out", str(out), "--population-size", "6",
            "--generations", "3", "--duration-s", "4", "--robustness-seeds", "3"]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -47,7 +47,7 @@ def test_bag_opens_in_rosbags_and_holds_the_twin_topics(run_folder):
 
 def test_best_fitness_equals_the_one_rescored_from_the_bag(run_folder):
     from hp_optimizer.problem import fitness
-    from hp_sim.bag.reader import read_ride_signals
+    from hp_ros.telemetry.ride_log import read_ride_signals
     from hp_sim.config import TwinConfig, load_yaml
     from hp_sim.metrics import ride_metrics
 
@@ -90,7 +90,7 @@ def test_figures_are_valid_pngs_and_report_numbers_equal_the_json(run_folder):
 
 
 def test_report_command_reproduces_the_report_from_the_log_alone(run_folder, tmp_path):
-    from hp_optimizer.analysis import main
+    from hp_bringup.analysis import main
 
     assert main([str(run_folder / "bag"), "--topic", "/twin/episode/ride_state", "--robustness-seeds", "0",
                  "--out", str(tmp_path / "r")]) == 0

@@ -1,4 +1,4 @@
-"""Full ``ros2msg`` schema text (with dependencies) for MCAP, from hp_sim.bag.schema.
+"""Full ``ros2msg`` schema text (with dependencies) for MCAP, from hp_bag.schema.
 
 Checked two ways: against hand-built ament prefixes (pure Python, exact expected text), and
 for every hp_msgs type against the built workspace, cross-checked with the generated rclpy
@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 
-from hp_sim.bag.schema import (
+from hp_bag.schema import (
     DELIMITER,
     SchemaError,
     field_type_dependencies,

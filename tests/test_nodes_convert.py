@@ -111,7 +111,7 @@ ros = pytest.mark.ros
 
 @ros
 def test_design_messages_round_trip_and_bad_values_name_the_field() -> None:
-    from hp_sim.nodes.convert import design_from_msg, design_to_msg, params_unset
+    from hp_ros.convert import design_from_msg, design_to_msg, params_unset
 
     d = SuspensionDesign.from_vector([7.0e6, 2.85e-3, 3.0e-3, 7.2e6, 2.31e-3, 3.69e-3])
     msg = design_to_msg(d)
@@ -129,7 +129,7 @@ def test_design_messages_round_trip_and_bad_values_name_the_field() -> None:
 @ros
 def test_run_settings_fill_defaults_and_name_bad_fields() -> None:
     from hp_msgs.msg import RunSettings
-    from hp_sim.nodes.convert import config_to_settings, settings_to_config
+    from hp_ros.convert import config_to_settings, settings_to_config
 
     base = TwinConfig.default("realistic")
     c = settings_to_config(RunSettings(), base)  # all "default"
@@ -150,7 +150,7 @@ def test_run_metrics_messages_give_back_the_same_metrics_and_fitness(scored: dic
     import dataclasses as dc
 
     from hp_optimizer.problem import fitness
-    from hp_sim.nodes.convert import is_simulated, metrics_from_msgs, metrics_to_msg, unsimulated_metrics_msg
+    from hp_ros.convert import is_simulated, metrics_from_msgs, metrics_to_msg, unsimulated_metrics_msg
 
     m, base, c, x = scored["metrics"], scored["baseline"], scored["config"], scored["x"]
     j = objective(m, base)
@@ -172,7 +172,7 @@ def test_run_metrics_messages_give_back_the_same_metrics_and_fitness(scored: dic
 def test_params_file_sets_the_six_simulator_parameters() -> None:
     import yaml
 
-    from hp_sim.nodes.convert import DESIGN_PARAMETERS, params_file_text
+    from hp_ros.convert import DESIGN_PARAMETERS, params_file_text
 
     d = SuspensionDesign.from_vector([7.0e6, 2.85e-3, 3.0e-3, 7.2e6, 2.31e-3, 3.69e-3])
     data = yaml.safe_load(params_file_text(d, comment="best of a run"))
@@ -182,7 +182,7 @@ def test_params_file_sets_the_six_simulator_parameters() -> None:
 
 @ros
 def test_imu_frames_follow_rep103() -> None:
-    from hp_sim.nodes.convert import body_angular_velocity, body_specific_force, rep103_attitude, rpy_quaternion
+    from hp_ros.convert import body_angular_velocity, body_specific_force, rep103_attitude, rpy_quaternion
 
     a, d = 2.8, 1.15
     for pitch, roll in ((0.02, 0.0), (0.0, -0.03), (-0.01, 0.025)):

@@ -18,7 +18,7 @@ from typing import Any
 import pytest
 import yaml
 
-from hp_sim.launch import Launcher, LaunchConfigError, NodeSpec, LaunchSpec, find_description, load_launch, node_command, parse_launch
+from hp_bringup.launch import Launcher, LaunchConfigError, NodeSpec, LaunchSpec, find_description, load_launch, node_command, parse_launch
 
 WAIT_S = 60.0
 
@@ -45,11 +45,11 @@ def _marked_processes(marker: str) -> list[int]:
 @pytest.mark.parametrize("bad, field", [
     ({"nodes": []}, "nodes"),
     ({"nodes": [{"name": "a", "package": "hp_sim"}]}, "nodes[0].executable"),
-    ({"nodes": [{"name": "a", "package": "hp_sim", "executable": "road", "colour": 1}]}, "nodes[0].colour"),
-    ({"nodes": [{"name": "a", "package": "hp_sim", "executable": "road", "remappings": 3}]}, "nodes[0].remappings"),
-    ({"nodes": [{"name": "a", "package": "hp_sim", "executable": "road", "required": "yes"}]}, "nodes[0].required"),
-    ({"nodes": [{"name": "a", "package": "hp_sim", "executable": "road", "namespace": "/x"},
-                {"name": "a", "package": "hp_sim", "executable": "road", "namespace": "x"}]}, "nodes[1]"),
+    ({"nodes": [{"name": "a", "package": "hp_ros", "executable": "road", "colour": 1}]}, "nodes[0].colour"),
+    ({"nodes": [{"name": "a", "package": "hp_ros", "executable": "road", "remappings": 3}]}, "nodes[0].remappings"),
+    ({"nodes": [{"name": "a", "package": "hp_ros", "executable": "road", "required": "yes"}]}, "nodes[0].required"),
+    ({"nodes": [{"name": "a", "package": "hp_ros", "executable": "road", "namespace": "/x"},
+                {"name": "a", "package": "hp_ros", "executable": "road", "namespace": "x"}]}, "nodes[1]"),
     ({"nodez": []}, "nodez"),
 ])
 def test_a_bad_description_is_rejected_naming_the_field(bad: dict, field: str) -> None:
@@ -61,8 +61,8 @@ def test_a_bad_description_is_rejected_naming_the_field(bad: dict, field: str) -
 def test_the_same_name_in_two_namespaces_is_allowed_and_values_are_expanded(monkeypatch: Any, tmp_path: Path) -> None:
     monkeypatch.setenv("HP_TEST_SEED", "11")
     spec = parse_launch({"nodes": [
-        {"name": "road", "package": "hp_sim", "executable": "road", "namespace": "/t1", "parameters": [{"seed": "${HP_TEST_SEED}"}]},
-        {"name": "road", "package": "hp_sim", "executable": "road", "namespace": "/t2", "parameters": [{"file": "p.yaml"}],
+        {"name": "road", "package": "hp_ros", "executable": "road", "namespace": "/t1", "parameters": [{"seed": "${HP_TEST_SEED}"}]},
+        {"name": "road", "package": "hp_ros", "executable": "road", "namespace": "/t2", "parameters": [{"file": "p.yaml"}],
          "remappings": ["road:=/shared/road"]},
     ]}, tmp_path)
     assert [n.fully_qualified_name for n in spec.nodes] == ["/t1/road", "/t2/road"]
@@ -112,7 +112,7 @@ def test_stop_escalates_from_sigint_to_sigterm_to_sigkill_and_leaves_no_orphans(
     wrapper = tmp_path / "stubborn"
     wrapper.write_text(f"#!/bin/sh\nexec {sys.executable} {script} \"$@\"\n")
     wrapper.chmod(0o755)
-    monkeypatch.setattr("hp_sim.launch.executable_path", lambda package, executable: wrapper)
+    monkeypatch.setattr("hp_bringup.launch.executable_path", lambda package, executable: wrapper)
     monkeypatch.setenv("HP_LAUNCH_TEST", marker)
     spec = LaunchSpec(nodes=(NodeSpec("soft", "x", "stubborn"), NodeSpec("hard", "x", "stubborn", args=("--ignore-term",))))
     out = io.StringIO()
@@ -141,7 +141,7 @@ def test_stop_escalates_from_sigint_to_sigterm_to_sigkill_and_leaves_no_orphans(
 def _launch(description: Path, env: dict[str, str], log_dir: Path) -> subprocess.Popen:
     from nodes_support import executable
 
-    return subprocess.Popen([executable("hp_sim", "hp-launch"), str(description), "--log-dir", str(log_dir),
+    return subprocess.Popen([executable("hp_bringup", "hp-launch"), str(description), "--log-dir", str(log_dir),
                              "--sigint-timeout", "15"], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, start_new_session=True)
 
@@ -159,9 +159,9 @@ def test_the_launcher_starts_and_stops_a_configuration_cleanly(ros: Any, tmp_pat
     marker = uuid.uuid4().hex
     description = tmp_path / "twin.yaml"
     description.write_text(yaml.safe_dump({"description": "test twin", "nodes": [
-        {"name": "road", "namespace": "/lt", "package": "hp_sim", "executable": "road",
+        {"name": "road", "namespace": "/lt", "package": "hp_ros", "executable": "road",
          "parameters": [{"duration_s": 2.0, "loop": True, "rate_factor": 2.0}]},
-        {"name": "simulator", "namespace": "/lt", "package": "hp_sim", "executable": "simulator",
+        {"name": "simulator", "namespace": "/lt", "package": "hp_ros", "executable": "simulator",
          "parameters": [{"duration_s": 2.0, "warmup_s": 0.5, "publish_decimation": 20}],
          "remappings": {"run_metrics": "/lt/metrics_remapped"}},
     ]}))
@@ -170,7 +170,7 @@ def test_the_launcher_starts_and_stops_a_configuration_cleanly(ros: Any, tmp_pat
     lines, reader = _collect(process)
     try:
         from hp_msgs.msg import RunMetrics
-        from hp_sim.nodes.common import latched_qos
+        from hp_ros.common import latched_qos
 
         node = ros.node("launch_watch")
         metrics: list[Any] = []
@@ -196,8 +196,8 @@ def test_the_launcher_exits_non_zero_when_a_node_fails(ros: Any, tmp_path: Path)
     marker = uuid.uuid4().hex
     description = tmp_path / "broken.yaml"
     description.write_text(yaml.safe_dump({"nodes": [
-        {"name": "road", "namespace": "/lf", "package": "hp_sim", "executable": "road"},
-        {"name": "simulator", "namespace": "/lf", "package": "hp_sim", "executable": "simulator",
+        {"name": "road", "namespace": "/lf", "package": "hp_ros", "executable": "road"},
+        {"name": "simulator", "namespace": "/lf", "package": "hp_ros", "executable": "simulator",
          "parameters": [{"duration_s": 2.0, "warmup_s": 3.0}]},  # warm-up longer than the run: refused
     ]}))
     process = _launch(description, dict(ros.env, HP_LAUNCH_TEST=marker), tmp_path / "logs")
@@ -223,9 +223,9 @@ def test_nodes_exit_cleanly_on_sigterm(ros: Any) -> None:
 
     procs = Processes(ros.env)
     try:
-        nodes = [procs.start("hp_sim", "simulator", "-r", "__ns:=/term"),
-                 procs.start("hp_sim", "road", "-r", "__ns:=/term", "-p", "loop:=true", "-p", "duration_s:=1.0"),
-                 procs.start("hp_optimizer", "optimizer", "-r", "__ns:=/term", "-p", "simulator_filter:=^/nothing/")]
+        nodes = [procs.start("hp_ros", "simulator", "-r", "__ns:=/term"),
+                 procs.start("hp_ros", "road", "-r", "__ns:=/term", "-p", "loop:=true", "-p", "duration_s:=1.0"),
+                 procs.start("hp_ros", "optimizer", "-r", "__ns:=/term", "-p", "simulator_filter:=^/nothing/")]
         node = ros.node("term_watch")
         alive = all_alive(*nodes)
         ros.spin_until(lambda: alive() and node.count_publishers("/term/ride_state") >= 1

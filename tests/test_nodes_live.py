@@ -31,11 +31,11 @@ def twin(ros_domain_id: int) -> Any:
     env.pop("ROS_STATIC_PEERS", None)
     procs = Processes(env)
     run = ["-p", f"duration_s:={DURATION_S}", "-p", f"warmup_s:={WARMUP_S}"]
-    sim = procs.start("hp_sim", "simulator", "-r", "__ns:=/twin", *run, "-p", f"publish_decimation:={DECIMATION}",
+    sim = procs.start("hp_ros", "simulator", "-r", "__ns:=/twin", *run, "-p", f"publish_decimation:={DECIMATION}",
                       "-p", "diagnostics_period_s:=0.25", "-p", "episode_chunk_s:=0.1")
-    wide = procs.start("hp_sim", "simulator", "-r", "__ns:=/wide", *run, "-p", "enforce_table2:=false",
+    wide = procs.start("hp_ros", "simulator", "-r", "__ns:=/wide", *run, "-p", "enforce_table2:=false",
                        "-p", "publish_clock:=false")
-    road = procs.start("hp_sim", "road", "-r", "__ns:=/twin", "-p", f"duration_s:={DURATION_S}", "-p", f"seed:={SEED}",
+    road = procs.start("hp_ros", "road", "-r", "__ns:=/twin", "-p", f"duration_s:={DURATION_S}", "-p", f"seed:={SEED}",
                        "-p", "rate_factor:=3.0", "-p", "autostart:=false",
                        "-p", "wait_for_subscribers:=2")  # the simulator and the test's Listener
     try:
@@ -53,7 +53,7 @@ class Listener:
         from sensor_msgs.msg import Imu
 
         from hp_msgs.msg import RideState, RoadExcitation, RunMetrics
-        from hp_sim.nodes.common import latched_qos, stream_qos
+        from hp_ros.common import latched_qos, stream_qos
 
         self.node = ros.node("live_test")
         self.states: list[Any] = []
@@ -107,7 +107,7 @@ def _settings(**changes: Any) -> Any:
 
 def _design_msg(x: Any) -> Any:
     from hp_sim.config import SuspensionDesign
-    from hp_sim.nodes.convert import design_to_msg
+    from hp_ros.convert import design_to_msg
 
     return design_to_msg(SuspensionDesign.from_vector(x))
 
@@ -151,7 +151,7 @@ def _episode(ros: Any, client: Any, params: Any, settings: Any, cancel_after_fee
 
 
 def _assert_same_metrics(a: Any, b: Any, rel: float = 1e-9) -> None:
-    from hp_sim.nodes.convert import METRIC_FIELDS
+    from hp_ros.convert import METRIC_FIELDS
 
     for name in (*METRIC_FIELDS, "objective"):
         x, y = np.atleast_1d(getattr(a, name)), np.atleast_1d(getattr(b, name))
@@ -322,7 +322,7 @@ def test_every_kind_of_bad_request_is_rejected_and_leaves_state_unchanged(ros: A
 
     from hp_msgs.srv import GetSuspensionParams, SetSuspensionParams
     from hp_sim.config import SuspensionDesign
-    from hp_sim.nodes.convert import DESIGN_PARAMETERS
+    from hp_ros.convert import DESIGN_PARAMETERS
 
     node = ros.node("bad_requests")
     clients = _clients(ros, node, "/twin")
@@ -389,7 +389,7 @@ def test_episode_feedback_telemetry_and_cancel(ros: Any, twin: Any) -> None:
     from action_msgs.msg import GoalStatus
 
     from hp_msgs.msg import RideState, SuspensionParams
-    from hp_sim.nodes.common import stream_qos
+    from hp_ros.common import stream_qos
 
     node = ros.node("cancel_test")
     clients = _clients(ros, node, "/twin")
@@ -417,7 +417,7 @@ def test_a_road_from_csv_drives_the_simulator(ros: Any, ros_domain_id: int, tmp_
 
     from hp_msgs.msg import RoadExcitation, RunMetrics, SuspensionParams
     from hp_sim.config import RunConfig
-    from hp_sim.nodes.common import latched_qos, stream_qos
+    from hp_ros.common import latched_qos, stream_qos
     from hp_sim.road import load_road_csv
 
     # a road of waves, coarser than the integrator grid (linearly resampled), with a 0.6 m
@@ -434,7 +434,7 @@ def test_a_road_from_csv_drives_the_simulator(ros: Any, ros_domain_id: int, tmp_
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     procs = Processes(env)
     try:
-        sim = procs.start("hp_sim", "simulator", "-r", "__ns:=/csv", "-p", f"duration_s:={DURATION_S}",
+        sim = procs.start("hp_ros", "simulator", "-r", "__ns:=/csv", "-p", f"duration_s:={DURATION_S}",
                           "-p", f"warmup_s:={WARMUP_S}", "-p", f"road_csv:={path}", "-p", "publish_clock:=false")
         node = ros.node("csv_test")
         metrics: list[Any] = []
@@ -446,7 +446,7 @@ def test_a_road_from_csv_drives_the_simulator(ros: Any, ros_domain_id: int, tmp_
         alive = all_alive(sim)
         ros.spin_until(lambda: alive() and node.count_subscribers("/csv/road") >= 1, WAIT_S, "the simulator's road subscription")
         # the road node starts once both the simulator and this test subscribe
-        road_node = procs.start("hp_sim", "road", "-r", "__ns:=/csv", "-p", "source:=csv", "-p", f"csv_path:={path}",
+        road_node = procs.start("hp_ros", "road", "-r", "__ns:=/csv", "-p", "source:=csv", "-p", f"csv_path:={path}",
                                 "-p", f"duration_s:={DURATION_S}", "-p", "rate_factor:=3.0", "-p", "wait_for_subscribers:=2")
         alive = all_alive(sim, road_node)
         ros.spin_until(lambda: alive() and metrics and len(road) >= N_STEPS + 1, WAIT_S, "the CSV road's live run")
@@ -473,7 +473,7 @@ def test_a_road_from_csv_drives_the_simulator(ros: Any, ros_domain_id: int, tmp_
 
 def _road_samples(n: int, period_s: float = STEP_S) -> list[Any]:
     from hp_msgs.msg import RoadExcitation
-    from hp_sim.bag.ride_codec import fill_road_excitation
+    from hp_ros.telemetry.ride_codec import fill_road_excitation
 
     z = 0.01 * np.sin(np.arange(n)[:, None] * 0.05 + np.arange(4)[None, :])
     return [fill_road_excitation(RoadExcitation(), z[k], np.zeros(4), sample_index=k, stamp_ns=k * 1_000_000,
@@ -484,7 +484,7 @@ def test_a_lost_road_sample_stops_the_live_run_and_is_reported(ros: Any, twin: A
     from diagnostic_msgs.msg import DiagnosticArray
 
     from hp_msgs.msg import RoadExcitation
-    from hp_sim.nodes.common import stream_qos
+    from hp_ros.common import stream_qos
 
     node = ros.node("gap_test")
     diagnostics: list[Any] = []
@@ -509,12 +509,12 @@ def test_a_lost_road_sample_stops_the_live_run_and_is_reported(ros: Any, twin: A
 
 def test_the_road_node_relays_a_replayed_road_topic_in_order(ros: Any, ros_domain_id: int) -> None:
     from hp_msgs.msg import RoadExcitation
-    from hp_sim.nodes.common import stream_qos
+    from hp_ros.common import stream_qos
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     procs = Processes(env)
     try:
-        relay = procs.start("hp_sim", "road", "-r", "__ns:=/relay", "-p", "source:=topic")
+        relay = procs.start("hp_ros", "road", "-r", "__ns:=/relay", "-p", "source:=topic")
         node = ros.node("relay_test")
         got: list[Any] = []
         node.create_subscription(RoadExcitation, "/relay/road", got.append, stream_qos())

@@ -41,13 +41,13 @@ def _library(duration_s: float) -> Any:
 
 
 def _optimizer(procs: Processes, out: Path, duration_s: float, *extra: str) -> Any:
-    return procs.start("hp_optimizer", "optimizer", "-p", f"population_size:={POP}", "-p", f"generations:={GENS}",
+    return procs.start("hp_ros", "optimizer", "-p", f"population_size:={POP}", "-p", f"generations:={GENS}",
                        "-p", f"seed:={SEED}", "-p", f"road_seed:={ROAD_SEED}", "-p", f"duration_s:={duration_s}",
                        "-p", f"warmup_s:={WARMUP_S}", "-p", f"output_dir:={out}", *extra)
 
 
 def _simulator(procs: Processes, ns: str) -> Any:
-    return procs.start("hp_sim", "simulator", "-r", f"__ns:={ns}", "-p", "num_threads:=1", "-p", "publish_clock:=false")
+    return procs.start("hp_ros", "simulator", "-r", f"__ns:={ns}", "-p", "num_threads:=1", "-p", "publish_clock:=false")
 
 
 def _wait_exit(ros: Any, process: Any, what: str, timeout_s: float = 3 * WAIT_S) -> int:
@@ -67,7 +67,7 @@ def _progress_listener(ros: Any, name: str) -> tuple[Any, list, list]:
     from diagnostic_msgs.msg import DiagnosticArray
 
     from hp_msgs.msg import OptimizerProgress
-    from hp_sim.nodes.common import latched_qos
+    from hp_ros.common import latched_qos
 
     node = ros.node(name)
     progress: list[Any] = []
@@ -117,7 +117,7 @@ def test_small_optimisation_through_ros_equals_library_minimize(ros: Any, ros_do
             assert Path(rec["bag"], "metadata.yaml").exists()
         assert recordings[-1]["batch_fitness"] == library.f_best
         # the best parameters file is one a simulator loads
-        loaded = procs.start("hp_sim", "simulator", "-r", "__ns:=/loaded", "--params-file", str(tmp_path / "best_params.yaml"))
+        loaded = procs.start("hp_ros", "simulator", "-r", "__ns:=/loaded", "--params-file", str(tmp_path / "best_params.yaml"))
         client = node.create_client(GetSuspensionParams, "/loaded/get_suspension_params")
         wait_service(ros, client, [loaded], "the simulator started with best_params.yaml")
         params = call(ros, client, GetSuspensionParams.Request(), "get_suspension_params").params

@@ -94,12 +94,12 @@ def bench_paper(args: argparse.Namespace) -> None:
           f"(best fitness {lib.f_best:.6f})")
 
     threads = "0" if args.simulators == 1 else "1"
-    sims = [_start("hp_sim", "simulator", "-r", f"__ns:=/bench_{i}", "-p", f"num_threads:={threads}",
+    sims = [_start("hp_ros", "simulator", "-r", f"__ns:=/bench_{i}", "-p", f"num_threads:={threads}",
                    "-p", "publish_clock:=false") for i in range(args.simulators)]
     with tempfile.TemporaryDirectory() as out:
         try:
             t0 = time.perf_counter()
-            opt = subprocess.run([executable("hp_optimizer", "optimizer"), "--ros-args", "-p", f"population_size:={pop}",
+            opt = subprocess.run([executable("hp_ros", "optimizer"), "--ros-args", "-p", f"population_size:={pop}",
                                   "-p", f"generations:={gens}", "-p", f"min_simulators:={args.simulators}",
                                   "-p", f"output_dir:={out}", "-p", f"record_best:={str(args.record_best).lower()}"],
                                  env=_env(), capture_output=True, text=True, timeout=3600)
@@ -127,10 +127,10 @@ def bench_live(args: argparse.Namespace) -> None:
     from rclpy.node import Node
 
     from hp_msgs.msg import RideState
-    from hp_sim.nodes.common import stream_qos
+    from hp_ros.common import stream_qos
 
     seconds = float(args.seconds)
-    procs = [_start("hp_sim", "simulator", "-r", "__ns:=/bench_live", "-p", f"duration_s:={seconds}",
+    procs = [_start("hp_ros", "simulator", "-r", "__ns:=/bench_live", "-p", f"duration_s:={seconds}",
                     "-p", f"publish_decimation:={args.decimation}", "-p", "warmup_s:=0.0")]
     rclpy.init()
     node = Node("bench_live")
@@ -146,7 +146,7 @@ def bench_live(args: argparse.Namespace) -> None:
     executor.add_node(node)
     try:
         _spin_until(executor, lambda: node.count_publishers("/bench_live/ride_state") >= 1, WAIT_S, "the simulator")
-        procs.append(_start("hp_sim", "road", "-r", "__ns:=/bench_live", "-p", f"duration_s:={seconds}",
+        procs.append(_start("hp_ros", "road", "-r", "__ns:=/bench_live", "-p", f"duration_s:={seconds}",
                             "-p", "rate_factor:=1.0", "-p", "wait_for_subscribers:=1"))
         n = int(round(seconds / 1e-3)) // args.decimation
         _spin_until(executor, lambda: len(source) >= n, seconds + WAIT_S, f"{n} ride states")
@@ -178,7 +178,7 @@ def bench_scaling(args: argparse.Namespace) -> None:
     from hp_msgs.msg import RunSettings
     from hp_msgs.srv import EvaluateBatch
     from hp_sim.config import SuspensionDesign
-    from hp_sim.nodes.convert import design_to_msg
+    from hp_ros.convert import design_to_msg
 
     rng = np.random.default_rng(0)
     lo, hi = np.array([2.5e6, 2.29e-3, 2.5e-3] * 2), np.array([7.5e6, 6.87e-3, 7.5e-3] * 2)
@@ -209,7 +209,7 @@ def bench_scaling(args: argparse.Namespace) -> None:
     try:
         for setup, threads in (("1 simulator, 1 thread", ["1"]), ("1 simulator, all threads", ["0"]),
                                ("2 simulators, 1 thread each", ["1", "1"])):
-            procs = [_start("hp_sim", "simulator", "-r", f"__ns:=/scale_{i}", "-p", f"num_threads:={n}",
+            procs = [_start("hp_ros", "simulator", "-r", f"__ns:=/scale_{i}", "-p", f"num_threads:={n}",
                             "-p", "publish_clock:=false") for i, n in enumerate(threads)]
             try:
                 clients = [node.create_client(EvaluateBatch, f"/scale_{i}/evaluate_batch") for i in range(len(procs))]

@@ -33,16 +33,17 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "tests"))  # nodes_support
+from nodes_support import source_env  # noqa: E402
 #: History depth of the best-effort benchmark publisher (the reliable one keeps all: it never
 #: discards what the recorder has not acknowledged, it waits).
 DEPTH = 1000
 
 
 def _env(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
+    env = source_env(dict(os.environ))
     env["ROS_DOMAIN_ID"] = str(domain)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO / "hp_sim"), str(REPO / "hp_optimizer"), env.get("PYTHONPATH", "")])
     return env
 
 
@@ -126,11 +127,11 @@ def publisher(n: int, reliability: str, rate: float) -> None:
 
 
 def bench_recorder(n: int, domain: int, workdir: Path, reliability: str, rate: float) -> dict:
-    from hp_sim.bag.reader import BagReader
+    from hp_bag.reader import BagReader
 
     env = _env(domain)
     bag = workdir / f"rec_{n}_{time.time_ns()}"
-    rec = subprocess.Popen([sys.executable, "-m", "hp_sim.bag.recorder", "-o", str(bag), "--topics", "/ride_state"],
+    rec = subprocess.Popen([sys.executable, "-m", "hp_bag.recorder", "-o", str(bag), "--topics", "/ride_state"],
                            env=env, stderr=subprocess.PIPE, text=True)
     pub = subprocess.run([sys.executable, __file__, "--publisher", str(n), "--reliability", reliability, "--rate", str(rate)], env=env, capture_output=True, text=True, timeout=600)
     if pub.returncode != 0:
@@ -160,10 +161,10 @@ def bench_recorder(n: int, domain: int, workdir: Path, reliability: str, rate: f
 def bench_score(workdir: Path) -> dict:
     from rclpy.serialization import serialize_message
 
-    from hp_sim.bag.ride_codec import ride_state_message
-    from hp_sim.bag.run_config import run_config_metadata
-    from hp_sim.bag.score import score_bag
-    from hp_sim.bag.writer import BagWriter
+    from hp_ros.telemetry.ride_codec import ride_state_message
+    from hp_ros.telemetry.run_config import RUN_CONFIG_RECORD, run_config_metadata
+    from hp_ros.telemetry.score import score_bag
+    from hp_bag.writer import BagWriter
     from hp_sim.config import RunConfig, TwinConfig
     from hp_sim.integrator import simulate
     from hp_sim.metrics import ride_metrics
@@ -176,7 +177,7 @@ def bench_score(workdir: Path) -> dict:
     sl = cfg.vehicle.static_strut_load_n()
     bag = workdir / f"score_{time.time_ns()}"
     t0 = time.perf_counter()
-    with BagWriter(bag, run_config=run_config_metadata(cfg)) as w:
+    with BagWriter(bag, metadata={RUN_CONFIG_RECORD: run_config_metadata(cfg)}) as w:
         tid = w.add_topic("/ride_state", "hp_msgs/msg/RideState")
         for k in range(cfg.run.n_steps):
             msg = ride_state_message(sig.data[0, k], sample_index=k, stamp_ns=k * 1_000_000, static_strut_load_n=sl)
@@ -189,7 +190,7 @@ def bench_score(workdir: Path) -> dict:
         times.append(time.perf_counter() - t0)
     rel = abs(result["metrics"]["accel_cg_rms_m_s2"] / core.accel_cg_rms_m_s2[0] - 1.0)
     t0 = time.perf_counter()
-    cli = subprocess.run([sys.executable, "-m", "hp_sim.bag.score", str(bag), "--json", str(workdir / "s.json")],
+    cli = subprocess.run([sys.executable, "-m", "hp_ros.telemetry.score", str(bag), "--json", str(workdir / "s.json")],
                          env=_env(0), capture_output=True, text=True)
     t_cli = time.perf_counter() - t0
     if cli.returncode != 0:

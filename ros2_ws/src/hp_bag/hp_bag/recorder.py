@@ -1,0 +1,401 @@
+"""Recorder node (``hp-record``): chosen topics, received raw, into a rosbag2 MCAP bag.
+
+* Topics: by default every topic whose type is ``hp_msgs/*``, ``sensor_msgs/msg/Imu`` or
+  ``diagnostic_msgs/msg/DiagnosticArray``, and ``/clock``; or the topics named; or all. They
+  are discovered at run time (a topic that appears later is picked up within one discovery
+  period) and subscribed with ``raw=True``: the CDR bytes go to the file as received, never
+  deserialised.
+* QoS: the subscription adapts to what the topic's publishers offer (reliable only if all
+  are, transient-local only if all are; see :func:`hp_bag.qos.adapt_to_offers`), and the
+  offered profiles are stored in the channel metadata.
+* Times, in the node's clock (sim time when ``use_sim_time`` is set): log time = receive
+  time (when the recorder takes the message; non-decreasing, so log-time order is arrival
+  order); publish time = the message's ``header.stamp`` when its type starts with a
+  ``std_msgs/Header``, else the sender's timestamp (system clock runs) or the receive time.
+* The bag is finished on every exit path: SIGINT, SIGTERM, ``--duration-s`` elapsed, or an
+  exception (which is then re-raised).
+
+Usage::
+
+    hp-record -o runs/my_bag [--topics /ride_state /road ...] [--all]
+              [--metadata NAME=FILE.yaml] [--meta NAME:KEY=VALUE] [--max-file-size-mb 512] [--max-file-duration-s 60]
+              [--ros-args -p use_sim_time:=true]
+
+:class:`Recorder` is the same logic attached to an existing node (for in-process use).
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from .cdr import header_stamp_ns, starts_with_header
+from .messages import message_class
+from .qos import QosProfile, adapt_to_offers
+from .schema import SchemaError, ros2msg_schema
+from .writer import BagWriter
+
+__all__ = [
+    "DEFAULT_TYPE_PREFIXES",
+    "DEFAULT_TOPICS",
+    "TopicSelection",
+    "Recorder",
+    "metadata_records",
+    "main",
+]
+
+#: Types recorded by default (prefix match) ...
+DEFAULT_TYPE_PREFIXES = ("hp_msgs/", "sensor_msgs/msg/Imu", "diagnostic_msgs/msg/DiagnosticArray")
+#: ... and topics recorded by default whatever their type.
+DEFAULT_TOPICS = ("/clock",)
+#: Messages taken from one subscription per wake-up before other work gets a turn ...
+DRAIN_LIMIT = 5000
+#: ... and the longest such a turn lasts [s]; a turn ends after LINGER_IDLE_S without a
+#: message (polled every LINGER_POLL_S).
+LINGER_MAX_S = 0.005
+LINGER_IDLE_S = 0.0005
+LINGER_POLL_S = 0.0001
+
+
+@dataclass(frozen=True)
+class TopicSelection:
+    """Which topics to record: ``topics`` by name (absolute), else all (``all_topics``), else
+    the defaults; ``exclude`` (a regular expression on the name) drops matches."""
+
+    topics: tuple[str, ...] = ()
+    all_topics: bool = False
+    exclude: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.exclude is not None:
+            try:
+                re.compile(self.exclude)
+            except re.error as exc:
+                raise ValueError(f"exclude = {self.exclude!r}: not a regular expression ({exc})") from None
+        bad = [t for t in self.topics if not t.startswith("/")]
+        if bad:
+            raise ValueError(f"topics {bad!r}: expected absolute names (starting with '/')")
+
+    def wants(self, topic: str, type_name: str) -> bool:
+        if self.exclude is not None and re.search(self.exclude, topic):
+            return False
+        if self.topics:
+            return topic in self.topics
+        if self.all_topics:
+            return topic not in ("/rosout", "/parameter_events")
+        return topic in DEFAULT_TOPICS or type_name.startswith(DEFAULT_TYPE_PREFIXES)
+
+
+def _qos_from_rclpy(q: Any) -> QosProfile:
+    def t(d: Any) -> dict[str, int]:
+        ns = int(d.nanoseconds)
+        return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+    return QosProfile.from_dict({
+        "history": int(q.history), "depth": int(q.depth), "reliability": int(q.reliability),
+        "durability": int(q.durability), "deadline": t(q.deadline), "lifespan": t(q.lifespan),
+        "liveliness": int(q.liveliness), "liveliness_lease_duration": t(q.liveliness_lease_duration),
+        "avoid_ros_namespace_conventions": bool(q.avoid_ros_namespace_conventions),
+    })
+
+
+def _rclpy_qos(p: QosProfile) -> Any:
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(
+        history=HistoryPolicy[p.history.upper()],
+        depth=max(1, p.depth),
+        reliability=ReliabilityPolicy[p.reliability.upper()],
+        durability=DurabilityPolicy[p.durability.upper()],
+    )
+
+
+@dataclass
+class _Recorded:
+    topic: str
+    type_name: str
+    topic_id: int
+    header: bool
+    subscription: Any = None
+    count: int = 0
+
+
+@dataclass
+class Recorder:
+    """Records the selected topics of the ROS graph that ``node`` sees into ``writer``.
+
+    Creating it starts a discovery timer on ``node`` (period ``discovery_period_s``) that
+    subscribes to new matching topics and closes chunks that have been open too long; the
+    node's executor must spin. ``queue_depth``: history depth of best-effort subscriptions
+    (reliable ones keep all, so a slow recorder slows the publisher instead of losing
+    messages). ``close()`` removes the subscriptions (it does not finish the writer).
+    """
+
+    node: Any
+    writer: BagWriter
+    selection: TopicSelection = field(default_factory=TopicSelection)
+    discovery_period_s: float = 0.2
+    queue_depth: int = 10000
+    log: Callable[[str], None] | None = None
+
+    def __post_init__(self) -> None:
+        if not 0.01 <= self.discovery_period_s <= 60.0:
+            raise ValueError(f"discovery_period_s = {self.discovery_period_s}: expected 0.01 .. 60 s")
+        if not 1 <= self.queue_depth <= 1_000_000:
+            raise ValueError(f"queue_depth = {self.queue_depth}: expected 1 .. 1000000")
+        self._recorded: dict[str, _Recorded] = {}
+        self._skipped: set[str] = set()
+        self._last_log_ns = [0]  # latest log time written (shared by all topics)
+        self._clock = self.node.get_clock()
+        self._log = self.log or (lambda text: self.node.get_logger().info(text))
+        from rclpy.clock import Clock, ClockType
+
+        # steady clock: with use_sim_time the node clock stands still until /clock arrives
+        self._timer = self.node.create_timer(self.discovery_period_s, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.discover()
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages recorded per topic so far."""
+        return {name: r.count for name, r in self._recorded.items()}
+
+    @property
+    def topics(self) -> list[str]:
+        return list(self._recorded)
+
+    def _tick(self) -> None:
+        self.discover()
+        self.writer.flush_if_due()
+
+    def discover(self) -> None:
+        """Subscribe to every matching topic that has a publisher and is not recorded yet."""
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self._recorded or topic in self._skipped:
+                continue
+            if len(types) != 1:
+                if any(self.selection.wants(topic, t) for t in types):
+                    self._skip(topic, f"it has several types ({', '.join(types)})")
+                continue
+            type_name = types[0]
+            if not self.selection.wants(topic, type_name):
+                continue
+            offers = [_qos_from_rclpy(i.qos_profile) for i in self.node.get_publishers_info_by_topic(topic)]
+            if not offers:
+                continue  # wait for a publisher: its QoS decides ours
+            self._subscribe(topic, type_name, offers)
+
+    def _skip(self, topic: str, why: str) -> None:
+        self._skipped.add(topic)
+        self.node.get_logger().warning(f"not recording {topic}: {why}")
+
+    def _subscribe(self, topic: str, type_name: str, offers: list[QosProfile]) -> None:
+        try:
+            msg_class = message_class(type_name)
+            schema = ros2msg_schema(type_name)
+        except (ImportError, AttributeError, ValueError, SchemaError) as exc:
+            self._skip(topic, f"type {type_name} is not available here ({exc})")
+            return
+        tid = self.writer.add_topic(topic, type_name, offers, schema_text=schema)
+        rec = _Recorded(topic, type_name, tid, starts_with_header(schema))
+        qos = adapt_to_offers(offers, self.queue_depth)
+        rec.subscription = self.node.create_subscription(
+            msg_class, topic, self._callback(rec), _rclpy_qos(qos), raw=True
+        )
+        self._recorded[topic] = rec
+        self._log(f"recording {topic} [{type_name}] ({qos.reliability}, {qos.durability}, {qos.history})")
+
+    def _callback(self, rec: _Recorded) -> Callable[[bytes, Any], None]:
+        write = self.writer.write
+        clock = self._clock
+        tid = rec.topic_id
+        header = rec.header
+        last = self._last_log_ns
+
+        def store(data: bytes, info: Any, sim: bool) -> None:
+            # receive time = when the recorder takes the message, in the node's clock, kept
+            # non-decreasing so that log-time order is arrival order (DDS's own reception
+            # stamps are not: a resent sample is delivered in order but stamped late)
+            log_ns = clock.now().nanoseconds if sim else time.time_ns()
+            if log_ns < last[0]:
+                log_ns = last[0]
+            last[0] = log_ns
+            pub_ns = header_stamp_ns(data) if header else None
+            if pub_ns is None:
+                pub_ns = info["source_timestamp"] if not sim and info["source_timestamp"] else log_ns
+            write(tid, data, log_ns, pub_ns)
+
+        def on_message(data: bytes, info: Any) -> None:
+            # Take what else is waiting without a trip through the executor (a wake-up there
+            # costs more than several messages), and linger briefly while messages keep
+            # coming; return within LINGER_MAX_S so timers and /clock get their turn.
+            sim = clock.ros_time_is_active
+            store(data, info, sim)
+            n = 1
+            sub = rec.subscription
+            take = sub.handle.take_message
+            msg_type = sub.msg_type
+            now = time.perf_counter
+            deadline = now() + LINGER_MAX_S
+            idle_since = None
+            with sub.handle:
+                while n < DRAIN_LIMIT:
+                    taken = take(msg_type, True)
+                    if taken is None:
+                        t = now()
+                        if t >= deadline:
+                            break
+                        if idle_since is None:
+                            idle_since = t
+                        elif t - idle_since >= LINGER_IDLE_S:
+                            break
+                        time.sleep(LINGER_POLL_S)
+                        continue
+                    idle_since = None
+                    store(taken[0], taken[1], sim)
+                    n += 1
+            rec.count += n
+
+        return on_message
+
+    def drain(self, executor: Any, quiet_s: float = 0.1, limit_s: float = 0.5) -> None:
+        """Take what has already arrived: spin until nothing came for ``quiet_s`` (at most ``limit_s``)."""
+        end = time.monotonic() + limit_s
+        total, quiet_since = sum(self.counts.values()), time.monotonic()
+        while time.monotonic() < end and time.monotonic() - quiet_since < quiet_s:
+            executor.spin_once(timeout_sec=0.01)
+            now_total = sum(self.counts.values())
+            if now_total != total:
+                total, quiet_since = now_total, time.monotonic()
+
+    def close(self) -> None:
+        self.node.destroy_timer(self._timer)
+        for rec in self._recorded.values():
+            if rec.subscription is not None:
+                self.node.destroy_subscription(rec.subscription)
+                rec.subscription = None
+
+
+# --------------------------------------------------------------------------- CLI
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="hp-record", description="Record ROS 2 topics into a rosbag2 MCAP bag directory.")
+    ap.add_argument("-o", "--output", help="bag directory to create (default: rosbag2_<date>-<time>)")
+    ap.add_argument("--topics", nargs="+", default=(), metavar="TOPIC", help="record only these topics")
+    ap.add_argument("--all", action="store_true", help="record every topic (except /rosout, /parameter_events)")
+    ap.add_argument("--exclude", help="regular expression: do not record matching topic names")
+    ap.add_argument("--metadata", action="append", default=[], metavar="NAME=FILE",
+                    help="store the mapping in FILE (YAML or JSON; non-text values JSON-encoded) as the MCAP "
+                         "metadata record NAME of every file")
+    ap.add_argument("--meta", action="append", default=[], metavar="NAME:KEY=VALUE",
+                    help="add one entry KEY=VALUE to the metadata record NAME (e.g. hp_twin.run_config:seed=3)")
+    ap.add_argument("--max-file-size-mb", type=float, default=0.0, help="split files at this size (0: no limit)")
+    ap.add_argument("--max-file-duration-s", type=float, default=0.0, help="split files at this log-time span (0: no limit)")
+    ap.add_argument("--chunk-size-kb", type=int, default=256, help="uncompressed chunk size (KiB)")
+    ap.add_argument("--chunk-interval-s", type=float, default=1.0, help="close a chunk after this wall time")
+    ap.add_argument("--discovery-period-s", type=float, default=0.2, help="how often to look for new topics")
+    ap.add_argument("--queue-depth", type=int, default=10000, help="history depth of best-effort subscriptions")
+    ap.add_argument("--duration-s", type=float, default=0.0, help="stop after this wall time (0: until SIGINT/SIGTERM)")
+    return ap
+
+
+def metadata_records(files: Sequence[str], entries: Sequence[str]) -> dict[str, dict[str, str]]:
+    """The metadata records of ``--metadata NAME=FILE`` and ``--meta NAME:KEY=VALUE`` options.
+
+    Raises ValueError naming the option and what is wrong with it."""
+    import json
+
+    import yaml
+
+    records: dict[str, dict[str, str]] = {}
+    for item in files:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path:
+            raise ValueError(f"--metadata {item!r}: expected NAME=FILE")
+        try:
+            data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+        except (OSError, yaml.YAMLError) as exc:
+            raise ValueError(f"--metadata {item!r}: cannot read {path}: {exc}") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"--metadata {item!r}: {path} does not hold a mapping")
+        records.setdefault(name, {}).update(
+            {str(k): v if isinstance(v, str) else json.dumps(v, sort_keys=True) for k, v in data.items()})
+    for item in entries:
+        name, sep, rest = item.partition(":")
+        key, sep2, value = rest.partition("=")
+        if not sep or not sep2 or not name or not key:
+            raise ValueError(f"--meta {item!r}: expected NAME:KEY=VALUE")
+        records.setdefault(name, {})[key] = value
+    return records
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.utilities import remove_ros_args
+
+    args_in = list(sys.argv if argv is None else ["hp-record", *argv])
+    args = _parser().parse_args(remove_ros_args(args_in)[1:])
+    try:
+        metadata = metadata_records(args.metadata, args.meta)
+        selection = TopicSelection(tuple(args.topics), args.all, args.exclude)
+    except ValueError as exc:
+        print(f"hp-record: error: {exc}", file=sys.stderr)
+        return 2
+    output = Path(args.output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
+
+    stop = {"signal": None}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop["signal"] = signal.Signals(signum).name
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=args_in, signal_handler_options=SignalHandlerOptions.NO)
+    node = recorder = writer = None
+    try:
+        try:
+            writer = BagWriter(
+                output, chunk_size_bytes=args.chunk_size_kb * 1024, chunk_interval_s=args.chunk_interval_s,
+                max_file_bytes=int(args.max_file_size_mb * 2**20), max_file_duration_s=args.max_file_duration_s,
+                metadata=metadata,
+            )
+        except ValueError as exc:
+            print(f"hp-record: error: {exc}", file=sys.stderr)
+            return 2
+        node = Node("hp_recorder")
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        recorder = Recorder(node, writer, selection, args.discovery_period_s, args.queue_depth)
+        node.get_logger().info(f"recording into {output}")
+        deadline = time.monotonic() + args.duration_s if args.duration_s > 0 else None
+        while stop["signal"] is None and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+            if deadline is not None and time.monotonic() >= deadline:
+                stop["signal"] = "duration"
+        recorder.drain(executor)
+        return 0
+    finally:
+        if recorder is not None:
+            recorder.close()
+        if writer is not None:
+            summary = writer.finish()
+            print(
+                f"hp-record: {summary.message_count} messages on {len(summary.topics)} topics "
+                f"in {len(summary.files)} file(s) -> {output} (stopped by {stop['signal'] or 'an error'})",
+                file=sys.stderr, flush=True,
+            )
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

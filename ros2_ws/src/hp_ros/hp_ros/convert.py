@@ -1,0 +1,313 @@
+"""Conversions between hp_msgs messages and the typed configs / results of the cores.
+
+One place for each mapping the nodes need:
+
+* ``SuspensionParams`` <-> :class:`hp_sim.config.SuspensionDesign` (and the simulator's
+  parameter names ``front.charge_pressure_pa`` ..., and the ``--params-file`` text that
+  sets them);
+* ``RunSettings`` -> :class:`hp_sim.config.TwinConfig` (defaults filled in from the
+  simulator's configuration) and back;
+* a :class:`hp_sim.metrics.RideMetrics` row -> ``RunMetrics`` with its
+  ``ConstraintResult`` list, and ``RunMetrics`` messages -> ``RideMetrics`` again, exactly
+  (every float64 travels unchanged, and the margins come back through
+  :mod:`hp_sim.constraints`), so a fitness computed from messages equals the library's;
+* the body attitude and rates of a ride sample -> ``sensor_msgs/Imu`` conventions.
+
+The ``RideState`` <-> telemetry channel mapping is not here: it is
+:mod:`hp_ros.telemetry.ride_codec`, shared with the log reader.
+
+Nothing here computes physics; the small kinematic helpers only change frames.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Sequence
+
+import numpy as np
+import yaml
+
+from hp_msgs.msg import ConstraintResult, RunMetrics, RunSettings, StrutParams, SuspensionParams
+
+from hp_sim.config import ConfigError, RunConfig, SuspensionDesign, TwinConfig, VehicleParams, strut_design
+from hp_sim.constraints import ConstraintRow, constraint_rows, margins_from_rows, precharge_rows
+from hp_sim.metrics import RideMetrics
+
+STRUT_FIELDS = ("charge_pressure_pa", "gas_volume_m3", "orifice_diameter_m")
+AXLES = ("front", "rear")
+#: The simulator's design parameters, in SuspensionDesign.VECTOR_NAMES order.
+DESIGN_PARAMETERS = SuspensionDesign.VECTOR_NAMES
+#: SI unit of each design parameter (for reasons and descriptors).
+DESIGN_UNITS = {"charge_pressure_pa": "Pa", "gas_volume_m3": "m^3", "orifice_diameter_m": "m"}
+
+
+# ----------------------------------------------------------------------------- designs
+
+
+def design_to_msg(design: SuspensionDesign) -> SuspensionParams:
+    msg = SuspensionParams()
+    for axle in AXLES:
+        strut: StrutParams = getattr(msg, axle)
+        for name in STRUT_FIELDS:
+            setattr(strut, name, float(getattr(getattr(design, axle), name)))
+    return msg
+
+
+def design_from_msg(msg: SuspensionParams, prefix: str = "") -> SuspensionDesign:
+    """The design of a message; ConfigError naming ``prefix + 'front.gas_volume_m3'`` etc.
+    for a value that is NaN, infinite or not positive."""
+    struts = []
+    for axle in AXLES:
+        values = [getattr(getattr(msg, axle), name) for name in STRUT_FIELDS]
+        try:
+            struts.append(strut_design(axle, *values))
+        except ConfigError as err:
+            raise ConfigError(prefix + err.field, err.value, err.allowed) from None
+    return SuspensionDesign(*struts)
+
+
+def params_unset(msg: SuspensionParams) -> bool:
+    """True for a default-constructed SuspensionParams (all six values 0): "use the
+    parameters in effect"."""
+    return all(getattr(getattr(msg, axle), name) == 0.0 for axle in AXLES for name in STRUT_FIELDS)
+
+
+def design_from_parameters(values: dict[str, float]) -> SuspensionDesign:
+    """Design from the six parameter values keyed by :data:`DESIGN_PARAMETERS`."""
+    return SuspensionDesign.from_vector([values[name] for name in DESIGN_PARAMETERS])
+
+
+def design_parameters(design: SuspensionDesign) -> dict[str, float]:
+    """The six parameter values of a design, keyed by :data:`DESIGN_PARAMETERS`."""
+    return dict(zip(DESIGN_PARAMETERS, (float(v) for v in design.to_vector())))
+
+
+def params_file_text(design: SuspensionDesign, node: str = "/**", comment: str = "") -> str:
+    """A ROS 2 ``--params-file`` YAML that sets a simulator's design parameters.
+
+    ``node`` is the node the file applies to (``/**`` = any node in any namespace).
+    """
+    nested: dict[str, Any] = {axle: {} for axle in AXLES}
+    for name, value in design_parameters(design).items():
+        axle, field_name = name.split(".")
+        nested[axle][field_name] = value
+    text = yaml.safe_dump({node: {"ros__parameters": nested}}, sort_keys=False)
+    header = "".join(f"# {line}\n" for line in comment.splitlines())
+    return header + text
+
+
+# ----------------------------------------------------------------------------- run settings
+
+
+def settings_to_config(settings: RunSettings, base: TwinConfig) -> TwinConfig:
+    """The configuration of a run asked for by ``settings``: the message's zeros, empty
+    strings and negative warm-up mean "the value of ``base``" (see RunSettings.msg).
+
+    Raises ConfigError naming ``settings.<field>``.
+    """
+    def pick(value: float, default: float, unset: bool) -> float:
+        return default if unset else float(value)
+
+    try:
+        vehicle = base.vehicle if settings.vehicle_preset == "" else VehicleParams.preset(settings.vehicle_preset)
+    except ConfigError as err:
+        raise ConfigError("settings.vehicle_preset", settings.vehicle_preset, err.allowed) from None
+    run_values = {
+        "duration_s": pick(settings.duration_s, base.run.duration_s, settings.duration_s == 0.0),
+        "warmup_s": pick(settings.warmup_s, base.run.warmup_s, settings.warmup_s < 0.0),
+        "step_s": pick(settings.time_step_s, base.run.step_s, settings.time_step_s == 0.0),
+    }
+    road_values = {
+        "iso_class": settings.road_class or base.road.iso_class,
+        "speed_m_s": pick(settings.vehicle_speed_m_s, base.road.speed_m_s, settings.vehicle_speed_m_s == 0.0),
+        "seed": int(settings.road_seed),
+        "correlated": bool(settings.correlated_tracks),
+    }
+    names = {"duration_s": "duration_s", "warmup_s": "warmup_s", "step_s": "time_step_s",
+             "iso_class": "road_class", "speed_m_s": "vehicle_speed_m_s"}
+    try:
+        run = RunConfig(**run_values)
+        road = dataclasses.replace(base.road, **road_values)
+    except ConfigError as err:
+        raise ConfigError("settings." + names.get(err.field, err.field), err.value, err.allowed) from None
+    return dataclasses.replace(base, vehicle=vehicle, run=run, road=road)
+
+
+def config_to_settings(config: TwinConfig, vehicle_preset: str = "", publish_telemetry: bool = False) -> RunSettings:
+    """RunSettings that ask for exactly ``config``'s run and road (``vehicle_preset`` ""
+    leaves the vehicle to the receiver's default)."""
+    msg = RunSettings()
+    msg.duration_s = float(config.run.duration_s)
+    msg.warmup_s = float(config.run.warmup_s)
+    msg.time_step_s = float(config.run.step_s)
+    msg.vehicle_speed_m_s = float(config.road.speed_m_s)
+    msg.road_class = config.road.iso_class
+    msg.road_seed = int(config.road.seed)
+    msg.correlated_tracks = bool(config.road.correlated)
+    msg.vehicle_preset = vehicle_preset
+    msg.publish_telemetry = bool(publish_telemetry)
+    return msg
+
+
+# ----------------------------------------------------------------------------- metrics
+
+#: RunMetrics field <- RideMetrics field (same values, SI units).
+METRIC_FIELDS = {
+    "rms_body_accel_cg_m_s2": "accel_cg_rms_m_s2",
+    "rms_body_accel_front_m_s2": "accel_front_rms_m_s2",
+    "rms_body_accel_rear_m_s2": "accel_rear_rms_m_s2",
+    "rms_body_accel_cg_wk_m_s2": "accel_cg_wk_rms_m_s2",
+    "rms_deflection_m": "deflection_rms_m",
+    "rms_deflection_pooled_m": "deflection_rms_pooled_m",
+    "rms_wheel_dynamic_load_n": "wheel_load_rms_n",
+    "rms_wheel_dynamic_load_pooled_n": "wheel_load_rms_pooled_n",
+    "max_abs_pitch_rad": "pitch_max_abs_rad",
+    "max_abs_roll_rad": "roll_max_abs_rad",
+    "bump_stop_contact_time_s": "stop_contact_time_s",
+}
+
+
+def _constraint_msg(row: ConstraintRow) -> ConstraintResult:
+    msg = ConstraintResult()
+    msg.name, msg.unit = row.name, row.unit
+    msg.value, msg.limit, msg.margin = float(row.value), float(row.limit), float(row.margin)
+    msg.satisfied = bool(row.satisfied)
+    return msg
+
+
+def _row_from_msg(msg: ConstraintResult) -> ConstraintRow:
+    return ConstraintRow(msg.name, msg.unit, msg.value, msg.limit, msg.satisfied)
+
+
+def metrics_to_msg(
+    metrics: RideMetrics,
+    i: int,
+    design: SuspensionDesign,
+    config: TwinConfig,
+    objective: float,
+    settings: RunSettings | None = None,
+) -> RunMetrics:
+    """RunMetrics of run ``i`` of ``metrics`` (``design`` run with ``config``).
+
+    ``objective`` is eq. 19 against the baseline on the same road; ``settings`` is the
+    RunSettings to report (default: those of ``config``). The header stamp is left for
+    the caller.
+    """
+    msg = RunMetrics()
+    msg.params = design_to_msg(design)
+    msg.settings = settings if settings is not None else config_to_settings(config)
+    msg.samples_scored = int(config.run.n_steps - config.run.warmup_steps)
+    for msg_field, metric_field in METRIC_FIELDS.items():
+        value = np.asarray(getattr(metrics, metric_field))[i]
+        setattr(msg, msg_field, [float(v) for v in value] if np.ndim(value) else float(value))
+    rows = constraint_rows(metrics, i, design, config.vehicle, config.strut)
+    msg.constraints = [_constraint_msg(row) for row in rows]
+    msg.feasible = bool(all(row.satisfied for row in rows))
+    msg.objective = float(objective)
+    return msg
+
+
+def unsimulated_metrics_msg(design: SuspensionDesign, config: TwinConfig, settings: RunSettings | None = None) -> RunMetrics:
+    """RunMetrics of a design that was not simulated because a strut is topped out
+    (p_a >= p_b): samples_scored 0, every RMS / maximum / objective NaN (there is no
+    telemetry to score), the precharge rows only, feasible false."""
+    msg = RunMetrics()
+    msg.params = design_to_msg(design)
+    msg.settings = settings if settings is not None else config_to_settings(config)
+    msg.samples_scored = 0
+    nan = math.nan
+    for msg_field in METRIC_FIELDS:
+        setattr(msg, msg_field, [nan] * 4 if isinstance(getattr(msg, msg_field), (list, np.ndarray)) else nan)
+    msg.constraints = [_constraint_msg(row) for row in precharge_rows(design, config.vehicle, config.strut)]
+    msg.feasible = False
+    msg.objective = nan
+    return msg
+
+
+def is_simulated(msg: RunMetrics) -> bool:
+    """False for a design that was not simulated (see :func:`unsimulated_metrics_msg`)."""
+    return msg.samples_scored > 0
+
+
+def metrics_from_msgs(msgs: Sequence[RunMetrics]) -> RideMetrics:
+    """RideMetrics (one row per message) equal, field for field, to the metrics that
+    produced the messages. Raises ValueError for a message of a design not simulated."""
+    if not msgs:
+        raise ValueError("metrics_from_msgs: no RunMetrics messages")
+    columns: dict[str, list[Any]] = {f.name: [] for f in dataclasses.fields(RideMetrics)}
+    for k, msg in enumerate(msgs):
+        if not is_simulated(msg):
+            raise ValueError(f"metrics[{k}]: design was not simulated (samples_scored = 0); it has no metrics")
+        for msg_field, metric_field in METRIC_FIELDS.items():
+            value = getattr(msg, msg_field)
+            columns[metric_field].append(np.array(value, dtype=float) if np.ndim(value) else float(value))
+        for name, value in margins_from_rows([_row_from_msg(c) for c in msg.constraints]).items():
+            columns[name].append(value)
+        columns["feasible"].append(all(c.satisfied for c in msg.constraints if c.name in (
+            "rms_deflection", "rms_wheel_dynamic_load", "max_abs_roll", "max_abs_pitch")))
+    arrays = {name: np.array(values, dtype=bool if name == "feasible" else float) for name, values in columns.items()}
+    return RideMetrics(**arrays)
+
+
+def metrics_to_dict(msg: RunMetrics) -> dict[str, Any]:
+    """JSON-ready view of a RunMetrics message (SI values, constraint table)."""
+    out: dict[str, Any] = {"samples_scored": int(msg.samples_scored)}
+    for msg_field in METRIC_FIELDS:
+        value = getattr(msg, msg_field)
+        out[msg_field] = [float(v) for v in value] if np.ndim(value) else float(value)
+    out["constraints"] = [
+        {"name": c.name, "unit": c.unit, "value": c.value, "limit": c.limit, "margin": c.margin, "satisfied": c.satisfied}
+        for c in msg.constraints
+    ]
+    out["feasible"] = bool(msg.feasible)
+    out["objective"] = float(msg.objective)
+    return out
+
+
+# ----------------------------------------------------------------------------- Imu frames
+
+
+def rep103_attitude(pitch_paper_rad: float, roll_paper_rad: float) -> tuple[float, float]:
+    """(roll, pitch) in REP-103 (x forward, y left, z up; right-hand angles) from the
+    paper's angles.
+
+    The paper's pitch is positive nose down (eq. 17: the front body points move by
+    -a sin(theta)); a right-hand rotation about +y (y pointing left) by +theta moves a
+    point ahead of the CG, (a, 0, 0), to z = -a sin(theta): nose down too. The paper's
+    roll is positive left side up (+d sin(phi) at FL, RL); a right-hand rotation about
+    +x by +phi moves (0, d, 0) to z = +d sin(phi). So both signs already agree and the
+    conversion is the identity; it is kept as a function so that the convention is
+    stated, tested and applied in one place.
+    """
+    return float(roll_paper_rad), float(pitch_paper_rad)
+
+
+def rpy_quaternion(roll_rad: float, pitch_rad: float, yaw_rad: float = 0.0) -> tuple[float, float, float, float]:
+    """Quaternion (x, y, z, w) of the REP-103 fixed-axis roll-pitch-yaw rotation
+    R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    cr, sr = math.cos(0.5 * roll_rad), math.sin(0.5 * roll_rad)
+    cp, sp = math.cos(0.5 * pitch_rad), math.sin(0.5 * pitch_rad)
+    cy, sy = math.cos(0.5 * yaw_rad), math.sin(0.5 * yaw_rad)
+    return (
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    )
+
+
+def body_angular_velocity(roll_rad: float, roll_rate_rad_s: float, pitch_rate_rad_s: float) -> tuple[float, float, float]:
+    """Body-frame angular velocity (x, y, z) [rad/s] for roll-pitch angles with zero yaw:
+    omega = R^T-mapped Euler rates, (roll_rate, cos(roll) pitch_rate, -sin(roll) pitch_rate)."""
+    return (float(roll_rate_rad_s), math.cos(roll_rad) * pitch_rate_rad_s, -math.sin(roll_rad) * pitch_rate_rad_s)
+
+
+def body_specific_force(roll_rad: float, pitch_rad: float, vertical_accel_m_s2: float, gravity_m_s2: float) -> tuple[float, float, float]:
+    """What an accelerometer at the CG reads, in the body frame [m/s^2]: the world
+    vector (0, 0, a + g) (the model has no horizontal motion) rotated by R^T."""
+    f = vertical_accel_m_s2 + gravity_m_s2
+    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
+    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
+    # third row of R = Rz(0) Ry(pitch) Rx(roll), i.e. R^T (0, 0, 1)
+    return (-sp * f, sr * cp * f, cr * cp * f)

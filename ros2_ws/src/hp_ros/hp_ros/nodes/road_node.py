@@ -1,0 +1,217 @@
+"""Road-profile node: publishes the road under the four wheels, one sample per integrator step.
+
+``ros2 run hp_sim road --ros-args -p source:=iso8608 -p seed:=3 -p rate_factor:=1.0``
+
+Sources (parameter ``source``):
+
+* ``iso8608``: the ISO 8608 random road of :func:`hp_sim.road.iso8608_road` for
+  ``iso_class``, ``speed_m_s``, ``seed``, ``correlated`` and the vehicle's wheelbase
+  (``vehicle_preset``), ``duration_s`` long on a grid of ``step_s``. Deterministic: the
+  same parameters give the same samples, bit for bit, as the library (and as the
+  simulator's episodes with the same settings).
+* ``csv``: a CSV file (``csv_path``: time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m), resampled
+  onto the grid by :func:`hp_sim.road.load_road_csv`.
+* ``topic``: relays ``road_in`` (e.g. a road topic replayed from a log) to ``road``,
+  checking that no sample is lost or reordered.
+
+Topic ``road`` (hp_msgs/RoadExcitation, relative, remappable): a stream of samples
+0..n (n = duration_s / step_s; one more than a run of n steps records), ``sample_index``
+counting from 0 in every stream, ``header.stamp`` = stream time (continuing across
+restarts, so it never runs backwards). Paced at real time x ``rate_factor``: a timer
+publishes every sample that is due, so the average rate is exact and a late tick catches
+up. Reliable, deep KEEP_LAST QoS (:func:`hp_ros.common.stream_qos`). The stream
+starts once ``wait_for_subscribers`` subscriptions are matched (with ``autostart``, else
+on ``~/restart``); at its end it starts again if ``loop`` is true. Service ``~/restart`` (std_srvs/Trigger) starts a new stream
+at once, with the road parameters then in effect.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Sequence
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rcl_interfaces.msg import SetParametersResult
+from std_srvs.srv import Trigger
+
+from hp_msgs.msg import RoadExcitation
+
+from ..telemetry.ride_codec import fill_road_excitation
+from hp_sim.config import ISO8608_GQ_M3, VEHICLE_PRESETS, RoadConfig, RunConfig, VehicleParams
+from hp_sim.road import RoadProfile, iso8608_road, load_road_csv
+from ..common import ParameterSpec, check_parameters, declare, run_node, stream_qos
+
+SOURCES = ("iso8608", "csv", "topic")
+#: Most samples one timer tick publishes (keeps the executor responsive when catching up).
+MAX_BURST = 2000
+#: Stream states of RoadNode._next besides a sample index.
+WAITING, IDLE = -1, -2
+#: Timer period while no stream runs [s].
+IDLE_PERIOD_S = 0.02
+
+PARAMETERS = (
+    ParameterSpec("source", "iso8608", "Where the road comes from", choices=SOURCES, read_only=True),
+    ParameterSpec("iso_class", "C", "ISO 8608 road class", choices=tuple(ISO8608_GQ_M3)),
+    ParameterSpec("speed_m_s", 20.0, "Vehicle forward speed u [m/s]", 0.1, 100.0),
+    ParameterSpec("seed", 0, "Seed of the road realisation", 0, 2**31 - 1),
+    ParameterSpec("correlated", False, "Correlated left/right tracks of one isotropic surface (else independent)"),
+    ParameterSpec("vehicle_preset", "paper", "Vehicle whose wheelbase sets the front-to-rear delay", choices=VEHICLE_PRESETS),
+    ParameterSpec("step_s", 1.0e-3, "Sample period = the simulator's integrator step [s]", 1.0e-6, 5.0e-3),
+    ParameterSpec("duration_s", 20.0, "Length of one stream [s] (a whole number of steps)", 1.0e-3, 1.0e5),
+    ParameterSpec("csv_path", "", "Road CSV file for source 'csv' (time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m)"),
+    ParameterSpec("rate_factor", 1.0, "Publish at real time x this factor", 0.01, 1000.0),
+    ParameterSpec("loop", False, "Start a new stream when one ends"),
+    ParameterSpec("autostart", True, "Start the first stream by itself (else on ~/restart)", read_only=True),
+    ParameterSpec("wait_for_subscribers", 1, "Start a stream once this many subscriptions are matched", 0, 100),
+    ParameterSpec("frame_id", "road", "header.frame_id of the samples"),
+)
+#: Parameters that define the road (take effect at the next stream).
+ROAD_PARAMETERS = ("iso_class", "speed_m_s", "seed", "correlated", "vehicle_preset", "step_s", "duration_s", "csv_path")
+
+
+class RoadNode(Node):
+    """Publishes RoadExcitation samples from a generated road, a CSV file, or a relayed topic."""
+
+    def __init__(self) -> None:
+        super().__init__("road")
+        self._p = declare(self, PARAMETERS)
+        self._profile: RoadProfile | None = None
+        if self._p["source"] != "topic":
+            self._profile = self._make_profile(self._p)  # fails early on a bad road (exit code 2)
+        self._publisher = self.create_publisher(RoadExcitation, "road", stream_qos())
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
+        self._stream_offset = 0  # samples of the streams before this one (for the stamps)
+        self._next = 0  # next sample index to publish, or WAITING / IDLE
+        self._start_ns = 0
+        self._step = float(self._p["step_s"])  # step and speed of the stream being published
+        self._speed = float(self._p["speed_m_s"])
+        self.streams_done = 0
+        self._msg = RoadExcitation()
+        if self._p["source"] == "topic":
+            self._relay_expected = 0
+            self.create_subscription(RoadExcitation, "road_in", self._relay, stream_qos())
+            self.get_logger().info(f"relaying {self.resolve_topic_name('road_in')} -> {self._publisher.topic_name}")
+        else:
+            self._next = WAITING if self._p["autostart"] else IDLE
+            self._timer = self.create_timer(self._period_s(), self._tick)
+            self.create_service(Trigger, "~/restart", self._on_restart)
+            n = self._profile.elevation_m.shape[0]
+            self.get_logger().info(
+                f"{self._p['source']} road, {n} samples of {self._p['step_s']:g} s on {self._publisher.topic_name} "
+                f"at {self._p['rate_factor']:g} x real time"
+            )
+
+    # ------------------------------------------------------------------ road
+
+    @staticmethod
+    def _make_profile(p: dict[str, Any]) -> RoadProfile:
+        run = RunConfig(step_s=float(p["step_s"]), duration_s=float(p["duration_s"]), warmup_s=0.0)
+        if p["source"] == "csv":
+            if not p["csv_path"]:
+                raise ValueError("csv_path = '' is invalid; allowed: a CSV file path when source is 'csv'")
+            return load_road_csv(p["csv_path"], run)
+        road = RoadConfig(iso_class=p["iso_class"], speed_m_s=float(p["speed_m_s"]), seed=int(p["seed"]),
+                          correlated=bool(p["correlated"]))
+        return iso8608_road(road, VehicleParams.preset(p["vehicle_preset"]), run)
+
+    def _sample(self, k: int, z: np.ndarray, rate: np.ndarray) -> RoadExcitation:
+        """Sample k of the current stream (a reused message: publish() serialises it at once)."""
+        return fill_road_excitation(
+            self._msg, z, rate, sample_index=k, stamp_ns=int(round((self._stream_offset + k) * self._step * 1e9)),
+            sample_period_s=self._step, vehicle_speed_m_s=self._speed, frame_id=self._p["frame_id"],
+        )
+
+    # ------------------------------------------------------------------ streaming
+
+    def _period_s(self) -> float:
+        """Timer period: one sample per tick at real time, never below 1 ms (ticks catch
+        up); 20 ms while no stream runs."""
+        if self._next < 0:
+            return IDLE_PERIOD_S
+        return min(max(self._p["step_s"] / self._p["rate_factor"], 1.0e-3), 5.0e-3)
+
+    def _set_state(self, next_sample: int) -> None:
+        self._next = next_sample
+        self._timer.timer_period_ns = int(self._period_s() * 1e9)
+
+    def _tick(self) -> None:
+        if self._next == IDLE:
+            return
+        if self._next == WAITING:
+            if self._publisher.get_subscription_count() < self._p["wait_for_subscribers"]:
+                return
+            # the stream's road is fixed when it starts; parameter changes apply to the next one
+            self._z, self._rates = self._profile.elevation_m, self._profile.elevation_rate_m_s
+            self._step, self._speed = float(self._p["step_s"]), float(self._p["speed_m_s"])
+            self._set_state(0)
+            self._start_ns = time.monotonic_ns()
+        n = self._z.shape[0]
+        elapsed_s = (time.monotonic_ns() - self._start_ns) * 1e-9
+        due = min(n, int(elapsed_s * self._p["rate_factor"] / self._step) + 1, self._next + MAX_BURST)
+        try:
+            for k in range(self._next, due):
+                self._publisher.publish(self._sample(k, self._z[k], self._rates[k]))
+        except RuntimeError:  # RCLError: the context went down (SIGINT/SIGTERM) during this tick
+            if rclpy.ok(context=self.context):
+                raise
+            return
+        self._next = max(self._next, due)
+        if self._next >= n:
+            self._stream_offset += n
+            self.streams_done += 1
+            self.get_logger().info(f"stream {self.streams_done} complete: {n} samples")
+            self._set_state(WAITING if self._p["loop"] else IDLE)
+
+    def _on_restart(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self._next > 0:
+            self._stream_offset += self._next
+        self._set_state(WAITING)
+        response.success = True
+        response.message = f"new stream of {self._profile.elevation_m.shape[0]} samples"
+        return response
+
+    def _relay(self, msg: RoadExcitation) -> None:
+        if msg.sample_index != self._relay_expected and msg.sample_index != 0:
+            self.get_logger().error(
+                f"road_in: sample {msg.sample_index} arrived, expected {self._relay_expected}: lost or reordered"
+            )
+        self._relay_expected = msg.sample_index + 1
+        self._publisher.publish(msg)
+
+    # ------------------------------------------------------------------ parameters
+
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        result = check_parameters(PARAMETERS, parameters)
+        if not result.successful:
+            return result
+        proposed = dict(self._p, **{p.name: p.value for p in parameters if p.name in self._p})
+        if self._p["source"] != "topic" and any(p.name in ROAD_PARAMETERS for p in parameters):
+            try:
+                proposed_profile = self._make_profile(proposed)
+            except ValueError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+            self._proposed_profile = proposed_profile
+        return SetParametersResult(successful=True)
+
+    def _on_parameters_set(self, parameters: list[Parameter]) -> None:
+        self._p.update({p.name: p.value for p in parameters if p.name in self._p})
+        if any(p.name in ROAD_PARAMETERS for p in parameters) and getattr(self, "_proposed_profile", None) is not None:
+            self._profile = self._proposed_profile  # used from the next stream on
+            self._proposed_profile = None
+        if any(p.name in ("rate_factor", "step_s") for p in parameters) and self._p["source"] != "topic":
+            self._timer.timer_period_ns = int(self._period_s() * 1e9)
+            if self._next > 0:  # keep the stream's position: restart the pacing from here
+                self._start_ns = time.monotonic_ns() - int(self._next * self._step / self._p["rate_factor"] * 1e9)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Console script ``road`` (``ros2 run hp_sim road``)."""
+    return run_node(RoadNode, args, "road")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
