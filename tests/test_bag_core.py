@@ -92,7 +92,7 @@ class Cdr:
 
     def road(self, z, dz, k: int, period: float) -> bytes:
         msg = fill_road_excitation(self.blank("hp_msgs/msg/RoadExcitation"), z, dz, sample_index=k,
-                                   stamp_ns=int(round(k * period * 1e9)), sample_period_s=period, vehicle_speed_m_s=20.0)
+                                   stamp_ns=int(round(k * period * 1e9)), sample_period_s=period, speed_m_s=20.0)
         return self.serialize(msg, "hp_msgs/msg/RoadExcitation")
 
     def string(self, text: str) -> bytes:
@@ -152,7 +152,7 @@ def test_run_config_record_round_trips_exactly() -> None:
     cfg = TwinConfig(
         vehicle=VehicleParams.preset("realistic"),
         design=SuspensionDesign.from_vector([7.0e6, 2.85e-3, 3.0e-3, 7.2e6, 2.31e-3, 3.69e-3]),
-        road=RoadConfig(iso_class="D", seed=17, correlated=True),
+        road=RoadConfig(road_class="D", road_seed=17, correlated_tracks=True),
         run=RunConfig(step_s=5e-4, duration_s=4.0, warmup_s=0.5),
     )
     record = run_config_metadata(cfg, optimizer={"algorithm": "koa", "population_size": 20}, seed=42, extra={"note": "x"})

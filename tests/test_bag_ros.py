@@ -313,7 +313,7 @@ def _record_live(ros: Any, tmp: Path, name: str, seconds: float) -> tuple[Path, 
     wait_matched(ros, [ride, road], f"recorder {name} to subscribe")
     rides = ride_payloads(int(seconds * 200), seed=3)
     roads = [serialize_message(fill_road_excitation(RoadExcitation(), [k * 1e-3] * 4, [0.0] * 4, sample_index=k,
-                                                    stamp_ns=k * 10_000_000, sample_period_s=0.01, vehicle_speed_m_s=20.0))
+                                                    stamp_ns=k * 10_000_000, sample_period_s=0.01, speed_m_s=20.0))
              for k in range(int(seconds * 100))]
     sent = {"ride": 0, "road": 0}
 
@@ -403,7 +403,7 @@ def test_scoring_a_recorded_run_and_replaying_its_road(ros: Any, tmp_path: Path)
 
     rate = road.elevation_rate_m_s
     roads = [serialize_message(fill_road_excitation(RoadExcitation(), road.elevation_m[k], rate[k], sample_index=k, stamp_ns=k * step_ns,
-                                                    sample_period_s=cfg.run.step_s, vehicle_speed_m_s=cfg.road.speed_m_s))
+                                                    sample_period_s=cfg.run.step_s, speed_m_s=cfg.road.speed_m_s))
              for k in range(n + 1)]
     node = ros.node("bag_test_score")
     pubs = {t: node.create_publisher(c, t, reliable()) for t, c in

@@ -128,7 +128,7 @@ def test_run_settings_default_means_simulator_defaults() -> None:
     from hp_msgs.msg import RunSettings
 
     settings = RunSettings()
-    assert settings.duration_s == 0.0 and settings.time_step_s == 0.0 and settings.vehicle_speed_m_s == 0.0
+    assert settings.duration_s == 0.0 and settings.step_s == 0.0 and settings.speed_m_s == 0.0
     assert settings.warmup_s < 0.0
     assert settings.road_class == "" and settings.vehicle_preset == ""
 

@@ -133,10 +133,10 @@ def test_run_settings_fill_defaults_and_name_bad_fields() -> None:
 
     base = TwinConfig.default("realistic")
     c = settings_to_config(RunSettings(), base)  # all "default"
-    assert c.run == base.run and c.vehicle == base.vehicle and c.road == dataclasses.replace(base.road, seed=0)
+    assert c.run == base.run and c.vehicle == base.vehicle and c.road == dataclasses.replace(base.road, road_seed=0)
     s = config_to_settings(SHORT, vehicle_preset="paper")
     assert settings_to_config(s, base) == dataclasses.replace(SHORT, design=base.design)
-    for field_name, value, named in (("duration_s", -1.0, "settings.duration_s"), ("time_step_s", 0.01, "settings.time_step_s"),
+    for field_name, value, named in (("duration_s", -1.0, "settings.duration_s"), ("step_s", 0.01, "settings.step_s"),
                                      ("road_class", "Z", "settings.road_class"), ("vehicle_preset", "van", "settings.vehicle_preset")):
         bad = config_to_settings(SHORT)
         setattr(bad, field_name, value)

@@ -61,12 +61,12 @@ def test_a_bad_description_is_rejected_naming_the_field(bad: dict, field: str) -
 def test_the_same_name_in_two_namespaces_is_allowed_and_values_are_expanded(monkeypatch: Any, tmp_path: Path) -> None:
     monkeypatch.setenv("HP_TEST_SEED", "11")
     spec = parse_launch({"nodes": [
-        {"name": "road", "package": "hp_ros", "executable": "road", "namespace": "/t1", "parameters": [{"seed": "${HP_TEST_SEED}"}]},
+        {"name": "road", "package": "hp_ros", "executable": "road", "namespace": "/t1", "parameters": [{"road_seed": "${HP_TEST_SEED}"}]},
         {"name": "road", "package": "hp_ros", "executable": "road", "namespace": "/t2", "parameters": [{"file": "p.yaml"}],
          "remappings": ["road:=/shared/road"]},
     ]}, tmp_path)
     assert [n.fully_qualified_name for n in spec.nodes] == ["/t1/road", "/t2/road"]
-    assert spec.nodes[0].parameters[0] == {"seed": "11"}
+    assert spec.nodes[0].parameters[0] == {"road_seed": "11"}
     assert spec.nodes[1].parameters[0] == tmp_path / "p.yaml"  # relative to the description
     assert spec.nodes[1].remappings == (("road", "/shared/road"),)
 

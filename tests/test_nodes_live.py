@@ -35,7 +35,7 @@ def twin(ros_domain_id: int) -> Any:
                       "-p", "diagnostics_period_s:=0.25", "-p", "episode_chunk_s:=0.1")
     wide = procs.start("hp_ros", "simulator", "-r", "__ns:=/wide", *run, "-p", "enforce_table2:=false",
                        "-p", "publish_clock:=false")
-    road = procs.start("hp_ros", "road", "-r", "__ns:=/twin", "-p", f"duration_s:={DURATION_S}", "-p", f"seed:={SEED}",
+    road = procs.start("hp_ros", "road", "-r", "__ns:=/twin", "-p", f"duration_s:={DURATION_S}", "-p", f"road_seed:={SEED}",
                        "-p", "rate_factor:=3.0", "-p", "autostart:=false",
                        "-p", "wait_for_subscribers:=2")  # the simulator and the test's Listener
     try:
@@ -98,8 +98,8 @@ def _settings(**changes: Any) -> Any:
     from hp_msgs.msg import RunSettings
 
     s = RunSettings()
-    s.duration_s, s.warmup_s, s.time_step_s = DURATION_S, WARMUP_S, STEP_S
-    s.vehicle_speed_m_s, s.road_class, s.road_seed = 20.0, "C", SEED
+    s.duration_s, s.warmup_s, s.step_s = DURATION_S, WARMUP_S, STEP_S
+    s.speed_m_s, s.road_class, s.road_seed = 20.0, "C", SEED
     for k, v in changes.items():
         setattr(s, k, v)
     return s
@@ -243,7 +243,7 @@ def test_live_topics_have_the_right_types_and_plausible_values(ros: Any, twin: A
     from hp_sim.config import RoadConfig, RunConfig
     from hp_sim.road import iso8608_road
 
-    road = iso8608_road(RoadConfig(seed=SEED), VehicleParams(), RunConfig(duration_s=DURATION_S, warmup_s=0.0))
+    road = iso8608_road(RoadConfig(road_seed=SEED), VehicleParams(), RunConfig(duration_s=DURATION_S, warmup_s=0.0))
     ros.spin_until(lambda: len(listener.road) >= N_STEPS + 1, WAIT_S, "the road stream")
     stream = listener.road[-(N_STEPS + 1):]
     assert [r.sample_index for r in stream] == list(range(N_STEPS + 1))
@@ -477,7 +477,7 @@ def _road_samples(n: int, period_s: float = STEP_S) -> list[Any]:
 
     z = 0.01 * np.sin(np.arange(n)[:, None] * 0.05 + np.arange(4)[None, :])
     return [fill_road_excitation(RoadExcitation(), z[k], np.zeros(4), sample_index=k, stamp_ns=k * 1_000_000,
-                                 sample_period_s=period_s, vehicle_speed_m_s=20.0) for k in range(n)]
+                                 sample_period_s=period_s, speed_m_s=20.0) for k in range(n)]
 
 
 def test_a_lost_road_sample_stops_the_live_run_and_is_reported(ros: Any, twin: Any) -> None:

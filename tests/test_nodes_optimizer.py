@@ -36,7 +36,7 @@ def _library(duration_s: float) -> Any:
     from hp_sim.config import RoadConfig, RunConfig, TwinConfig
 
     problem = SuspensionProblem(TwinConfig(run=RunConfig(duration_s=duration_s, warmup_s=WARMUP_S),
-                                           road=RoadConfig(seed=ROAD_SEED)))
+                                           road=RoadConfig(road_seed=ROAD_SEED)))
     return minimize(problem.evaluate, problem.bounds, "koa", budget=POP * (1 + GENS), seed=SEED, pop_size=POP)
 
 

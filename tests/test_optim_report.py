@@ -60,7 +60,7 @@ def test_figures_are_valid_pngs_referenced_by_the_markdown(report):
 def test_robustness_recomputes_each_seed_independently():
     rb = robustness(CFG, CFG.design, OPT, seeds=(4, 5))
     for k, seed in enumerate((4, 5)):
-        cfg = TwinConfig(road=CFG.road.__class__(seed=seed), run=CFG.run)
+        cfg = TwinConfig(road=CFG.road.__class__(road_seed=seed), run=CFG.run)
         m = evaluate_designs([CFG.design, OPT], road_for(cfg).elevation_m, CFG.vehicle, CFG.strut, CFG.run)
         imp = 100 * (1 - m.accel_cg_rms_m_s2[1] / m.accel_cg_rms_m_s2[0])
         assert rb["accel_cg"]["per_seed"][k] == pytest.approx(imp, rel=1e-12)

@@ -201,7 +201,7 @@ def test_two_processes_exchange_topics_and_services(ros: Any, peer: Any) -> None
         sample.header.frame_id = "road"
         sample.sample_index = k
         sample.sample_period_s = 0.25
-        sample.vehicle_speed_m_s = 20.0
+        sample.speed_m_s = 20.0
         sample.elevation_m = [0.001 * k, -0.002 * k, 0.003 * k, 0.05 + 0.01 * k]
         sample.elevation_rate_m_s = [0.1, 0.2 * k, -0.3, 1e-3 * k]
         road_pub.publish(sample)

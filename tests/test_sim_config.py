@@ -40,8 +40,8 @@ def test_presets_differ_only_in_inertias():
         (lambda: StrutDesign(gas_volume_m3="4.5"), "gas_volume_m3", "4.5"),
         (lambda: StrutGeometry(polytropic_index=2.0), "polytropic_index", 2.0),
         (lambda: StrutGeometry(damping_law="magic"), "damping_law", "magic"),
-        (lambda: RoadConfig(iso_class="Z"), "iso_class", "Z"),
-        (lambda: RoadConfig(seed=-3), "seed", -3),
+        (lambda: RoadConfig(road_class="Z"), "road_class", "Z"),
+        (lambda: RoadConfig(road_seed=-3), "road_seed", -3),
         (lambda: RoadConfig(speed_m_s=0.0), "speed_m_s", 0.0),
         (lambda: RunConfig(step_s=0.0), "step_s", 0.0),
         (lambda: RunConfig(duration_s=1.0, warmup_s=2.0), "warmup_s", 2.0),
@@ -81,7 +81,7 @@ def test_yaml_round_trip_every_field(tmp_path):
         vehicle=VehicleParams.preset("realistic"),
         strut=StrutGeometry(limit_travel_m=0.12, damping_law="linear", linear_damping_n_s_m=3e4),
         design=SuspensionDesign(StrutDesign(7e6, 2.85e-3, 3e-3), StrutDesign(7.2e6, 2.31e-3, 3.69e-3)),
-        road=RoadConfig(iso_class="D", seed=7, correlated=True, speed_m_s=12.5),
+        road=RoadConfig(road_class="D", road_seed=7, correlated_tracks=True, speed_m_s=12.5),
         run=RunConfig(step_s=5e-4, duration_s=30.0, warmup_s=3.0),
     )
     path = tmp_path / "twin.yaml"
@@ -91,10 +91,10 @@ def test_yaml_round_trip_every_field(tmp_path):
 
 def test_yaml_preset_then_overrides(tmp_path):
     path = tmp_path / "t.yaml"
-    path.write_text("preset: realistic\nvehicle:\n  sprung_mass_kg: 40000\nroad:\n  iso_class: B\n")
+    path.write_text("preset: realistic\nvehicle:\n  sprung_mass_kg: 40000\nroad:\n  road_class: B\n")
     cfg = load_yaml(path)
     assert cfg.vehicle.pitch_inertia_kg_m2 == 3.0e5 and cfg.vehicle.sprung_mass_kg == 40000
-    assert cfg.road.iso_class == "B" and cfg.run == RunConfig()
+    assert cfg.road.road_class == "B" and cfg.run == RunConfig()
     path.write_text("vehicle:\n  sprung_mass_kg: .nan\n")
     with pytest.raises(ConfigError, match="vehicle.sprung_mass_kg"):
         load_yaml(path)

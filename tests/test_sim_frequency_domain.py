@@ -58,7 +58,7 @@ def test_linear_limit_rms_matches_frequency_domain_integral(preset):
     vehicle = VehicleParams.preset(preset)
     geom = StrutGeometry(spring_law="linear", damping_law="linear", linear_damping_n_s_m=C_LIN)
     run = RunConfig(duration_s=600.0, warmup_s=5.0)
-    road = RoadConfig(seed=11)
+    road = RoadConfig(road_seed=11)
     m = evaluate_designs(SuspensionDesign(), iso8608_road(road, vehicle, run).elevation_m, vehicle, geom, run)
     assert np.all(m.stop_contact_time_s == 0)  # linear regime: the stops never act
     ref = _theory(vehicle, geom, road)

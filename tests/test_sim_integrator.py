@@ -36,7 +36,7 @@ def test_zero_road_stays_at_static_equilibrium(preset):
 def test_chunked_stepping_is_bit_identical_to_one_call():
     vehicle = VehicleParams.preset("paper")
     run = RunConfig(duration_s=3.0, warmup_s=0.0)
-    road = iso8608_road(RoadConfig(seed=9), vehicle, run).elevation_m
+    road = iso8608_road(RoadConfig(road_seed=9), vehicle, run).elevation_m
     x = box_corners_and_centre()[::13]
     whole = simulate(x, road, vehicle, GEOM, run, full=True).data
     stepper = BatchStepper(x, vehicle, GEOM, run.step_s, full=True)
@@ -84,7 +84,7 @@ def test_default_step_within_half_percent_of_one_eighth_step_over_the_box(preset
     vehicle = VehicleParams.preset(preset)
     coarse = RunConfig()
     fine = RunConfig(step_s=coarse.step_s / 8)
-    road_c = iso8608_road(RoadConfig(seed=1), vehicle, coarse).elevation_m
+    road_c = iso8608_road(RoadConfig(road_seed=1), vehicle, coarse).elevation_m
     tc = np.arange(coarse.n_steps + 1) * coarse.step_s
     tf = np.arange(fine.n_steps + 1) * fine.step_s
     road_f = np.stack([np.interp(tf, tc, road_c[:, i]) for i in range(4)], axis=1)
@@ -97,14 +97,14 @@ def test_default_step_within_half_percent_of_one_eighth_step_over_the_box(preset
 
 
 @pytest.mark.parametrize("preset", ["paper", "realistic"])
-@pytest.mark.parametrize("iso_class", ["C", "E"])
-def test_finite_everywhere_in_the_box(preset, iso_class):
+@pytest.mark.parametrize("road_class", ["C", "E"])
+def test_finite_everywhere_in_the_box(preset, road_class):
     vehicle = VehicleParams.preset(preset)
     run = RunConfig(duration_s=6.0, warmup_s=1.0)
     rng = np.random.default_rng(0)
     x = np.vstack([box_corners_and_centre(), LO + (HI - LO) * rng.random((60, 6))])
-    road = iso8608_road(RoadConfig(iso_class=iso_class, seed=2), vehicle, run).elevation_m
+    road = iso8608_road(RoadConfig(road_class=road_class, road_seed=2), vehicle, run).elevation_m
     sig = simulate(x, road, vehicle, GEOM, run, full=True)
     assert np.isfinite(sig.data).all()
-    if iso_class == "E":  # a rough road drives the stiff corners onto their stops
+    if road_class == "E":  # a rough road drives the stiff corners onto their stops
         assert sig.group("contact").max() == 1.0

@@ -69,7 +69,7 @@ def test_ride_metrics_on_synthetic_telemetry():
 
 def test_objective_of_the_baseline_is_exactly_one_and_weights_add_up():
     run = RunConfig(duration_s=6.0)
-    road = iso8608_road(RoadConfig(seed=0), PAPER, run).elevation_m
+    road = iso8608_road(RoadConfig(road_seed=0), PAPER, run).elevation_m
     x = np.array([SuspensionDesign().to_vector(), [7e6, 2.85e-3, 3e-3, 7.2e6, 2.31e-3, 3.69e-3]])
     m = evaluate_designs(x, road, PAPER, GEOM, run)
     j = objective(m, m.select([0]))
@@ -82,7 +82,7 @@ def test_objective_of_the_baseline_is_exactly_one_and_weights_add_up():
 
 def test_grouped_evaluation_equals_one_batch():
     run = RunConfig(duration_s=3.0, warmup_s=1.0)
-    road = iso8608_road(RoadConfig(seed=1), PAPER, run).elevation_m
+    road = iso8608_road(RoadConfig(road_seed=1), PAPER, run).elevation_m
     rng = np.random.default_rng(1)
     lo, hi = np.array([2.5e6, 2.29e-3, 2.5e-3] * 2), np.array([7.5e6, 6.87e-3, 7.5e-3] * 2)
     x = lo + (hi - lo) * rng.random((7, 6))

@@ -17,7 +17,7 @@ def test_class_c_spatial_psd_level_and_slope_match_iso8608():
     run = RunConfig(duration_s=400.0, warmup_s=0.0)
     spectra = []
     for seed in range(6):
-        z = iso8608_road(RoadConfig(seed=seed), PAPER, run).elevation_m
+        z = iso8608_road(RoadConfig(road_seed=seed), PAPER, run).elevation_m
         n, psd = welch(z[:, 0], fs=1.0 / (20.0 * run.step_s), nperseg=2**14)  # cycles/m, m^3
         spectra.append(psd)
     psd = np.mean(spectra, axis=0)
@@ -39,7 +39,7 @@ def test_class_c_elevation_rms_is_20_mm():
 
 def test_rear_wheel_sees_front_track_delayed_exactly():
     run = RunConfig(duration_s=5.0, warmup_s=0.0)
-    z = iso8608_road(RoadConfig(seed=3), PAPER, run).elevation_m
+    z = iso8608_road(RoadConfig(road_seed=3), PAPER, run).elevation_m
     lag = round(PAPER.wheelbase_m / 20.0 / run.step_s)
     assert lag == 270
     np.testing.assert_array_equal(z[lag:, 2], z[:-lag, 0])
@@ -48,7 +48,7 @@ def test_rear_wheel_sees_front_track_delayed_exactly():
     # the same track at t - delay, so they sit on the OU bridge between the two
     # neighbouring front samples, whose spread is sigma sqrt(2 alpha h s (1 - s))
     run2 = RunConfig(step_s=7e-4, duration_s=7.0, warmup_s=0.0)
-    z2 = iso8608_road(RoadConfig(seed=3), PAPER, run2).elevation_m
+    z2 = iso8608_road(RoadConfig(road_seed=3), PAPER, run2).elevation_m
     t = np.arange(run2.n_steps + 1) * run2.step_s
     delay = PAPER.wheelbase_m / 20.0
     ok = t - delay >= 0
@@ -61,9 +61,9 @@ def test_rear_wheel_sees_front_track_delayed_exactly():
 
 def test_same_seed_same_road_and_different_seed_different_road():
     run = RunConfig(duration_s=3.0, warmup_s=0.0)
-    a = iso8608_road(RoadConfig(seed=5), PAPER, run).elevation_m
-    b = iso8608_road(RoadConfig(seed=5), PAPER, run).elevation_m
-    c = iso8608_road(RoadConfig(seed=6), PAPER, run).elevation_m
+    a = iso8608_road(RoadConfig(road_seed=5), PAPER, run).elevation_m
+    b = iso8608_road(RoadConfig(road_seed=5), PAPER, run).elevation_m
+    c = iso8608_road(RoadConfig(road_seed=6), PAPER, run).elevation_m
     np.testing.assert_array_equal(a, b)
     assert np.abs(a - c).max() > 1e-3
     assert np.abs(a[:, 0] - a[:, 1]).max() > 1e-3  # independent left and right tracks
@@ -71,7 +71,7 @@ def test_same_seed_same_road_and_different_seed_different_road():
 
 def test_identical_left_and_right_tracks_give_zero_roll():
     run = RunConfig(duration_s=4.0, warmup_s=0.0)
-    z = iso8608_road(RoadConfig(seed=2), PAPER, run).elevation_m
+    z = iso8608_road(RoadConfig(road_seed=2), PAPER, run).elevation_m
     z[:, 1], z[:, 3] = z[:, 0], z[:, 2]
     sig = simulate(SuspensionDesign(), z, PAPER, StrutGeometry(), run)
     assert np.abs(sig.channel("roll_rad")).max() == 0.0
@@ -93,8 +93,8 @@ def test_correlated_tracks_follow_isotropic_coherence():
     coh = coherence(np.array([0.01, 0.1, 1.0]), 2.3)
     assert np.all(np.diff(coh) < 0) and 0 < coh[-1] < 0.05
     run = RunConfig(duration_s=200.0, warmup_s=0.0)
-    z = iso8608_road(RoadConfig(seed=1, correlated=True), PAPER, run).elevation_m
-    zi = iso8608_road(RoadConfig(seed=1), PAPER, run).elevation_m
+    z = iso8608_road(RoadConfig(road_seed=1, correlated_tracks=True), PAPER, run).elevation_m
+    zi = iso8608_road(RoadConfig(road_seed=1), PAPER, run).elevation_m
     # low frequencies dominate the elevation, and there the tracks are nearly coherent
     assert np.corrcoef(z[:, 0], z[:, 1])[0, 1] > 0.8
     assert abs(np.corrcoef(zi[:, 0], zi[:, 1])[0, 1]) < 0.5
@@ -103,7 +103,7 @@ def test_correlated_tracks_follow_isotropic_coherence():
 
 def test_csv_round_trip_and_resampling(tmp_path):
     run = RunConfig(duration_s=2.0, warmup_s=0.0)
-    road = iso8608_road(RoadConfig(seed=4), PAPER, run)
+    road = iso8608_road(RoadConfig(road_seed=4), PAPER, run)
     path = tmp_path / "road.csv"
     save_road_csv(road, path)
     back = load_road_csv(path, run)

@@ -13,7 +13,7 @@ uint64 sample_index
 float64 sample_period_s
 
 # Vehicle forward speed used to turn the spatial profile into time [m/s], >= 0.
-float64 vehicle_speed_m_s
+float64 speed_m_s
 
 # Road elevation x_g under each wheel, from the mean road level, positive up [m].
 # Typical range for an ISO class C road: about -0.06 .. 0.06 m (sigma about 0.02 m).

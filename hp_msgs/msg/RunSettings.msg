@@ -11,10 +11,10 @@ float64 duration_s
 float64 warmup_s -1.0
 
 # Integrator time step [s], > 0; 0 = the simulator's default step.
-float64 time_step_s
+float64 step_s
 
 # Forward vehicle speed u that maps the road profile to time [m/s], > 0; 0 = default (20 m/s).
-float64 vehicle_speed_m_s
+float64 speed_m_s
 
 # ISO 8608 road class, one of "A" .. "H"; "" = default ("C").
 string road_class

@@ -444,7 +444,7 @@ def build_problem(name: str, args: argparse.Namespace) -> Problem:
         try:
             cfg = TwinConfig(
                 vehicle=VehicleParams.preset(args.preset),
-                road=RoadConfig(iso_class=args.road_class, seed=args.road_seed),
+                road=RoadConfig(road_class=args.road_class, road_seed=args.road_seed),
                 run=RunConfig(duration_s=args.duration_s),
             )
         except ConfigError as exc:

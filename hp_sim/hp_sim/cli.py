@@ -63,9 +63,11 @@ def _parser() -> argparse.ArgumentParser:
         ap.add_argument(f"--{axle}-va-l", type=float, help=f"{axle} precharge gas volume, L")
         ap.add_argument(f"--{axle}-dd-mm", type=float, help=f"{axle} orifice diameter, mm")
     ap.add_argument("--road-class", help="ISO 8608 class A..H")
-    ap.add_argument("--seed", type=int, help="road seed")
+    ap.add_argument("--road-seed", type=int, help="seed of the road realisation")
+    ap.add_argument("--seed", type=int, dest="road_seed", help=argparse.SUPPRESS)  # deprecated name of --road-seed
     ap.add_argument("--speed-m-s", type=float, help="vehicle speed, m/s")
-    ap.add_argument("--correlated", action="store_true", help="correlated left/right tracks")
+    ap.add_argument("--correlated-tracks", action="store_true", help="correlated left/right tracks")
+    ap.add_argument("--correlated", action="store_true", dest="correlated_tracks", help=argparse.SUPPRESS)  # deprecated
     ap.add_argument("--road-csv", help="road from CSV: time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m")
     ap.add_argument("--duration-s", type=float)
     ap.add_argument("--step-s", type=float)
@@ -91,9 +93,9 @@ def config_from_args(args: argparse.Namespace) -> TwinConfig:
         design = dataclasses.replace(design, **{axle: strut_design(axle, **values)})
     if args.enforce_table2:
         design.check_table2()
-    road_changes = {k: v for k, v in (("iso_class", args.road_class), ("seed", args.seed), ("speed_m_s", args.speed_m_s)) if v is not None}
-    if args.correlated:
-        road_changes["correlated"] = True
+    road_changes = {k: v for k, v in (("road_class", args.road_class), ("road_seed", args.road_seed), ("speed_m_s", args.speed_m_s)) if v is not None}
+    if args.correlated_tracks:
+        road_changes["correlated_tracks"] = True
     run_changes = {k: v for k, v in (("duration_s", args.duration_s), ("step_s", args.step_s), ("warmup_s", args.warmup_s)) if v is not None}
     return dataclasses.replace(
         cfg,

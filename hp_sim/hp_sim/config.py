@@ -1,24 +1,37 @@
 """Typed, immutable configuration of the twin: vehicle, strut, design, road and run.
 
-Every quantity is SI and every field name carries its unit.  Each dataclass validates
-itself on construction and raises :class:`ConfigError` naming the field, the value and
-the allowed range, so a bad value never reaches the integrator.  ``to_dict`` /
-``from_dict`` (and the YAML helpers at the bottom) round-trip every config exactly.
+Every quantity is SI and every field name carries its unit.  Each field's description,
+unit and allowed range are written once, as field metadata (:func:`quantity`): the
+dataclass checks itself against it on construction, the ROS nodes generate their
+parameter descriptors and checks from it (:mod:`hp_ros.params`), and the messages cite it.
+A bad value raises :class:`ConfigError` naming the field, the value and the allowed range,
+and, when the value looks like a unit slip (``charge_pressure_pa: 5.0``), the likely one.
+
+``to_dict`` / ``from_dict`` (and the YAML helpers at the bottom) round-trip every config
+exactly; ``from_dict`` also reads the field names of earlier releases (:data:`DEPRECATED_NAMES`)
+with a DeprecationWarning.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping, TypeVar
 
 import numpy as np
 import yaml
 
 #: Corner order used everywhere (index 0..3).
 CORNERS = ("FL", "FR", "RL", "RR")
+#: The axles, and the corners of each (the paper's design gives one strut set per axle).
+AXLES = ("front", "rear")
+AXLE_CORNERS = {"front": (0, 1), "rear": (2, 3)}
+#: Axle of each corner, in corner order.
+CORNER_AXLE = ("front", "front", "rear", "rear")
 
 
 class ConfigError(ValueError):
@@ -31,27 +44,106 @@ class ConfigError(ValueError):
         super().__init__(f"{field_name} = {value!r} is invalid; allowed: {allowed}")
 
 
-def check_range(
-    name: str,
-    value: Any,
-    lo: float = -math.inf,
-    hi: float = math.inf,
-    *,
-    lo_open: bool = False,
-    hi_open: bool = False,
-) -> float:
-    """Return ``value`` as float if it is a finite real inside the interval, else raise."""
-    lb = "(" if lo_open else "["
-    rb = ")" if hi_open else "]"
-    allowed = f"a finite number in {lb}{lo:g}, {hi:g}{rb}"
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ConfigError(name, value, allowed)
-    v = float(value)
-    if not math.isfinite(v):
-        raise ConfigError(name, value, allowed)
-    if v < lo or v > hi or (lo_open and v == lo) or (hi_open and v == hi):
-        raise ConfigError(name, value, allowed)
-    return v
+# --------------------------------------------------------------------------- quantities
+
+
+def _interval(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
+    if math.isinf(hi):
+        return f"> {lo:g}" if lo_open else f">= {lo:g}"
+    if math.isinf(lo):
+        return f"< {hi:g}" if hi_open else f"<= {hi:g}"
+    return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """What a field may hold: its meaning, SI unit and allowed values (field metadata).
+
+    ``kind`` is float, int, bool or str.  Numbers have a range ``lo .. hi`` (closed unless
+    ``lo_open`` / ``hi_open``); an int is accepted where a float is meant.  Strings may list
+    ``choices``.  ``slips``: (factor, unit) pairs of likely unit mistakes: a value outside
+    the range that would be inside once multiplied by ``factor`` gets "did you mean
+    <value> <unit>?" in its error (``5.0`` Pa with ``(1e6, "MPa")``).
+    """
+
+    description: str
+    kind: type
+    unit: str = ""
+    lo: float = -math.inf
+    hi: float = math.inf
+    lo_open: bool = False
+    hi_open: bool = False
+    choices: tuple[str, ...] = ()
+    slips: tuple[tuple[float, str], ...] = ()
+
+    def allowed(self) -> str:
+        if self.choices:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.kind is bool:
+            return "true or false"
+        if self.kind is str:
+            return "a string"
+        what = "an integer" if self.kind is int else "a finite number"
+        unit = f" {self.unit}" if self.unit else ""
+        if math.isinf(self.lo) and math.isinf(self.hi):
+            return what + unit
+        return f"{what} {_interval(self.lo, self.hi, self.lo_open, self.hi_open)}{unit}"
+
+    def inside(self, v: float) -> bool:
+        return not (v < self.lo or v > self.hi or (self.lo_open and v == self.lo) or (self.hi_open and v == self.hi))
+
+    def check(self, name: str, value: Any) -> Any:
+        """``value`` converted to ``kind`` (int -> float), or ConfigError naming ``name``."""
+        if self.kind is bool:
+            if not isinstance(value, (bool, np.bool_)):
+                raise ConfigError(name, value, self.allowed())
+            return bool(value)
+        if self.kind is str:
+            if not isinstance(value, str) or (self.choices and value not in self.choices):
+                raise ConfigError(name, value, self.allowed())
+            return value
+        integral = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+        if self.kind is int:
+            ok = integral
+        else:
+            ok = integral or isinstance(value, (float, np.floating))
+        if not ok:
+            raise ConfigError(name, value, self.allowed())
+        v = int(value) if self.kind is int else float(value)
+        if not math.isfinite(v) or not self.inside(v):
+            raise ConfigError(name, value, self.allowed() + self._slip_hint(v))
+        return v
+
+    def _slip_hint(self, v: float) -> str:
+        if not math.isfinite(v):
+            return ""
+        for factor, unit in self.slips:
+            if self.inside(v * factor):
+                return f" (did you mean {v:g} {unit} = {v * factor:g} {self.unit}?)"
+        return ""
+
+
+def quantity(default: Any, description: str, unit: str = "", lo: float = -math.inf, hi: float = math.inf, *,
+             lo_open: bool = False, hi_open: bool = False, choices: tuple[str, ...] = (),
+             slips: tuple[tuple[float, str], ...] = ()) -> Any:
+    """A dataclass field with its :class:`Quantity` (kind taken from the default)."""
+    kind = type(default) if isinstance(default, (bool, int, float, str)) else float
+    q = Quantity(description, kind, unit, float(lo), float(hi), lo_open, hi_open, choices, slips)
+    return field(default=default, metadata={"quantity": q})
+
+
+def field_quantity(cls: type, name: str) -> Quantity:
+    """The :class:`Quantity` of field ``name`` of config class ``cls`` (KeyError if none)."""
+    for f in dataclasses.fields(cls):
+        if f.name == name and "quantity" in f.metadata:
+            return f.metadata["quantity"]
+    raise KeyError(f"{cls.__name__} has no quantity field {name!r}")
+
+
+def check_range(name: str, value: Any, lo: float = -math.inf, hi: float = math.inf, *,
+                lo_open: bool = False, hi_open: bool = False, unit: str = "") -> float:
+    """``value`` as float if it is a finite real inside the interval, else ConfigError."""
+    return Quantity("", float, unit, lo, hi, lo_open, hi_open).check(name, value)
 
 
 def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
@@ -60,8 +152,33 @@ def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
     return value
 
 
+#: Field names of earlier releases, per config class: old -> new (read with a warning).
+DEPRECATED_NAMES: dict[str, dict[str, str]] = {
+    "RoadConfig": {"iso_class": "road_class", "seed": "road_seed", "correlated": "correlated_tracks",
+                   "vehicle_speed_m_s": "speed_m_s"},
+    "RunConfig": {"time_step_s": "step_s"},
+}
+
+C = TypeVar("C", bound="_Config")
+
+
 class _Config:
-    """Mixin: dict round trip for flat or nested frozen dataclasses."""
+    """Mixin: field checks from the metadata, and the dict round trip (flat or nested)."""
+
+    #: Nested config sections: field name -> class.
+    SECTIONS: ClassVar[dict[str, type]] = {}
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            q = f.metadata.get("quantity")
+            if q is not None:
+                object.__setattr__(self, f.name, q.check(f.name, getattr(self, f.name)))
+            elif f.name in self.SECTIONS and not isinstance(getattr(self, f.name), self.SECTIONS[f.name]):
+                raise ConfigError(f.name, getattr(self, f.name), f"a {self.SECTIONS[f.name].__name__}")
+        self._check()
+
+    def _check(self) -> None:
+        """Checks that involve several fields (subclasses)."""
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -71,17 +188,24 @@ class _Config:
         return out
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], prefix: str = ""):
+    def from_dict(cls: type[C], data: Mapping[str, Any], prefix: str = "") -> C:
         if not isinstance(data, Mapping):
             raise ConfigError(prefix or cls.__name__, data, "a mapping of field names to values")
-        known = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-        for key in data:
-            if key not in known:
-                raise ConfigError(prefix + str(key), data[key], "known fields: " + ", ".join(known))
+        known = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+        renamed = DEPRECATED_NAMES.get(cls.__name__, {})
         kwargs: dict[str, Any] = {}
         for key, value in data.items():
-            sub = _NESTED.get((cls.__name__, key))
-            kwargs[key] = sub.from_dict(value, prefix + key + ".") if sub else value
+            name = str(key)
+            if name in renamed:
+                warnings.warn(f"{prefix}{name} is deprecated: use {prefix}{renamed[name]}", DeprecationWarning,
+                              stacklevel=2)
+                if renamed[name] in data:
+                    raise ConfigError(prefix + name, value, f"only one of {name} and {renamed[name]} (its new name)")
+                name = renamed[name]
+            if name not in known:
+                raise ConfigError(prefix + name, value, "known fields: " + ", ".join(sorted(known)))
+            sub = cls.SECTIONS.get(name)
+            kwargs[name] = sub.from_dict(value, prefix + name + ".") if sub else value  # type: ignore[attr-defined]
         try:
             return cls(**kwargs)
         except ConfigError as err:
@@ -92,38 +216,29 @@ class _Config:
 
 # --------------------------------------------------------------------------- vehicle
 
+_MASS = ((1e3, "t"),)
+_LENGTH = ((1e-3, "mm"), (1e-2, "cm"))
+
 
 @dataclass(frozen=True)
 class VehicleParams(_Config):
     """Rigid body + four unsprung masses (paper Table 1).  Use :meth:`preset`."""
 
-    sprung_mass_kg: float = 51_200.0
-    pitch_inertia_kg_m2: float = 2_440.0
-    roll_inertia_kg_m2: float = 3_800.0
-    unsprung_mass_front_kg: float = 280.0
-    unsprung_mass_rear_kg: float = 475.0
-    tyre_stiffness_front_n_m: float = 1.86e6
-    tyre_stiffness_rear_n_m: float = 1.86e6
-    cg_to_front_axle_m: float = 2.8
-    cg_to_rear_axle_m: float = 2.6
-    track_width_m: float = 2.3
-    gravity_m_s2: float = 9.81
-
-    def __post_init__(self) -> None:
-        for name in (
-            "sprung_mass_kg",
-            "pitch_inertia_kg_m2",
-            "roll_inertia_kg_m2",
-            "unsprung_mass_front_kg",
-            "unsprung_mass_rear_kg",
-            "tyre_stiffness_front_n_m",
-            "tyre_stiffness_rear_n_m",
-            "cg_to_front_axle_m",
-            "cg_to_rear_axle_m",
-            "track_width_m",
-        ):
-            check_range(name, getattr(self, name), 0.0, lo_open=True)
-        check_range("gravity_m_s2", self.gravity_m_s2, 0.0, 100.0, lo_open=True)
+    sprung_mass_kg: float = quantity(51_200.0, "Sprung (body) mass m_s", "kg", 500.0, 1.0e6, slips=_MASS)
+    pitch_inertia_kg_m2: float = quantity(2_440.0, "Body pitch inertia I_p about the CG", "kg m^2", 10.0, 1.0e8)
+    roll_inertia_kg_m2: float = quantity(3_800.0, "Body roll inertia I_r about the CG", "kg m^2", 10.0, 1.0e8)
+    unsprung_mass_front_kg: float = quantity(280.0, "Unsprung mass of one front wheel", "kg", 1.0, 2.0e4, slips=_MASS)
+    unsprung_mass_rear_kg: float = quantity(475.0, "Unsprung mass of one rear wheel", "kg", 1.0, 2.0e4, slips=_MASS)
+    tyre_stiffness_front_n_m: float = quantity(1.86e6, "Vertical stiffness of one front tyre", "N/m", 1.0e4, 1.0e9,
+                                               slips=((1e3, "kN/m"), (1e6, "MN/m")))
+    tyre_stiffness_rear_n_m: float = quantity(1.86e6, "Vertical stiffness of one rear tyre", "N/m", 1.0e4, 1.0e9,
+                                              slips=((1e3, "kN/m"), (1e6, "MN/m")))
+    cg_to_front_axle_m: float = quantity(2.8, "Horizontal distance a from the CG to the front axle", "m", 0.05, 20.0,
+                                         slips=_LENGTH)
+    cg_to_rear_axle_m: float = quantity(2.6, "Horizontal distance b from the CG to the rear axle", "m", 0.05, 20.0,
+                                        slips=_LENGTH)
+    track_width_m: float = quantity(2.3, "Track width 2d (left to right wheel centre)", "m", 0.1, 20.0, slips=_LENGTH)
+    gravity_m_s2: float = quantity(9.81, "Gravitational acceleration g", "m/s^2", 0.0, 100.0, lo_open=True)
 
     @staticmethod
     def preset(name: str) -> "VehicleParams":
@@ -161,43 +276,42 @@ VEHICLE_PRESETS = ("paper", "realistic")
 
 # --------------------------------------------------------------------------- strut
 
+_AREA = ((1e-6, "mm^2"), (1e-4, "cm^2"))
+
 
 @dataclass(frozen=True)
 class StrutGeometry(_Config):
-    """Strut constants the paper does not give (model.md defaults), shared by all struts.
+    """Strut constants the paper does not give (defaults of the model page), shared by all struts.
 
     ``spring_law``/``damping_law`` switch the strut to its linear limit (spring K0 at
     the static point, viscous damper) for cross-checks against linear theory.
     """
 
-    piston_area_m2: float = math.pi / 4.0 * 0.110**2
-    annulus_area_m2: float = math.pi / 4.0 * (0.110**2 - 0.090**2)
-    discharge_coefficient: float = 0.7
-    check_valve_coefficient: float = 0.6
-    check_valve_area_m2: float = 1.41e-5
-    polytropic_index: float = 1.4
-    oil_density_kg_m3: float = 860.0
-    limit_travel_m: float = 0.10
-    stop_stiffness_n_m: float = 1.0e7
-    gas_stop_fraction: float = 0.8
-    spring_law: str = "gas"
-    damping_law: str = "orifice"
-    linear_damping_n_s_m: float = 0.0
+    piston_area_m2: float = quantity(math.pi / 4.0 * 0.110**2, "Piston (gas) area A_2", "m^2", 1.0e-5, 1.0,
+                                     slips=_AREA)
+    annulus_area_m2: float = quantity(math.pi / 4.0 * (0.110**2 - 0.090**2), "Annulus (oil) area A_3", "m^2", 1.0e-6,
+                                      1.0, slips=_AREA)
+    discharge_coefficient: float = quantity(0.7, "Orifice discharge coefficient C_d", "", 0.0, 1.0, lo_open=True)
+    check_valve_coefficient: float = quantity(0.6, "Check-valve discharge coefficient C_f", "", 0.0, 1.0)
+    check_valve_area_m2: float = quantity(1.41e-5, "Check-valve flow area A_f", "m^2", 0.0, 1.0e-2, slips=_AREA)
+    polytropic_index: float = quantity(1.4, "Polytropic index r of the gas", "", 1.0, 1.67)
+    oil_density_kg_m3: float = quantity(860.0, "Oil density rho", "kg/m^3", 100.0, 2000.0)
+    limit_travel_m: float = quantity(0.10, "Travel [f_d] from static to the bump and rebound stops", "m", 0.0, 1.0,
+                                     lo_open=True, slips=_LENGTH)
+    stop_stiffness_n_m: float = quantity(1.0e7, "Stiffness of the bump and rebound stops", "N/m", 0.0, 1.0e9,
+                                         lo_open=True)
+    gas_stop_fraction: float = quantity(0.8, "Bump stop at this fraction of the travel that collapses the gas", "",
+                                        0.0, 1.0, lo_open=True, hi_open=True)
+    spring_law: str = quantity("gas", "Spring: the polytropic gas ('gas') or its linear limit ('linear')",
+                               choices=("gas", "linear"))
+    damping_law: str = quantity("orifice", "Damper: the orifice law ('orifice') or a viscous one ('linear')",
+                                choices=("orifice", "linear"))
+    linear_damping_n_s_m: float = quantity(0.0, "Viscous damping of damping_law 'linear'", "N s/m", 0.0, 1.0e8)
 
-    def __post_init__(self) -> None:
-        check_range("piston_area_m2", self.piston_area_m2, 0.0, 1.0, lo_open=True)
-        check_range("annulus_area_m2", self.annulus_area_m2, 0.0, 1.0, lo_open=True)
-        check_range("discharge_coefficient", self.discharge_coefficient, 0.0, 1.0, lo_open=True)
-        check_range("check_valve_coefficient", self.check_valve_coefficient, 0.0, 1.0)
-        check_range("check_valve_area_m2", self.check_valve_area_m2, 0.0, 1.0)
-        check_range("polytropic_index", self.polytropic_index, 1.0, 1.67)
-        check_range("oil_density_kg_m3", self.oil_density_kg_m3, 100.0, 2000.0)
-        check_range("limit_travel_m", self.limit_travel_m, 0.0, 1.0, lo_open=True)
-        check_range("stop_stiffness_n_m", self.stop_stiffness_n_m, 0.0, 1e9, lo_open=True)
-        check_range("gas_stop_fraction", self.gas_stop_fraction, 0.0, 1.0, lo_open=True, hi_open=True)
-        check_choice("spring_law", self.spring_law, ("gas", "linear"))
-        check_choice("damping_law", self.damping_law, ("orifice", "linear"))
-        check_range("linear_damping_n_s_m", self.linear_damping_n_s_m, 0.0, 1e8)
+    def _check(self) -> None:
+        if self.annulus_area_m2 >= self.piston_area_m2:
+            raise ConfigError("annulus_area_m2", self.annulus_area_m2,
+                              f"below piston_area_m2 = {self.piston_area_m2:g} m^2 (the annulus is the piston minus the rod)")
 
 
 #: Paper Table 2 box, per strut: (low, high) in SI.
@@ -206,28 +320,33 @@ TABLE2_BOUNDS = {
     "gas_volume_m3": (2.29e-3, 6.87e-3),
     "orifice_diameter_m": (2.5e-3, 7.5e-3),
 }
+#: The three design variables of one strut, in vector order.
+STRUT_FIELDS = tuple(TABLE2_BOUNDS)
 
 
 @dataclass(frozen=True)
 class StrutDesign(_Config):
-    """The three design variables of one strut (paper Table 2)."""
+    """The three design variables of one strut (paper Table 2).
 
-    charge_pressure_pa: float = 5.0e6
-    gas_volume_m3: float = 4.5e-3
-    orifice_diameter_m: float = 5.0e-3
+    The ranges are what a hydro-pneumatic strut of a haul truck can physically be (a
+    precharge of 1 to 300 bar, 10 mL to 100 L of gas, a 0.1 to 50 mm orifice); the
+    paper's optimisation box is :data:`TABLE2_BOUNDS` (:meth:`check_table2`).
+    """
 
-    def __post_init__(self) -> None:
-        check_range("charge_pressure_pa", self.charge_pressure_pa, 0.0, 1e9, lo_open=True)
-        check_range("gas_volume_m3", self.gas_volume_m3, 0.0, 1.0, lo_open=True)
-        check_range("orifice_diameter_m", self.orifice_diameter_m, 0.0, 0.1, lo_open=True)
+    charge_pressure_pa: float = quantity(5.0e6, "Gas precharge pressure p_a (absolute)", "Pa", 1.0e5, 3.0e7,
+                                         slips=((1e6, "MPa"), (1e5, "bar"), (1e3, "kPa")))
+    gas_volume_m3: float = quantity(4.5e-3, "Gas volume V_a at precharge", "m^3", 1.0e-5, 0.1,
+                                    slips=((1e-3, "L"), (1e-6, "mL")))
+    orifice_diameter_m: float = quantity(5.0e-3, "Damping orifice diameter D_d", "m", 1.0e-4, 0.05,
+                                         slips=((1e-3, "mm"),))
 
     def check_table2(self, prefix: str = "") -> None:
         """Raise unless every variable lies inside the paper's Table 2 box."""
         for name, (lo, hi) in TABLE2_BOUNDS.items():
-            check_range(prefix + name, getattr(self, name), lo, hi)
+            check_range(prefix + name, getattr(self, name), lo, hi, unit=field_quantity(StrutDesign, name).unit)
 
 
-def strut_design(axle: str, charge_pressure_pa, gas_volume_m3, orifice_diameter_m) -> StrutDesign:
+def strut_design(axle: str, charge_pressure_pa: Any, gas_volume_m3: Any, orifice_diameter_m: Any) -> StrutDesign:
     """StrutDesign whose validation errors name the axle (``front.gas_volume_m3``)."""
     try:
         return StrutDesign(charge_pressure_pa, gas_volume_m3, orifice_diameter_m)
@@ -239,45 +358,33 @@ def strut_design(axle: str, charge_pressure_pa, gas_volume_m3, orifice_diameter_
 class SuspensionDesign(_Config):
     """Front and rear strut designs (the six optimisation variables)."""
 
+    SECTIONS: ClassVar[dict[str, type]] = {"front": StrutDesign, "rear": StrutDesign}
+
     front: StrutDesign = field(default_factory=StrutDesign)
     rear: StrutDesign = field(default_factory=StrutDesign)
 
-    def __post_init__(self) -> None:
-        for name in ("front", "rear"):
-            if not isinstance(getattr(self, name), StrutDesign):
-                raise ConfigError(name, getattr(self, name), "a StrutDesign")
-
     #: Order of :meth:`to_vector`.
-    VECTOR_NAMES = (
-        "front.charge_pressure_pa",
-        "front.gas_volume_m3",
-        "front.orifice_diameter_m",
-        "rear.charge_pressure_pa",
-        "rear.gas_volume_m3",
-        "rear.orifice_diameter_m",
-    )
+    VECTOR_NAMES: ClassVar[tuple[str, ...]] = tuple(f"{axle}.{name}" for axle in AXLES for name in STRUT_FIELDS)
 
     def to_vector(self) -> tuple[float, ...]:
-        f, r = self.front, self.rear
-        return (
-            f.charge_pressure_pa,
-            f.gas_volume_m3,
-            f.orifice_diameter_m,
-            r.charge_pressure_pa,
-            r.gas_volume_m3,
-            r.orifice_diameter_m,
-        )
+        return tuple(float(getattr(getattr(self, axle), name)) for axle in AXLES for name in STRUT_FIELDS)
 
     @staticmethod
-    def from_vector(x) -> "SuspensionDesign":
-        vals = [float(v) for v in x]
-        if len(vals) != 6:
-            raise ConfigError("design vector", list(x), "6 values " + ", ".join(SuspensionDesign.VECTOR_NAMES))
+    def from_vector(x: Any) -> "SuspensionDesign":
+        vals = list(x)
+        if len(vals) != len(SuspensionDesign.VECTOR_NAMES):
+            raise ConfigError("design vector", vals, "6 values " + ", ".join(SuspensionDesign.VECTOR_NAMES))
         return SuspensionDesign(strut_design("front", *vals[:3]), strut_design("rear", *vals[3:]))
 
     def check_table2(self) -> None:
         self.front.check_table2("front.")
         self.rear.check_table2("rear.")
+
+
+#: Column of each design variable in a design vector (SuspensionDesign.VECTOR_NAMES).
+DESIGN_COLUMNS = {name: k for k, name in enumerate(SuspensionDesign.VECTOR_NAMES)}
+#: Column of the precharge pressure of each axle.
+PRECHARGE_COLUMNS = {axle: DESIGN_COLUMNS[f"{axle}.charge_pressure_pa"] for axle in AXLES}
 
 
 # --------------------------------------------------------------------------- road and run
@@ -293,32 +400,29 @@ ISO8608_GQ_M3 = {
     "G": 65536e-6,
     "H": 262144e-6,
 }
+ROAD_CLASSES = tuple(ISO8608_GQ_M3)
 
 
 @dataclass(frozen=True)
 class RoadConfig(_Config):
     """ISO 8608 random road (paper eq. 18) driven at constant speed."""
 
-    iso_class: str = "C"
-    speed_m_s: float = 20.0
-    seed: int = 0
-    correlated: bool = False
-    reference_frequency_1_m: float = 0.1
-    lowest_frequency_1_m: float = 0.01
+    road_class: str = quantity("C", "ISO 8608 road class", choices=ROAD_CLASSES)
+    speed_m_s: float = quantity(20.0, "Vehicle forward speed u", "m/s", 0.1, 100.0, slips=((1 / 3.6, "km/h"),))
+    road_seed: int = quantity(0, "Seed of the road realisation (same seed, same road)", "", 0, 2**31 - 1)
+    correlated_tracks: bool = quantity(False, "Left and right tracks of one isotropic surface (else independent)")
+    reference_frequency_1_m: float = quantity(0.1, "Reference spatial frequency n_0", "1/m", 0.0, 10.0, lo_open=True)
+    lowest_frequency_1_m: float = quantity(0.01, "Lowest spatial frequency n_1 of the road model", "1/m", 0.0, 10.0,
+                                           lo_open=True)
 
-    def __post_init__(self) -> None:
-        check_choice("iso_class", self.iso_class, tuple(ISO8608_GQ_M3))
-        check_range("speed_m_s", self.speed_m_s, 0.0, 100.0, lo_open=True)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ConfigError("seed", self.seed, "an integer >= 0")
-        if not isinstance(self.correlated, bool):
-            raise ConfigError("correlated", self.correlated, "true or false")
-        check_range("reference_frequency_1_m", self.reference_frequency_1_m, 0.0, 10.0, lo_open=True)
-        check_range("lowest_frequency_1_m", self.lowest_frequency_1_m, 0.0, self.reference_frequency_1_m, lo_open=True)
+    def _check(self) -> None:
+        if self.lowest_frequency_1_m > self.reference_frequency_1_m:
+            raise ConfigError("lowest_frequency_1_m", self.lowest_frequency_1_m,
+                              f"<= reference_frequency_1_m = {self.reference_frequency_1_m:g} 1/m")
 
     @property
     def roughness_m3(self) -> float:
-        return ISO8608_GQ_M3[self.iso_class]
+        return ISO8608_GQ_M3[self.road_class]
 
     @property
     def std_m(self) -> float:
@@ -331,17 +435,18 @@ class RoadConfig(_Config):
 class RunConfig(_Config):
     """Integrator step, run length and the warm-up excluded from every metric."""
 
-    step_s: float = 1.0e-3
-    duration_s: float = 20.0
-    warmup_s: float = 2.0
+    step_s: float = quantity(1.0e-3, "Integrator step (and sample period)", "s", 1.0e-6, 5.0e-3, slips=((1e-3, "ms"),))
+    duration_s: float = quantity(20.0, "Run length (a whole number of steps)", "s", 0.0, 1.0e5, lo_open=True)
+    warmup_s: float = quantity(2.0, "Initial part of a run left out of every metric", "s", 0.0, 1.0e5)
 
-    def __post_init__(self) -> None:
-        check_range("step_s", self.step_s, 1e-6, 5e-3)
-        check_range("duration_s", self.duration_s, 0.0, 1e5, lo_open=True)
-        check_range("warmup_s", self.warmup_s, 0.0, self.duration_s, hi_open=True)
+    def _check(self) -> None:
+        if self.warmup_s >= self.duration_s:
+            raise ConfigError("warmup_s", self.warmup_s, f"below duration_s = {self.duration_s:g} s")
         steps = self.duration_s / self.step_s
-        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        if abs(steps - round(steps)) > 1e-6 + 1e-12 * steps:
             raise ConfigError("duration_s", self.duration_s, f"a whole number of steps of step_s = {self.step_s:g} s")
+        if round(steps) < 2:
+            raise ConfigError("duration_s", self.duration_s, f"at least 2 steps of step_s = {self.step_s:g} s")
 
     @property
     def n_steps(self) -> int:
@@ -356,6 +461,9 @@ class RunConfig(_Config):
 class TwinConfig(_Config):
     """Everything one simulated run needs; the unit of YAML config files."""
 
+    SECTIONS: ClassVar[dict[str, type]] = {"vehicle": VehicleParams, "strut": StrutGeometry,
+                                           "design": SuspensionDesign, "road": RoadConfig, "run": RunConfig}
+
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     strut: StrutGeometry = field(default_factory=StrutGeometry)
     design: SuspensionDesign = field(default_factory=SuspensionDesign)
@@ -367,15 +475,35 @@ class TwinConfig(_Config):
         return TwinConfig(vehicle=VehicleParams.preset(preset))
 
 
-_NESTED: dict[tuple[str, str], type] = {
-    ("SuspensionDesign", "front"): StrutDesign,
-    ("SuspensionDesign", "rear"): StrutDesign,
-    ("TwinConfig", "vehicle"): VehicleParams,
-    ("TwinConfig", "strut"): StrutGeometry,
-    ("TwinConfig", "design"): SuspensionDesign,
-    ("TwinConfig", "road"): RoadConfig,
-    ("TwinConfig", "run"): RunConfig,
-}
+# --------------------------------------------------------------------------- YAML
+
+class _Loader(yaml.SafeLoader):
+    """YAML 1.2 numbers: ``1e-3`` and ``5e6`` are floats (YAML 1.1 reads them as strings)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                    |[-+]?\.(?:inf|Inf|INF)
+                    |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."),
+)
+
+
+def read_yaml(path: str | Path) -> Any:
+    """A YAML file with YAML 1.2 numbers (``1e-3`` is a float); ConfigError naming the file
+    when it cannot be read or parsed."""
+    p = Path(path)
+    try:
+        return yaml.load(p.read_text(encoding="utf-8"), Loader=_Loader)  # noqa: S506 (a SafeLoader)
+    except OSError as exc:
+        raise ConfigError(str(p), "(unreadable)", f"a readable YAML file ({exc.strerror or exc})") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{p}:{mark.line + 1}" if mark is not None else str(p)
+        raise ConfigError(where, "(not YAML)", f"valid YAML ({getattr(exc, 'problem', None) or exc})") from None
 
 
 def load_yaml(path: str | Path) -> TwinConfig:
@@ -384,7 +512,7 @@ def load_yaml(path: str | Path) -> TwinConfig:
     A top-level ``preset: paper|realistic`` selects the vehicle preset that the
     ``vehicle`` section then overrides field by field.
     """
-    data = yaml.safe_load(Path(path).read_text()) or {}
+    data = read_yaml(path) or {}
     if not isinstance(data, dict):
         raise ConfigError(str(path), data, "a YAML mapping")
     data = dict(data)

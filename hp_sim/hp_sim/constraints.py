@@ -20,9 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import StrutGeometry, VehicleParams
+from .config import AXLE_CORNERS, AXLES, PRECHARGE_COLUMNS, StrutGeometry, VehicleParams
 from .metrics import PITCH_LIMIT_RAD, ROLL_LIMIT_RAD, RideMetrics
-from .model import design_matrix, static_gas_pressure_pa
+from .model import corner_designs, design_matrix, static_gas_pressure_pa
 
 #: Row names, in table order (the eq. 20 constraints, then the precharge limits).
 CONSTRAINT_NAMES = (
@@ -69,8 +69,9 @@ def precharge_rows(design, vehicle: VehicleParams, strut: StrutGeometry) -> list
     x = design_matrix(design)[0]
     pb = static_gas_pressure_pa(vehicle, strut)
     rows = []
-    for name, pa, limit in (("precharge_front", x[0], pb[0]), ("precharge_rear", x[3], pb[2])):
-        rows.append(ConstraintRow(name, "Pa", float(pa), float(limit), bool(pa < limit)))
+    for axle in AXLES:
+        pa, limit = x[PRECHARGE_COLUMNS[axle]], pb[AXLE_CORNERS[axle][0]]
+        rows.append(ConstraintRow(f"precharge_{axle}", "Pa", float(pa), float(limit), bool(pa < limit)))
     return rows
 
 
@@ -139,7 +140,6 @@ def topped_out_fitness(designs, vehicle: VehicleParams, strut: StrutGeometry) ->
     """Fitness of designs with a topped-out strut (never simulated): above every
     simulated infeasible design, ``INFEASIBLE_OFFSET * (2 + max (p_a - p_b) / p_b)``
     (what :meth:`hp_optimizer.problem.SuspensionProblem.assess` gives them)."""
-    x = design_matrix(designs)
+    pa = corner_designs(designs)[:, :, 0]
     pb = static_gas_pressure_pa(vehicle, strut)
-    pa = np.stack([x[:, 0], x[:, 0], x[:, 3], x[:, 3]], axis=1)
     return INFEASIBLE_OFFSET * (2.0 + np.max((pa - pb) / pb, axis=1))

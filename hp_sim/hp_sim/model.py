@@ -17,7 +17,16 @@ import math
 import numpy as np
 from numba import njit
 
-from .config import ConfigError, StrutGeometry, SuspensionDesign, VehicleParams
+from .config import (
+    CORNER_AXLE,
+    STRUT_FIELDS,
+    ConfigError,
+    StrutDesign,
+    StrutGeometry,
+    SuspensionDesign,
+    VehicleParams,
+    field_quantity,
+)
 
 STATE_NAMES = (
     "heave_m",
@@ -69,24 +78,31 @@ def design_matrix(designs) -> np.ndarray:
     return x
 
 
-def topped_out(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np.ndarray:
-    """(N, 4) bool: strut precharge not below its static pressure (infeasible, model.md)."""
+def corner_designs(designs) -> np.ndarray:
+    """(N, 4, 3) strut variables (p_a, V_a, D_d) of each corner FL FR RL RR: every corner
+    takes its axle's set (the paper's six-variable design)."""
     x = design_matrix(designs)
-    pb = static_gas_pressure_pa(vehicle, strut)
-    pa = np.stack([x[:, 0], x[:, 0], x[:, 3], x[:, 3]], axis=1)
-    return pa >= pb[None, :]
+    columns = [[SuspensionDesign.VECTOR_NAMES.index(f"{axle}.{name}") for name in STRUT_FIELDS] for axle in CORNER_AXLE]
+    return x[:, columns]
+
+
+def topped_out(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np.ndarray:
+    """(N, 4) bool: strut precharge not below its static pressure (infeasible, see the model page)."""
+    pa = corner_designs(designs)[:, :, 0]
+    return pa >= static_gas_pressure_pa(vehicle, strut)[None, :]
 
 
 def validate_designs(designs) -> np.ndarray:
-    """Finite, positive design variables, else ConfigError naming row and variable."""
+    """Design variables inside the physical ranges of :class:`hp_sim.config.StrutDesign`,
+    else ConfigError naming row, variable, value and range."""
     x = design_matrix(designs)
-    upper = (1e9, 1.0, 0.1, 1e9, 1.0, 0.1)
     for j, name in enumerate(SuspensionDesign.VECTOR_NAMES):
+        q = field_quantity(StrutDesign, name.split(".")[1])
         col = x[:, j]
-        bad = ~np.isfinite(col) | (col <= 0.0) | (col > upper[j])
+        bad = ~np.isfinite(col) | (col < q.lo) | (col > q.hi)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise ConfigError(f"designs[{i}].{name}", float(col[i]), f"a finite number in (0, {upper[j]:g}]")
+            q.check(f"designs[{i}].{name}", float(col[i]))
     return x
 
 
@@ -99,11 +115,10 @@ def pack_parameters(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np
     top = topped_out(x, vehicle, strut)
     if top.any():
         i, c = map(int, np.argwhere(top)[0])
-        axle = "front" if c < 2 else "rear"
         pb = static_gas_pressure_pa(vehicle, strut)[c]
         raise InfeasibleDesignError(
-            f"designs[{i}].{axle}.charge_pressure_pa",
-            float(x[i, 0 if c < 2 else 3]),
+            f"designs[{i}].{CORNER_AXLE[c]}.charge_pressure_pa",
+            float(corner_designs(x)[i, c, 0]),
             f"below the static gas pressure p_b = {pb:.4g} Pa (else the strut is topped out)",
         )
     n = x.shape[0]
@@ -122,11 +137,10 @@ def pack_parameters(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np
     a, b, d = v.cg_to_front_axle_m, v.cg_to_rear_axle_m, v.half_track_m
     sl = v.static_strut_load_n()
     a3 = strut.annulus_area_m2
+    corners = corner_designs(x)
     for i in range(4):
         front = i < 2
-        pa = x[:, 0] if front else x[:, 3]
-        va = x[:, 1] if front else x[:, 4]
-        dd = x[:, 2] if front else x[:, 5]
+        pa, va, dd = corners[:, i, 0], corners[:, i, 1], corners[:, i, 2]
         pv = pa * va
         area = strut.discharge_coefficient * math.pi / 4.0 * dd**2
         valve = strut.check_valve_coefficient * strut.check_valve_area_m2

@@ -75,9 +75,9 @@ def iso8608_road(road: RoadConfig, vehicle: VehicleParams, run: RunConfig) -> Ro
         delay = float(round(delay))
     grid = np.union1d(k, k - delay)
     alpha = 2.0 * math.pi * road.lowest_frequency_1_m * road.speed_m_s * run.step_s
-    rng = np.random.default_rng(road.seed)
+    rng = np.random.default_rng(road.road_seed)
     left, right = (ou_path(grid, alpha, road.std_m, rng) for _ in range(2))
-    if road.correlated:
+    if road.correlated_tracks:
         right = _correlate(left, right, grid * run.step_s, road, vehicle)
     front = np.searchsorted(grid, k)
     rear = np.searchsorted(grid, k - delay)

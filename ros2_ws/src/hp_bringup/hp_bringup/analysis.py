@@ -75,7 +75,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         results = json.loads(Path(args.results).read_text()) if args.results else None
         inp = inputs_from_logs(args.log, args.before_run, args.after_run, args.after_log, results, topic=args.topic)
-        seeds = [s for s in range(1, 10_000) if s != inp.config.road.seed][: args.robustness_seeds]
+        seeds = [s for s in range(1, 10_000) if s != inp.config.road.road_seed][: args.robustness_seeds]
         paths = write_report(dataclasses.replace(inp, robustness_seeds=tuple(seeds)), args.out)
     except (BagError, ConfigError, ValueError, OSError) as err:
         print(f"hp-report: error: {err}", file=sys.stderr)

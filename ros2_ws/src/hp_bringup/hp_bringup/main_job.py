@@ -53,7 +53,7 @@ RESCORE_TOLERANCE = 1e-9
 def _config(args: argparse.Namespace) -> TwinConfig:
     return TwinConfig(
         vehicle=VehicleParams.preset(args.preset),
-        road=RoadConfig(iso_class=args.road_class, seed=args.road_seed),
+        road=RoadConfig(road_class=args.road_class, road_seed=args.road_seed),
         run=RunConfig(duration_s=args.duration_s),
     )
 
@@ -67,9 +67,9 @@ def _persistent_nodes(cfg: TwinConfig, run_dir: Path, preset: str) -> LaunchSpec
                  args=("-o", str(run_dir / "bag"), "--metadata", f"{RUN_CONFIG_RECORD}={record}")),
         NodeSpec(name="simulator", package="hp_ros", executable="simulator", namespace=NAMESPACE,
                  parameters=({"vehicle_preset": preset, "duration_s": cfg.run.duration_s, "warmup_s": cfg.run.warmup_s,
-                              "road_class": cfg.road.iso_class},)),
+                              "road_class": cfg.road.road_class},)),
         NodeSpec(name="road", package="hp_ros", executable="road", namespace=NAMESPACE,
-                 parameters=({"source": "iso8608", "iso_class": cfg.road.iso_class, "seed": cfg.road.seed,
+                 parameters=({"source": "iso8608", "road_class": cfg.road.road_class, "road_seed": cfg.road.road_seed,
                               "vehicle_preset": preset, "duration_s": cfg.run.duration_s, "rate_factor": 1.0,
                               "loop": False},)),
     ), description="hp-twin main job: recorder, simulator, road")
@@ -275,7 +275,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     rel = abs(rescored - results["best"]["fitness"]) / abs(results["best"]["fitness"])
     results["best"]["rescored_from_bag"] = {"fitness": rescored, "relative_difference": rel, "agree": rel <= RESCORE_TOLERANCE}
     results["wall_time_s"] = time.monotonic() - started
-    seeds = [s for s in range(1, 10_000) if s != cfg.road.seed][: args.robustness_seeds]
+    seeds = [s for s in range(1, 10_000) if s != cfg.road.road_seed][: args.robustness_seeds]
     inp = dataclasses.replace(inp, robustness_seeds=tuple(seeds), wall_time_s=results["wall_time_s"])
     paths = write_report(inp, run_dir / "report")
     (run_dir / "results.json").write_text(json.dumps(results, indent=2, allow_nan=False) + "\n")

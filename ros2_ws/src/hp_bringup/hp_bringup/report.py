@@ -77,7 +77,7 @@ def robustness(config: TwinConfig, before: SuspensionDesign, after: SuspensionDe
     """Improvement of ``after`` over ``before`` on several road seeds: mean and sd (ddof=1)."""
     per = {"objective": [], "accel_cg": [], "deflection_pooled": [], "wheel_load_pooled": [], "accel_wk": []}
     for seed in seeds:
-        road = iso8608_road(RoadConfig(**{**config.road.to_dict(), "seed": int(seed)}), config.vehicle, config.run)
+        road = iso8608_road(RoadConfig(**{**config.road.to_dict(), "road_seed": int(seed)}), config.vehicle, config.run)
         m = evaluate_designs([before, after], road.elevation_m, config.vehicle, config.strut, config.run)
         b, a = m.select([0]), m.select([1])
         per["objective"].append(float(fitness(a, b)[0]))
@@ -211,8 +211,8 @@ def render_markdown(data: dict, figures: Mapping[str, str]) -> str:
     cfg = data["config"]
     L.append(
         f"Vehicle preset inertias I_p = {cfg['vehicle']['pitch_inertia_kg_m2']:g} kg m^2, "
-        f"I_r = {cfg['vehicle']['roll_inertia_kg_m2']:g} kg m^2; ISO 8608 class {cfg['road']['iso_class']} road "
-        f"(seed {cfg['road']['seed']}) at {cfg['road']['speed_m_s']:g} m/s; {cfg['run']['duration_s']:g} s runs at "
+        f"I_r = {cfg['vehicle']['roll_inertia_kg_m2']:g} kg m^2; ISO 8608 class {cfg['road']['road_class']} road "
+        f"(seed {cfg['road']['road_seed']}) at {cfg['road']['speed_m_s']:g} m/s; {cfg['run']['duration_s']:g} s runs at "
         f"{cfg['run']['step_s'] * 1e3:g} ms, first {cfg['run']['warmup_s']:g} s discarded."
         + (f" Wall time of the whole run: {data['wall_time_s']:.0f} s." if data.get("wall_time_s") else "")
     )

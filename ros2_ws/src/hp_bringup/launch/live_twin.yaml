@@ -9,8 +9,8 @@ nodes:
     executable: road
     parameters:
       - source: iso8608
-        iso_class: C
-        seed: 0
+        road_class: C
+        road_seed: 0
         speed_m_s: 20.0
         duration_s: 20.0
         rate_factor: 1.0

@@ -8,7 +8,7 @@ nodes:
     package: hp_ros
     executable: road
     parameters:
-      - {iso_class: C, seed: 1, duration_s: 20.0, loop: true}
+      - {road_class: C, road_seed: 1, duration_s: 20.0, loop: true}
   - name: simulator
     namespace: /truck1
     package: hp_ros
@@ -20,7 +20,7 @@ nodes:
     package: hp_ros
     executable: road
     parameters:
-      - {iso_class: D, seed: 2, duration_s: 20.0, loop: true}
+      - {road_class: D, road_seed: 2, duration_s: 20.0, loop: true}
   - name: simulator
     namespace: /truck2
     package: hp_ros

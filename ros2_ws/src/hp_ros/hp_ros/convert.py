@@ -116,16 +116,16 @@ def settings_to_config(settings: RunSettings, base: TwinConfig) -> TwinConfig:
     run_values = {
         "duration_s": pick(settings.duration_s, base.run.duration_s, settings.duration_s == 0.0),
         "warmup_s": pick(settings.warmup_s, base.run.warmup_s, settings.warmup_s < 0.0),
-        "step_s": pick(settings.time_step_s, base.run.step_s, settings.time_step_s == 0.0),
+        "step_s": pick(settings.step_s, base.run.step_s, settings.step_s == 0.0),
     }
     road_values = {
-        "iso_class": settings.road_class or base.road.iso_class,
-        "speed_m_s": pick(settings.vehicle_speed_m_s, base.road.speed_m_s, settings.vehicle_speed_m_s == 0.0),
-        "seed": int(settings.road_seed),
-        "correlated": bool(settings.correlated_tracks),
+        "road_class": settings.road_class or base.road.road_class,
+        "speed_m_s": pick(settings.speed_m_s, base.road.speed_m_s, settings.speed_m_s == 0.0),
+        "road_seed": int(settings.road_seed),
+        "correlated_tracks": bool(settings.correlated_tracks),
     }
-    names = {"duration_s": "duration_s", "warmup_s": "warmup_s", "step_s": "time_step_s",
-             "iso_class": "road_class", "speed_m_s": "vehicle_speed_m_s"}
+    names = {"duration_s": "duration_s", "warmup_s": "warmup_s", "step_s": "step_s",
+             "road_class": "road_class", "speed_m_s": "speed_m_s"}
     try:
         run = RunConfig(**run_values)
         road = dataclasses.replace(base.road, **road_values)
@@ -140,11 +140,11 @@ def config_to_settings(config: TwinConfig, vehicle_preset: str = "", publish_tel
     msg = RunSettings()
     msg.duration_s = float(config.run.duration_s)
     msg.warmup_s = float(config.run.warmup_s)
-    msg.time_step_s = float(config.run.step_s)
-    msg.vehicle_speed_m_s = float(config.road.speed_m_s)
-    msg.road_class = config.road.iso_class
-    msg.road_seed = int(config.road.seed)
-    msg.correlated_tracks = bool(config.road.correlated)
+    msg.step_s = float(config.run.step_s)
+    msg.speed_m_s = float(config.road.speed_m_s)
+    msg.road_class = config.road.road_class
+    msg.road_seed = int(config.road.road_seed)
+    msg.correlated_tracks = bool(config.road.correlated_tracks)
     msg.vehicle_preset = vehicle_preset
     msg.publish_telemetry = bool(publish_telemetry)
     return msg

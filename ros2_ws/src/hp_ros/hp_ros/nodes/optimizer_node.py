@@ -87,7 +87,7 @@ PARAMETERS = (
     ParameterSpec("duration_s", 20.0, "Simulated duration of every run [s]", 1.0e-3, 1.0e5, read_only=True),
     ParameterSpec("warmup_s", 2.0, "Warm-up left out of every metric [s]", 0.0, 1.0e5, read_only=True),
     ParameterSpec("step_s", 1.0e-3, "Integrator step [s]", 1.0e-6, 5.0e-3, read_only=True),
-    ParameterSpec("vehicle_speed_m_s", 20.0, "Vehicle speed [m/s]", 0.1, 100.0, read_only=True),
+    ParameterSpec("speed_m_s", 20.0, "Vehicle speed [m/s]", 0.1, 100.0, read_only=True),
     ParameterSpec("road_class", "C", "ISO 8608 road class", choices=tuple(ISO8608_GQ_M3), read_only=True),
     ParameterSpec("road_seed", 0, "Seed of the one road every design drives", 0, 2**31 - 1, read_only=True),
     ParameterSpec("correlated_tracks", False, "Correlated left/right tracks", read_only=True),
@@ -145,8 +145,8 @@ class OptimizerNode(Node):
         self.add_post_set_parameters_callback(self._on_parameters_set)
         p = self._p
         settings = RunSettings()
-        settings.duration_s, settings.warmup_s, settings.time_step_s = p["duration_s"], p["warmup_s"], p["step_s"]
-        settings.vehicle_speed_m_s, settings.road_class = p["vehicle_speed_m_s"], p["road_class"]
+        settings.duration_s, settings.warmup_s, settings.step_s = p["duration_s"], p["warmup_s"], p["step_s"]
+        settings.speed_m_s, settings.road_class = p["speed_m_s"], p["road_class"]
         settings.road_seed, settings.correlated_tracks = p["road_seed"], p["correlated_tracks"]
         settings.vehicle_preset = p["vehicle_preset"]
         self._config = settings_to_config(settings, TwinConfig.default(p["vehicle_preset"]))

@@ -5,7 +5,7 @@
 Sources (parameter ``source``):
 
 * ``iso8608``: the ISO 8608 random road of :func:`hp_sim.road.iso8608_road` for
-  ``iso_class``, ``speed_m_s``, ``seed``, ``correlated`` and the vehicle's wheelbase
+  ``road_class``, ``speed_m_s``, ``road_seed``, ``correlated_tracks`` and the vehicle's wheelbase
   (``vehicle_preset``), ``duration_s`` long on a grid of ``step_s``. Deterministic: the
   same parameters give the same samples, bit for bit, as the library (and as the
   simulator's episodes with the same settings).
@@ -54,10 +54,10 @@ IDLE_PERIOD_S = 0.02
 
 PARAMETERS = (
     ParameterSpec("source", "iso8608", "Where the road comes from", choices=SOURCES, read_only=True),
-    ParameterSpec("iso_class", "C", "ISO 8608 road class", choices=tuple(ISO8608_GQ_M3)),
+    ParameterSpec("road_class", "C", "ISO 8608 road class", choices=tuple(ISO8608_GQ_M3)),
     ParameterSpec("speed_m_s", 20.0, "Vehicle forward speed u [m/s]", 0.1, 100.0),
-    ParameterSpec("seed", 0, "Seed of the road realisation", 0, 2**31 - 1),
-    ParameterSpec("correlated", False, "Correlated left/right tracks of one isotropic surface (else independent)"),
+    ParameterSpec("road_seed", 0, "Seed of the road realisation", 0, 2**31 - 1),
+    ParameterSpec("correlated_tracks", False, "Correlated left/right tracks of one isotropic surface (else independent)"),
     ParameterSpec("vehicle_preset", "paper", "Vehicle whose wheelbase sets the front-to-rear delay", choices=VEHICLE_PRESETS),
     ParameterSpec("step_s", 1.0e-3, "Sample period = the simulator's integrator step [s]", 1.0e-6, 5.0e-3),
     ParameterSpec("duration_s", 20.0, "Length of one stream [s] (a whole number of steps)", 1.0e-3, 1.0e5),
@@ -69,7 +69,7 @@ PARAMETERS = (
     ParameterSpec("frame_id", "road", "header.frame_id of the samples"),
 )
 #: Parameters that define the road (take effect at the next stream).
-ROAD_PARAMETERS = ("iso_class", "speed_m_s", "seed", "correlated", "vehicle_preset", "step_s", "duration_s", "csv_path")
+ROAD_PARAMETERS = ("road_class", "speed_m_s", "road_seed", "correlated_tracks", "vehicle_preset", "step_s", "duration_s", "csv_path")
 
 
 class RoadNode(Node):
@@ -114,15 +114,15 @@ class RoadNode(Node):
             if not p["csv_path"]:
                 raise ValueError("csv_path = '' is invalid; allowed: a CSV file path when source is 'csv'")
             return load_road_csv(p["csv_path"], run)
-        road = RoadConfig(iso_class=p["iso_class"], speed_m_s=float(p["speed_m_s"]), seed=int(p["seed"]),
-                          correlated=bool(p["correlated"]))
+        road = RoadConfig(road_class=p["road_class"], speed_m_s=float(p["speed_m_s"]), road_seed=int(p["road_seed"]),
+                          correlated_tracks=bool(p["correlated_tracks"]))
         return iso8608_road(road, VehicleParams.preset(p["vehicle_preset"]), run)
 
     def _sample(self, k: int, z: np.ndarray, rate: np.ndarray) -> RoadExcitation:
         """Sample k of the current stream (a reused message: publish() serialises it at once)."""
         return fill_road_excitation(
             self._msg, z, rate, sample_index=k, stamp_ns=int(round((self._stream_offset + k) * self._step * 1e9)),
-            sample_period_s=self._step, vehicle_speed_m_s=self._speed, frame_id=self._p["frame_id"],
+            sample_period_s=self._step, speed_m_s=self._speed, frame_id=self._p["frame_id"],
         )
 
     # ------------------------------------------------------------------ streaming

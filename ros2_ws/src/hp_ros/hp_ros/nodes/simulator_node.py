@@ -138,7 +138,7 @@ COMMON_PARAMETERS = (
     ParameterSpec("warmup_s", 2.0, "Initial part of a run left out of every metric [s]", 0.0, 1.0e5),
     ParameterSpec("step_s", 1.0e-3, "Integrator step of episodes and batches by default [s]", 1.0e-6, 5.0e-3),
     ParameterSpec("road_class", "C", "Default ISO 8608 class of episodes and batches", choices=tuple(ISO8608_GQ_M3)),
-    ParameterSpec("vehicle_speed_m_s", 20.0, "Default vehicle speed of episodes and batches [m/s]", 0.1, 100.0),
+    ParameterSpec("speed_m_s", 20.0, "Default vehicle speed of episodes and batches [m/s]", 0.1, 100.0),
     ParameterSpec("road_csv", "", "Road CSV for episodes and batches instead of the ISO 8608 generator ('' = none)"),
     ParameterSpec("publish_decimation", 1, "Publish ride_state, imu and /clock every N-th live sample", 1, 100000),
     ParameterSpec("publish_clock", True, "Publish the live simulation time on /clock"),
@@ -147,7 +147,7 @@ COMMON_PARAMETERS = (
     ParameterSpec("episode_chunk_s", 0.5, "Episode chunk between feedback and cancel checks [s]", 1.0e-3, 100.0),
     ParameterSpec("num_threads", 0, "Threads for batch evaluation (0 = all numba threads)", 0, 256),
 )
-RUN_PARAMETERS = ("duration_s", "warmup_s", "step_s", "road_class", "vehicle_speed_m_s")
+RUN_PARAMETERS = ("duration_s", "warmup_s", "step_s", "road_class", "speed_m_s")
 
 
 def design_specs(enforce_table2: bool) -> tuple[ParameterSpec, ...]:
@@ -251,7 +251,7 @@ class SimulatorNode(Node):
     def _run_defaults(self, p: dict[str, Any]) -> TwinConfig:
         """The base configuration with the run and road defaults of parameters ``p``."""
         run = RunConfig(step_s=float(p["step_s"]), duration_s=float(p["duration_s"]), warmup_s=float(p["warmup_s"]))
-        road = dataclasses.replace(self._base.road, iso_class=p["road_class"], speed_m_s=float(p["vehicle_speed_m_s"]))
+        road = dataclasses.replace(self._base.road, road_class=p["road_class"], speed_m_s=float(p["speed_m_s"]))
         return dataclasses.replace(self._base, run=run, road=road)
 
     def _checked_design(self, design: SuspensionDesign, prefix: str = "", topped_out_ok: bool = False) -> SuspensionDesign:
@@ -461,7 +461,7 @@ class SimulatorNode(Node):
         baseline = evaluate_designs(BASELINE, road.elevation_m, c.vehicle, c.strut, c.run)
         msg = metrics_to_msg(metrics, 0, live.design, c, float(objective(metrics, baseline)[0]))
         msg.settings.road_class = ""  # the road came from the topic: its class and seed are the road node's
-        msg.settings.vehicle_speed_m_s = 0.0
+        msg.settings.speed_m_s = 0.0
         msg.header.stamp = self.get_clock().now().to_msg()
         self._metrics_pub.publish(msg)
         live.scored = True
@@ -607,7 +607,7 @@ class SimulatorNode(Node):
             if to_road:
                 self._episode_road_pub.publish(fill_road_excitation(
                     road_msg, road.elevation_m[k], rates[k], sample_index=k, stamp_ns=stamp_ns, sample_period_s=step_s,
-                    vehicle_speed_m_s=config.road.speed_m_s))
+                    speed_m_s=config.road.speed_m_s))
             if to_state:
                 self._episode_state_pub.publish(fill_ride_state(
                     state_msg, rows[j], sample_index=k, stamp_ns=stamp_ns, static_strut_load_n=self._static_load,

@@ -230,7 +230,7 @@ def fill_road_excitation(
     sample_index: int,
     stamp_ns: int,
     sample_period_s: float,
-    vehicle_speed_m_s: float,
+    speed_m_s: float,
     frame_id: str = "road",
 ) -> Any:
     """Set every field of a RoadExcitation ``msg`` (one road sample); returns ``msg``."""
@@ -244,7 +244,7 @@ def fill_road_excitation(
     msg.header.frame_id = frame_id
     msg.sample_index = int(sample_index)
     msg.sample_period_s = float(sample_period_s)
-    msg.vehicle_speed_m_s = float(vehicle_speed_m_s)
+    msg.speed_m_s = float(speed_m_s)
     msg.elevation_m = z
     msg.elevation_rate_m_s = dz
     return msg
