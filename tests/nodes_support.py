@@ -13,8 +13,9 @@ import subprocess
 import threading
 import time
 import tomllib
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import pytest
 

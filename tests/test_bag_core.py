@@ -20,19 +20,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bag_support import complete_chunk_messages
-from nodes_support import source_env
 import yaml
+from bag_support import complete_chunk_messages
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from nodes_support import source_env
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from hp_ros.telemetry import ride_log as ride_log_module
 from hp_bag.qos import INFINITE_NS, QosError, QosProfile, adapt_to_offers, parse_offered_qos, qos_to_yaml
 from hp_bag.reader import BagError, BagReader, check_mcap_file
-from hp_ros.telemetry.ride_log import count_ride_runs, read_ride_signals, read_road_profile, read_run_config
 from hp_bag.recover import recover_bag, recover_file
+from hp_bag.writer import BagWriter, BagWriterError
+from hp_ros.telemetry import ride_log as ride_log_module
 from hp_ros.telemetry.ride_codec import (
     RIDE_STATE_CORNER_ARRAYS,
     RIDE_STATE_SCALARS,
@@ -40,9 +40,9 @@ from hp_ros.telemetry.ride_codec import (
     fill_road_excitation,
     ride_state_row,
 )
+from hp_ros.telemetry.ride_log import count_ride_runs, read_ride_signals, read_road_profile, read_run_config
 from hp_ros.telemetry.run_config import RUN_CONFIG_RECORD, parse_run_config, run_config_metadata
 from hp_ros.telemetry.score import score_bag
-from hp_bag.writer import BagWriter, BagWriterError
 from hp_sim.config import ConfigError, RoadConfig, RunConfig, SuspensionDesign, TwinConfig, VehicleParams
 from hp_sim.integrator import simulate
 from hp_sim.metrics import objective, ride_metrics
@@ -104,8 +104,9 @@ def cdr() -> Cdr:
     return Cdr()
 
 
-def add_ride_topic(w: BagWriter, name: str = "/ride_state", qos=(QosProfile(),)) -> int:
-    return w.add_topic(name, "hp_msgs/msg/RideState", list(qos), schema_text=schema_text("RideState"), type_hash="")
+def add_ride_topic(w: BagWriter, name: str = "/ride_state", qos: tuple[QosProfile, ...] | None = None) -> int:
+    offers = list(qos) if qos is not None else [QosProfile()]
+    return w.add_topic(name, "hp_msgs/msg/RideState", offers, schema_text=schema_text("RideState"), type_hash="")
 
 
 def random_rows(n: int, seed: int = 1) -> np.ndarray:
@@ -460,7 +461,7 @@ def test_score_equals_the_simulator_metrics(scored_bag) -> None:
     for name, value in base_m.row(0).items():
         assert_rel(result["baseline"]["metrics"][name], value)
     assert_rel(result["objective"], objective(run_m, base_m)[0])
-    from hp_optimizer.problem import fitness
+    from hp_sim.scoring import fitness
 
     assert_rel(result["fitness"], fitness(run_m, base_m)[0])
     with pytest.raises(BagError, match="2 topics .* name the topic"):
@@ -494,7 +495,7 @@ def damaged_copies(src: Path, out: Path) -> dict[str, Path]:
 def test_damaged_or_truncated_logs_are_refused_with_one_line(scored_bag, tmp_path: Path) -> None:
     bag = scored_bag[0]
     cases = damaged_copies(bag / "run_0.mcap", tmp_path / "bad")
-    for name, path in cases.items():
+    for path in cases.values():
         with pytest.raises(BagError):
             BagReader(path)
     for name in ("truncated", "flipped chunk byte", "flipped summary byte", "not mcap"):  # the command line

@@ -12,27 +12,27 @@ exact at any rate (order across different topics is not defined by DDS and not c
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import pytest
-from bag_support import complete_chunk_messages
-from nodes_support import source_env
 import yaml
+from bag_support import complete_chunk_messages
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from nodes_support import source_env
 from rosbags.highlevel import AnyReader
 
 from hp_bag.qos import parse_offered_qos
 from hp_bag.reader import BagReader
-from hp_ros.telemetry.ride_log import read_road_profile, read_run_config
 from hp_ros.telemetry.ride_codec import fill_road_excitation, ride_state_message
+from hp_ros.telemetry.ride_log import read_road_profile, read_run_config
 from hp_ros.telemetry.run_config import RUN_CONFIG_RECORD, run_config_metadata
 from hp_sim.config import RunConfig, SuspensionDesign, TwinConfig
 from hp_sim.integrator import simulate
@@ -131,10 +131,11 @@ def by_topic(path: Path) -> dict[str, list[tuple[int, int, bytes]]]:
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_record_default_topics_raw_and_finish_on_signal(ros: Any, tmp_path: Path, sig: int) -> None:
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-    from hp_msgs.msg import RideState
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import Imu
     from std_msgs.msg import String
+
+    from hp_msgs.msg import RideState
 
     node = ros.node("bag_test_pub")
     ride = node.create_publisher(RideState, "/ride_state", reliable())
@@ -224,7 +225,8 @@ def test_record_default_topics_raw_and_finish_on_signal(ros: Any, tmp_path: Path
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
     assert counts == {t: len(v[1]) for t, v in expected.items()}
-    qos = {t["topic_metadata"]["name"]: parse_offered_qos(t["topic_metadata"]["offered_qos_profiles"]) for t in meta["topics_with_message_count"]}
+    qos = {t["topic_metadata"]["name"]: parse_offered_qos(t["topic_metadata"]["offered_qos_profiles"])
+           for t in meta["topics_with_message_count"]}
     assert qos["/truck/imu"][0].reliability == "best_effort" and qos["/ride_state"][0].reliability == "reliable"
     assert all(t["topic_metadata"]["type_description_hash"].startswith("RIHS01_") for t in meta["topics_with_message_count"])
 
@@ -232,10 +234,9 @@ def test_record_default_topics_raw_and_finish_on_signal(ros: Any, tmp_path: Path
 def test_an_exception_while_recording_still_finishes_the_bag(ros: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import threading
 
-    from hp_msgs.msg import RideState
-
     from hp_bag import recorder as recorder_module
     from hp_bag.writer import BagWriter
+    from hp_msgs.msg import RideState
 
     original = BagWriter.write
     calls = {"n": 0}
@@ -303,8 +304,9 @@ def test_sigkill_leaves_a_file_that_recover_repairs(ros: Any, tmp_path: Path) ->
 
 def _record_live(ros: Any, tmp: Path, name: str, seconds: float) -> tuple[Path, dict]:
     """Record /ride_state at 200 Hz and /road at 100 Hz, published on timers for ``seconds``."""
-    from hp_msgs.msg import RideState, RoadExcitation
     from rclpy.serialization import serialize_message
+
+    from hp_msgs.msg import RideState, RoadExcitation
 
     node = ros.node(f"bag_live_{name}")
     ride = node.create_publisher(RideState, "/ride_state", reliable())
@@ -383,8 +385,9 @@ def test_record_replay_record_again(ros: Any, tmp_path: Path) -> None:
 def test_scoring_a_recorded_run_and_replaying_its_road(ros: Any, tmp_path: Path) -> None:
     import json
 
-    from hp_msgs.msg import RideState, RoadExcitation
     from rclpy.serialization import serialize_message
+
+    from hp_msgs.msg import RideState, RoadExcitation
 
     cfg = TwinConfig(run=RunConfig(duration_s=2.5, warmup_s=0.5))
     record = run_config_metadata(cfg, seed=0)
@@ -441,9 +444,10 @@ def test_scoring_a_recorded_run_and_replaying_its_road(ros: Any, tmp_path: Path)
 
 
 def test_log_times_follow_sim_time(ros: Any, tmp_path: Path) -> None:
-    from hp_msgs.msg import RideState
     from rclpy.duration import Duration
     from rosgraph_msgs.msg import Clock
+
+    from hp_msgs.msg import RideState
 
     node = ros.node("bag_test_clock")
     clock = node.create_publisher(Clock, "/clock", reliable(depth=10))
@@ -487,11 +491,11 @@ def test_log_times_follow_sim_time(ros: Any, tmp_path: Path) -> None:
 def test_player_selects_remaps_offsets_clocks_and_loops(ros: Any, tmp_path: Path) -> None:
     import threading
 
-    from hp_msgs.msg import RideState
     from rosgraph_msgs.msg import Clock
 
     from hp_bag.player import Player, PlayOptions
     from hp_bag.writer import BagWriter
+    from hp_msgs.msg import RideState
 
     payloads = ride_payloads(100, seed=2)
     with BagWriter(tmp_path / "src") as w:  # /ride_state every 1 ms from t = 5 s, /other beside it

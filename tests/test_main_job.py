@@ -4,7 +4,6 @@ import json
 import re
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -46,10 +45,10 @@ def test_bag_opens_in_rosbags_and_holds_the_twin_topics(run_folder):
 
 
 def test_best_fitness_equals_the_one_rescored_from_the_bag(run_folder):
-    from hp_optimizer.problem import fitness
     from hp_ros.telemetry.ride_log import read_ride_signals
     from hp_sim.config import TwinConfig, load_yaml
     from hp_sim.metrics import ride_metrics
+    from hp_sim.scoring import fitness
 
     results = json.loads((run_folder / "results.json").read_text())
     cfg: TwinConfig = load_yaml(run_folder / "twin.yaml")

@@ -222,10 +222,10 @@ def test_rosbags_parses_every_hp_msgs_schema(hp_msgs_type: str, hp_msgs_class: A
 @pytest.mark.parametrize("type_name", ["hp_msgs/msg/RideState", "hp_msgs/msg/RunMetrics", "hp_msgs/msg/OptimizerProgress"])
 def test_schema_decodes_rclpy_bytes_in_rosbags(type_name: str) -> None:
     """The schema alone (as an MCAP reader has it) decodes what rclpy serialised."""
+    from diagnostic_msgs.msg import KeyValue
     from rclpy.serialization import serialize_message
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    from diagnostic_msgs.msg import KeyValue
     from hp_msgs import msg as hp
 
     msg = getattr(hp, type_name.rsplit("/", 1)[1])()

@@ -58,7 +58,8 @@ def test_margins_need_every_eq20_row() -> None:
 
 
 def test_the_simulators_ranking_is_the_optimisers_fitness(scored: dict) -> None:
-    from hp_optimizer.problem import SuspensionProblem, fitness
+    from hp_optimizer.problem import SuspensionProblem
+    from hp_sim.scoring import fitness
 
     m, base = scored["metrics"], scored["baseline"]
     np.testing.assert_array_equal(ranked_fitness(objective(m, base), m), fitness(m, base))
@@ -149,8 +150,8 @@ def test_run_settings_fill_defaults_and_name_bad_fields() -> None:
 def test_run_metrics_messages_give_back_the_same_metrics_and_fitness(scored: dict) -> None:
     import dataclasses as dc
 
-    from hp_optimizer.problem import fitness
     from hp_ros.convert import is_simulated, metrics_from_msgs, metrics_to_msg, unsimulated_metrics_msg
+    from hp_sim.scoring import fitness
 
     m, base, c, x = scored["metrics"], scored["baseline"], scored["config"], scored["x"]
     j = objective(m, base)

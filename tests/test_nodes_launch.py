@@ -18,7 +18,16 @@ from typing import Any
 import pytest
 import yaml
 
-from hp_bringup.launch import Launcher, LaunchConfigError, NodeSpec, LaunchSpec, find_description, load_launch, node_command, parse_launch
+from hp_bringup.launch import (
+    LaunchConfigError,
+    Launcher,
+    LaunchSpec,
+    NodeSpec,
+    find_description,
+    load_launch,
+    node_command,
+    parse_launch,
+)
 
 WAIT_S = 60.0
 
@@ -170,7 +179,7 @@ def test_the_launcher_starts_and_stops_a_configuration_cleanly(ros: Any, tmp_pat
     lines, reader = _collect(process)
     try:
         from hp_msgs.msg import RunMetrics
-        from hp_ros.common import latched_qos
+        from hp_ros.qos import latched_qos
 
         node = ros.node("launch_watch")
         metrics: list[Any] = []

@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-
 from nodes_support import WAIT_S, Processes, all_alive, call, wait_service
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
@@ -53,7 +52,7 @@ class Listener:
         from sensor_msgs.msg import Imu
 
         from hp_msgs.msg import RideState, RoadExcitation, RunMetrics
-        from hp_ros.common import latched_qos, stream_qos
+        from hp_ros.qos import latched_qos, stream_qos
 
         self.node = ros.node("live_test")
         self.states: list[Any] = []
@@ -106,8 +105,8 @@ def _settings(**changes: Any) -> Any:
 
 
 def _design_msg(x: Any) -> Any:
-    from hp_sim.config import SuspensionDesign
     from hp_ros.convert import design_to_msg
+    from hp_sim.config import SuspensionDesign
 
     return design_to_msg(SuspensionDesign.from_vector(x))
 
@@ -321,8 +320,8 @@ def test_every_kind_of_bad_request_is_rejected_and_leaves_state_unchanged(ros: A
     from rcl_interfaces.srv import GetParameters, SetParameters
 
     from hp_msgs.srv import GetSuspensionParams, SetSuspensionParams
-    from hp_sim.config import SuspensionDesign
     from hp_ros.convert import DESIGN_PARAMETERS
+    from hp_sim.config import SuspensionDesign
 
     node = ros.node("bad_requests")
     clients = _clients(ros, node, "/twin")
@@ -389,7 +388,7 @@ def test_episode_feedback_telemetry_and_cancel(ros: Any, twin: Any) -> None:
     from action_msgs.msg import GoalStatus
 
     from hp_msgs.msg import RideState, SuspensionParams
-    from hp_ros.common import stream_qos
+    from hp_ros.qos import stream_qos
 
     node = ros.node("cancel_test")
     clients = _clients(ros, node, "/twin")
@@ -416,8 +415,8 @@ def test_a_road_from_csv_drives_the_simulator(ros: Any, ros_domain_id: int, tmp_
     from diagnostic_msgs.msg import DiagnosticArray
 
     from hp_msgs.msg import RoadExcitation, RunMetrics, SuspensionParams
+    from hp_ros.qos import latched_qos, stream_qos
     from hp_sim.config import RunConfig
-    from hp_ros.common import latched_qos, stream_qos
     from hp_sim.road import load_road_csv
 
     # a road of waves, coarser than the integrator grid (linearly resampled), with a 0.6 m
@@ -484,7 +483,7 @@ def test_a_lost_road_sample_stops_the_live_run_and_is_reported(ros: Any, twin: A
     from diagnostic_msgs.msg import DiagnosticArray
 
     from hp_msgs.msg import RoadExcitation
-    from hp_ros.common import stream_qos
+    from hp_ros.qos import stream_qos
 
     node = ros.node("gap_test")
     diagnostics: list[Any] = []
@@ -509,7 +508,7 @@ def test_a_lost_road_sample_stops_the_live_run_and_is_reported(ros: Any, twin: A
 
 def test_the_road_node_relays_a_replayed_road_topic_in_order(ros: Any, ros_domain_id: int) -> None:
     from hp_msgs.msg import RoadExcitation
-    from hp_ros.common import stream_qos
+    from hp_ros.qos import stream_qos
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     procs = Processes(env)

@@ -16,7 +16,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-
 from nodes_support import WAIT_S, Processes, all_alive, call, wait_service
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(400)]
@@ -67,7 +66,7 @@ def _progress_listener(ros: Any, name: str) -> tuple[Any, list, list]:
     from diagnostic_msgs.msg import DiagnosticArray
 
     from hp_msgs.msg import OptimizerProgress
-    from hp_ros.common import latched_qos
+    from hp_ros.qos import latched_qos
 
     node = ros.node(name)
     progress: list[Any] = []

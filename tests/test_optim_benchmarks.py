@@ -31,7 +31,7 @@ def test_beats_random_search(fname, algo, params, random_medians):
 
 
 def test_shift_is_documented_and_inside_the_box():
-    for name, make in TEST_FUNCTIONS.items():
+    for make in TEST_FUNCTIONS.values():
         fn = make(30)
         h = fn.bounds[0, 1]
         assert np.allclose(fn.shift, 0.5 * h * np.sin(np.arange(30) + 1.0))

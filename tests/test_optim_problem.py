@@ -5,10 +5,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-import hp_optimizer.problem as problem_mod
+import hp_sim.scoring as scoring_module
 from hp_optimizer.optimize import minimize
-from hp_optimizer.problem import INFEASIBLE_OFFSET, PAPER_KOA, SuspensionProblem, constraint_violation, describe_design
+from hp_optimizer.problem import PAPER_KOA, SuspensionProblem, describe_design
 from hp_sim.config import RunConfig, StrutGeometry, SuspensionDesign, TwinConfig
+from hp_sim.constraints import INFEASIBLE_OFFSET, constraint_violation
 
 SHORT = TwinConfig(run=RunConfig(duration_s=4.0, warmup_s=1.0))
 
@@ -58,13 +59,13 @@ def test_topped_out_struts_are_not_simulated_and_rank_last():
 
 def test_population_is_scored_in_one_batch_call(prob, monkeypatch):
     calls = []
-    real = problem_mod.evaluate_designs
+    real = scoring_module.evaluate_designs
 
     def counting(designs, *args, **kw):
         calls.append(len(np.atleast_2d(designs)))
         return real(designs, *args, **kw)
 
-    monkeypatch.setattr(problem_mod, "evaluate_designs", counting)
+    monkeypatch.setattr(scoring_module, "evaluate_designs", counting)
     x = np.tile(SuspensionDesign().to_vector(), (20, 1))
     prob.evaluate(x)
     assert calls == [20]

@@ -6,8 +6,8 @@ import re
 import numpy as np
 import pytest
 
-from hp_optimizer.problem import PAPER_TABLE3
 from hp_bringup.report import ReportInputs, RunRecord, robustness, write_report
+from hp_optimizer.problem import PAPER_TABLE3
 from hp_sim.cli import road_for
 from hp_sim.config import RunConfig, SuspensionDesign, TwinConfig
 from hp_sim.integrator import simulate

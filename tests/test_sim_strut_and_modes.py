@@ -8,9 +8,9 @@ import pytest
 from hp_sim.config import RunConfig, StrutDesign, StrutGeometry, SuspensionDesign, VehicleParams
 from hp_sim.integrator import simulate
 from hp_sim.model import (
-    InfeasibleDesignError,
     N_STATE,
     STATE_NAMES,
+    InfeasibleDesignError,
     pack_parameters,
     rhs,
     static_gas_pressure_pa,

@@ -421,7 +421,7 @@ class Optimizer(ABC):
         return _encode(state)
 
     @classmethod
-    def from_state(cls, state: dict[str, Any]) -> "Optimizer":
+    def from_state(cls, state: dict[str, Any]) -> Optimizer:
         """Rebuild an optimiser from :meth:`state_dict` output (or its JSON reload)."""
         s = _decode(state)
         if s.get("format") != STATE_FORMAT:
@@ -450,7 +450,7 @@ class Optimizer(ABC):
         Path(path).write_text(json.dumps(self.state_dict(), allow_nan=False))
 
     @classmethod
-    def load(cls, path: str | Path) -> "Optimizer":
+    def load(cls, path: str | Path) -> Optimizer:
         """Read a file written by :meth:`save` (use ``hp_optimizer.optimize.load_optimizer``
         when the algorithm is not known in advance)."""
         return cls.from_state(json.loads(Path(path).read_text()))

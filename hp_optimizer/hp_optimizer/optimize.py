@@ -11,20 +11,22 @@ optimiser on a *batch* objective ``f(X (n, D)) -> (n,)``::
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 
-from .base import Optimizer, OptimizerInputError, OptimizeResult
+from .base import Optimizer, OptimizeResult, OptimizerInputError
 from .ga import GA
 from .gwo import GWO
 from .koa import KOA
 from .pso import PSO
 from .random_search import RandomSearch
 
-__all__ = ["ALGORITHMS", "Progress", "get_algorithm", "minimize", "run", "load_optimizer"]
+__all__ = ["ALGORITHMS", "PAPER_ALGORITHMS", "Progress", "get_algorithm", "make_optimizer", "minimize", "run",
+           "load_optimizer"]
 
 ALGORITHMS: Mapping[str, type[Optimizer]] = {
     "koa": KOA,
@@ -33,6 +35,8 @@ ALGORITHMS: Mapping[str, type[Optimizer]] = {
     "gwo": GWO,
     "random": RandomSearch,
 }
+#: The four algorithms of the paper's comparison, in its order.
+PAPER_ALGORITHMS = ("koa", "ga", "pso", "gwo")
 
 
 @dataclass(frozen=True)
@@ -65,6 +69,13 @@ def get_algorithm(algorithm: str | type[Optimizer]) -> type[Optimizer]:
     raise OptimizerInputError(f"algorithm: unknown {algorithm!r}; choose one of {sorted(ALGORITHMS)} or an Optimizer class")
 
 
+def make_optimizer(algorithm: str | type[Optimizer], bounds: Any, *, pop_size: int, budget: int,
+                   seed: int | np.random.SeedSequence, **params: Any) -> Optimizer:
+    """A fresh optimiser, seeded with ``np.random.default_rng(seed)`` (what :func:`minimize`
+    and the ROS optimiser node both run)."""
+    return get_algorithm(algorithm)(bounds, pop_size=pop_size, rng=np.random.default_rng(seed), budget=budget, **params)
+
+
 def run(opt: Optimizer, objective: Callable[[np.ndarray], Any],
         callback: Callable[[Progress], Any] | None = None) -> OptimizeResult:
     """Drive ``opt`` (fresh or restored) to the end of its budget with a batch objective."""
@@ -94,9 +105,7 @@ def minimize(
     """
     if seed is None:
         raise OptimizerInputError("seed: an explicit seed is required for a reproducible run, got None")
-    cls = get_algorithm(algorithm)
-    opt = cls(bounds, pop_size=pop_size, rng=np.random.default_rng(seed), budget=budget, **params)
-    return run(opt, objective, callback)
+    return run(make_optimizer(algorithm, bounds, pop_size=pop_size, budget=budget, seed=seed, **params), objective, callback)
 
 
 def load_optimizer(source: str | Path | Mapping[str, Any]) -> Optimizer:

@@ -2,16 +2,11 @@
 
 Variables (SI, paper Table 2 box): front and rear precharge pressure p_a (Pa), gas
 volume V_a (m^3) and orifice diameter D_d (m), in the order of
-:data:`hp_sim.config.SuspensionDesign.VECTOR_NAMES`.
+:data:`hp_sim.config.SuspensionDesign.VECTOR_NAMES`.  The fitness of a design is
+:func:`hp_sim.scoring.fitness` (eq. 19 when feasible, a ranked infeasible encoding
+otherwise); this module only fixes the problem: the box, the baseline and the one road.
 
-Fitness of a design = eq. 19 objective J (0.5/0.3/0.2 against the baseline design on
-the same road) when it meets every constraint; otherwise ``INFEASIBLE_OFFSET * (1 +
-violation)``, far above any feasible J, so an infeasible design never ranks above a
-feasible one and, among infeasible designs, the smaller violation ranks higher.
-violation = sum of the constraint shortfalls (-margin where a margin is negative);
-a topped-out strut (p_a >= p_b, never simulated) adds 1 + (p_a - p_b)/p_b.
-
-The road is fixed for the whole run (common random numbers, model.md "Numerics").
+The road is fixed for the whole run (common random numbers; see the model page, "Numerics").
 """
 
 from __future__ import annotations
@@ -21,12 +16,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hp_sim.config import TABLE2_BOUNDS, SuspensionDesign, TwinConfig
-# The encoding itself lives in hp_sim (the simulator reports it in EvaluateBatch without
-# depending on this package); fitness() below is the entry point everything calls.
-from hp_sim.constraints import INFEASIBLE_OFFSET, constraint_violation, ranked_fitness, topped_out_fitness
-from hp_sim.metrics import RideMetrics, evaluate_designs, objective
-from hp_sim.model import topped_out, validate_designs
+from hp_sim.metrics import RideMetrics, evaluate_designs
 from hp_sim.road import RoadProfile, iso8608_road
+from hp_sim.scoring import Assessment, evaluate_batch
 
 BOUNDS_SI = np.array([TABLE2_BOUNDS[n.split(".")[1]] for n in SuspensionDesign.VECTOR_NAMES], dtype=float)
 
@@ -43,29 +35,6 @@ PAPER_TABLE3 = {
     "deflection_rms_m": ((0.01, 0.013, 0.0126, 0.0128), (0.0056, 0.0053, 0.0054, 0.0051)),
     "wheel_load_rms_n": ((8850.0, 10498.0, 10179.0, 9294.0), (7715.0, 8753.0, 9557.0, 9000.0)),
 }
-
-
-def fitness(metrics: RideMetrics, baseline: RideMetrics) -> np.ndarray:
-    """Ranked fitness of simulated runs: J when feasible, the infeasible encoding otherwise.
-
-    The single place where metrics become a fitness: the library problem, the ROS
-    optimiser (scoring published telemetry) and the log re-scoring all call it.
-    """
-    j = objective(metrics, baseline)
-    feasible = np.asarray(metrics.feasible, dtype=bool) & np.isfinite(j)
-    if np.any(j[feasible] >= INFEASIBLE_OFFSET):
-        raise ValueError(f"objective J >= {INFEASIBLE_OFFSET:g} for a feasible design: the infeasible encoding no longer separates them")
-    return ranked_fitness(j, metrics)
-
-
-@dataclass(frozen=True)
-class Assessment:
-    """Everything known about a batch: fitness for all rows, metrics for the simulated ones."""
-
-    fitness: np.ndarray
-    simulated: np.ndarray  # bool (n,): False for topped-out designs
-    metrics: RideMetrics | None  # rows of the simulated designs, in order
-    objective: np.ndarray  # eq. 19 J (NaN where not simulated)
 
 
 @dataclass(frozen=True)
@@ -96,19 +65,7 @@ class SuspensionProblem:
         return self._baseline  # type: ignore[attr-defined]
 
     def assess(self, X) -> Assessment:
-        c = self.config
-        x = validate_designs(X)
-        top = topped_out(x, c.vehicle, c.strut).any(axis=1)
-        fit = np.empty(x.shape[0])
-        jay = np.full(x.shape[0], np.nan)
-        metrics = None
-        if (~top).any():
-            metrics = evaluate_designs(x[~top], self.road.elevation_m, c.vehicle, c.strut, c.run)
-            fit[~top] = fitness(metrics, self.baseline_metrics)
-            jay[~top] = objective(metrics, self.baseline_metrics)
-        if top.any():
-            fit[top] = topped_out_fitness(x[top], c.vehicle, c.strut)
-        return Assessment(fit, ~top, metrics, jay)
+        return evaluate_batch(X, self.road, self.config, self.baseline_metrics)
 
     def evaluate(self, X) -> np.ndarray:
         """Fitness (n,) of designs X (n, 6), SI."""
@@ -181,14 +138,10 @@ def paper_comparison(problem: SuspensionProblem, summary: dict) -> tuple[dict, s
 
 
 __all__ = [
-    "INFEASIBLE_OFFSET",
     "BOUNDS_SI",
     "PAPER_KOA",
     "PAPER_TABLE3",
-    "Assessment",
     "SuspensionProblem",
-    "constraint_violation",
-    "fitness",
     "describe_design",
     "paper_comparison",
 ]

@@ -36,14 +36,15 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Protocol, Sequence, TextIO, runtime_checkable
+from typing import Any, Protocol, TextIO, runtime_checkable
 
 import numpy as np
 
 from .base import Optimizer, OptimizeResult, OptimizerInputError, validate_bounds
-from .optimize import Progress, get_algorithm, run
+from .optimize import PAPER_ALGORITHMS, Progress, get_algorithm, run
 from .testfunctions import TEST_FUNCTIONS
 
 __all__ = [
@@ -65,7 +66,7 @@ __all__ = [
 ]
 
 CONVERGENCE_REL_TOL = 1e-6
-DEFAULT_ALGORITHMS = ("koa", "ga", "pso", "gwo")
+DEFAULT_ALGORITHMS = PAPER_ALGORITHMS
 
 
 @runtime_checkable

@@ -22,8 +22,8 @@ A :class:`ShiftedFunction` also satisfies the study's problem interface
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 

@@ -20,7 +20,6 @@ from pathlib import Path
 from .config import (
     VEHICLE_PRESETS,
     ConfigError,
-    RoadConfig,
     RunConfig,
     SuspensionDesign,
     TwinConfig,
@@ -85,7 +84,8 @@ def config_from_args(args: argparse.Namespace) -> TwinConfig:
     for axle in ("front", "rear"):
         strut = getattr(design, axle)
         changes = {}
-        for flag, field, scale in (("pa_mpa", "charge_pressure_pa", 1e6), ("va_l", "gas_volume_m3", 1e-3), ("dd_mm", "orifice_diameter_m", 1e-3)):
+        for flag, field, scale in (("pa_mpa", "charge_pressure_pa", 1e6), ("va_l", "gas_volume_m3", 1e-3),
+                                   ("dd_mm", "orifice_diameter_m", 1e-3)):
             val = getattr(args, f"{axle}_{flag}")
             if val is not None:
                 changes[field] = val * scale
@@ -93,10 +93,12 @@ def config_from_args(args: argparse.Namespace) -> TwinConfig:
         design = dataclasses.replace(design, **{axle: strut_design(axle, **values)})
     if args.enforce_table2:
         design.check_table2()
-    road_changes = {k: v for k, v in (("road_class", args.road_class), ("road_seed", args.road_seed), ("speed_m_s", args.speed_m_s)) if v is not None}
+    road_changes = {k: v for k, v in (("road_class", args.road_class), ("road_seed", args.road_seed),
+                                       ("speed_m_s", args.speed_m_s)) if v is not None}
     if args.correlated_tracks:
         road_changes["correlated_tracks"] = True
-    run_changes = {k: v for k, v in (("duration_s", args.duration_s), ("step_s", args.step_s), ("warmup_s", args.warmup_s)) if v is not None}
+    run_changes = {k: v for k, v in (("duration_s", args.duration_s), ("step_s", args.step_s),
+                                      ("warmup_s", args.warmup_s)) if v is not None}
     return dataclasses.replace(
         cfg,
         design=design,
@@ -122,7 +124,8 @@ def main(argv: list[str] | None = None) -> int:
     m = result["metrics"]
     if args.json != "-":
         print(f"objective J (eq. 19 vs baseline)   {result['objective']:.4f}")
-        print(f"body accel RMS CG / front / rear   {m['accel_cg_rms_m_s2']:.4f} / {m['accel_front_rms_m_s2']:.4f} / {m['accel_rear_rms_m_s2']:.4f} m/s^2")
+        print(f"body accel RMS CG / front / rear   {m['accel_cg_rms_m_s2']:.4f} / {m['accel_front_rms_m_s2']:.4f} / "
+              f"{m['accel_rear_rms_m_s2']:.4f} m/s^2")
         print(f"Wk-weighted accel RMS              {m['accel_cg_wk_rms_m_s2']:.4f} m/s^2 ({result['comfort']})")
         print("deflection RMS FL FR RL RR         " + " ".join(f"{v * 1e3:.2f}" for v in m["deflection_rms_m"]) + " mm")
         print("wheel dynamic load RMS FL FR RL RR " + " ".join(f"{v / 1e3:.2f}" for v in m["wheel_load_rms_n"]) + " kN")

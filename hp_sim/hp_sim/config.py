@@ -18,9 +18,10 @@ import dataclasses
 import math
 import re
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Mapping, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import yaml
@@ -241,7 +242,7 @@ class VehicleParams(_Config):
     gravity_m_s2: float = quantity(9.81, "Gravitational acceleration g", "m/s^2", 0.0, 100.0, lo_open=True)
 
     @staticmethod
-    def preset(name: str) -> "VehicleParams":
+    def preset(name: str) -> VehicleParams:
         """``paper``: Table 1 as published.  ``realistic``: same truck with plausible
         pitch/roll inertias (the paper's imply radii of gyration of 0.2-0.3 m)."""
         check_choice("vehicle.preset", name, VEHICLE_PRESETS)
@@ -346,6 +347,14 @@ class StrutDesign(_Config):
             check_range(prefix + name, getattr(self, name), lo, hi, unit=field_quantity(StrutDesign, name).unit)
 
 
+def design_bounds(table2: bool) -> dict[str, tuple[float, float]]:
+    """(low, high) of each strut variable: the paper's box when ``table2``, else the physical
+    ranges of :class:`StrutDesign`."""
+    if table2:
+        return dict(TABLE2_BOUNDS)
+    return {name: (field_quantity(StrutDesign, name).lo, field_quantity(StrutDesign, name).hi) for name in STRUT_FIELDS}
+
+
 def strut_design(axle: str, charge_pressure_pa: Any, gas_volume_m3: Any, orifice_diameter_m: Any) -> StrutDesign:
     """StrutDesign whose validation errors name the axle (``front.gas_volume_m3``)."""
     try:
@@ -370,7 +379,7 @@ class SuspensionDesign(_Config):
         return tuple(float(getattr(getattr(self, axle), name)) for axle in AXLES for name in STRUT_FIELDS)
 
     @staticmethod
-    def from_vector(x: Any) -> "SuspensionDesign":
+    def from_vector(x: Any) -> SuspensionDesign:
         vals = list(x)
         if len(vals) != len(SuspensionDesign.VECTOR_NAMES):
             raise ConfigError("design vector", vals, "6 values " + ", ".join(SuspensionDesign.VECTOR_NAMES))
@@ -471,7 +480,7 @@ class TwinConfig(_Config):
     run: RunConfig = field(default_factory=RunConfig)
 
     @staticmethod
-    def default(preset: str = "paper") -> "TwinConfig":
+    def default(preset: str = "paper") -> TwinConfig:
         return TwinConfig(vehicle=VehicleParams.preset(preset))
 
 

@@ -60,11 +60,11 @@ class RideMetrics:
             out[f.name] = v.tolist() if np.ndim(v) else (bool(v) if v.dtype == bool else float(v))
         return out
 
-    def select(self, rows) -> "RideMetrics":
+    def select(self, rows) -> RideMetrics:
         return RideMetrics(**{f.name: np.asarray(getattr(self, f.name))[rows] for f in dataclasses.fields(self)})
 
     @staticmethod
-    def concatenate(parts: list["RideMetrics"]) -> "RideMetrics":
+    def concatenate(parts: list[RideMetrics]) -> RideMetrics:
         return RideMetrics(**{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(RideMetrics)})
 
 

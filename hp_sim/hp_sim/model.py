@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 
 from .config import (
+    AXLES,
     CORNER_AXLE,
     STRUT_FIELDS,
     ConfigError,
@@ -25,6 +26,8 @@ from .config import (
     StrutGeometry,
     SuspensionDesign,
     VehicleParams,
+    check_range,
+    design_bounds,
     field_quantity,
 )
 
@@ -104,6 +107,28 @@ def validate_designs(designs) -> np.ndarray:
             i = int(np.flatnonzero(bad)[0])
             q.check(f"designs[{i}].{name}", float(col[i]))
     return x
+
+
+def check_design(design: SuspensionDesign, vehicle: VehicleParams, strut: StrutGeometry, *, table2: bool,
+                 prefix: str = "", topped_out_ok: bool = False) -> SuspensionDesign:
+    """``design`` if a simulator with these bounds accepts it, else ConfigError naming the
+    field (``prefix`` + ``front.gas_volume_m3``), the value, the range and its unit.
+
+    ``table2``: the paper's box (else the physical ranges); ``topped_out_ok``: accept a
+    topped-out strut (a batch reports it as not simulated instead of refusing it)."""
+    for axle in AXLES:
+        for name, (lo, hi) in design_bounds(table2).items():
+            value = getattr(getattr(design, axle), name)
+            check_range(f"{prefix}{axle}.{name}", value, lo, hi, unit=field_quantity(StrutDesign, name).unit)
+    if not topped_out_ok:
+        top = topped_out(design, vehicle, strut)[0]
+        if top.any():
+            c = int(np.flatnonzero(top)[0])
+            pb = static_gas_pressure_pa(vehicle, strut)[c]
+            raise InfeasibleDesignError(
+                f"{prefix}{CORNER_AXLE[c]}.charge_pressure_pa", getattr(design, CORNER_AXLE[c]).charge_pressure_pa,
+                f"below the static gas pressure p_b = {pb:.4g} Pa (else the strut is topped out)")
+    return design
 
 
 def pack_parameters(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np.ndarray:

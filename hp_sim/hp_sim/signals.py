@@ -84,5 +84,5 @@ class RideSignals:
             raise KeyError(f"channel group {prefix!r} is only in full telemetry")
         return self.data[:, :, k : k + 4]
 
-    def select(self, rows) -> "RideSignals":
+    def select(self, rows) -> RideSignals:
         return RideSignals(self.time_s, self.data[rows].reshape((-1,) + self.data.shape[1:]))

@@ -127,7 +127,7 @@ def bench_live(args: argparse.Namespace) -> None:
     from rclpy.node import Node
 
     from hp_msgs.msg import RideState
-    from hp_ros.common import stream_qos
+    from hp_ros.qos import stream_qos
 
     seconds = float(args.seconds)
     procs = [_start("hp_ros", "simulator", "-r", "__ns:=/bench_live", "-p", f"duration_s:={seconds}",
@@ -172,13 +172,13 @@ def bench_live(args: argparse.Namespace) -> None:
 
 def bench_scaling(args: argparse.Namespace) -> None:
     import rclpy
-    from rclpy.node import Node
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
 
     from hp_msgs.msg import RunSettings
     from hp_msgs.srv import EvaluateBatch
-    from hp_sim.config import SuspensionDesign
     from hp_ros.convert import design_to_msg
+    from hp_sim.config import SuspensionDesign
 
     rng = np.random.default_rng(0)
     lo, hi = np.array([2.5e6, 2.29e-3, 2.5e-3] * 2), np.array([7.5e6, 6.87e-3, 7.5e-3] * 2)
@@ -199,7 +199,7 @@ def bench_scaling(args: argparse.Namespace) -> None:
             t0 = time.perf_counter()
             futures = [c.call_async(EvaluateBatch.Request(designs=[designs[i] for i in p], settings=RunSettings()))
                        for c, p in zip(clients, parts)]
-            _spin_until(executor, lambda: all(f.done() for f in futures), WAIT_S, "the batch")
+            _spin_until(executor, lambda fs=futures: all(f.done() for f in fs), WAIT_S, "the batch")
             times.append(time.perf_counter() - t0)
             assert all(f.result().success for f in futures)
         t = float(np.median(times))
@@ -213,7 +213,7 @@ def bench_scaling(args: argparse.Namespace) -> None:
                             "-p", "publish_clock:=false") for i, n in enumerate(threads)]
             try:
                 clients = [node.create_client(EvaluateBatch, f"/scale_{i}/evaluate_batch") for i in range(len(procs))]
-                _spin_until(executor, lambda: all(c.service_is_ready() for c in clients), WAIT_S, "the simulators")
+                _spin_until(executor, lambda cs=clients: all(c.service_is_ready() for c in cs), WAIT_S, "the simulators")
                 timed(clients, setup)
             finally:
                 for c in clients:

@@ -35,6 +35,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "tests"))  # nodes_support
 from nodes_support import source_env  # noqa: E402
+
 #: History depth of the best-effort benchmark publisher (the reliable one keeps all: it never
 #: discards what the recorder has not acknowledged, it waits).
 DEPTH = 1000
@@ -49,8 +50,9 @@ def _env(domain: int) -> dict[str, str]:
 
 def _template() -> tuple[bytes, int]:
     """A serialised RideState and the byte offset of its sample_index."""
-    from hp_msgs.msg import RideState
     from rclpy.serialization import serialize_message
+
+    from hp_msgs.msg import RideState
 
     msg = RideState()
     msg.header.frame_id = "base_link"
@@ -133,7 +135,8 @@ def bench_recorder(n: int, domain: int, workdir: Path, reliability: str, rate: f
     bag = workdir / f"rec_{n}_{time.time_ns()}"
     rec = subprocess.Popen([sys.executable, "-m", "hp_bag.recorder", "-o", str(bag), "--topics", "/ride_state"],
                            env=env, stderr=subprocess.PIPE, text=True)
-    pub = subprocess.run([sys.executable, __file__, "--publisher", str(n), "--reliability", reliability, "--rate", str(rate)], env=env, capture_output=True, text=True, timeout=600)
+    pub = subprocess.run([sys.executable, __file__, "--publisher", str(n), "--reliability", reliability, "--rate", str(rate)],
+                         env=env, capture_output=True, text=True, timeout=600)
     if pub.returncode != 0:
         rec.kill()
         raise SystemExit(f"publisher failed: {pub.stderr}")
@@ -161,10 +164,10 @@ def bench_recorder(n: int, domain: int, workdir: Path, reliability: str, rate: f
 def bench_score(workdir: Path) -> dict:
     from rclpy.serialization import serialize_message
 
+    from hp_bag.writer import BagWriter
     from hp_ros.telemetry.ride_codec import ride_state_message
     from hp_ros.telemetry.run_config import RUN_CONFIG_RECORD, run_config_metadata
     from hp_ros.telemetry.score import score_bag
-    from hp_bag.writer import BagWriter
     from hp_sim.config import RunConfig, TwinConfig
     from hp_sim.integrator import simulate
     from hp_sim.metrics import ride_metrics

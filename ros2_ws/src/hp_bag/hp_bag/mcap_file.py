@@ -20,8 +20,8 @@ import struct
 import sys
 import zlib
 from array import array
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import zstandard
 

@@ -26,8 +26,9 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 from .messages import message_class
 from .qos import QosProfile
@@ -258,7 +259,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr, flush=True,
         )
         if result.stopped_by == "no subscribers":
-            print(f"hp-play: error: fewer than {options.wait_for_subscribers} subscribers within {options.wait_timeout_s} s", file=sys.stderr)
+            print(f"hp-play: error: fewer than {options.wait_for_subscribers} subscribers within "
+                  f"{options.wait_timeout_s} s", file=sys.stderr)
             return 3
         return 0
     except (BagError, TimeoutError) as exc:

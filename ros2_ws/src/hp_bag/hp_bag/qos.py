@@ -14,8 +14,9 @@ back; everything in between (writer, reader, metadata) is plain Python.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import yaml
 
@@ -123,7 +124,7 @@ class QosProfile:
         }
 
     @staticmethod
-    def from_dict(item: Mapping[str, Any]) -> "QosProfile":
+    def from_dict(item: Mapping[str, Any]) -> QosProfile:
         """Parse one profile (policy names or legacy enum integers)."""
         if not isinstance(item, Mapping):
             raise QosError(f"QoS profile {item!r}: expected a mapping")

@@ -20,16 +20,17 @@ import os
 import re
 import struct
 import zlib
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Iterator
+from typing import Any
 
 import yaml
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import Chunk, Message
 from mcap.stream_reader import CRCValidationError, breakup_chunk
-from mcap.data_stream import ReadDataStream
 from mcap_ros2.decoder import DecoderFactory
 
 from .mcap_file import MAGIC as MCAP_MAGIC
@@ -195,7 +196,7 @@ class BagReader:
             self.close()
             raise
 
-    def __enter__(self) -> "BagReader":
+    def __enter__(self) -> BagReader:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -288,7 +289,8 @@ class BagReader:
         if wanted is not None:
             unknown = sorted(wanted - set(self.topics))
             if unknown:
-                raise BagError(f"{self.path}: no topic {', '.join(map(repr, unknown))} (recorded: {', '.join(sorted(self.topics)) or 'none'})")
+                recorded = ", ".join(sorted(self.topics)) or "none"
+                raise BagError(f"{self.path}: no topic {', '.join(map(repr, unknown))} (recorded: {recorded})")
         for f in self._files:
             summary = f.summary
             channels = summary.channels

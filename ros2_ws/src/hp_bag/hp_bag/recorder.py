@@ -31,9 +31,10 @@ import re
 import signal
 import sys
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 from .cdr import header_stamp_ns, starts_with_header
 from .messages import message_class

@@ -23,9 +23,9 @@ import io
 import os
 import struct
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import yaml
 from mcap.data_stream import ReadDataStream
@@ -33,12 +33,12 @@ from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 
+from .mcap_file import MAGIC as MCAP_MAGIC
+from .mcap_file import McapFileWriter
 from .qos import QosError, parse_offered_qos
 from .reader import DAMAGE_ERRORS, BagError, bag_files, check_mcap_file
 from .schema import SchemaError, type_description_hash
-from .mcap_file import MAGIC as MCAP_MAGIC
-from .mcap_file import McapFileWriter
-from .writer import LIBRARY, FileSummary, TopicSummary, dump_yaml, bag_metadata_dict
+from .writer import LIBRARY, FileSummary, TopicSummary, bag_metadata_dict, dump_yaml
 
 __all__ = ["RecoveryResult", "recover_file", "recover_bag", "write_bag_metadata", "main"]
 

@@ -31,18 +31,16 @@ import shutil
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
-
-from hp_sim.config import RoadConfig, RunConfig, SuspensionDesign, TwinConfig, VehicleParams, dump_yaml
 from hp_ros.telemetry.run_config import RUN_CONFIG_RECORD, run_config_metadata
-
-from .launch import Launcher, LaunchSpec, NodeSpec
+from hp_sim.config import RoadConfig, RunConfig, SuspensionDesign, TwinConfig, VehicleParams, dump_yaml
 from hp_sim.metrics import ride_metrics
+from hp_sim.scoring import fitness
 
 from .analysis import inputs_from_logs
-from hp_optimizer.problem import fitness
+from .launch import Launcher, LaunchSpec, NodeSpec
 from .report import write_report
 
 NAMESPACE = "twin"
@@ -117,7 +115,7 @@ class _Monitor:
 
         from hp_msgs.action import RunEpisode
         from hp_msgs.msg import OptimizerProgress
-        from hp_ros.common import latched_qos
+        from hp_ros.qos import latched_qos
 
         self._rclpy = rclpy
         self.context = rclpy.Context()

@@ -9,19 +9,19 @@ on a repository page), ``report.json`` (every number the tables show) and PNG fi
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
 from scipy.signal import welch
 
+from hp_optimizer.problem import PAPER_KOA, PAPER_TABLE3, describe_design
 from hp_sim.config import RoadConfig, SuspensionDesign, TwinConfig
 from hp_sim.metrics import RideMetrics, comfort_reading, evaluate_designs, ride_metrics, wk_weighting
 from hp_sim.road import iso8608_road
+from hp_sim.scoring import fitness
 from hp_sim.signals import RideSignals
-
-from hp_optimizer.problem import PAPER_KOA, PAPER_TABLE3, describe_design, fitness
 
 CORNER_LABELS = ("left front", "right front", "left rear", "right rear")
 

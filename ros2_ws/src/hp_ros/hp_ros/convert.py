@@ -23,23 +23,32 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import yaml
 
 from hp_msgs.msg import ConstraintResult, RunMetrics, RunSettings, StrutParams, SuspensionParams
-
-from hp_sim.config import ConfigError, RunConfig, SuspensionDesign, TwinConfig, VehicleParams, strut_design
+from hp_sim.config import (
+    AXLES,
+    STRUT_FIELDS,
+    ConfigError,
+    RunConfig,
+    SuspensionDesign,
+    TwinConfig,
+    VehicleParams,
+    strut_design,
+)
 from hp_sim.constraints import ConstraintRow, constraint_rows, margins_from_rows, precharge_rows
 from hp_sim.metrics import RideMetrics
+from hp_sim.signals import ALL_CHANNELS
 
-STRUT_FIELDS = ("charge_pressure_pa", "gas_volume_m3", "orifice_diameter_m")
-AXLES = ("front", "rear")
 #: The simulator's design parameters, in SuspensionDesign.VECTOR_NAMES order.
 DESIGN_PARAMETERS = SuspensionDesign.VECTOR_NAMES
-#: SI unit of each design parameter (for reasons and descriptors).
-DESIGN_UNITS = {"charge_pressure_pa": "Pa", "gas_volume_m3": "m^3", "orifice_diameter_m": "m"}
+_PITCH, _ROLL = ALL_CHANNELS.index("pitch_rad"), ALL_CHANNELS.index("roll_rad")
+_HEAVE_ACC = ALL_CHANNELS.index("accel_cg_m_s2")
+_ROLL_RATE, _PITCH_RATE = ALL_CHANNELS.index("roll_rate_rad_s"), ALL_CHANNELS.index("pitch_rate_rad_s")
 
 
 # ----------------------------------------------------------------------------- designs
@@ -311,3 +320,17 @@ def body_specific_force(roll_rad: float, pitch_rad: float, vertical_accel_m_s2: 
     cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
     # third row of R = Rz(0) Ry(pitch) Rx(roll), i.e. R^T (0, 0, 1)
     return (-sp * f, sr * cp * f, cr * cp * f)
+
+
+def fill_imu(imu: Any, row: np.ndarray, header: Any, gravity_m_s2: float) -> Any:
+    """Set a sensor_msgs/Imu ``imu`` from a full telemetry row (REP-103 body frame: what an
+    IMU at the CG reads); returns it. Covariances stay unknown (zeros)."""
+    roll, pitch = rep103_attitude(row[_PITCH], row[_ROLL])
+    imu.header = header
+    q = imu.orientation
+    q.x, q.y, q.z, q.w = rpy_quaternion(roll, pitch)
+    w = imu.angular_velocity
+    w.x, w.y, w.z = body_angular_velocity(roll, row[_ROLL_RATE], row[_PITCH_RATE])
+    a = imu.linear_acceleration
+    a.x, a.y, a.z = body_specific_force(roll, pitch, row[_HEAVE_ACC], gravity_m_s2)
+    return imu

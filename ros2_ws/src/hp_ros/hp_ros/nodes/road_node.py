@@ -1,6 +1,6 @@
 """Road-profile node: publishes the road under the four wheels, one sample per integrator step.
 
-``ros2 run hp_sim road --ros-args -p source:=iso8608 -p seed:=3 -p rate_factor:=1.0``
+``ros2 run hp_ros road --ros-args -p source:=iso8608 -p road_seed:=3 -p rate_factor:=1.0``
 
 Sources (parameter ``source``):
 
@@ -19,7 +19,7 @@ Topic ``road`` (hp_msgs/RoadExcitation, relative, remappable): a stream of sampl
 counting from 0 in every stream, ``header.stamp`` = stream time (continuing across
 restarts, so it never runs backwards). Paced at real time x ``rate_factor``: a timer
 publishes every sample that is due, so the average rate is exact and a late tick catches
-up. Reliable, deep KEEP_LAST QoS (:func:`hp_ros.common.stream_qos`). The stream
+up. Reliable, deep KEEP_LAST QoS (:func:`hp_ros.qos.stream_qos`). The stream
 starts once ``wait_for_subscribers`` subscriptions are matched (with ``autostart``, else
 on ``~/restart``); at its end it starts again if ``loop`` is true. Service ``~/restart`` (std_srvs/Trigger) starts a new stream
 at once, with the road parameters then in effect.
@@ -28,21 +28,24 @@ at once, with the road parameters then in effect.
 from __future__ import annotations
 
 import time
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import rclpy
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rcl_interfaces.msg import SetParametersResult
 from std_srvs.srv import Trigger
 
 from hp_msgs.msg import RoadExcitation
-
-from ..telemetry.ride_codec import fill_road_excitation
-from hp_sim.config import ISO8608_GQ_M3, VEHICLE_PRESETS, RoadConfig, RunConfig, VehicleParams
+from hp_sim.config import VEHICLE_PRESETS, RoadConfig, RunConfig, VehicleParams
 from hp_sim.road import RoadProfile, iso8608_road, load_road_csv
-from ..common import ParameterSpec, check_parameters, declare, run_node, stream_qos
+
+from ..params import ParameterSpec, check_parameters, declare, values_of
+from ..qos import stream_qos
+from ..runtime import run_node
+from ..telemetry.ride_codec import fill_road_excitation
 
 SOURCES = ("iso8608", "csv", "topic")
 #: Most samples one timer tick publishes (keeps the executor responsive when catching up).
@@ -53,20 +56,21 @@ WAITING, IDLE = -1, -2
 IDLE_PERIOD_S = 0.02
 
 PARAMETERS = (
-    ParameterSpec("source", "iso8608", "Where the road comes from", choices=SOURCES, read_only=True),
-    ParameterSpec("road_class", "C", "ISO 8608 road class", choices=tuple(ISO8608_GQ_M3)),
-    ParameterSpec("speed_m_s", 20.0, "Vehicle forward speed u [m/s]", 0.1, 100.0),
-    ParameterSpec("road_seed", 0, "Seed of the road realisation", 0, 2**31 - 1),
-    ParameterSpec("correlated_tracks", False, "Correlated left/right tracks of one isotropic surface (else independent)"),
-    ParameterSpec("vehicle_preset", "paper", "Vehicle whose wheelbase sets the front-to-rear delay", choices=VEHICLE_PRESETS),
-    ParameterSpec("step_s", 1.0e-3, "Sample period = the simulator's integrator step [s]", 1.0e-6, 5.0e-3),
-    ParameterSpec("duration_s", 20.0, "Length of one stream [s] (a whole number of steps)", 1.0e-3, 1.0e5),
-    ParameterSpec("csv_path", "", "Road CSV file for source 'csv' (time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m)"),
-    ParameterSpec("rate_factor", 1.0, "Publish at real time x this factor", 0.01, 1000.0),
-    ParameterSpec("loop", False, "Start a new stream when one ends"),
-    ParameterSpec("autostart", True, "Start the first stream by itself (else on ~/restart)", read_only=True),
-    ParameterSpec("wait_for_subscribers", 1, "Start a stream once this many subscriptions are matched", 0, 100),
-    ParameterSpec("frame_id", "road", "header.frame_id of the samples"),
+    ParameterSpec.local("source", "iso8608", "Where the road comes from", choices=SOURCES, read_only=True),
+    ParameterSpec.of(RoadConfig, "road_class", aliases=("iso_class",)),
+    ParameterSpec.of(RoadConfig, "speed_m_s"),
+    ParameterSpec.of(RoadConfig, "road_seed", aliases=("seed",)),
+    ParameterSpec.of(RoadConfig, "correlated_tracks", aliases=("correlated",)),
+    ParameterSpec.local("vehicle_preset", "paper", "Vehicle whose wheelbase sets the front-to-rear delay",
+                        choices=VEHICLE_PRESETS),
+    ParameterSpec.of(RunConfig, "step_s"),
+    ParameterSpec.of(RunConfig, "duration_s"),
+    ParameterSpec.local("csv_path", "", "Road CSV file for source 'csv' (time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m)"),
+    ParameterSpec.local("rate_factor", 1.0, "Publish at real time x this factor", "", 0.01, 1000.0),
+    ParameterSpec.local("loop", False, "Start a new stream when one ends"),
+    ParameterSpec.local("autostart", True, "Start the first stream by itself (else on ~/restart)", read_only=True),
+    ParameterSpec.local("wait_for_subscribers", 1, "Start a stream once this many subscriptions are matched", "", 0, 100),
+    ParameterSpec.local("frame_id", "road", "header.frame_id of the samples"),
 )
 #: Parameters that define the road (take effect at the next stream).
 ROAD_PARAMETERS = ("road_class", "speed_m_s", "road_seed", "correlated_tracks", "vehicle_preset", "step_s", "duration_s", "csv_path")
@@ -109,13 +113,13 @@ class RoadNode(Node):
 
     @staticmethod
     def _make_profile(p: dict[str, Any]) -> RoadProfile:
-        run = RunConfig(step_s=float(p["step_s"]), duration_s=float(p["duration_s"]), warmup_s=0.0)
+        run = RunConfig(step_s=p["step_s"], duration_s=p["duration_s"], warmup_s=0.0)
         if p["source"] == "csv":
             if not p["csv_path"]:
                 raise ValueError("csv_path = '' is invalid; allowed: a CSV file path when source is 'csv'")
             return load_road_csv(p["csv_path"], run)
-        road = RoadConfig(road_class=p["road_class"], speed_m_s=float(p["speed_m_s"]), road_seed=int(p["road_seed"]),
-                          correlated_tracks=bool(p["correlated_tracks"]))
+        road = RoadConfig(road_class=p["road_class"], speed_m_s=p["speed_m_s"], road_seed=p["road_seed"],
+                          correlated_tracks=p["correlated_tracks"])
         return iso8608_road(road, VehicleParams.preset(p["vehicle_preset"]), run)
 
     def _sample(self, k: int, z: np.ndarray, rate: np.ndarray) -> RoadExcitation:
@@ -188,7 +192,7 @@ class RoadNode(Node):
         result = check_parameters(PARAMETERS, parameters)
         if not result.successful:
             return result
-        proposed = dict(self._p, **{p.name: p.value for p in parameters if p.name in self._p})
+        proposed = {**self._p, **values_of(PARAMETERS, parameters)}
         if self._p["source"] != "topic" and any(p.name in ROAD_PARAMETERS for p in parameters):
             try:
                 proposed_profile = self._make_profile(proposed)
@@ -198,7 +202,7 @@ class RoadNode(Node):
         return SetParametersResult(successful=True)
 
     def _on_parameters_set(self, parameters: list[Parameter]) -> None:
-        self._p.update({p.name: p.value for p in parameters if p.name in self._p})
+        self._p.update(values_of(PARAMETERS, parameters))
         if any(p.name in ROAD_PARAMETERS for p in parameters) and getattr(self, "_proposed_profile", None) is not None:
             self._profile = self._proposed_profile  # used from the next stream on
             self._proposed_profile = None

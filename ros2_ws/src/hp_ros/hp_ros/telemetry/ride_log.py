@@ -210,7 +210,7 @@ def count_ride_runs(source: BagReader | str | os.PathLike[str], topic: str | Non
             reader.close()
 
 
-def read_road_profile(source: BagReader | str | os.PathLike[str], topic: str | None = None) -> "RoadProfile":
+def read_road_profile(source: BagReader | str | os.PathLike[str], topic: str | None = None) -> RoadProfile:
     """The road topic (``hp_msgs/msg/RoadExcitation``) as a RoadProfile on its sample grid.
 
     Samples must run 0, 1, 2, ... without a gap or a repeat (in any arrival order) and share

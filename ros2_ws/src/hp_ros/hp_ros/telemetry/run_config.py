@@ -16,8 +16,9 @@ Every split file of a bag carries the same record.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 from hp_sim.config import ConfigError, TwinConfig
 

@@ -3,13 +3,14 @@
 Reads the ride-state topic of a log (no ROS needed) and the run configuration stored in it
 (or given with ``--config``), checks that the run is complete (every sample from 0 to
 ``run.n_steps - 1``, none repeated), and computes :func:`hp_sim.metrics.ride_metrics`.
-Given a baseline run (``--baseline BAG`` or ``--baseline-topic TOPIC`` of the same log, on
-the same road), it adds the eq. 19 objective (:func:`hp_sim.metrics.objective`) and the
-optimiser's ranked fitness (:func:`hp_optimizer.problem.fitness`, when hp_optimizer is
-installed).
+Given a baseline run (``--baseline BAG``, or ``--baseline-topic TOPIC`` / ``--baseline-run N``
+of the same log, on the same road), it adds the eq. 19 objective and the ranked fitness
+(:func:`hp_sim.scoring.assess`). A topic that holds several successive runs (each starting
+again at sample 0, like the main job's ``/twin/episode/ride_state``: baseline, then
+optimum) is scored run by run with ``--run`` and ``--baseline-run``.
 
-    hp-score BAG [--topic /ride_state] [--baseline BAG2 | --baseline-topic /baseline/ride_state]
-                 [--config twin.yaml] [--json OUT.json]
+    hp-score BAG [--topic /ride_state] [--run N] [--baseline BAG2 | --baseline-topic T]
+                 [--baseline-run N] [--config twin.yaml] [--json OUT.json]
 
 Prints the result as JSON (or writes it to ``--json``). A damaged, truncated or incomplete
 log is an error: one line on stderr, exit code 2, no result.
@@ -22,12 +23,13 @@ import json
 import math
 import os
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any
 
-from hp_sim.config import ConfigError, TwinConfig, load_yaml
 from hp_bag.reader import BagError, BagReader
+from hp_sim.config import ConfigError, TwinConfig, load_yaml
 
 from .ride_log import RideLog, read_ride_signals, read_run_config
 
@@ -45,7 +47,7 @@ class ScoredRun:
     topic: str
     samples: int
     config: TwinConfig
-    metrics: "RideMetrics"
+    metrics: RideMetrics
 
 
 def _config(reader: BagReader, override: TwinConfig | None) -> TwinConfig:
@@ -57,10 +59,13 @@ def _config(reader: BagReader, override: TwinConfig | None) -> TwinConfig:
         raise BagError(f"{exc}; give the run's configuration with --config") from None
 
 
-def score_log(reader: BagReader, topic: str | None = None, config: TwinConfig | None = None) -> ScoredRun:
-    """Score the ride-state topic of an open log; BagError unless the run is complete."""
+def score_log(reader: BagReader, topic: str | None = None, config: TwinConfig | None = None,
+              run: int | None = None) -> ScoredRun:
+    """Score the ride-state topic of an open log (``run``: one of several successive runs on
+    it, as :func:`hp_ros.telemetry.ride_log.read_ride_signals` counts them); BagError unless
+    the run is complete."""
     cfg = _config(reader, config)
-    log: RideLog = read_ride_signals(reader, topic, vehicle=cfg.vehicle, step_s=cfg.run.step_s)
+    log: RideLog = read_ride_signals(reader, topic, vehicle=cfg.vehicle, step_s=cfg.run.step_s, run=run)
     if not log.complete:
         raise BagError(f"{reader.path}: topic {log.topic!r}: {log.describe_problems()}; refusing to score a partial run")
     n_expected = cfg.run.n_steps
@@ -79,14 +84,6 @@ def score_log(reader: BagReader, topic: str | None = None, config: TwinConfig | 
     return ScoredRun(reader.path, log.topic, n, cfg, metrics)
 
 
-def _fitness(metrics: "RideMetrics", baseline: "RideMetrics") -> float | None:
-    try:
-        from hp_optimizer.problem import fitness
-    except ImportError:
-        return None
-    return float(fitness(metrics, baseline)[0])
-
-
 def score_bag(
     path: str | os.PathLike[str],
     *,
@@ -94,34 +91,43 @@ def score_bag(
     baseline: str | os.PathLike[str] | None = None,
     baseline_topic: str | None = None,
     config: TwinConfig | None = None,
+    run: int | None = None,
+    baseline_run: int | None = None,
 ) -> dict[str, Any]:
     """The JSON-ready result of ``hp-score`` (see the module docstring)."""
-    if baseline is not None and baseline_topic is not None and Path(baseline) == Path(path):
+    if baseline is not None and Path(baseline) == Path(path):
         baseline = None
+        baseline_topic = baseline_topic or topic
     with BagReader(path) as reader:
-        run = score_log(reader, topic, config)
+        scored = score_log(reader, topic, config, run)
         base = None
-        if baseline_topic is not None and baseline is None:
-            base = score_log(reader, baseline_topic, config)
+        if baseline is None and (baseline_topic is not None or baseline_run is not None):
+            base = score_log(reader, baseline_topic or topic, config, baseline_run)
     if baseline is not None:
         with BagReader(baseline) as reader:
-            base = score_log(reader, baseline_topic, config)
-    from hp_sim.metrics import comfort_reading, objective
+            base = score_log(reader, baseline_topic, config, baseline_run)
+    from hp_sim.metrics import comfort_reading
+    from hp_sim.scoring import assess
 
-    row = run.metrics.row(0)
+    run_ = scored
+
+    row = run_.metrics.row(0)
     out: dict[str, Any] = {
-        "bag": str(run.source),
-        "topic": run.topic,
-        "samples": run.samples,
-        "config": {name: getattr(run.config, name).to_dict() for name in ("vehicle", "strut", "design", "road", "run")},
+        "bag": str(run_.source),
+        "topic": run_.topic,
+        "run": run,
+        "samples": run_.samples,
+        "config": {name: getattr(run_.config, name).to_dict() for name in ("vehicle", "strut", "design", "road", "run")},
         "metrics": row,
         "comfort": comfort_reading(row["accel_cg_wk_rms_m_s2"]),
         "feasible": row["feasible"],
     }
     if base is not None:
-        out["baseline"] = {"bag": str(base.source), "topic": base.topic, "samples": base.samples, "metrics": base.metrics.row(0)}
-        out["objective"] = float(objective(run.metrics, base.metrics)[0])
-        out["fitness"] = _fitness(run.metrics, base.metrics)
+        out["baseline"] = {"bag": str(base.source), "topic": base.topic, "run": baseline_run, "samples": base.samples,
+                           "metrics": base.metrics.row(0)}
+        assessed = assess([run_.config.design], run_.metrics, base.metrics, run_.config)
+        out["objective"] = float(assessed.objective[0])
+        out["fitness"] = float(assessed.fitness[0])
     return out
 
 
@@ -142,12 +148,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--topic", help="ride-state topic (default: the log's one hp_msgs/msg/RideState topic)")
     ap.add_argument("--baseline", help="log of the baseline design's run on the same road")
     ap.add_argument("--baseline-topic", help="ride-state topic of the baseline run (in --baseline, or in BAG)")
+    ap.add_argument("--run", type=int, help="when the topic holds several successive runs: score this one "
+                                            "(0 = first, -1 = last)")
+    ap.add_argument("--baseline-run", type=int, help="the baseline's run on its topic (e.g. 0 for the main job's bag, "
+                                                     "whose episode topic holds the baseline then the optimum)")
     ap.add_argument("--config", help="TwinConfig YAML to use instead of the configuration stored in the log")
     ap.add_argument("--json", help="write the result to this file instead of stdout")
     args = ap.parse_args(argv)
     try:
         config = load_yaml(args.config) if args.config else None
-        result = score_bag(args.bag, topic=args.topic, baseline=args.baseline, baseline_topic=args.baseline_topic, config=config)
+        result = score_bag(args.bag, topic=args.topic, baseline=args.baseline, baseline_topic=args.baseline_topic, config=config,
+                            run=args.run, baseline_run=args.baseline_run)
         clean = _finite(result)
         if clean != result:
             raise BagError("the metrics contain NaN or infinite values; the log does not hold a valid run")

@@ -1,0 +1,273 @@
+"""The live twin: the truck driven by a road stream, fed one sample at a time (no ROS).
+
+A road stream is a sequence of samples ``k = 0, 1, 2, ...`` (wheel elevations, one per
+integrator step of ``sample_period_s``). :class:`LiveTwin` turns each sample into what the
+simulator node publishes:
+
+* sample 0 starts a run from static equilibrium with the design in effect (a stream whose
+  period or length the twin cannot run is refused, with the reason);
+* each next sample k steps the integrator from k-1 to k and yields the full telemetry
+  row of sample k-1 (:class:`LiveSample`; every ``decimation``-th one is to be published);
+* when the stream reaches the run length, the first ``duration_s`` are scored
+  (:class:`LiveScore`, warm-up left out) with the same metric code as episodes and batches,
+  so a live run and an episode of the same design and road agree bit for bit (chunked
+  stepping equals one long call); the twin keeps integrating while the stream goes on;
+* a lost or reordered sample (k not the next one) stops the run until a new stream
+  starts, and is counted.
+
+:meth:`LiveTwin.statuses` gives the live run's diagnostics (run state, stop contact, the
+struts' precharge against their static pressure, the last scored run's constraints).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .config import CORNERS, ConfigError, RunConfig, SuspensionDesign, TwinConfig
+from .constraints import ConstraintRow, constraint_rows
+from .integrator import BatchStepper, SimulationError
+from .metrics import PITCH_LIMIT_RAD, ROLL_LIMIT_RAD, RideMetrics, ride_metrics
+from .model import static_gas_pressure_pa, topped_out
+from .road import RoadProfile
+from .scoring import Scorer
+from .signals import ALL_CHANNELS, N_METRIC, RideSignals, group_start
+from .status import ERROR, OK, WARN, Status
+
+_DEFL = group_start("deflection")
+_CONTACT = group_start("contact")
+_PITCH, _ROLL = ALL_CHANNELS.index("pitch_rad"), ALL_CHANNELS.index("roll_rad")
+
+
+@dataclass(frozen=True)
+class LiveSample:
+    """Telemetry of one live sample: ``row`` (ALL_CHANNELS), its index in the stream and
+    its time stamp (ns on the live clock, which never runs backwards across streams)."""
+
+    row: np.ndarray
+    sample_index: int
+    stamp_ns: int
+    publish: bool
+
+
+@dataclass(frozen=True)
+class LiveScore:
+    """The scored first ``config.run.duration_s`` of a stream."""
+
+    metrics: RideMetrics
+    objective: float
+    design: SuspensionDesign
+    config: TwinConfig
+
+    @property
+    def constraints(self) -> list[ConstraintRow]:
+        return constraint_rows(self.metrics, 0, self.design, self.config.vehicle, self.config.strut)
+
+
+@dataclass(frozen=True)
+class LiveStep:
+    """What one road sample gave: a telemetry sample, a score, and/or an event (a one-line
+    text with its level: a refused stream, a lost sample, a divergence)."""
+
+    sample: LiveSample | None = None
+    score: LiveScore | None = None
+    event: tuple[int, str] | None = None
+
+
+@dataclass
+class _Run:
+    config: TwinConfig
+    design: SuspensionDesign
+    stepper: BatchStepper
+    road: np.ndarray  # (n + 1, 4) samples of the scored window
+    metric_rows: np.ndarray  # (1, n, N_METRIC)
+    clock_offset_ns: int
+    expected: int = 1
+    scored: bool = False
+
+
+@dataclass
+class LiveCounters:
+    """Live statistics since the last :meth:`LiveTwin.statuses`."""
+
+    samples: int = 0
+    lost: int = 0
+    bump: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=int))
+    rebound: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=int))
+
+
+class LiveTwin:
+    """The live run state machine (see the module docstring).
+
+    ``base``: vehicle, strut, run length and warm-up of live runs (the step comes from the
+    stream); ``design``: the design the next stream starts with; ``scorer`` gives the
+    baseline of the objective; ``decimation``: every n-th sample is marked for publishing.
+    """
+
+    def __init__(self, base: TwinConfig, design: SuspensionDesign, scorer: Scorer, decimation: int = 1) -> None:
+        self.base = base
+        self.design = design
+        self.scorer = scorer
+        self.decimation = int(decimation)
+        self.status = "waiting for a road stream (sample_index 0)"
+        self.counters = LiveCounters()
+        self.total_lost = 0
+        self.last_score: LiveScore | None = None
+        self.running_max = np.zeros(2)  # |pitch|, |roll| of the current stream
+        self._run: _Run | None = None
+        self._clock_offset_ns = 0
+        self._pair = np.empty((2, 4))
+
+    @property
+    def running(self) -> bool:
+        return self._run is not None
+
+    @property
+    def design_in_run(self) -> SuspensionDesign:
+        """The design of the run in progress (else the one the next stream starts with)."""
+        return self._run.design if self._run is not None else self.design
+
+    @property
+    def step_s(self) -> float:
+        return self._run.config.run.step_s if self._run is not None else 0.0
+
+    def feed(self, sample_index: int, sample_period_s: float, elevation_m: np.ndarray) -> LiveStep:
+        """Advance by one road sample (see the module docstring)."""
+        k = int(sample_index)
+        z = np.asarray(elevation_m, dtype=float)
+        if k == 0:
+            return self._start(float(sample_period_s), z)
+        run = self._run
+        if run is None:
+            return LiveStep()  # waiting for a stream to start
+        if k != run.expected:
+            self.counters.lost += 1
+            self.total_lost += 1
+            return self._end(ERROR, f"stopped: sample {k} arrived, expected {run.expected} (lost or reordered)")
+        if not np.isfinite(z).all():
+            return self._end(ERROR, f"stopped: sample {k} has a non-finite elevation {z.tolist()}")
+        self._pair[0] = self._pair[1]
+        self._pair[1] = z
+        try:
+            row = run.stepper.advance(self._pair)[0, 0]
+        except SimulationError as err:
+            return self._end(ERROR, f"stopped: {err}")
+        sample = k - 1
+        n = run.road.shape[0] - 1
+        if k <= n:
+            run.road[k] = z
+            run.metric_rows[0, sample] = row[:N_METRIC]
+        run.expected = k + 1
+        self._count(row)
+        stamp_ns = run.clock_offset_ns + int(round(sample * run.config.run.step_s * 1e9))
+        live = LiveSample(row, sample, stamp_ns, sample % self.decimation == 0)
+        return LiveStep(sample=live, score=self._score(run) if k == n else None)
+
+    def _start(self, period_s: float, z: np.ndarray) -> LiveStep:
+        event = None
+        if self._run is not None and not self._run.scored:
+            event = (WARN, f"new road stream: the unfinished run stops after {self._run.expected - 1} samples")
+        self._end(None, None)
+        try:
+            if not np.isfinite(z).all():
+                raise ConfigError("elevation_m", z.tolist(), "finite elevations")
+            run = RunConfig(step_s=period_s, duration_s=self.base.run.duration_s, warmup_s=self.base.run.warmup_s)
+            stepper = BatchStepper(self.design, self.base.vehicle, self.base.strut, period_s, full=True)
+        except ValueError as err:
+            return self._end(ERROR, f"cannot run this stream: {err}")
+        config = dataclasses.replace(self.base, run=run, design=self.design)
+        road = np.empty((run.n_steps + 1, 4))
+        road[0] = z
+        self._pair[1] = z
+        self._run = _Run(config, self.design, stepper, road, np.empty((1, run.n_steps, N_METRIC)), self._clock_offset_ns)
+        self.running_max[:] = 0.0
+        self.status = f"running: {run.n_steps} samples of {period_s:g} s to score"
+        return LiveStep(event=event)
+
+    def _end(self, level: int | None, status: str | None) -> LiveStep:
+        """Close the run in progress (if any); the next stream's time continues after its
+        last sample. ``status``: why it stopped (an error, reported)."""
+        run, self._run = self._run, None
+        if run is not None:
+            self._clock_offset_ns += int(round((run.expected - 1) * run.config.run.step_s * 1e9))
+        if status is None or level is None:
+            return LiveStep()
+        self.status = status
+        return LiveStep(event=(level, status))
+
+    def _count(self, row: np.ndarray) -> None:
+        c = self.counters
+        c.samples += 1
+        contact = row[_CONTACT : _CONTACT + 4] != 0.0
+        if contact.any():
+            defl = row[_DEFL : _DEFL + 4]
+            c.bump += contact & (defl > 0.0)
+            c.rebound += contact & (defl <= 0.0)
+        np.maximum(self.running_max, np.abs(row[_PITCH : _ROLL + 1]), out=self.running_max)
+
+    def _score(self, run: _Run) -> LiveScore:
+        c = run.config
+        signals = RideSignals(np.arange(c.run.n_steps) * c.run.step_s, run.metric_rows)
+        metrics = ride_metrics(signals, c.vehicle, c.strut, c.run)
+        road = RoadProfile(np.arange(c.run.n_steps + 1) * c.run.step_s, run.road)
+        score = LiveScore(metrics, float(self.scorer.objective(metrics, c, road)[0]), run.design, c)
+        run.scored = True
+        self.last_score = score
+        self.status = f"scored the first {c.run.duration_s:g} s (objective {score.objective:.6f}); still integrating"
+        return score
+
+    # ------------------------------------------------------------------ diagnostics
+
+    def statuses(self, name: str, wall_s: float) -> list[Status]:
+        """The live diagnostics of the last ``wall_s`` seconds (resets the period counters)."""
+        c, self.counters = self.counters, LiveCounters()
+        step = self.step_s
+        live_level = ERROR if c.lost else OK
+        out = [Status(f"{name}: live run", live_level, self.status, {
+            "samples_in_period": c.samples,
+            "lost_or_reordered_in_period": c.lost,
+            "lost_or_reordered_total": self.total_lost,
+            "real_time_factor": c.samples * step / max(wall_s, 1e-9),
+            "step_s": step,
+        })]
+        contact = int(c.bump.sum() + c.rebound.sum())
+        values: dict[str, Any] = {f"bump_stop_samples_{k}": int(v) for k, v in zip(CORNERS, c.bump)}
+        values.update({f"rebound_stop_samples_{k}": int(v) for k, v in zip(CORNERS, c.rebound)})
+        out.append(Status(f"{name}: bump stops", WARN if contact else OK,
+                          f"{contact} corner-samples on a stop in the last {wall_s:.2f} s" if contact else "no stop contact",
+                          values))
+        out.append(strut_status(name, self.design_in_run, self.base))
+        out.append(self._constraint_status(name))
+        return out
+
+    def _constraint_status(self, name: str) -> Status:
+        rows = self.last_score.constraints if self.last_score is not None else []
+        broken = [r.name for r in rows if not r.satisfied]
+        over = [what for what, v, limit in (("pitch", self.running_max[0], PITCH_LIMIT_RAD),
+                                            ("roll", self.running_max[1], ROLL_LIMIT_RAD)) if v > limit]
+        values: dict[str, Any] = {f"{r.name}_value": r.value for r in rows}
+        values.update({f"{r.name}_limit": r.limit for r in rows})
+        values.update({"running_max_abs_pitch_rad": float(self.running_max[0]),
+                       "running_max_abs_roll_rad": float(self.running_max[1])})
+        message = ("last scored run violates: " + ", ".join(broken)) if broken else (
+            "last scored run meets every constraint" if rows else "no run scored yet")
+        if over:
+            message += "; this stream exceeds the " + " and ".join(over) + " limit"
+        return Status(f"{name}: constraints", WARN if broken or over else OK, message, values)
+
+
+def strut_status(name: str, design: SuspensionDesign, config: TwinConfig) -> Status:
+    """The struts' precharge against their static gas pressure (ERROR when topped out)."""
+    pb = static_gas_pressure_pa(config.vehicle, config.strut)
+    top = topped_out(design, config.vehicle, config.strut)[0]
+    message = ("topped out: " + ", ".join(k for k, t in zip(CORNERS, top) if t)) if top.any() else \
+        "precharge below static pressure on every strut"
+    return Status(f"{name}: struts", ERROR if top.any() else OK, message, {
+        "front_charge_pressure_pa": design.front.charge_pressure_pa,
+        "front_static_pressure_pa": float(pb[0]),
+        "rear_charge_pressure_pa": design.rear.charge_pressure_pa,
+        "rear_static_pressure_pa": float(pb[2]),
+    })

@@ -1,0 +1,146 @@
+"""The one place where ride metrics become a fitness, for a batch of designs.
+
+Fitness of a design = the eq. 19 objective J (0.5/0.3/0.2 against the baseline design on
+the same road) when it meets every eq. 20 constraint; otherwise ``INFEASIBLE_OFFSET * (1 +
+violation)``, far above any feasible J, so an infeasible design never ranks above a
+feasible one and, among infeasible designs, the smaller violation ranks higher.  A design
+with a topped-out strut (p_a >= p_b) is never simulated and ranks above every simulated
+one (:func:`hp_sim.constraints.topped_out_fitness`).
+
+* :func:`fitness`: metrics of simulated runs -> ranked fitness (with the guard that the
+  infeasible encoding still separates them);
+* :func:`assess`: a batch of designs and the metrics of its simulated rows -> an
+  :class:`Assessment` (fitness of every row, objective, which rows were simulated);
+* :func:`evaluate_batch`: simulate the rows that can be simulated, then :func:`assess`;
+* :class:`Scorer`: the roads and baseline metrics of repeated settings (bounded caches)
+  around :func:`evaluate_batch` -- what the simulator's batch service and episodes use.
+
+The library problem (:class:`hp_optimizer.problem.SuspensionProblem`), the simulator node,
+the optimiser node (scoring the metrics simulators return) and the log scorer all call
+these; nothing else turns metrics into fitness.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .config import SuspensionDesign, TwinConfig
+from .constraints import INFEASIBLE_OFFSET, ranked_fitness, topped_out_fitness
+from .metrics import RideMetrics, evaluate_designs, objective
+from .model import topped_out, validate_designs
+from .road import RoadProfile, iso8608_road, load_road_csv
+
+#: Baseline design of the objective (paper Table 2 level 2: 5 MPa, 4.5 L, 5 mm).
+BASELINE = SuspensionDesign()
+
+
+def fitness(metrics: RideMetrics, baseline: RideMetrics) -> np.ndarray:
+    """Ranked fitness of simulated runs: J when feasible, the infeasible encoding otherwise."""
+    j = objective(metrics, baseline)
+    feasible = np.asarray(metrics.feasible, dtype=bool) & np.isfinite(j)
+    if np.any(j[feasible] >= INFEASIBLE_OFFSET):
+        raise ValueError(f"objective J >= {INFEASIBLE_OFFSET:g} for a feasible design: "
+                         "the infeasible encoding no longer separates them")
+    return ranked_fitness(j, metrics)
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """Everything known about a batch: fitness for all rows, metrics for the simulated ones."""
+
+    fitness: np.ndarray
+    simulated: np.ndarray  # bool (n,): False for topped-out designs
+    metrics: RideMetrics | None  # rows of the simulated designs, in order
+    objective: np.ndarray  # eq. 19 J (NaN where not simulated)
+
+    def metrics_row(self, i: int) -> int | None:
+        """Row of design ``i`` in :attr:`metrics` (None when it was not simulated)."""
+        if not self.simulated[i]:
+            return None
+        return int(np.count_nonzero(self.simulated[:i]))
+
+
+def assess(designs: Any, metrics: RideMetrics | None, baseline: RideMetrics, config: TwinConfig) -> Assessment:
+    """Fitness of a batch (n designs, (n, 6) SI or SuspensionDesigns) given ``metrics``, one
+    row per design that is not topped out, in order (None when every design is)."""
+    x = validate_designs(designs)
+    top = topped_out(x, config.vehicle, config.strut).any(axis=1)
+    simulated = ~top
+    n_sim = int(np.count_nonzero(simulated))
+    if (metrics is None and n_sim) or (metrics is not None and len(metrics) != n_sim):
+        got = 0 if metrics is None else len(metrics)
+        raise ValueError(f"assess: {got} metric rows for {n_sim} simulated designs")
+    fit = np.empty(x.shape[0])
+    jay = np.full(x.shape[0], np.nan)
+    if n_sim:
+        assert metrics is not None
+        fit[simulated] = fitness(metrics, baseline)
+        jay[simulated] = objective(metrics, baseline)
+    if top.any():
+        fit[top] = topped_out_fitness(x[top], config.vehicle, config.strut)
+    return Assessment(fit, simulated, metrics, jay)
+
+
+def evaluate_batch(designs: Any, road: RoadProfile, config: TwinConfig, baseline: RideMetrics) -> Assessment:
+    """Simulate every design of the batch that is not topped out on ``road`` and assess them."""
+    x = validate_designs(designs)
+    simulated = ~topped_out(x, config.vehicle, config.strut).any(axis=1)
+    metrics = None
+    if simulated.any():
+        metrics = evaluate_designs(x[simulated], road.elevation_m, config.vehicle, config.strut, config.run)
+    return assess(x, metrics, baseline, config)
+
+
+def baseline_metrics(road: RoadProfile, config: TwinConfig) -> RideMetrics:
+    """Metrics of the baseline design (:data:`BASELINE`) on ``road``."""
+    return evaluate_designs(BASELINE, road.elevation_m, config.vehicle, config.strut, config.run)
+
+
+@dataclass
+class Scorer:
+    """Roads and baseline metrics for repeated settings (``cache_size`` of each), and the
+    batch evaluation over them.  ``road_csv``: runs drive this CSV road instead of their
+    ISO 8608 road.  Thread-safe (a node may score from several threads)."""
+
+    road_csv: str | Path | None = None
+    cache_size: int = 4
+    _roads: dict[Any, RoadProfile] = field(default_factory=dict, init=False, repr=False)
+    _baselines: dict[Any, RideMetrics] = field(default_factory=dict, init=False, repr=False)
+    _lock: threading.Lock = field(default_factory=threading.Lock, init=False, repr=False)
+
+    def _cached(self, cache: dict[Any, Any], key: Any, make: Any) -> Any:
+        with self._lock:
+            value = cache.get(key)
+        if value is None:
+            value = make()
+            with self._lock:
+                if len(cache) >= self.cache_size:
+                    cache.pop(next(iter(cache)))
+                cache[key] = value
+        return value
+
+    def road(self, config: TwinConfig) -> RoadProfile:
+        """The road a run of ``config`` drives (the CSV road, else its ISO 8608 road)."""
+        csv = str(self.road_csv) if self.road_csv else ""
+        key = (config.road, config.vehicle, config.run, csv)
+        if csv:
+            return self._cached(self._roads, key, lambda: load_road_csv(csv, config.run))
+        return self._cached(self._roads, key, lambda: iso8608_road(config.road, config.vehicle, config.run))
+
+    def baseline(self, config: TwinConfig, road: RoadProfile) -> RideMetrics:
+        key = (config.vehicle, config.strut, config.run, road.elevation_m.tobytes())
+        return self._cached(self._baselines, key, lambda: baseline_metrics(road, config))
+
+    def evaluate(self, designs: Any, config: TwinConfig) -> Assessment:
+        """:func:`evaluate_batch` of ``designs`` on the road of ``config``."""
+        road = self.road(config)
+        return evaluate_batch(designs, road, config, self.baseline(config, road))
+
+    def objective(self, metrics: RideMetrics, config: TwinConfig, road: RoadProfile) -> np.ndarray:
+        """Eq. 19 J of runs of ``config`` on ``road`` against the baseline there."""
+        return objective(metrics, self.baseline(config, road))

@@ -1,0 +1,166 @@
+"""The simulator's worker node: episodes (action ``run_episode``) and batches (service
+``evaluate_batch``), spun by their own executor thread so a long run never blocks the
+simulator's live path or its parameter services (see :mod:`.simulator_node`).
+
+It reads the simulator's design, run defaults and scorer; it owns the episode publishers
+(``episode/road``, ``episode/ride_state``) and counts the work in progress, so that a
+shutdown can let a running episode abort with "simulator shutting down" and answer first.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+from typing import TYPE_CHECKING, Any
+
+import numba
+import numpy as np
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.node import Node
+
+from hp_msgs.action import RunEpisode
+from hp_msgs.msg import RideState, RoadExcitation
+from hp_msgs.srv import EvaluateBatch
+from hp_sim.config import TwinConfig
+from hp_sim.episode import Episode
+
+from ..convert import design_from_msg, metrics_to_msg, params_unset, settings_to_config, unsimulated_metrics_msg
+from ..qos import stream_qos
+from ..telemetry.ride_codec import fill_ride_state, fill_road_excitation
+
+if TYPE_CHECKING:
+    from .simulator_node import SimulatorNode
+
+
+class SimulatorWorker(Node):
+    """Episodes and batches of ``sim`` (a node ``<name>_worker`` in the simulator's namespace)."""
+
+    def __init__(self, sim: SimulatorNode) -> None:
+        super().__init__(f"{sim.get_name()}_worker", namespace=sim.get_namespace(), context=sim.context,
+                         cli_args=["--ros-args", "-r", f"__node:={sim.get_name()}_worker"])
+        self._sim = sim
+        self.closing = False
+        self.active = 0  # episodes and batches in progress
+        self._lock = threading.Lock()
+        self._episode_state_pub = self.create_publisher(RideState, "episode/ride_state", stream_qos())
+        self._episode_road_pub = self.create_publisher(RoadExcitation, "episode/road", stream_qos())
+        self.create_service(EvaluateBatch, "evaluate_batch", self._on_evaluate_batch,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+        self._episodes = ActionServer(
+            self, RunEpisode, "run_episode", self._execute_episode, callback_group=ReentrantCallbackGroup(),
+            goal_callback=lambda goal: GoalResponse.ACCEPT, cancel_callback=lambda goal: CancelResponse.ACCEPT)
+
+    def _set_threads(self) -> None:
+        n = int(self._sim.p["num_threads"])
+        numba.set_num_threads(n if 0 < n <= numba.config.NUMBA_NUM_THREADS else numba.config.NUMBA_NUM_THREADS)
+
+    def _episode_config(self, params: Any, settings: Any) -> TwinConfig:
+        design = self._sim.design if params_unset(params) else self._sim.checked(design_from_msg(params, "params."),
+                                                                                 "params.")
+        return dataclasses.replace(settings_to_config(settings, self._sim.base), design=design)
+
+    def _work(self, delta: int) -> None:
+        with self._lock:
+            self.active += delta
+
+    def _execute_episode(self, goal_handle: Any) -> RunEpisode.Result:
+        self._work(+1)
+        try:
+            return self._run_episode(goal_handle)
+        finally:
+            self._work(-1)
+
+    def _run_episode(self, goal_handle: Any) -> RunEpisode.Result:
+        goal, result = goal_handle.request, RunEpisode.Result()
+        try:
+            config = self._episode_config(goal.params, goal.settings)
+            road = self._sim.scorer.road(config)
+            publish = bool(goal.settings.publish_telemetry)
+            episode = Episode(config.design, config, road, max(1, round(self._sim.p["episode_chunk_s"] / config.run.step_s)),
+                              full=publish)
+        except ValueError as err:
+            goal_handle.abort()
+            result.success, result.reason = False, str(err)
+            return result
+        self._set_threads()
+        feedback, msgs, rates = RunEpisode.Feedback(), (RoadExcitation(), RideState()), road.elevation_rate_m_s
+        for chunk in episode:
+            if goal_handle.is_cancel_requested or self.closing:
+                cancelled = goal_handle.is_cancel_requested
+                goal_handle.canceled() if cancelled else goal_handle.abort()
+                result.success = False
+                result.reason = f"{'cancelled' if cancelled else 'simulator shutting down'} after {chunk.start} of " \
+                                f"{chunk.n_steps} samples"
+                return result
+            if publish:
+                self._publish_episode(range(chunk.start, chunk.done), chunk.rows, road, rates, config, msgs)
+            feedback.samples_done = chunk.done
+            feedback.sim_time_s = chunk.done * config.run.step_s
+            feedback.progress_fraction = chunk.done / chunk.n_steps
+            goal_handle.publish_feedback(feedback)
+        if publish:  # the road's last sample (the run reads n + 1)
+            self._publish_episode(range(episode.n_steps, episode.n_steps + 1), None, road, rates, config, msgs)
+        metrics = episode.metrics()
+        result.metrics = metrics_to_msg(metrics, 0, config.design, config,
+                                        float(self._sim.scorer.objective(metrics, config, road)[0]), goal.settings)
+        result.metrics.header.stamp = self.get_clock().now().to_msg()
+        result.success, result.reason = True, ""
+        goal_handle.succeed()
+        return result
+
+    def _publish_episode(self, samples: range, rows: np.ndarray | None, road: Any, rates: np.ndarray,
+                         config: TwinConfig, msgs: tuple[RoadExcitation, RideState]) -> None:
+        """Publish road samples ``samples`` and, with ``rows`` (telemetry from ``samples[0]``
+        on), their ride states; a topic nobody subscribes to is skipped (checked per chunk)."""
+        road_msg, state_msg = msgs
+        to_road = self._episode_road_pub.get_subscription_count() > 0
+        to_state = rows is not None and self._episode_state_pub.get_subscription_count() > 0
+        step_s = config.run.step_s
+        for j, k in enumerate(samples):
+            stamp_ns = int(round(k * step_s * 1e9))
+            if to_road:
+                self._episode_road_pub.publish(fill_road_excitation(
+                    road_msg, road.elevation_m[k], rates[k], sample_index=k, stamp_ns=stamp_ns, sample_period_s=step_s,
+                    speed_m_s=config.road.speed_m_s))
+            if to_state:
+                assert rows is not None
+                self._episode_state_pub.publish(fill_ride_state(
+                    state_msg, rows[j], sample_index=k, stamp_ns=stamp_ns,
+                    static_strut_load_n=self._sim.vehicle.static_strut_load_n(), frame_id=self._sim.p["frame_id"]))
+
+    def _on_evaluate_batch(self, request: EvaluateBatch.Request, response: EvaluateBatch.Response):
+        self._work(+1)
+        try:
+            return self._evaluate_batch(request, response)
+        finally:
+            self._work(-1)
+
+    def _evaluate_batch(self, request: EvaluateBatch.Request, response: EvaluateBatch.Response):
+        try:
+            if len(request.designs) == 0:
+                raise ValueError("designs = [] is invalid; allowed: at least one design")
+            designs = [self._sim.design if params_unset(d) else self._sim.checked(
+                design_from_msg(d, f"designs[{i}]."), f"designs[{i}].", topped_out_ok=True)
+                for i, d in enumerate(request.designs)]
+            config = settings_to_config(request.settings, self._sim.base)
+            self._set_threads()
+            assessed = self._sim.scorer.evaluate(designs, config)
+        except ValueError as err:
+            response.success, response.reason = False, str(err)
+            return response
+        stamp = self.get_clock().now().to_msg()
+        for i, design in enumerate(designs):
+            row = assessed.metrics_row(i)
+            msg = unsimulated_metrics_msg(design, config, request.settings) if row is None else metrics_to_msg(
+                assessed.metrics, row, design, config, float(assessed.objective[i]), request.settings)
+            msg.header.stamp = stamp
+            response.metrics.append(msg)
+        response.success, response.reason = True, ""
+        response.fitness = [float(f) for f in assessed.fitness]
+        return response
+
+    def close(self) -> None:
+        self.closing = True
+        self._episodes.destroy()
+        self.destroy_node()
