@@ -62,6 +62,7 @@ class NodeProcess:
         self._reader.start()
 
     def _pump(self) -> None:
+        assert self.process.stdout is not None
         for line in self.process.stdout:
             self._lines.append(line)
 

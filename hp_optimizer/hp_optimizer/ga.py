@@ -83,7 +83,7 @@ def sbx_crossover(p1: np.ndarray, p2: np.ndarray, eta_c: float, p_c: float, lb: 
     """SBX children of parent rows p1, p2 (m, D), clipped into [lb, ub]."""
     m, D = p1.shape
     u = rng.random((m, D))
-    pair = rng.random(m) < p_c
+    pair = rng.random((m,)) < p_c
     var = rng.random((m, D)) < 0.5
     beta = np.where(u <= 0.5, (2.0 * u) ** (1.0 / (eta_c + 1.0)), (1.0 / (2.0 * (1.0 - u))) ** (1.0 / (eta_c + 1.0)))
     apply = pair[:, None] & var

@@ -1,6 +1,6 @@
 """Kepler Optimization Algorithm (Abdel-Basset et al., Knowledge-Based Systems 268, 2023).
 
-Implements /work/shared/spec/koa.md with batch (synchronous) generations: every
+Implemented with batch (synchronous) generations: every
 candidate of a generation is built from the population, the Sun and the
 control values at the start of that generation, then the whole batch is
 evaluated and elitism (eq. 30) is applied slot by slot.
@@ -203,7 +203,7 @@ def koa_candidates(
 
     # --- per-generation quantities over the whole population (step 2) ---
     R = np.sqrt(np.sum((sun_x - X) ** 2, axis=1))  # eq. 7
-    MS, m = koa_masses(f, sun_f, rng.random(N))  # eqs. 8, 9
+    MS, m = koa_masses(f, sun_f, rng.random((N,)))  # eqs. 8, 9
     Rn, MSn, mn = minmax_normalise(R), minmax_normalise(MS), minmax_normalise(m)  # eq. 24
     Fg = e * mu * (MSn * mn) / (Rn * Rn + EPS) + rng.random(N)  # eq. 6
     a1 = rng.random(N) * (T**2 * (mu * (MS + m) / (4.0 * math.pi**2))) ** (1.0 / 3.0)  # eq. 23

@@ -112,7 +112,7 @@ def load_optimizer(source: str | Path | Mapping[str, Any]) -> Optimizer:
     """Restore any registered optimiser from a file written by ``Optimizer.save``
     or from a ``state_dict()`` mapping."""
     state = json.loads(Path(source).read_text()) if isinstance(source, (str, Path)) else dict(source)
-    name = state.get("algorithm")
+    name = str(state.get("algorithm"))
     if name not in ALGORITHMS:
         raise OptimizerInputError(f"state.algorithm: unknown {name!r}; known {sorted(ALGORITHMS)}")
     return ALGORITHMS[name].from_state(state)

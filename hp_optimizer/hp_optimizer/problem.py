@@ -12,6 +12,7 @@ The road is fixed for the whole run (common random numbers; see the model page, 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -23,14 +24,14 @@ from hp_sim.scoring import Assessment, evaluate_batch
 BOUNDS_SI = np.array([TABLE2_BOUNDS[n.split(".")[1]] for n in SuspensionDesign.VECTOR_NAMES], dtype=float)
 
 #: What the paper reports for KOA (population 20, 50 iterations), for comparison only.
-PAPER_KOA = {
+PAPER_KOA: dict[str, Any] = {
     "fitness": 0.4131,
     "converged_iteration": 26,
     "design": SuspensionDesign.from_vector([7.0e6, 2.85e-3, 3.0e-3, 7.2e6, 2.31e-3, 3.69e-3]),
 }
 
 #: The paper's Table 3 (RMS before / after optimisation); corners FL, FR, RL, RR.
-PAPER_TABLE3 = {
+PAPER_TABLE3: dict[str, Any] = {
     "accel_cg_rms_m_s2": (0.63, 0.55),
     "deflection_rms_m": ((0.01, 0.013, 0.0126, 0.0128), (0.0056, 0.0053, 0.0054, 0.0051)),
     "wheel_load_rms_n": ((8850.0, 10498.0, 10179.0, 9294.0), (7715.0, 8753.0, 9557.0, 9000.0)),
@@ -47,9 +48,9 @@ class SuspensionProblem:
 
     def __post_init__(self) -> None:
         c = self.config
-        if self.road is None:
-            object.__setattr__(self, "road", iso8608_road(c.road, c.vehicle, c.run))
-        base = evaluate_designs(c.design, self.road.elevation_m, c.vehicle, c.strut, c.run)
+        road = self.road if self.road is not None else iso8608_road(c.road, c.vehicle, c.run)
+        object.__setattr__(self, "road", road)
+        base = evaluate_designs(c.design, road.elevation_m, c.vehicle, c.strut, c.run)
         object.__setattr__(self, "_baseline", base)
 
     @property
@@ -65,6 +66,7 @@ class SuspensionProblem:
         return self._baseline  # type: ignore[attr-defined]
 
     def assess(self, X) -> Assessment:
+        assert self.road is not None  # set in __post_init__
         return evaluate_batch(X, self.road, self.config, self.baseline_metrics)
 
     def evaluate(self, X) -> np.ndarray:
@@ -111,7 +113,7 @@ def paper_comparison(problem: SuspensionProblem, summary: dict) -> tuple[dict, s
         "paper_koa_design": describe_design(x_paper),
         "paper_design_on_our_model": {
             "fitness": float(a.fitness[0]),
-            "feasible": bool(a.metrics.feasible[0]),
+            "feasible": bool(a.metrics is not None and a.metrics.feasible[0]),
         },
         "eq19_from_paper_table3": float(table3_j),
         "our_best_fitness": ours,

@@ -22,6 +22,7 @@ however the work was spread.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,6 +34,7 @@ from hp_sim.scoring import BASELINE, assess
 
 from .base import Optimizer
 from .dispatch import GenerationDispatch, Shard
+from .problem import describe_design
 
 PHASES = ("waiting", "baseline", "generations", "done")
 
@@ -202,3 +204,36 @@ class OptimisationRun:
 
     def best_design(self) -> SuspensionDesign:
         return SuspensionDesign.from_vector(self.optimizer.x_best)
+
+    def result_record(self, now_s: float, **extra: Any) -> dict[str, Any]:
+        """The run's outcome as JSON-ready data (non-finite floats as text): algorithm, budget,
+        best design and fitness, history, evaluations per worker, re-submissions, wall time;
+        ``extra`` entries are added as given (settings, metrics, events ...)."""
+        o, res = self.optimizer, self.optimizer.result()
+        record: dict[str, Any] = {
+            "algorithm": res.algorithm, "population_size": o.pop_size, "generations": res.generations,
+            "budget": res.budget, "evaluations": res.evaluations,
+            "best": {"x": [float(v) for v in res.x_best], "names": list(SuspensionDesign.VECTOR_NAMES),
+                     "design": describe_design(res.x_best), "fitness": res.f_best, "feasible": self.best_feasible},
+            "history": {"evaluations": res.history.evaluations.tolist(), "best_fitness": res.history.best_fitness.tolist()},
+            "evaluations_by_simulator": dict(sorted(self.served.items())),
+            "resubmitted_shards": self.resubmitted,
+            "wall_time_s": now_s - (self.started_s if self.started_s is not None else now_s),
+        }
+        for key, value in extra.items():
+            if isinstance(value, dict) and isinstance(record.get(key), dict):
+                record[key] = {**record[key], **value}
+            else:
+                record[key] = value
+        return _finite(record)
+
+
+def _finite(value: Any) -> Any:
+    """Strict JSON: a non-finite float becomes its text ('inf', 'nan')."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value

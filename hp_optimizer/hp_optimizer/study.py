@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import Any, Protocol, TextIO, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .base import Optimizer, OptimizeResult, OptimizerInputError, validate_bounds
 from .optimize import PAPER_ALGORITHMS, Progress, get_algorithm, run
@@ -73,8 +74,11 @@ DEFAULT_ALGORITHMS = PAPER_ALGORITHMS
 class Problem(Protocol):
     """What :func:`run_study` needs from a problem (``describe``/``name`` optional)."""
 
-    bounds: np.ndarray
-    names: tuple[str, ...]
+    @property
+    def bounds(self) -> np.ndarray: ...
+
+    @property
+    def names(self) -> tuple[str, ...]: ...
 
     def evaluate(self, X: np.ndarray) -> np.ndarray: ...
 
@@ -137,7 +141,7 @@ class StudyResult:
         return np.array([r.history.best_fitness for r in self.runs[algorithm]])
 
 
-def convergence_generation(best_so_far: Sequence[float], rel_tol: float = CONVERGENCE_REL_TOL) -> int | None:
+def convergence_generation(best_so_far: ArrayLike, rel_tol: float = CONVERGENCE_REL_TOL) -> int | None:
     """First generation whose best-so-far is within ``rel_tol`` (relative) of the final best."""
     b = np.asarray(best_so_far, dtype=float)
     if b.size == 0 or not math.isfinite(b[-1]):
@@ -318,10 +322,12 @@ def write_summary_json(study: StudyResult, path: str | Path) -> Path:
     return p
 
 
-def write_convergence_png(study: StudyResult, path: str | Path, log_y: bool | None = None) -> Path:
-    """Convergence curves: mean best-so-far over seeds vs generation, shaded band =
-    min..max over seeds. ``log_y`` None -> log scale when all values are positive and
-    span more than two decades."""
+def plot_convergence(curves: Mapping[str, np.ndarray], path: str | Path, title: str,
+                     ylabel: str = "best-so-far fitness", log_y: bool | None = None) -> Path:
+    """Convergence curves of several algorithms as a PNG: per algorithm the mean
+    best-so-far (rows = seeds, columns = generations) and, over several seeds, a shaded
+    min..max band. ``log_y`` None -> log scale when every value is positive and they span
+    more than two decades."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -330,29 +336,38 @@ def write_convergence_png(study: StudyResult, path: str | Path, log_y: bool | No
     fig = Figure(figsize=(7.0, 4.5), dpi=120)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
-    allv = np.concatenate([study.curves(a).ravel() for a in study.algorithms])
+    arrays = {name: np.atleast_2d(np.asarray(c, dtype=float)) for name, c in curves.items()}
+    allv = np.concatenate([c.ravel() for c in arrays.values()]) if arrays else np.empty(0)
     allv = allv[np.isfinite(allv)]
     if log_y is None:
         log_y = bool(allv.size and allv.min() > 0 and allv.max() / allv.min() > 100)
-    g = np.arange(study.iterations + 1)
-    for a in study.algorithms:
-        c = study.curves(a)
+    for name, c in arrays.items():
         c = np.where(np.isfinite(c), c, np.nan)
+        g = np.arange(c.shape[1])
         with np.errstate(invalid="ignore"):
             mean = np.nanmean(c, axis=0) if np.isfinite(c).any() else np.full(g.size, np.nan)
-        line, = ax.plot(g, mean, label=f"{a.upper()} (mean of {c.shape[0]})", lw=1.8)
-        ax.fill_between(g, np.nanmin(c, axis=0), np.nanmax(c, axis=0), color=line.get_color(), alpha=0.18, lw=0)
+        label = f"{name.upper()} (mean of {c.shape[0]})" if c.shape[0] > 1 else name.upper()
+        (line,) = ax.plot(g, mean, label=label, lw=1.8)
+        if c.shape[0] > 1:
+            ax.fill_between(g, np.nanmin(c, axis=0), np.nanmax(c, axis=0), color=line.get_color(), alpha=0.18, lw=0)
     if log_y:
         ax.set_yscale("log")
     ax.set_xlabel("iteration (generation)")
-    ax.set_ylabel("best-so-far fitness")
-    ax.set_title(f"{study.problem}: population {study.pop_size}, {study.budget} evaluations per run; band = min..max")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
     ax.title.set_fontsize(9)
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
     fig.savefig(p)
     return p
+
+
+def write_convergence_png(study: StudyResult, path: str | Path, log_y: bool | None = None) -> Path:
+    """The study's convergence curves (:func:`plot_convergence`, one band per algorithm over seeds)."""
+    return plot_convergence({a: study.curves(a) for a in study.algorithms}, path,
+                            f"{study.problem}: population {study.pop_size}, {study.budget} evaluations per run; "
+                            "band = min..max", log_y=log_y)
 
 
 def _fmt(v: float | None) -> str:

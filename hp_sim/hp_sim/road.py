@@ -6,7 +6,7 @@ spectrum is right for any step and the rear wheels see the front track delayed b
 exactly wheelbase / speed, whatever the step: the track is sampled on the union of the
 front and the delayed rear time grids.
 
-Scaling (model.md): with q' = -2 pi n1 u q + 2 pi n0 sqrt(Gq u) w and w of two-sided
+Scaling (hp_sim/MODEL.md, "The road"): with q' = -2 pi n1 u q + 2 pi n0 sqrt(Gq u) w and w of two-sided
 PSD 1/2, the one-sided spatial PSD is Gq n0^2 / (n^2 + n1^2), i.e. ISO 8608's
 Gq (n/n0)^-2 above n1, and the variance is pi n0^2 Gq / (2 n1).
 """
@@ -114,7 +114,7 @@ def load_road_csv(path: str | Path, run: RunConfig) -> RoadProfile:
     """Road from a CSV of ``time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m`` (header optional),
     linearly resampled onto the run's grid.  The file must cover [0, duration]."""
     path = Path(path)
-    rows = []
+    rows: list[list[float]] = []
     with path.open(newline="") as fh:
         for lineno, row in enumerate(csv.reader(fh), start=1):
             if not row or row[0].strip().startswith("#"):

@@ -69,7 +69,7 @@ def assess(designs: Any, metrics: RideMetrics | None, baseline: RideMetrics, con
     """Fitness of a batch (n designs, (n, 6) SI or SuspensionDesigns) given ``metrics``, one
     row per design that is not topped out, in order (None when every design is)."""
     x = validate_designs(designs)
-    top = topped_out(x, config.vehicle, config.strut).any(axis=1)
+    top = np.asarray(topped_out(x, config.vehicle, config.strut).any(axis=1), dtype=bool)
     simulated = ~top
     n_sim = int(np.count_nonzero(simulated))
     if (metrics is None and n_sim) or (metrics is not None and len(metrics) != n_sim):

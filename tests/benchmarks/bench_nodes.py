@@ -212,7 +212,8 @@ def bench_scaling(args: argparse.Namespace) -> None:
             procs = [_start("hp_ros", "simulator", "-r", f"__ns:=/scale_{i}", "-p", f"num_threads:={n}",
                             "-p", "publish_clock:=false") for i, n in enumerate(threads)]
             try:
-                clients = [node.create_client(EvaluateBatch, f"/scale_{i}/evaluate_batch") for i in range(len(procs))]
+                clients: list[Any] = [node.create_client(EvaluateBatch, f"/scale_{i}/evaluate_batch")
+                                      for i in range(len(procs))]
                 _spin_until(executor, lambda cs=clients: all(c.service_is_ready() for c in cs), WAIT_S, "the simulators")
                 timed(clients, setup)
             finally:

@@ -7,6 +7,7 @@
   <maintainer email="maintainers@users.noreply.hptwin.example">hp-twin maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>hp_msgs</exec_depend>
   <exec_depend>hp_ros</exec_depend>
   <exec_depend>hp_bag</exec_depend>
   <exec_depend>hp_sim</exec_depend>

@@ -102,7 +102,8 @@ def decode_fixed(datas: Sequence[bytes], layout: list[tuple[str, str, int]]) -> 
         out[name] = np.empty((n, count) if count > 1 else n, dtype=np.dtype(fmt))
     for (frame_len, size), members in groups.items():
         cursor = 8 + 4 + frame_len  # after encapsulation: stamp, string length, string bytes
-        names, formats, offsets = ["sec", "nanosec"], ["<i4", "<u4"], [4, 8]
+        names, offsets = ["sec", "nanosec"], [4, 8]
+        formats: list[str | tuple[str, tuple[int]]] = ["<i4", "<u4"]
         for name, fmt, count in layout:
             width = np.dtype(fmt).itemsize
             cursor = -(-cursor // width) * width

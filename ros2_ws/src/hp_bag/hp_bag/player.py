@@ -22,7 +22,6 @@ stderr and exit code 2 (``hp-recover`` repairs an unfinished one).
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import threading
 import time
@@ -31,6 +30,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .messages import message_class
+from .process import ros_process
 from .qos import QosProfile
 from .reader import BagError, BagReader
 
@@ -157,6 +157,7 @@ class Player:
     def _publish_clock(self, time_ns: int) -> None:
         c = self._clock_msg.clock
         c.sec, c.nanosec = divmod(time_ns, 1_000_000_000)
+        assert self._clock_pub is not None
         self._clock_pub.publish(self._clock_msg)
 
     def _wait_acked(self) -> None:
@@ -235,29 +236,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"hp-play: error: {exc}", file=sys.stderr)
         return 2
 
-    import rclpy
-    from rclpy.node import Node
-    from rclpy.signals import SignalHandlerOptions
-
-    stop = threading.Event()
-    reason: dict[str, str] = {}
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        reason["signal"] = signal.Signals(signum).name
-        stop.set()
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    rclpy.init(args=args_in, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
     try:
-        node = Node("hp_player")
-        player = Player(node, reader, options, stop)
-        result = player.play()
-        print(
-            f"hp-play: published {result.total} messages on {len(result.published)} topics "
-            f"({result.loops} full passes; {reason.get('signal', result.stopped_by)})",
-            file=sys.stderr, flush=True,
-        )
+        with ros_process(args_in, "hp_player") as (node, stop):
+            result = Player(node, reader, options, stop).play()
+        print(f"hp-play: published {result.total} messages on {len(result.published)} topics "
+              f"({result.loops} full passes; {stop.reason or result.stopped_by})", file=sys.stderr, flush=True)
         if result.stopped_by == "no subscribers":
             print(f"hp-play: error: fewer than {options.wait_for_subscribers} subscribers within "
                   f"{options.wait_timeout_s} s", file=sys.stderr)
@@ -268,11 +251,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     finally:
         reader.close()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
 
 
 if __name__ == "__main__":

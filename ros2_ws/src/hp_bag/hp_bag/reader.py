@@ -51,11 +51,12 @@ _DATA_END_LEN = 1 + 8 + 4
 _OP_FOOTER, _OP_DATA_END = 0x02, 0x0F
 _SPLIT_INDEX = re.compile(r"_(\d+)\.mcap$")
 #: Errors of the mcap stack that mean "this file is damaged" (caught by every reader of logs).
-DAMAGE_ERRORS = (McapError, CRCValidationError, struct.error, EOFError, KeyError, IndexError, ValueError, UnicodeDecodeError)
+DAMAGE_ERRORS: tuple[type[BaseException], ...] = (
+    McapError, CRCValidationError, struct.error, EOFError, KeyError, IndexError, ValueError, UnicodeDecodeError)
 try:  # zstandard raises its own error type on corrupt frames
     import zstandard
 
-    DAMAGE_ERRORS = DAMAGE_ERRORS + (zstandard.ZstdError,)
+    DAMAGE_ERRORS = (*DAMAGE_ERRORS, zstandard.ZstdError)
 except ImportError:  # pragma: no cover - zstandard is a dependency of the writer
     pass
 

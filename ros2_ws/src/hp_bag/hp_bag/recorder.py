@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import re
-import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -38,6 +37,7 @@ from typing import Any
 
 from .cdr import header_stamp_ns, starts_with_header
 from .messages import message_class
+from .process import ros_process
 from .qos import QosProfile, adapt_to_offers
 from .schema import SchemaError, ros2msg_schema
 from .writer import BagWriter
@@ -335,67 +335,45 @@ def metadata_records(files: Sequence[str], entries: Sequence[str]) -> dict[str, 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-    from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
 
     args_in = list(sys.argv if argv is None else ["hp-record", *argv])
     args = _parser().parse_args(remove_ros_args(args_in)[1:])
+    output = Path(args.output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
     try:
         metadata = metadata_records(args.metadata, args.meta)
         selection = TopicSelection(tuple(args.topics), args.all, args.exclude)
+        writer = BagWriter(
+            output, chunk_size_bytes=args.chunk_size_kb * 1024, chunk_interval_s=args.chunk_interval_s,
+            max_file_bytes=int(args.max_file_size_mb * 2**20), max_file_duration_s=args.max_file_duration_s,
+            metadata=metadata,
+        )
     except ValueError as exc:
         print(f"hp-record: error: {exc}", file=sys.stderr)
         return 2
-    output = Path(args.output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
-
-    stop = {"signal": None}
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        stop["signal"] = signal.Signals(signum).name
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    rclpy.init(args=args_in, signal_handler_options=SignalHandlerOptions.NO)
-    node = recorder = writer = None
+    stop_reason = "an error"
     try:
-        try:
-            writer = BagWriter(
-                output, chunk_size_bytes=args.chunk_size_kb * 1024, chunk_interval_s=args.chunk_interval_s,
-                max_file_bytes=int(args.max_file_size_mb * 2**20), max_file_duration_s=args.max_file_duration_s,
-                metadata=metadata,
-            )
-        except ValueError as exc:
-            print(f"hp-record: error: {exc}", file=sys.stderr)
-            return 2
-        node = Node("hp_recorder")
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        recorder = Recorder(node, writer, selection, args.discovery_period_s, args.queue_depth)
-        node.get_logger().info(f"recording into {output}")
-        deadline = time.monotonic() + args.duration_s if args.duration_s > 0 else None
-        while stop["signal"] is None and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-            if deadline is not None and time.monotonic() >= deadline:
-                stop["signal"] = "duration"
-        recorder.drain(executor)
+        with ros_process(args_in, "hp_recorder") as (node, stop):
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            recorder = Recorder(node, writer, selection, args.discovery_period_s, args.queue_depth)
+            try:
+                node.get_logger().info(f"recording into {output}")
+                deadline = time.monotonic() + args.duration_s if args.duration_s > 0 else None
+                while not stop.is_set():
+                    executor.spin_once(timeout_sec=0.05)
+                    if deadline is not None and time.monotonic() >= deadline:
+                        stop.set_because("duration")
+                recorder.drain(executor)
+                stop_reason = stop.reason
+            finally:
+                recorder.close()
         return 0
     finally:
-        if recorder is not None:
-            recorder.close()
-        if writer is not None:
-            summary = writer.finish()
-            print(
-                f"hp-record: {summary.message_count} messages on {len(summary.topics)} topics "
-                f"in {len(summary.files)} file(s) -> {output} (stopped by {stop['signal'] or 'an error'})",
-                file=sys.stderr, flush=True,
-            )
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+        summary = writer.finish()
+        print(f"hp-record: {summary.message_count} messages on {len(summary.topics)} topics in {len(summary.files)} "
+              f"file(s) -> {output} (stopped by {stop_reason})", file=sys.stderr, flush=True)
 
 
 if __name__ == "__main__":

@@ -282,7 +282,8 @@ def recover_bag(bag_dir: str | os.PathLike[str]) -> list[RecoveryResult]:
             results.append(recover_file(kept, path))
             continue
         with path.open("rb") as fh:
-            stats = SeekingReader(fh).get_summary().statistics  # type: ignore[union-attr]
+            summary = SeekingReader(fh).get_summary()
+            stats = summary.statistics if summary is not None else None
         results.append(RecoveryResult(path, path, stats.message_count if stats else 0, 0, 0, 0, True))
     write_bag_metadata(directory, files)
     return results

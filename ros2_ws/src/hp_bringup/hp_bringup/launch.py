@@ -147,7 +147,7 @@ def _node_spec(i: int, item: Any, base_dir: Path) -> NodeSpec:
     if isinstance(remaps, dict):
         remappings = tuple((str(k), str(v)) for k, v in remaps.items())
     elif isinstance(remaps, list) and all(isinstance(r, str) and ":=" in r for r in remaps):
-        remappings = tuple(tuple(r.split(":=", 1)) for r in remaps)  # type: ignore[misc]
+        remappings = tuple((r.split(":=", 1)[0], r.split(":=", 1)[1]) for r in remaps)
     else:
         raise LaunchConfigError(f"{where}.remappings", remaps, "a mapping from: to, or a list of 'from:=to'")
     env = item.get("env") or {}

@@ -33,6 +33,7 @@ import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from hp_ros.telemetry.run_config import RUN_CONFIG_RECORD, run_config_metadata
 from hp_sim.config import RoadConfig, RunConfig, SuspensionDesign, TwinConfig, VehicleParams, dump_yaml
@@ -131,7 +132,7 @@ class _Monitor:
         self.node.create_subscription(OptimizerProgress, f"/{NAMESPACE}/optimizer_progress", self._on_progress,
                                       latched_qos(100))
         self.finished: set[str] = set()
-        self._episodes = ActionClient(self.node, RunEpisode, f"/{NAMESPACE}/run_episode")
+        self._episodes: Any = ActionClient(self.node, RunEpisode, f"/{NAMESPACE}/run_episode")
         self._goal_type = RunEpisode.Goal
 
     def algorithm_finished(self, evaluations: int) -> None:
@@ -194,9 +195,10 @@ class _Monitor:
         res = handle.get_result_async()
         while not res.done() and time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.1)
-        if not res.done() or not res.result().result.success:
-            raise RuntimeError(f"episode failed: {res.result().result.reason if res.done() else 'timeout'}")
-        return res.result().result
+        answer = res.result() if res.done() else None
+        if answer is None or not answer.result.success:
+            raise RuntimeError(f"episode failed: {answer.result.reason if answer is not None else 'timeout'}")
+        return answer.result
 
     def close(self) -> None:
         self.executor.shutdown()

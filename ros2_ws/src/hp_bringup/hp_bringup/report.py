@@ -12,11 +12,13 @@ import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.signal import welch
 
 from hp_optimizer.problem import PAPER_KOA, PAPER_TABLE3, describe_design
+from hp_optimizer.study import plot_convergence
 from hp_sim.config import RoadConfig, SuspensionDesign, TwinConfig
 from hp_sim.metrics import RideMetrics, comfort_reading, evaluate_designs, ride_metrics, wk_weighting
 from hp_sim.road import iso8608_road
@@ -75,7 +77,8 @@ def table3(before: RideMetrics, after: RideMetrics) -> list[dict]:
 
 def robustness(config: TwinConfig, before: SuspensionDesign, after: SuspensionDesign, seeds: Sequence[int]) -> dict:
     """Improvement of ``after`` over ``before`` on several road seeds: mean and sd (ddof=1)."""
-    per = {"objective": [], "accel_cg": [], "deflection_pooled": [], "wheel_load_pooled": [], "accel_wk": []}
+    per: dict[str, list[float]] = {"objective": [], "accel_cg": [], "deflection_pooled": [], "wheel_load_pooled": [],
+                                   "accel_wk": []}
     for seed in seeds:
         road = iso8608_road(RoadConfig(**{**config.road.to_dict(), "road_seed": int(seed)}), config.vehicle, config.run)
         m = evaluate_designs([before, after], road.elevation_m, config.vehicle, config.strut, config.run)
@@ -85,7 +88,7 @@ def robustness(config: TwinConfig, before: SuspensionDesign, after: SuspensionDe
         per["deflection_pooled"].append(_improvement(b.deflection_rms_pooled_m[0], a.deflection_rms_pooled_m[0]))
         per["wheel_load_pooled"].append(_improvement(b.wheel_load_rms_pooled_n[0], a.wheel_load_rms_pooled_n[0]))
         per["accel_wk"].append(_improvement(b.accel_cg_wk_rms_m_s2[0], a.accel_cg_wk_rms_m_s2[0]))
-    out = {"seeds": [int(s) for s in seeds]}
+    out: dict[str, Any] = {"seeds": [int(s) for s in seeds]}
     for k, v in per.items():
         arr = np.array(v)
         out[k] = {"per_seed": v, "mean": float(arr.mean()), "sd": float(arr.std(ddof=1)) if arr.size > 1 else 0.0}
@@ -111,20 +114,8 @@ def _save(fig, path: Path) -> Path:
 
 
 def figure_convergence(curves: Mapping[str, np.ndarray], path: Path) -> Path:
-    fig = _figure()
-    ax = fig.add_subplot(1, 1, 1)
-    for name, c in curves.items():
-        c = np.atleast_2d(np.asarray(c, dtype=float))
-        g = np.arange(c.shape[1])
-        line, = ax.plot(g, c.mean(axis=0), lw=1.8, label=f"{name.upper()} (mean of {c.shape[0]})" if c.shape[0] > 1 else name.upper())
-        if c.shape[0] > 1:
-            ax.fill_between(g, c.min(axis=0), c.max(axis=0), color=line.get_color(), alpha=0.18, lw=0)
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("best-so-far fitness (eq. 19)")
-    ax.set_title("Figure 6: convergence (band: min..max over seeds)")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    return _save(fig, path)
+    return plot_convergence(curves, path, "Figure 6: convergence (band: min..max over seeds)",
+                            "best-so-far fitness (eq. 19)", log_y=False)
 
 
 def figure_time(before: RideSignals, after: RideSignals, channels: Sequence[tuple[str, str, float]], title: str, path: Path,
@@ -181,7 +172,7 @@ def build_report(inp: ReportInputs) -> dict:
     c = inp.config
     mb = ride_metrics(inp.before.signals, c.vehicle, c.strut, c.run)
     ma = ride_metrics(inp.after.signals, c.vehicle, c.strut, c.run)
-    data = {
+    data: dict[str, Any] = {
         "config": c.to_dict(),
         "before_design": describe_design(inp.before.design.to_vector()),
         "after_design": describe_design(inp.after.design.to_vector()),
@@ -299,7 +290,7 @@ def discussion(data: dict) -> list[str]:
                else "the gain is within road-to-road scatter, so one road does not settle it.")
         )
     out.append(f"- The paper's optimum scores J = {data['paper']['koa_design_on_our_model']:.3f} on our model (on the "
-               "configured ISO road). Strut constants the paper does not give (areas, check valve, stops; model.md) "
+               "configured ISO road). Strut constants the paper does not give (areas, check valve, stops; hp_sim/MODEL.md) "
                "shape the optimum, so we compare trends, not digits.")
     return out
 

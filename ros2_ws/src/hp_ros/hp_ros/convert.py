@@ -127,19 +127,17 @@ def settings_to_config(settings: RunSettings, base: TwinConfig) -> TwinConfig:
         "warmup_s": pick(settings.warmup_s, base.run.warmup_s, settings.warmup_s < 0.0),
         "step_s": pick(settings.step_s, base.run.step_s, settings.step_s == 0.0),
     }
-    road_values = {
+    road_values: dict[str, Any] = {
         "road_class": settings.road_class or base.road.road_class,
         "speed_m_s": pick(settings.speed_m_s, base.road.speed_m_s, settings.speed_m_s == 0.0),
         "road_seed": int(settings.road_seed),
         "correlated_tracks": bool(settings.correlated_tracks),
     }
-    names = {"duration_s": "duration_s", "warmup_s": "warmup_s", "step_s": "step_s",
-             "road_class": "road_class", "speed_m_s": "speed_m_s"}
     try:
         run = RunConfig(**run_values)
         road = dataclasses.replace(base.road, **road_values)
-    except ConfigError as err:
-        raise ConfigError("settings." + names.get(err.field, err.field), err.value, err.allowed) from None
+    except ConfigError as err:  # the RunSettings fields carry the config fields' names
+        raise ConfigError("settings." + err.field, err.value, err.allowed) from None
     return dataclasses.replace(base, vehicle=vehicle, run=run, road=road)
 
 

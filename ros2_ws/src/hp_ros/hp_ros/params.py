@@ -46,7 +46,7 @@ class ParameterSpec:
 
     @staticmethod
     def of(cls: type, field_name: str, *, name: str | None = None, default: Any = None, read_only: bool = False,
-           lo: float | None = None, hi: float | None = None, aliases: tuple[str, ...] = ()) -> "ParameterSpec":
+           lo: float | None = None, hi: float | None = None, aliases: tuple[str, ...] = ()) -> ParameterSpec:
         """The parameter of config field ``cls.field_name`` (named ``name``, default the
         field's default); ``lo`` / ``hi`` narrow its range; ``aliases``: the parameter's
         deprecated names on this node."""

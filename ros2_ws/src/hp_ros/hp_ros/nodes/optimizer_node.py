@@ -43,7 +43,7 @@ from rclpy.parameter import Parameter
 from hp_msgs.msg import OptimizerProgress, RunMetrics
 from hp_msgs.srv import EvaluateBatch
 from hp_optimizer.optimize import PAPER_ALGORITHMS, make_optimizer
-from hp_optimizer.problem import BOUNDS_SI, describe_design
+from hp_optimizer.problem import BOUNDS_SI
 from hp_optimizer.run import BatchOutcome, OptimisationRun, WorkItem
 from hp_sim.config import VEHICLE_PRESETS, RoadConfig, RunConfig, SuspensionDesign, TwinConfig
 from hp_sim.status import ERROR, OK, WARN, Status
@@ -245,31 +245,22 @@ class OptimizerNode(Node):
     # ------------------------------------------------------------------ end
 
     def _finish(self) -> None:
-        run, res = self.run, self.run.optimizer.result()
+        run, p = self.run, self._p
         best: RunMetrics | None = run.best_payload
-        result = {
-            "algorithm": res.algorithm, "algorithm_params": self._algo_params, "population_size": run.optimizer.pop_size,
-            "generations": res.generations, "budget": res.budget, "evaluations": res.evaluations, "seed": self._p["seed"],
-            "settings": {"vehicle_preset": self._p["vehicle_preset"], "road": self._config.road.to_dict(),
-                         "run": self._config.run.to_dict()},
-            "best": {"x": [float(v) for v in res.x_best], "names": list(SuspensionDesign.VECTOR_NAMES),
-                     "design": describe_design(res.x_best), "fitness": res.f_best, "feasible": run.best_feasible,
-                     "metrics": metrics_to_dict(best) if best is not None else None},
-            "baseline": {"metrics": metrics_to_dict(run.baseline_payload)},
-            "history": {"evaluations": res.history.evaluations.tolist(), "best_fitness": res.history.best_fitness.tolist()},
-            "evaluations_by_simulator": dict(sorted(run.served.items())),
-            "resubmitted_shards": run.resubmitted,
-            "simulator_events": self._events,
-            "recordings": [r.outcome for r in self._recordings],
-            "wall_time_s": time.monotonic() - (run.started_s or self._started),
-            "params_file": str(self._out / "best_params.yaml"),
-        }
-        (self._out / "result.json").write_text(json.dumps(_finite(result), indent=2, allow_nan=False) + "\n")
+        result = run.result_record(
+            time.monotonic(), algorithm_params=self._algo_params, seed=p["seed"],
+            settings={"vehicle_preset": p["vehicle_preset"], "road": self._config.road.to_dict(),
+                      "run": self._config.run.to_dict()},
+            best={"metrics": metrics_to_dict(best) if best is not None else None},
+            baseline={"metrics": metrics_to_dict(run.baseline_payload)},
+            simulator_events=self._events, recordings=[r.outcome for r in self._recordings],
+            params_file=str(self._out / "best_params.yaml"))
+        (self._out / "result.json").write_text(json.dumps(result, indent=2, allow_nan=False) + "\n")
         (self._out / "best_params.yaml").write_text(params_file_text(
-            SuspensionDesign.from_vector(res.x_best),
-            comment=f"Best design of {res.algorithm} (seed {self._p['seed']}, fitness {res.f_best:.6g}).\n"
-                    f"Load with: ros2 run hp_ros simulator --ros-args --params-file best_params.yaml"))
-        self.get_logger().info(f"done: best fitness {res.f_best:.6f}; wrote {self._out / 'result.json'}")
+            run.best_design(), comment=f"Best design of {result['algorithm']} (seed {p['seed']}, fitness "
+                                       f"{run.optimizer.f_best:.6g}).\nLoad with: ros2 run hp_ros simulator --ros-args "
+                                       "--params-file best_params.yaml"))
+        self.get_logger().info(f"done: best fitness {run.optimizer.f_best:.6f}; wrote {self._out / 'result.json'}")
         self.finished = True
 
     def _abort(self, why: str) -> None:
@@ -300,17 +291,6 @@ class OptimizerNode(Node):
     def close(self) -> None:
         for rec in self._recordings:
             rec.close()
-
-
-def _finite(value: Any) -> Any:
-    """Strict JSON: a non-finite float becomes its text ('inf', 'nan')."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return repr(value)
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
 
 
 def main(args: Sequence[str] | None = None) -> int:

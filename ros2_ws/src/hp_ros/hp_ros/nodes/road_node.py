@@ -76,15 +76,18 @@ PARAMETERS = (
 ROAD_PARAMETERS = ("road_class", "speed_m_s", "road_seed", "correlated_tracks", "vehicle_preset", "step_s", "duration_s", "csv_path")
 
 
+_NO_ROAD = RoadProfile(np.zeros(1), np.zeros((1, 4)))
+
+
 class RoadNode(Node):
     """Publishes RoadExcitation samples from a generated road, a CSV file, or a relayed topic."""
 
     def __init__(self) -> None:
         super().__init__("road")
         self._p = declare(self, PARAMETERS)
-        self._profile: RoadProfile | None = None
-        if self._p["source"] != "topic":
-            self._profile = self._make_profile(self._p)  # fails early on a bad road (exit code 2)
+        # (a relay has no road of its own; an empty profile stands in)
+        self._profile = self._make_profile(self._p) if self._p["source"] != "topic" else _NO_ROAD
+        self._proposed_profile: RoadProfile | None = None
         self._publisher = self.create_publisher(RoadExcitation, "road", stream_qos())
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
@@ -203,7 +206,7 @@ class RoadNode(Node):
 
     def _on_parameters_set(self, parameters: list[Parameter]) -> None:
         self._p.update(values_of(PARAMETERS, parameters))
-        if any(p.name in ROAD_PARAMETERS for p in parameters) and getattr(self, "_proposed_profile", None) is not None:
+        if any(p.name in ROAD_PARAMETERS for p in parameters) and self._proposed_profile is not None:
             self._profile = self._proposed_profile  # used from the next stream on
             self._proposed_profile = None
         if any(p.name in ("rate_factor", "step_s") for p in parameters) and self._p["source"] != "topic":

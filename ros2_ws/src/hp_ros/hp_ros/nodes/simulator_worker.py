@@ -152,8 +152,10 @@ class SimulatorWorker(Node):
         stamp = self.get_clock().now().to_msg()
         for i, design in enumerate(designs):
             row = assessed.metrics_row(i)
-            msg = unsimulated_metrics_msg(design, config, request.settings) if row is None else metrics_to_msg(
-                assessed.metrics, row, design, config, float(assessed.objective[i]), request.settings)
+            if row is None or assessed.metrics is None:
+                msg = unsimulated_metrics_msg(design, config, request.settings)
+            else:
+                msg = metrics_to_msg(assessed.metrics, row, design, config, float(assessed.objective[i]), request.settings)
             msg.header.stamp = stamp
             response.metrics.append(msg)
         response.success, response.reason = True, ""

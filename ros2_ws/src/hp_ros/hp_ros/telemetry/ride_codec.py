@@ -225,8 +225,8 @@ def ride_state_message(
 
 def fill_road_excitation(
     msg: Any,
-    elevation_m: Sequence[float],
-    elevation_rate_m_s: Sequence[float],
+    elevation_m: Iterable[float],
+    elevation_rate_m_s: Iterable[float],
     *,
     sample_index: int,
     stamp_ns: int,

@@ -24,7 +24,7 @@ from hp_bag.schema import (
     split_ros2msg_schema,
 )
 
-HP_MSGS_SRC = Path(__file__).resolve().parents[1] / "hp_msgs"
+HP_MSGS_SRC = Path(__file__).resolve().parents[2] / "hp_msgs"
 
 
 # --------------------------------------------------------------------- synthetic prefixes

@@ -101,6 +101,12 @@ def test_an_unknown_description_lists_the_shipped_ones() -> None:
         find_description("no_such_configuration")
 
 
+def test_shipped_descriptions_are_found_in_the_source_tree_without_an_ament_index(monkeypatch: Any) -> None:
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)  # the index lookup then raises OSError
+    path = find_description("live_twin")
+    assert path.name == "live_twin.yaml" and path.parent.parent.name == "hp_bringup"
+
+
 # ------------------------------------------------------------------------------ escalation
 
 
@@ -157,7 +163,9 @@ def _launch(description: Path, env: dict[str, str], log_dir: Path) -> subprocess
 
 def _collect(process: subprocess.Popen) -> tuple[list[str], threading.Thread]:
     lines: list[str] = []
-    thread = threading.Thread(target=lambda: lines.extend(process.stdout), daemon=True)
+    assert process.stdout is not None
+    stdout = process.stdout
+    thread = threading.Thread(target=lambda: lines.extend(stdout), daemon=True)
     thread.start()
     return lines, thread
 

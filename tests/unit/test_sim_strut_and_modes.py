@@ -23,7 +23,7 @@ PAPER = VehicleParams.preset("paper")
 BASE = SuspensionDesign()
 
 
-def test_static_loads_and_pressures_match_model_md():
+def test_static_loads_and_pressures_match_the_model_page():
     s = PAPER.static_strut_load_n()
     assert s[0] / PAPER.gravity_m_s2 == pytest.approx(12_326, abs=1)
     assert s[2] / PAPER.gravity_m_s2 == pytest.approx(13_274, abs=1)

@@ -41,7 +41,7 @@ from hp_sim.road import iso8608_road
 
 pytestmark = pytest.mark.ros
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -360,7 +360,7 @@ def test_record_replay_record_again(ros: Any, tmp_path: Path) -> None:
         assert [q.reliability for q in rb.topics["/road"].offered_qos] == ["reliable"]  # the player's offer
     start_a = min(v[0][0] for v in a.values())
     start_b = min(v[0][0] for v in b.values())
-    errors = []
+    errors: list[float] = []
     for topic in sent:
         assert [p for _, _, p in b[topic]] == sent[topic]  # same bytes, same per-topic order
         assert [pt for _, pt, _ in b[topic]] == [pt for _, pt, _ in a[topic]]  # header stamps

@@ -68,13 +68,11 @@ def test_divergence_is_reported_not_returned():
     stepper = BatchStepper(design, vehicle, StrutGeometry(stop_stiffness_n_m=1e9), 5e-3)
     road = np.zeros((400, 4))
     road[1::2, :] = 0.5
-    try:
+    before = stepper.state.copy()
+    with pytest.raises(SimulationError, match="non-finite state for design rows \\[0\\] between samples 0 and 399"):
         stepper.advance(road)
-    except SimulationError as err:
-        assert "non-finite" in str(err)
-        assert np.isfinite(stepper.state).all()
-    else:  # the scheme survived: then every output must be finite too
-        assert np.isfinite(stepper.state).all()
+    np.testing.assert_array_equal(stepper.state, before)  # the state stays at the last finite one
+    assert stepper.sample == 0
 
 
 @pytest.mark.slow

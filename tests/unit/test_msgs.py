@@ -13,7 +13,7 @@ import pytest
 
 pytestmark = pytest.mark.ros
 
-HP_MSGS_SRC = Path(__file__).resolve().parents[1] / "hp_msgs"
+HP_MSGS_SRC = Path(__file__).resolve().parents[2] / "hp_msgs"
 
 #: Messages published on topics (they carry a std_msgs/Header first).
 STAMPED = {"RoadExcitation", "RideState", "RunMetrics", "OptimizerProgress"}

@@ -37,7 +37,7 @@ def test_presets_differ_only_in_inertias():
         (lambda: VehicleParams(track_width_m=float("inf")), "track_width_m", "inf"),
         (lambda: VehicleParams.preset("heavy"), "vehicle.preset", "heavy"),
         (lambda: StrutDesign(charge_pressure_pa=0.0), "charge_pressure_pa", 0.0),
-        (lambda: StrutDesign(gas_volume_m3="4.5"), "gas_volume_m3", "4.5"),
+        (lambda: StrutDesign(gas_volume_m3="4.5"), "gas_volume_m3", "4.5"),  # type: ignore[arg-type]
         (lambda: StrutGeometry(polytropic_index=2.0), "polytropic_index", 2.0),
         (lambda: StrutGeometry(damping_law="magic"), "damping_law", "magic"),
         (lambda: RoadConfig(road_class="Z"), "road_class", "Z"),

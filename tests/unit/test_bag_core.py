@@ -49,7 +49,7 @@ from hp_sim.metrics import objective, ride_metrics
 from hp_sim.road import iso8608_road
 from hp_sim.signals import ALL_CHANNELS, N_ALL
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 HP_MSGS = REPO / "hp_msgs" / "msg"
 DELIM = "=" * 80
 TIME_MSG = "int32 sec\nuint32 nanosec\n"
@@ -207,7 +207,7 @@ def test_bag_opens_in_rosbags_and_mcap_decoder_with_exact_payloads(cdr: Cdr, tmp
     offered = QosProfile("keep_last", 25, "best_effort", "transient_local")
     written: list[tuple[str, int, bytes]] = []
     with BagWriter(bag, metadata={RUN_CONFIG_RECORD: {"seed": "5"}}) as w:
-        ride = add_ride_topic(w, qos=[offered])
+        ride = add_ride_topic(w, qos=(offered,))
         chat = w.add_topic("/chatter", "std_msgs/msg/String", [QosProfile()], schema_text="string data\n", type_hash="")
         for k, row in enumerate(rows):
             data = cdr.ride_state(row, k, 10_000_000 * k, SL)
