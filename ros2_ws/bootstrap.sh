@@ -214,6 +214,19 @@ else
     say "[build] done in $((SECONDS - t0)) s"
 fi
 
+# ---------------------------------------------------------------- 4b. command links
+# The workspace's command-line tools (hp-record, hp-score, ...) on PATH: links in ros2_ws/bin
+# (the node executables stay in install/<pkg>/lib/<pkg>, where `ros2 run` finds them).
+mkdir -p "$WS/bin"
+links_now="$(cd "$WS" && find install -path 'install/*/lib/*/hp-*' ! -path '*/site-packages/*' 2>/dev/null | LC_ALL=C sort)"
+links_had="$(find "$WS/bin" -maxdepth 1 -type l -name 'hp-*' -exec readlink {} \; | sed "s|^$WS/||" | LC_ALL=C sort)"
+if [[ "$links_now" != "$links_had" ]]; then
+    rm -f "$WS"/bin/hp-*
+    while IFS= read -r f; do
+        [[ -n "$f" ]] && ln -s "$WS/$f" "$WS/bin/$(basename "$f")"
+    done <<<"$links_now"
+fi
+
 # ---------------------------------------------------------------- 5. env.sh
 env_tmp="$(mktemp "$WS/.env.sh.XXXXXX")"
 cat >"$env_tmp" <<EOF
@@ -239,6 +252,8 @@ for _hp_dir in "\$HP_TWIN_WS"/.venv/lib/python3.11/site-packages/ros_*.libs; do
     [ -d "\$_hp_dir" ] && _hp_prepend LD_LIBRARY_PATH "\$_hp_dir"
 done
 _hp_prepend LD_LIBRARY_PATH "\$HP_TWIN_WS/.venv/lib"
+# The workspace's command-line tools (hp-record, hp-play, hp-score, hp-report, hp-launch, ...)
+_hp_prepend PATH "\$HP_TWIN_WS/bin"
 export _ROS_WHEELS_BOOTSTRAP_COMPLETE=1
 unset _hp_dir
 # shellcheck disable=SC1091

@@ -11,11 +11,8 @@ tests are skipped;
 
 from __future__ import annotations
 
-import fcntl
 import os
-import tempfile
 import time
-import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,9 +22,6 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
-#: Domain IDs handed to test modules. 0 (the default, used by interactive runs) is avoided;
-#: the range stays below 102 so that Fast DDS ports stay out of Linux's ephemeral range.
-TEST_DOMAIN_IDS = range(1, 101)
 
 
 def _ros_import_error() -> str | None:
@@ -54,36 +48,12 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         item.add_marker(skip)
 
 
-class _DomainLease:
-    """An exclusive claim on one ROS domain ID, machine-wide, through a lock file."""
-
-    def __init__(self, seed: str) -> None:
-        lock_dir = Path(tempfile.gettempdir()) / "hp-twin-ros-domains"
-        lock_dir.mkdir(exist_ok=True)
-        ids = list(TEST_DOMAIN_IDS)
-        start = zlib.crc32(f"{os.getpid()}:{seed}".encode()) % len(ids)
-        for offset in range(len(ids)):
-            domain_id = ids[(start + offset) % len(ids)]
-            handle = open(lock_dir / f"domain-{domain_id}.lock", "w")  # noqa: SIM115
-            try:
-                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                handle.close()
-                continue
-            self.domain_id = domain_id
-            self._handle = handle
-            return
-        raise RuntimeError(f"all test ROS domain IDs {ids[0]}..{ids[-1]} are in use on this machine")
-
-    def release(self) -> None:
-        fcntl.flock(self._handle, fcntl.LOCK_UN)
-        self._handle.close()
-
-
 @pytest.fixture(scope="module")
 def ros_domain_id(request: pytest.FixtureRequest) -> Iterator[int]:
     """A ROS_DOMAIN_ID held by this test module alone (on this machine) while it runs."""
-    lease = _DomainLease(request.module.__name__)
+    from hp_bringup.domain import TEST_DOMAINS, DomainLease
+
+    lease = DomainLease(TEST_DOMAINS, request.module.__name__)
     try:
         yield lease.domain_id
     finally:

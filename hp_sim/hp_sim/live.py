@@ -117,6 +117,7 @@ class LiveTwin:
         self.total_lost = 0
         self.last_score: LiveScore | None = None
         self.running_max = np.zeros(2)  # |pitch|, |roll| of the current stream
+        self.stream_contact = np.zeros((2, 4), dtype=int)  # bump / rebound stop samples of the current stream
         self._run: _Run | None = None
         self._clock_offset_ns = 0
         self._pair = np.empty((2, 4))
@@ -184,6 +185,7 @@ class LiveTwin:
         self._pair[1] = z
         self._run = _Run(config, self.design, stepper, road, np.empty((1, run.n_steps, N_METRIC)), self._clock_offset_ns)
         self.running_max[:] = 0.0
+        self.stream_contact[:] = 0
         self.status = f"running: {run.n_steps} samples of {period_s:g} s to score"
         return LiveStep(event=event)
 
@@ -204,8 +206,11 @@ class LiveTwin:
         contact = row[_CONTACT : _CONTACT + 4] != 0.0
         if contact.any():
             defl = row[_DEFL : _DEFL + 4]
-            c.bump += contact & (defl > 0.0)
-            c.rebound += contact & (defl <= 0.0)
+            bump, rebound = contact & (defl > 0.0), contact & (defl <= 0.0)
+            c.bump += bump
+            c.rebound += rebound
+            self.stream_contact[0] += bump
+            self.stream_contact[1] += rebound
         np.maximum(self.running_max, np.abs(row[_PITCH : _ROLL + 1]), out=self.running_max)
 
     def _score(self, run: _Run) -> LiveScore:
@@ -233,12 +238,15 @@ class LiveTwin:
             "real_time_factor": c.samples * step / max(wall_s, 1e-9),
             "step_s": step,
         })]
-        contact = int(c.bump.sum() + c.rebound.sum())
+        # latched over the stream: a late subscriber still sees that the stops were hit
+        contact, total = int(c.bump.sum() + c.rebound.sum()), int(self.stream_contact.sum())
         values: dict[str, Any] = {f"bump_stop_samples_{k}": int(v) for k, v in zip(CORNERS, c.bump)}
         values.update({f"rebound_stop_samples_{k}": int(v) for k, v in zip(CORNERS, c.rebound)})
-        out.append(Status(f"{name}: bump stops", WARN if contact else OK,
-                          f"{contact} corner-samples on a stop in the last {wall_s:.2f} s" if contact else "no stop contact",
-                          values))
+        values.update({f"bump_stop_samples_stream_{k}": int(v) for k, v in zip(CORNERS, self.stream_contact[0])})
+        values.update({f"rebound_stop_samples_stream_{k}": int(v) for k, v in zip(CORNERS, self.stream_contact[1])})
+        message = (f"{total} corner-samples on a stop in this stream, {contact} in the last {wall_s:.2f} s" if total
+                   else "no stop contact in this stream")
+        out.append(Status(f"{name}: bump stops", WARN if total else OK, message, values))
         out.append(strut_status(name, self.design_in_run, self.base))
         out.append(self._constraint_status(name))
         return out

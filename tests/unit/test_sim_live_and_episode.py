@@ -88,7 +88,10 @@ def test_diagnostics_name_stop_contact_topped_out_struts_and_constraints(road) -
     _stream(live, road.elevation_m * 4.0)
     by_name = {s.name.split(": ")[1]: s for s in live.statuses("/sim", 2.0)}
     assert by_name["bump stops"].level == WARN
-    assert sum(v for k, v in by_name["bump stops"].values.items() if k.startswith("bump_stop_samples_")) > 0
+    assert sum(v for k, v in by_name["bump stops"].values.items() if k.startswith("bump_stop_samples_stream_")) > 0
+    again = next(s for s in live.statuses("/sim", 1.0) if s.name.endswith("bump stops"))  # no contact since
+    assert again.level == WARN and "in this stream" in again.message  # latched over the stream
+    assert sum(v for k, v in again.values.items() if k.startswith("bump_stop_samples_") and "stream" not in k) == 0
     assert by_name["struts"].level == OK
     assert by_name["constraints"].level == WARN and "rms_deflection" in by_name["constraints"].message
     topped = LiveTwin(CFG, SuspensionDesign(StrutDesign(1.3e7), StrutDesign()), Scorer())

@@ -264,6 +264,25 @@ class BagReader:
 
     # ------------------------------------------------------------------ queries
     @property
+    def custom_data(self) -> dict[str, str]:
+        """rosbag2's ``custom_data`` of the bag (from ``metadata.yaml``, else from the last
+        file's ``rosbag2`` metadata record); {} when there is none."""
+        meta = self.path / "metadata.yaml"
+        text = None
+        if self.path.is_dir() and meta.is_file():
+            text = meta.read_text(encoding="utf-8")
+        elif "rosbag2" in self.metadata:
+            text = self.metadata["rosbag2"].get("serialized_metadata")
+        if not text:
+            return {}
+        try:
+            info = yaml.safe_load(text)["rosbag2_bagfile_information"]
+        except (yaml.YAMLError, TypeError, KeyError) as exc:
+            raise BagError(f"{self.path}: unreadable rosbag2 metadata ({type(exc).__name__}: {exc})") from None
+        data = info.get("custom_data") or {}
+        return {str(k): str(v) for k, v in data.items()}
+
+    @property
     def message_count(self) -> int:
         return sum(t.message_count for t in self.topics.values())
 

@@ -8,10 +8,17 @@
 * QoS: the subscription adapts to what the topic's publishers offer (reliable only if all
   are, transient-local only if all are; see :func:`hp_bag.qos.adapt_to_offers`), and the
   offered profiles are stored in the channel metadata.
-* Times, in the node's clock (sim time when ``use_sim_time`` is set): log time = receive
-  time (when the recorder takes the message; non-decreasing, so log-time order is arrival
-  order); publish time = the message's ``header.stamp`` when its type starts with a
-  ``std_msgs/Header``, else the sender's timestamp (system clock runs) or the receive time.
+* Times: log time = receive time (when the recorder takes the message, in the node's clock:
+  sim time when ``use_sim_time`` is set; kept non-decreasing, so log-time order is arrival
+  order); publish time = when the publisher sent it (the DDS source timestamp, as rosbag2
+  stores it; with sim time, where the sender's clock is not known, the receive time).
+* Accounting (:mod:`hp_bag.accounting`): the recorder follows every writer's sequence
+  numbers (a gap is a lost sample) and the publishers' count reports on ``/diagnostics``
+  (statuses named ``<node>: published messages``). It reports what it holds against what was
+  sent on ``/diagnostics`` (``<recorder>: recorded messages``, WARN while messages are
+  outstanding) and, when it finishes, in the bag's ``custom_data``
+  (:data:`hp_bag.accounting.CUSTOM_DATA_KEY`) and in its last line: "nothing lost" or the
+  topics and counts.
 * The bag is finished on every exit path: SIGINT, SIGTERM, ``--duration-s`` elapsed, or an
   exception (which is then re-raised).
 
@@ -35,7 +42,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .cdr import header_stamp_ns, starts_with_header
+from .accounting import CUSTOM_DATA_KEY, PUBLISHED_SUFFIX, Accounting
 from .messages import message_class
 from .process import ros_process
 from .qos import QosProfile, adapt_to_offers
@@ -86,6 +93,8 @@ class TopicSelection:
     def wants(self, topic: str, type_name: str) -> bool:
         if self.exclude is not None and re.search(self.exclude, topic):
             return False
+        if any(part.startswith("_") for part in topic.split("/")) and topic not in self.topics:
+            return False  # hidden topics (action feedback and status) only when named, as rosbag2 does
         if self.topics:
             return topic in self.topics
         if self.all_topics:
@@ -117,12 +126,14 @@ def _rclpy_qos(p: QosProfile) -> Any:
     )
 
 
+DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
+
+
 @dataclass
 class _Recorded:
     topic: str
     type_name: str
     topic_id: int
-    header: bool
     subscription: Any = None
     count: int = 0
 
@@ -144,6 +155,7 @@ class Recorder:
     discovery_period_s: float = 0.2
     queue_depth: int = 10000
     log: Callable[[str], None] | None = None
+    status_period_s: float = 1.0
 
     def __post_init__(self) -> None:
         if not 0.01 <= self.discovery_period_s <= 60.0:
@@ -155,10 +167,17 @@ class Recorder:
         self._last_log_ns = [0]  # latest log time written (shared by all topics)
         self._clock = self.node.get_clock()
         self._log = self.log or (lambda text: self.node.get_logger().info(text))
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.clock import Clock, ClockType
 
+        self.accounting = Accounting()
+        self._diagnostics_class = DiagnosticArray
+        self._status_pub = self.node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._status_sent = 0
         # steady clock: with use_sim_time the node clock stands still until /clock arrives
-        self._timer = self.node.create_timer(self.discovery_period_s, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._timer = self.node.create_timer(self.discovery_period_s, self._tick, clock=steady)
+        self._status_timer = self.node.create_timer(self.status_period_s, self.publish_status, clock=steady)
         self.discover()
 
     @property
@@ -203,7 +222,7 @@ class Recorder:
             self._skip(topic, f"type {type_name} is not available here ({exc})")
             return
         tid = self.writer.add_topic(topic, type_name, offers, schema_text=schema)
-        rec = _Recorded(topic, type_name, tid, starts_with_header(schema))
+        rec = _Recorded(topic, type_name, tid)
         qos = adapt_to_offers(offers, self.queue_depth)
         rec.subscription = self.node.create_subscription(
             msg_class, topic, self._callback(rec), _rclpy_qos(qos), raw=True
@@ -215,8 +234,10 @@ class Recorder:
         write = self.writer.write
         clock = self._clock
         tid = rec.topic_id
-        header = rec.header
+        topic = rec.topic
         last = self._last_log_ns
+        see = self.accounting.sequences.see
+        reports = self._read_reports if rec.type_name == DIAGNOSTICS_TYPE else None
 
         def store(data: bytes, info: Any, sim: bool) -> None:
             # receive time = when the recorder takes the message, in the node's clock, kept
@@ -226,10 +247,13 @@ class Recorder:
             if log_ns < last[0]:
                 log_ns = last[0]
             last[0] = log_ns
-            pub_ns = header_stamp_ns(data) if header else None
-            if pub_ns is None:
-                pub_ns = info["source_timestamp"] if not sim and info["source_timestamp"] else log_ns
-            write(tid, data, log_ns, pub_ns)
+            sent_ns = info.get("source_timestamp") or 0
+            write(tid, data, log_ns, log_ns if sim or not sent_ns else sent_ns)
+            seq, gid = info.get("publication_sequence_number"), info.get("publisher_gid")
+            if seq is not None and gid:
+                see(topic, bytes(gid["data"]), int(seq))
+            if reports is not None:
+                reports(data)
 
         def on_message(data: bytes, info: Any) -> None:
             # Take what else is waiting without a trip through the executor (a wake-up there
@@ -264,18 +288,79 @@ class Recorder:
 
         return on_message
 
-    def drain(self, executor: Any, quiet_s: float = 0.1, limit_s: float = 0.5) -> None:
-        """Take what has already arrived: spin until nothing came for ``quiet_s`` (at most ``limit_s``)."""
+    def _read_reports(self, data: bytes) -> None:
+        """Publishers' count reports in a /diagnostics message (low rate: deserialised)."""
+        from rclpy.serialization import deserialize_message
+
+        try:
+            array = deserialize_message(data, self._diagnostics_class)
+        except Exception:  # a malformed message from outside: recorded as it came, not read
+            return
+        for status in array.status:
+            if Accounting.is_report(status.name):
+                self.accounting.report(status.name, ((kv.key, kv.value) for kv in status.values))
+
+    def summary(self) -> dict[str, Any]:
+        """The accounting of every topic so far (see :mod:`hp_bag.accounting`)."""
+        return self.accounting.summary(self.counts)
+
+    def publish_status(self) -> None:
+        """This recorder's report on /diagnostics: recorded against sent, and its own count."""
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+        name = self.node.get_fully_qualified_name()
+        summary = self.summary()
+        outstanding = {t: a.lost for t, a in summary.items() if a.lost}
+        recorded = DiagnosticStatus(name=f"{name}: recorded messages", hardware_id="hp_bag")
+        recorded.level = DiagnosticStatus.WARN if outstanding else DiagnosticStatus.OK
+        recorded.message = Accounting.describe(summary) if outstanding else (
+            f"{sum(self.counts.values())} messages on {len(summary)} topics; none outstanding")
+        recorded.values = [KeyValue(key=f"{t}:{k}", value=str(v)) for t, a in summary.items()
+                           for k, v in a.to_dict().items() if k in ("recorded", "published", "lost")]
+        self._status_sent += 1
+        published = DiagnosticStatus(name=f"{name}{PUBLISHED_SUFFIX}", level=DiagnosticStatus.OK, hardware_id="hp_bag",
+                                     message="this recorder's own status messages",
+                                     values=[KeyValue(key="/diagnostics", value=str(self._status_sent))])
+        array = self._diagnostics_class()
+        array.header.stamp = self._clock.now().to_msg()
+        array.status = [recorded, published]
+        self._status_pub.publish(array)
+
+    def outstanding(self) -> dict[str, int]:
+        """Topics with messages their publishers reported and the bag does not hold (yet)."""
+        return {t: a.lost for t, a in self.summary().items() if a.lost and a.published is not None}
+
+    def drain(self, executor: Any, quiet_s: float = 0.2, limit_s: float = 5.0) -> None:
+        """Take what has already arrived: spin until nothing came for ``quiet_s`` and no
+        reported message is outstanding, for at most ``limit_s``."""
         end = time.monotonic() + limit_s
         total, quiet_since = sum(self.counts.values()), time.monotonic()
-        while time.monotonic() < end and time.monotonic() - quiet_since < quiet_s:
+        while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.01)
             now_total = sum(self.counts.values())
             if now_total != total:
                 total, quiet_since = now_total, time.monotonic()
+            elif time.monotonic() - quiet_since >= quiet_s and not self.outstanding():
+                break
+
+    def finish(self, executor: Any, limit_s: float = 5.0) -> str:
+        """The last status on /diagnostics, a drain (see :meth:`drain`), the accounting into
+        the bag's custom_data; returns the accounting line. The writer is not finished here."""
+        import json
+
+        self.publish_status()
+        self.drain(executor, limit_s=limit_s)
+        outstanding = self.outstanding()
+        if outstanding:
+            self.node.get_logger().warning(f"still outstanding after {limit_s:g} s: {outstanding}")
+        summary = self.summary()
+        self.writer.set_custom_data(CUSTOM_DATA_KEY, json.dumps({t: a.to_dict() for t, a in summary.items()},
+                                                                 sort_keys=True))
+        return Accounting.describe(summary)
 
     def close(self) -> None:
         self.node.destroy_timer(self._timer)
+        self.node.destroy_timer(self._status_timer)
         for rec in self._recorded.values():
             if rec.subscription is not None:
                 self.node.destroy_subscription(rec.subscription)
@@ -301,6 +386,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--discovery-period-s", type=float, default=0.2, help="how often to look for new topics")
     ap.add_argument("--queue-depth", type=int, default=10000, help="history depth of best-effort subscriptions")
     ap.add_argument("--duration-s", type=float, default=0.0, help="stop after this wall time (0: until SIGINT/SIGTERM)")
+    ap.add_argument("--drain-timeout-s", type=float, default=5.0,
+                    help="when stopping, wait this long at most for messages still in flight")
     return ap
 
 
@@ -352,7 +439,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         print(f"hp-record: error: {exc}", file=sys.stderr)
         return 2
-    stop_reason = "an error"
+    stop_reason, accounting = "an error", "accounting not finished"
     try:
         with ros_process(args_in, "hp_recorder") as (node, stop):
             executor = SingleThreadedExecutor()
@@ -365,7 +452,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     executor.spin_once(timeout_sec=0.05)
                     if deadline is not None and time.monotonic() >= deadline:
                         stop.set_because("duration")
-                recorder.drain(executor)
+                accounting = recorder.finish(executor, limit_s=args.drain_timeout_s)
                 stop_reason = stop.reason
             finally:
                 recorder.close()
@@ -373,7 +460,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         summary = writer.finish()
         print(f"hp-record: {summary.message_count} messages on {len(summary.topics)} topics in {len(summary.files)} "
-              f"file(s) -> {output} (stopped by {stop_reason})", file=sys.stderr, flush=True)
+              f"file(s) -> {output} (stopped by {stop_reason}); {accounting}", file=sys.stderr, flush=True)
 
 
 if __name__ == "__main__":

@@ -121,6 +121,7 @@ def bag_metadata_dict(
     files: Sequence[FileSummary],
     topics: Sequence[tuple[TopicSummary, int]],
     ros_distro: str,
+    custom_data: Mapping[str, str] | None = None,
 ) -> dict[str, Any]:
     """The ``rosbag2_bagfile_information`` mapping (version 9) for files and (topic, count)."""
     counted = [f for f in files if f.message_count]
@@ -157,7 +158,7 @@ def bag_metadata_dict(
             }
             for f in files
         ],
-        "custom_data": {},
+        "custom_data": dict(custom_data or {}),
         "ros_distro": ros_distro,
     }
 
@@ -215,6 +216,7 @@ class BagWriter:
         self._topics: list[_Topic] = []
         self._by_name: dict[str, int] = {}
         self._metadata: dict[str, dict[str, str]] = {}
+        self._custom_data: dict[str, str] = {}
         self._done: list[FileSummary] = []
         self._done_counts: list[list[int]] = []
         self._file: _OpenFile | None = None
@@ -337,6 +339,14 @@ class BagWriter:
         assert self._file is not None
         self._file.mcap.add_metadata(name, record)
 
+    def set_custom_data(self, key: str, value: str) -> None:
+        """An entry of rosbag2's ``custom_data`` (metadata.yaml and each file's rosbag2
+        record): a free str -> str mapping, e.g. a recorder's message accounting."""
+        self._check_open()
+        if not isinstance(key, str) or not key or not isinstance(value, str):
+            raise BagWriterError(f"custom_data {key!r}: expected a non-empty str key and a str value")
+        self._custom_data[key] = value
+
     def finish(self) -> BagSummary:
         """Finish the current file and write ``metadata.yaml``. Idempotent."""
         if self._finished is not None:
@@ -405,7 +415,7 @@ class BagWriter:
         try:
             topics = self._topic_summaries()
             counts = f.topic_counts + [0] * (len(topics) - len(f.topic_counts))
-            own = bag_metadata_dict([self._file_summary(f)], list(zip(topics, counts)), self._distro)
+            own = bag_metadata_dict([self._file_summary(f)], list(zip(topics, counts)), self._distro, self._custom_data)
             f.mcap.add_metadata("rosbag2", {"serialized_metadata": dump_yaml(own)})
             f.mcap.finish()
         finally:
@@ -429,7 +439,7 @@ class BagWriter:
         for counts in self._done_counts:
             for i, c in enumerate(counts):
                 totals[i] += c
-        info = bag_metadata_dict(self._done, list(zip(topics, totals)), self._distro)
+        info = bag_metadata_dict(self._done, list(zip(topics, totals)), self._distro, self._custom_data)
         text = dump_yaml({"rosbag2_bagfile_information": info})
         tmp = self.path / "metadata.yaml.tmp"
         tmp.write_text(text, encoding="utf-8")

@@ -23,6 +23,7 @@ Description (YAML)::
         env: {}                    # optional extra environment
         required: true             # default: a non-zero exit stops everything (launcher exits 1)
         exit_stops_all: false      # a clean exit (0) of this node ends the launch (e.g. an optimiser)
+        nice: 0                    # scheduling priority, 0..19 (higher = yields the CPU to the others)
 
 Strings may use ``${VAR}`` environment variables. Every node runs in its own process
 group, its output lines are prefixed ``[namespace/name]`` and collected on the launcher's stdout
@@ -76,6 +77,7 @@ class NodeSpec:
     env: Mapping[str, str] = field(default_factory=dict)
     required: bool = True
     exit_stops_all: bool = False
+    nice: int = 0
 
     @property
     def fully_qualified_name(self) -> str:
@@ -120,7 +122,7 @@ def _node_spec(i: int, item: Any, base_dir: Path) -> NodeSpec:
     if not isinstance(item, dict):
         raise LaunchConfigError(where, item, "a mapping with name, package, executable")
     known = {"name", "package", "executable", "namespace", "parameters", "remappings", "args", "ros_args", "env",
-             "required", "exit_stops_all"}
+             "required", "exit_stops_all", "nice"}
     for key in item:
         if key not in known:
             raise LaunchConfigError(f"{where}.{key}", item[key], "one of " + ", ".join(sorted(known)))
@@ -153,11 +155,15 @@ def _node_spec(i: int, item: Any, base_dir: Path) -> NodeSpec:
     env = item.get("env") or {}
     if not isinstance(env, dict):
         raise LaunchConfigError(f"{where}.env", env, "a mapping of variable names to values")
-    flags = {}
+    flags: dict[str, Any] = {}
     for key, default in (("required", True), ("exit_stops_all", False)):
         flags[key] = item.get(key, default)
         if not isinstance(flags[key], bool):
             raise LaunchConfigError(f"{where}.{key}", flags[key], "true or false")
+    nice = item.get("nice", 0)
+    if isinstance(nice, bool) or not isinstance(nice, int) or not 0 <= nice <= 19:
+        raise LaunchConfigError(f"{where}.nice", nice, "an integer in [0, 19]")
+    flags["nice"] = nice
     return NodeSpec(
         name=item["name"], package=item["package"], executable=item["executable"], namespace=namespace,
         parameters=tuple(parameters), remappings=remappings, args=_str_list(f"{where}.args", item.get("args")),
@@ -335,7 +341,9 @@ class Launcher:
 
     def _start(self, spec: NodeSpec, cmd: list[str]) -> None:
         env = dict(os.environ, **spec.env, PYTHONUNBUFFERED="1")
+        nice = spec.nice
         process = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                   preexec_fn=(lambda: os.nice(nice)) if nice else None,
                                    text=True, bufsize=1, env=env, start_new_session=True)
         log_path = self.log_dir / f"{spec.label.replace('/', '_')}.log" if self.log_dir is not None else None
         log = log_path.open("w") if log_path is not None else None

@@ -1,25 +1,31 @@
 """The main job: the study reproduced through ROS, logged to MCAP, with a report.
 
-``hp-twin main`` runs this on its built-in defaults::
+``hp-twin main`` runs this on its built-in defaults (``--help`` lists the options). Every
+node is a separate process (:mod:`hp_bringup.launch`), in namespace ``/twin`` of a ROS domain
+of its own; phases, in order:
 
-    python -m hp_bringup.main_job [--out runs/twin-...] [--algorithms koa,ga,pso,gwo]
-        [--population-size 20] [--generations 50] [--seed 0] [--road-seed 0] ...
+1. the recorder (every hp topic, /clock, /diagnostics, Imu -> ``bag/``), then the simulator
+   and the road node;
+2. the live run: once the simulator and the recorder are subscribed, the road streams the
+   configured ISO 8608 road once in real time and the simulator runs it live (ride state,
+   Imu and /clock at 1 kHz, its scored metrics on ``run_metrics``);
+3. the optimiser node once per algorithm (KOA, GA, PSO, GWO), one after the other, at a
+   lower CPU priority than the recorder and the simulator's live path, each scoring its
+   designs through the simulator's EvaluateBatch service; a progress line per second;
+4. the baseline and the best design again as RunEpisode goals with full-rate telemetry;
+5. the simulator and road node stop (each reports its last count of what it published and
+   waits until the recorder acknowledged everything), then the recorder, which writes its
+   account of every topic (sent against recorded) into the bag;
+6. both episodes re-scored from the bag, ``results.json``, ``best_params.yaml``, ``report/``.
 
-Steps (all nodes are separate processes, started with :mod:`hp_bringup.launch`):
+ROS domain: ``ROS_DOMAIN_ID`` if set (the job refuses to start when another twin is already
+in it), else a free one that this machine's other jobs do not hold (printed at the start).
 
-1. start the recorder (every hp topic, /clock, /diagnostics, Imu -> ``bag/``), the
-   simulator and the road node (the configured ISO 8608 road streamed once in real time,
-   which the simulator runs live) in namespace ``/twin``;
-2. run the optimiser node once per algorithm, one after the other, on the same road
-   and seed, each scoring its designs through the simulator's EvaluateBatch service;
-   progress (algorithm, generation, best fitness, time left) comes from their
-   ``optimizer_progress`` topic;
-3. re-run the baseline and the overall optimum as RunEpisode goals with full-rate
-   telemetry (recorded in the bag as two runs of ``/twin/episode/ride_state``);
-4. stop every node (the recorder finishes its file), write ``results.json`` and
-   ``best_params.yaml``, re-score both runs from the bag, and write ``report/``.
-
-The run folder's path is printed at the end.
+Exit codes: 0 the study succeeded and the record is complete (a node that failed after its
+work was recorded is reported as a warning); 1 the study failed; 2 bad options or the job
+could not start (nothing was run); 3 the study succeeded but messages are missing from the
+record (the final line names the topics and counts); 130 / 143 stopped by SIGINT / SIGTERM
+(every node is stopped, the bag is finished).
 """
 
 from __future__ import annotations
@@ -27,7 +33,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import shutil
+import signal
 import sys
 import threading
 import time
@@ -35,53 +43,104 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from hp_bag.accounting import Accounting, read_summary
+from hp_bag.reader import BagReader
+from hp_optimizer.optimize import PAPER_ALGORITHMS
+from hp_ros.convert import metrics_to_dict
 from hp_ros.telemetry.run_config import RUN_CONFIG_RECORD, run_config_metadata
-from hp_sim.config import RoadConfig, RunConfig, SuspensionDesign, TwinConfig, VehicleParams, dump_yaml
+from hp_sim.config import (
+    ROAD_CLASSES,
+    VEHICLE_PRESETS,
+    ConfigError,
+    RoadConfig,
+    RunConfig,
+    SuspensionDesign,
+    TwinConfig,
+    VehicleParams,
+    dump_yaml,
+)
 from hp_sim.metrics import ride_metrics
 from hp_sim.scoring import fitness
 
 from .analysis import inputs_from_logs
+from .domain import JOB_DOMAINS, DomainLease
+from .job_ros import Interrupted, JobNode
 from .launch import Launcher, LaunchSpec, NodeSpec
 from .report import write_report
 
 NAMESPACE = "twin"
 EPISODE_TOPIC = f"/{NAMESPACE}/episode/ride_state"
 RESCORE_TOLERANCE = 1e-9
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INCOMPLETE = 0, 1, 2, 3
+#: CPU priority of the optimiser processes (the recorder and the live path come first).
+OPTIMIZER_NICE = 10
 
 
-def _config(args: argparse.Namespace) -> TwinConfig:
-    return TwinConfig(
-        vehicle=VehicleParams.preset(args.preset),
-        road=RoadConfig(road_class=args.road_class, road_seed=args.road_seed),
-        run=RunConfig(duration_s=args.duration_s),
-    )
+# ----------------------------------------------------------------------------- options
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="hp-twin main", description=__doc__.split("\n\n")[0],
+                                 epilog="Exit codes: 0 done, 1 the study failed, 2 bad options, 3 messages missing "
+                                        "from the record, 130/143 stopped by SIGINT/SIGTERM.",
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap.add_argument("--out", type=Path, help="run folder to create (default: runs/twin-YYYYmmdd-HHMMSS)")
+    ap.add_argument("--algorithms", default=",".join(PAPER_ALGORITHMS),
+                    help="comma-separated, run in this order, from: " + ", ".join(PAPER_ALGORITHMS))
+    ap.add_argument("--population-size", type=int, default=20, help="candidates per generation")
+    ap.add_argument("--generations", type=int, default=50, help="generations after the initial population")
+    ap.add_argument("--seed", type=int, default=0, help="seed of every algorithm")
+    ap.add_argument("--road-class", default="C", help="ISO 8608 road class, one of " + ", ".join(ROAD_CLASSES))
+    ap.add_argument("--road-seed", type=int, default=0, help="seed of the one road every design drives")
+    ap.add_argument("--duration-s", type=float, default=20.0, help="simulated length of every run [s]")
+    ap.add_argument("--preset", default="paper", choices=VEHICLE_PRESETS, help="vehicle preset")
+    ap.add_argument("--robustness-seeds", type=int, default=10, help="other road seeds the report re-checks on")
+    return ap
 
 
-def _persistent_nodes(cfg: TwinConfig, run_dir: Path, preset: str) -> LaunchSpec:
-    dump_yaml(cfg, run_dir / "twin.yaml")
-    record = run_dir / "run_config.json"
-    record.write_text(json.dumps(run_config_metadata(cfg), indent=2) + "\n")
-    return LaunchSpec(nodes=(
-        NodeSpec(name="recorder", package="hp_bag", executable="hp-record",
-                 args=("-o", str(run_dir / "bag"), "--metadata", f"{RUN_CONFIG_RECORD}={record}")),
-        NodeSpec(name="simulator", package="hp_ros", executable="simulator", namespace=NAMESPACE,
-                 parameters=({"vehicle_preset": preset, "duration_s": cfg.run.duration_s, "warmup_s": cfg.run.warmup_s,
-                              "road_class": cfg.road.road_class},)),
-        NodeSpec(name="road", package="hp_ros", executable="road", namespace=NAMESPACE,
-                 parameters=({"source": "iso8608", "road_class": cfg.road.road_class, "road_seed": cfg.road.road_seed,
-                              "vehicle_preset": preset, "duration_s": cfg.run.duration_s, "rate_factor": 1.0,
-                              "loop": False},)),
-    ), description="hp-twin main job: recorder, simulator, road")
+@dataclasses.dataclass(frozen=True)
+class JobOptions:
+    run_dir: Path
+    algorithms: tuple[str, ...]
+    population_size: int
+    generations: int
+    seed: int
+    robustness_seeds: int
+    preset: str
+    config: TwinConfig
+
+    @property
+    def budget(self) -> int:
+        return self.population_size * (self.generations + 1)
 
 
-def _optimizer_node(args: argparse.Namespace, algorithm: str, out: Path) -> LaunchSpec:
-    params = {"algorithm": algorithm, "population_size": args.population_size, "generations": args.generations,
-              "seed": args.seed, "duration_s": args.duration_s, "warmup_s": 2.0, "road_class": args.road_class,
-              "road_seed": args.road_seed, "vehicle_preset": args.preset, "output_dir": str(out),
-              "simulator_filter": f"^/{NAMESPACE}/", "wait_for_simulators_s": 60.0}
-    return LaunchSpec(nodes=(NodeSpec(name=f"optimizer_{algorithm}", package="hp_ros", executable="optimizer",
-                                      namespace=NAMESPACE, parameters=(params,), exit_stops_all=True),))
+def parse_options(argv: Sequence[str] | None) -> JobOptions:
+    """The job's options, checked before anything starts (ValueError: one line naming the option)."""
+    args = _parser().parse_args(argv)
+    algorithms = tuple(a.strip().lower() for a in args.algorithms.split(",") if a.strip())
+    unknown = [a for a in algorithms if a not in PAPER_ALGORITHMS]
+    if not algorithms or unknown:
+        raise ValueError(f"--algorithms {args.algorithms!r}: expected a comma-separated list of "
+                         f"{', '.join(PAPER_ALGORITHMS)}" + (f" (unknown: {', '.join(unknown)})" if unknown else ""))
+    for name, value, lo in (("--population-size", args.population_size, 1), ("--generations", args.generations, 0),
+                            ("--seed", args.seed, 0), ("--robustness-seeds", args.robustness_seeds, 0)):
+        if value < lo:
+            raise ValueError(f"{name} {value}: expected an integer >= {lo}")
+    try:
+        config = TwinConfig(vehicle=VehicleParams.preset(args.preset),
+                            road=RoadConfig(road_class=args.road_class, road_seed=args.road_seed),
+                            run=RunConfig(duration_s=args.duration_s))
+    except ConfigError as err:
+        flag = {"road_class": "--road-class", "road_seed": "--road-seed", "duration_s": "--duration-s",
+                "warmup_s": "--duration-s"}.get(err.field, err.field)
+        raise ValueError(f"{flag}: {err}") from None
+    run_dir = args.out or Path("runs") / time.strftime("twin-%Y%m%d-%H%M%S")
+    if run_dir.exists():
+        raise ValueError(f"--out {run_dir}: already exists (choose a new run folder)")
+    return JobOptions(run_dir, algorithms, args.population_size, args.generations, args.seed, args.robustness_seeds,
+                      args.preset, config)
 
+
+# ----------------------------------------------------------------------------- processes
 
 class _Background:
     """A Launcher running in a thread, its prefixed node output going to a log file."""
@@ -101,193 +160,244 @@ class _Background:
             self._log.flush()
 
     def stop(self) -> int:
+        """Stop every node (SIGINT, then SIGTERM, then SIGKILL) and wait; the launcher's exit code."""
         self.launcher.request_stop()
         self.thread.join()
         self._log.close()
         return self.code if self.code is not None else 1
 
 
-class _Monitor:
-    """rclpy side of the job: progress lines from optimizer_progress, and the two episodes."""
-
-    def __init__(self, total_evaluations: int) -> None:
-        import rclpy
-        from rclpy.action import ActionClient
-
-        from hp_msgs.action import RunEpisode
-        from hp_msgs.msg import OptimizerProgress
-        from hp_ros.qos import latched_qos
-
-        self._rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node("main_job", context=self.context)
-        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._total = total_evaluations
-        self._done_before = 0
-        self._started = time.monotonic()
-        self._last_print = 0.0
-        # transient local, like the publisher: a late match still delivers the last generations
-        self.node.create_subscription(OptimizerProgress, f"/{NAMESPACE}/optimizer_progress", self._on_progress,
-                                      latched_qos(100))
-        self.finished: set[str] = set()
-        self._episodes: Any = ActionClient(self.node, RunEpisode, f"/{NAMESPACE}/run_episode")
-        self._goal_type = RunEpisode.Goal
-
-    def algorithm_finished(self, evaluations: int) -> None:
-        self._done_before += evaluations
-
-    def _on_progress(self, msg) -> None:
-        done = self._done_before + msg.evaluations
-        elapsed = time.monotonic() - self._started
-        left = elapsed / done * (self._total - done) if done else float("nan")
-        final = msg.evaluations >= msg.budget
-        if final:
-            if msg.algorithm in self.finished:
-                return  # a repeat from the publisher's history
-            self.finished.add(msg.algorithm)
-        if final or time.monotonic() - self._last_print > 1.0:
-            self._last_print = time.monotonic()
-            self._line(msg.algorithm, msg.generation, msg.evaluations, msg.budget, msg.best_fitness, elapsed, left)
-
-    @staticmethod
-    def _line(algorithm, generation, evaluations, budget, best, elapsed, left) -> None:
-        print(f"  {algorithm.upper():4s} generation {generation:3d}  evaluations {evaluations:5d}/{budget}"
-              f"  best fitness {best:.6f}  elapsed {elapsed:5.0f} s  time left ~{left:4.0f} s", flush=True)
-
-    def final_line(self, result: dict) -> None:
-        """The last progress line from the optimiser's result when its topic was missed
-        (a run so short that it ended before discovery matched us)."""
-        if result["algorithm"] in self.finished:
-            return
-        self.finished.add(result["algorithm"])
-        done = self._done_before + result["evaluations"]
-        elapsed = time.monotonic() - self._started
-        self._line(result["algorithm"], result["generations"], result["evaluations"], result["budget"],
-                   result["best"]["fitness"], elapsed, elapsed / done * (self._total - done))
-
-    def spin_while(self, alive) -> None:
-        while alive():
-            self.executor.spin_once(timeout_sec=0.1)
-
-    def drain(self, algorithm: str, timeout_s: float = 3.0) -> None:
-        """Spin until the final progress message of ``algorithm`` was printed (bounded)."""
-        deadline = time.monotonic() + timeout_s
-        while algorithm not in self.finished and time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def run_episode(self, design: SuspensionDesign, cfg: TwinConfig, preset: str, timeout_s: float = 300.0):
-        from hp_ros.convert import config_to_settings, design_to_msg
-
-        if not self._episodes.wait_for_server(timeout_sec=30.0):
-            raise RuntimeError(f"no RunEpisode server on /{NAMESPACE}/run_episode")
-        goal = self._goal_type()
-        goal.params = design_to_msg(design)
-        goal.settings = config_to_settings(cfg, preset, publish_telemetry=True)
-        deadline = time.monotonic() + timeout_s
-        sent = self._episodes.send_goal_async(goal)
-        while not sent.done() and time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.1)
-        handle = sent.result()
-        if handle is None or not handle.accepted:
-            raise RuntimeError("the simulator rejected the episode goal")
-        res = handle.get_result_async()
-        while not res.done() and time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.1)
-        answer = res.result() if res.done() else None
-        if answer is None or not answer.result.success:
-            raise RuntimeError(f"episode failed: {answer.result.reason if answer is not None else 'timeout'}")
-        return answer.result
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self._rclpy.shutdown(context=self.context)
+def _recorder(opts: JobOptions) -> LaunchSpec:
+    record = opts.run_dir / "run_config.json"
+    record.write_text(json.dumps(run_config_metadata(opts.config), indent=2) + "\n")
+    return LaunchSpec(nodes=(NodeSpec(name="recorder", package="hp_bag", executable="hp-record",
+                                      args=("-o", str(opts.run_dir / "bag"), "--metadata", f"{RUN_CONFIG_RECORD}={record}",
+                                            "--drain-timeout-s", "8")),))
 
 
-def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="hp-twin main", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", type=Path, help="run folder (default runs/twin-YYYYmmdd-HHMMSS)")
-    ap.add_argument("--algorithms", default="koa,ga,pso,gwo")
-    ap.add_argument("--population-size", type=int, default=20)
-    ap.add_argument("--generations", type=int, default=50)
-    ap.add_argument("--seed", type=int, default=0, help="seed of every algorithm")
-    ap.add_argument("--road-class", default="C")
-    ap.add_argument("--road-seed", type=int, default=0)
-    ap.add_argument("--duration-s", type=float, default=20.0)
-    ap.add_argument("--preset", default="paper", choices=("paper", "realistic"))
-    ap.add_argument("--robustness-seeds", type=int, default=10)
-    return ap
+def _twin(opts: JobOptions) -> LaunchSpec:
+    cfg = opts.config
+    return LaunchSpec(nodes=(
+        NodeSpec(name="simulator", package="hp_ros", executable="simulator", namespace=NAMESPACE,
+                 parameters=({"vehicle_preset": opts.preset, "duration_s": cfg.run.duration_s,
+                              "warmup_s": cfg.run.warmup_s, "road_class": cfg.road.road_class},)),
+        NodeSpec(name="road", package="hp_ros", executable="road", namespace=NAMESPACE,
+                 parameters=({"source": "iso8608", "road_class": cfg.road.road_class, "road_seed": cfg.road.road_seed,
+                              "vehicle_preset": opts.preset, "duration_s": cfg.run.duration_s, "rate_factor": 1.0,
+                              "loop": False, "autostart": False, "wait_for_subscribers": 2},)),  # simulator + recorder
+    ), description="hp-twin main job: simulator and road")
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    started = time.monotonic()
-    cfg = _config(args)
-    algorithms = [a.strip().lower() for a in args.algorithms.split(",") if a.strip()]
-    run_dir = args.out or Path("runs") / time.strftime("twin-%Y%m%d-%H%M%S")
-    run_dir.mkdir(parents=True, exist_ok=False)
-    budget = args.population_size * (args.generations + 1)
-    print(f"hp-twin main: {', '.join(a.upper() for a in algorithms)}, population {args.population_size}, "
-          f"{args.generations} iterations ({budget} evaluations each) on ISO 8608 class {args.road_class} "
-          f"(seed {args.road_seed}), {args.duration_s:g} s runs, preset {args.preset}; run folder {run_dir}", flush=True)
-    nodes = _Background(_persistent_nodes(cfg, run_dir, args.preset), run_dir / "logs", "nodes")
-    monitor = _Monitor(budget * len(algorithms))
-    results: dict = {"config": cfg.to_dict(), "algorithms": {}, "telemetry_runs": {}}
-    ok = False
-    try:
-        for algo in algorithms:
-            out = run_dir / "optimizer" / algo
-            job = _Background(_optimizer_node(args, algo, out), run_dir / "logs", f"optimizer_{algo}")
-            monitor.spin_while(job.thread.is_alive)
-            code = job.stop()
-            monitor.drain(algo)
-            if code != 0 or not (out / "result.json").exists():
-                raise RuntimeError(f"the {algo} optimiser failed (exit {code}); see {run_dir / 'logs'}")
-            r = json.loads((out / "result.json").read_text())
-            results["algorithms"][algo] = r
-            monitor.final_line(r)
-            monitor.algorithm_finished(r["evaluations"])
-        winner = min(results["algorithms"], key=lambda a: results["algorithms"][a]["best"]["fitness"])
-        best = results["algorithms"][winner]["best"]
+def _optimizer(opts: JobOptions, algorithm: str, out: Path) -> LaunchSpec:
+    cfg = opts.config
+    params = {"algorithm": algorithm, "population_size": opts.population_size, "generations": opts.generations,
+              "seed": opts.seed, "duration_s": cfg.run.duration_s, "warmup_s": cfg.run.warmup_s,
+              "road_class": cfg.road.road_class, "road_seed": cfg.road.road_seed, "vehicle_preset": opts.preset,
+              "output_dir": str(out), "simulator_filter": f"^/{NAMESPACE}/", "wait_for_simulators_s": 60.0,
+              "wait_for_subscribers": 2}  # the job's progress lines and the recorder
+    return LaunchSpec(nodes=(NodeSpec(name=f"optimizer_{algorithm}", package="hp_ros", executable="optimizer",
+                                      namespace=NAMESPACE, parameters=(params,), exit_stops_all=True,
+                                      nice=OPTIMIZER_NICE),))
+
+
+# ----------------------------------------------------------------------------- the job
+
+class Job:
+    """One run of the main job (see the module docstring)."""
+
+    def __init__(self, opts: JobOptions, stop: threading.Event) -> None:
+        self.opts = opts
+        self.stop = stop
+        self.logs = opts.run_dir / "logs"
+        self.results: dict[str, Any] = {"config": opts.config.to_dict(), "algorithms": {}, "telemetry_runs": {}}
+        self.recorder: _Background | None = None
+        self.twin: _Background | None = None
+        self.optimizer: _Background | None = None
+        self.ros: JobNode | None = None
+        self.warnings: list[str] = []
+
+    def run(self) -> None:
+        """Phases 1-4 (the caller stops the processes: :meth:`stop_all`)."""
+        opts, cfg = self.opts, self.opts.config
+        self.ros = ros = JobNode(NAMESPACE, opts.budget * len(opts.algorithms), self.stop)
+        other = ros.other_twin()
+        if other is not None:
+            raise _Refused(f"another twin is running in this ROS domain (node {other}); set another ROS_DOMAIN_ID, or "
+                           "unset it to let the job pick a free domain")
+        dump_yaml(cfg, opts.run_dir / "twin.yaml")
+        self.recorder = _Background(_recorder(opts), self.logs, "recorder")
+        ros.spin_until(lambda: "/recorder" in ros.node_names(), 60.0, "the recorder to start")
+        self.twin = _Background(_twin(opts), self.logs, "twin")
+        print(f"hp-twin main: live run: {cfg.run.duration_s:g} s of ISO 8608 class {cfg.road.road_class} road "
+              "streamed in real time", flush=True)
+        live = ros.live_run(cfg.run.duration_s)
+        self.results["live_run"] = metrics_to_dict(live)
+        print(f"  live run scored: objective {live.objective:.6f} (baseline design), body acceleration RMS "
+              f"{live.rms_body_accel_cg_m_s2:.4f} m/s^2, feasible {live.feasible}", flush=True)
+        for algo in opts.algorithms:
+            self._optimise(algo)
+        algos = self.results["algorithms"]
+        winner = min(algos, key=lambda a: algos[a]["best"]["fitness"])
+        best = algos[winner]["best"]
         print(f"hp-twin main: best {winner.upper()} fitness {best['fitness']:.6f}; re-running baseline and optimum "
               "with full telemetry", flush=True)
         for label, x in (("baseline", SuspensionDesign().to_vector()), ("optimum", best["x"])):
-            monitor.run_episode(SuspensionDesign.from_vector(x), cfg, args.preset)
-            results["telemetry_runs"][label] = {"x": [float(v) for v in x]}
-        results["best"] = {"algorithm": winner, **best}
-        ok = True
+            ros.run_episode(SuspensionDesign.from_vector(x), cfg, opts.preset)
+            self.results["telemetry_runs"][label] = {"x": [float(v) for v in x]}
+        self.results["best"] = {"algorithm": winner, **best}
+
+    def _optimise(self, algo: str) -> None:
+        assert self.ros is not None
+        out = self.opts.run_dir / "optimizer" / algo
+        self.optimizer = job = _Background(_optimizer(self.opts, algo, out), self.logs, f"optimizer_{algo}")
+        self.ros.spin_while(job.thread.is_alive)
+        code = job.stop()
+        self.optimizer = None
+        self.ros.drain(algo)
+        if code != 0 or not (out / "result.json").exists():
+            raise RuntimeError(f"the {algo} optimiser failed (exit {code}); see {self.logs}")
+        r = json.loads((out / "result.json").read_text())
+        self.results["algorithms"][algo] = r
+        self.ros.final_line(r)
+        self.ros.algorithm_finished(r["evaluations"])
+
+    def stop_all(self) -> None:
+        """Phase 5, on every exit path: optimiser, then simulator and road, then the recorder."""
+        if self.ros is not None:
+            self.ros.close()
+            self.ros = None
+        for name in ("optimizer", "twin", "recorder"):
+            background = getattr(self, name)
+            if background is None:
+                continue
+            code = background.stop()
+            setattr(self, name, None)
+            if code != 0:
+                self.warnings.append(f"the {name} processes exited with {code} while stopping (see {self.logs})")
+
+    def account(self) -> dict[str, Any]:
+        """The recorder's account of every topic, from the finished bag."""
+        with BagReader(self.opts.run_dir / "bag") as reader:
+            summary = read_summary(reader.custom_data)
+        if not summary:
+            raise RuntimeError(f"{self.opts.run_dir / 'bag'}: the recorder wrote no message accounting")
+        self.results["record"] = {t: a.to_dict() for t, a in summary.items()}
+        return {"summary": summary, "line": Accounting.describe(summary),
+                "lost": {t: a.lost for t, a in summary.items() if a.lost},
+                "messages": sum(a.recorded for a in summary.values())}
+
+    def report(self, started: float) -> float:
+        """Phase 6: the re-score from the bag, the report, results.json; the re-scored fitness."""
+        opts, cfg, best = self.opts, self.opts.config, self.results["best"]
+        shutil.copy(opts.run_dir / "optimizer" / best["algorithm"] / "best_params.yaml", opts.run_dir / "best_params.yaml")
+        inp = inputs_from_logs(opts.run_dir / "bag", 0, -1, results=self.results, topic=EPISODE_TOPIC)
+        mb = ride_metrics(inp.before.signals, cfg.vehicle, cfg.strut, cfg.run)
+        ma = ride_metrics(inp.after.signals, cfg.vehicle, cfg.strut, cfg.run)
+        rescored = float(fitness(ma, mb)[0])
+        rel = abs(rescored - best["fitness"]) / abs(best["fitness"])
+        best["rescored_from_bag"] = {"fitness": rescored, "relative_difference": rel, "agree": rel <= RESCORE_TOLERANCE}
+        self.results["wall_time_s"] = time.monotonic() - started
+        seeds = [s for s in range(1, 10_000) if s != cfg.road.road_seed][: opts.robustness_seeds]
+        write_report(dataclasses.replace(inp, robustness_seeds=tuple(seeds), wall_time_s=self.results["wall_time_s"]),
+                     opts.run_dir / "report")
+        (opts.run_dir / "results.json").write_text(json.dumps(self.results, indent=2, allow_nan=False) + "\n")
+        return rescored
+
+
+class _Refused(Exception):
+    """The job cannot start (nothing was run)."""
+
+
+def _domain(env: dict[str, str]) -> tuple[int, DomainLease | None]:
+    """ROS_DOMAIN_ID if the user set it, else a free one leased for this job."""
+    text = env.get("ROS_DOMAIN_ID", "").strip()
+    if text:
+        if not text.isdigit() or not 0 <= int(text) <= 232:
+            raise ValueError(f"ROS_DOMAIN_ID = {text!r}: expected an integer in [0, 232]")
+        return int(text), None
+    lease = DomainLease(JOB_DOMAINS, "main_job")
+    return lease.domain_id, lease
+
+
+def _latest_link(run_dir: Path) -> None:
+    """runs/latest -> the newest run folder (the README's commands use it)."""
+    if run_dir.parent.name != "runs":
+        return
+    link = run_dir.parent / "latest"
+    try:
+        if link.is_symlink() or link.exists():
+            link.unlink()
+        link.symlink_to(run_dir.name)
+    except OSError:
+        pass
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        opts = parse_options(argv)
+        domain, lease = _domain(dict(os.environ))
+    except (ValueError, RuntimeError) as err:
+        print(f"hp-twin main: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    os.environ["ROS_DOMAIN_ID"] = str(domain)  # for this process and every node it starts
+    stop = threading.Event()
+    stopped_by: list[int] = []
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stopped_by.append(signum)
+        stop.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    started = time.monotonic()
+    opts.run_dir.mkdir(parents=True)
+    cfg = opts.config
+    print(f"hp-twin main: {', '.join(a.upper() for a in opts.algorithms)}, population {opts.population_size}, "
+          f"{opts.generations} iterations ({opts.budget} evaluations each) on ISO 8608 class {cfg.road.road_class} "
+          f"(seed {cfg.road.road_seed}), {cfg.run.duration_s:g} s runs, preset {opts.preset}; run folder {opts.run_dir}; "
+          f"ROS domain {domain} (to watch: export ROS_DOMAIN_ID={domain})", flush=True)
+    job = Job(opts, stop)
+    failure = None
+    try:
+        job.run()
+    except Interrupted:
+        pass
+    except _Refused as err:
+        job.stop_all()
+        shutil.rmtree(opts.run_dir, ignore_errors=True)
+        print(f"hp-twin main: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except (RuntimeError, ValueError, OSError) as err:
+        failure = str(err)
     finally:
-        monitor.close()
-        node_code = nodes.stop()
-    if not ok:
-        return 1
-    if node_code != 0:
-        print(f"hp-twin main: a node failed (exit {node_code}); see {run_dir / 'logs'}", file=sys.stderr)
-        return 1
-    shutil.copy(run_dir / "optimizer" / results["best"]["algorithm"] / "best_params.yaml", run_dir / "best_params.yaml")
-    # re-score the two recorded runs from the bag with the same metric code
-    inp = inputs_from_logs(run_dir / "bag", 0, -1, results=results, topic=EPISODE_TOPIC)
-    mb = ride_metrics(inp.before.signals, cfg.vehicle, cfg.strut, cfg.run)
-    ma = ride_metrics(inp.after.signals, cfg.vehicle, cfg.strut, cfg.run)
-    rescored = float(fitness(ma, mb)[0])
-    rel = abs(rescored - results["best"]["fitness"]) / abs(results["best"]["fitness"])
-    results["best"]["rescored_from_bag"] = {"fitness": rescored, "relative_difference": rel, "agree": rel <= RESCORE_TOLERANCE}
-    results["wall_time_s"] = time.monotonic() - started
-    seeds = [s for s in range(1, 10_000) if s != cfg.road.road_seed][: args.robustness_seeds]
-    inp = dataclasses.replace(inp, robustness_seeds=tuple(seeds), wall_time_s=results["wall_time_s"])
-    paths = write_report(inp, run_dir / "report")
-    (run_dir / "results.json").write_text(json.dumps(results, indent=2, allow_nan=False) + "\n")
-    if not results["best"]["rescored_from_bag"]["agree"]:
-        print(f"hp-twin main: re-scored fitness {rescored!r} differs from the optimiser's {results['best']['fitness']!r}",
+        job.stop_all()
+        if lease is not None:
+            lease.release()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    if stopped_by:
+        name = signal.Signals(stopped_by[0]).name
+        print(f"hp-twin main: stopped by {name}; every node stopped, the bag is finished: {opts.run_dir / 'bag'}",
               file=sys.stderr)
-        return 1
-    print(f"hp-twin main: done in {time.monotonic() - started:.0f} s. Best: {winner.upper()} fitness "
-          f"{best['fitness']:.6f} (re-scored from the bag: {rescored:.6f}).")
-    print(f"hp-twin main: run folder {run_dir.resolve()}")
-    print(f"  bag/ (MCAP), results.json, best_params.yaml, report/{paths['markdown'].name}, report/figures/, logs/")
-    return 0
+        return 128 + stopped_by[0]
+    if failure is not None:
+        print(f"hp-twin main: the study failed: {failure}", file=sys.stderr)
+        return EXIT_FAILED
+    for text in job.warnings:
+        print(f"hp-twin main: warning: {text}; the study's work was recorded", file=sys.stderr)
+    record = job.account()
+    rescored = job.report(started)
+    best = job.results["best"]
+    _latest_link(opts.run_dir)
+    if not best["rescored_from_bag"]["agree"]:
+        print(f"hp-twin main: re-scored fitness {rescored!r} differs from the optimiser's {best['fitness']!r}",
+              file=sys.stderr)
+        return EXIT_FAILED
+    print(f"hp-twin main: done in {time.monotonic() - started:.0f} s. Best: {best['algorithm'].upper()} fitness "
+          f"{best['fitness']:.6f} (re-scored from the bag: {rescored:.6f}). Record: {record['messages']} messages on "
+          f"{len(record['summary'])} topics, {record['line']}.")
+    print(f"hp-twin main: run folder {opts.run_dir.resolve()}")
+    print("  bag/ (MCAP), results.json, best_params.yaml, report/report.md, report/figures/, logs/")
+    return EXIT_INCOMPLETE if record["lost"] else EXIT_OK
 
 
 if __name__ == "__main__":

@@ -1,15 +1,19 @@
-"""``/diagnostics`` from the cores' plain status reports (:class:`hp_sim.status.Status`)."""
+"""``/diagnostics`` from the cores' plain status reports (:class:`hp_sim.status.Status`), and
+the count of what a node publishes (:class:`PublishCounter`), which every node reports there
+so that a recorder can show that nothing went missing."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from hp_sim.status import Status
+from hp_bag.accounting import PUBLISHED_SUFFIX
+from hp_sim.status import OK, Status
 
-__all__ = ["HARDWARE_ID", "diagnostic_status", "diagnostic_array"]
+__all__ = ["HARDWARE_ID", "diagnostic_status", "diagnostic_array", "CountedPublisher", "PublishCounter"]
 
 #: hardware_id of every status the twin reports.
 HARDWARE_ID = "hp_twin"
@@ -29,3 +33,75 @@ def diagnostic_array(statuses: Sequence[Status], stamp: Any) -> DiagnosticArray:
     array.header.stamp = stamp
     array.status = [diagnostic_status(s) for s in statuses]
     return array
+
+
+class CountedPublisher:
+    """A publisher that counts what it sends (for the recorder's accounting)."""
+
+    __slots__ = ("publisher", "topic", "_counts")
+
+    def __init__(self, publisher: Any, counts: dict[str, int]) -> None:
+        self.publisher = publisher
+        self.topic = publisher.topic_name
+        self._counts = counts
+        counts.setdefault(self.topic, 0)
+
+    def publish(self, msg: Any) -> None:
+        self.publisher.publish(msg)
+        self._counts[self.topic] += 1
+
+    def get_subscription_count(self) -> int:
+        return self.publisher.get_subscription_count()
+
+
+class PublishCounter:
+    """What one node (and its worker) published, per topic; reported on /diagnostics as a
+    status named ``<node>: published messages`` (:data:`hp_bag.accounting.PUBLISHED_SUFFIX`),
+    which the recorder compares with what it holds."""
+
+    def __init__(self) -> None:
+        self.counts: dict[str, int] = {}
+        self._publishers: list[CountedPublisher] = []
+
+    def create(self, node: Any, msg_type: Any, topic: str, qos: Any) -> CountedPublisher:
+        pub = CountedPublisher(node.create_publisher(msg_type, topic, qos), self.counts)
+        self._publishers.append(pub)
+        return pub
+
+    def status(self, name: str, extra: dict[str, int] | None = None) -> Status:
+        counts = dict(self.counts)
+        for topic, n in (extra or {}).items():
+            counts[topic] = counts.get(topic, 0) + n
+        return Status(f"{name}{PUBLISHED_SUFFIX}", OK, f"{sum(counts.values())} messages on {len(counts)} topics",
+                      {topic: n for topic, n in sorted(counts.items())})
+
+    def publish_diagnostics(self, diagnostics: CountedPublisher, name: str, statuses: Sequence[Status], stamp: Any) -> None:
+        """``statuses`` and this node's count report (which counts the message carrying it).
+
+        Nothing is sent while nobody subscribes to /diagnostics: a report to nobody is no
+        report, and a recorder that subscribes later then misses none of them."""
+        if diagnostics.get_subscription_count() == 0:
+            return
+        report = self.status(name, {diagnostics.topic: 1})
+        diagnostics.publish(diagnostic_array([*statuses, report], stamp))
+
+    def final_report(self, node: Any, diagnostics: CountedPublisher, timeout_s: float = 5.0) -> None:
+        """At shutdown: the last count report, then wait (bounded) until every reliable
+        subscriber acknowledged everything this node sent, so a recorder holds all of it."""
+        self.publish_diagnostics(diagnostics, node.get_fully_qualified_name(), [], node.get_clock().now().to_msg())
+        late = self.wait_acked(timeout_s)
+        if late:
+            node.get_logger().warning(f"not acknowledged by every subscriber within {timeout_s:g} s: {', '.join(late)}")
+
+    def wait_acked(self, timeout_s: float) -> list[str]:
+        """Wait (bounded) until every reliable subscriber has acknowledged everything sent;
+        returns the topics still unacknowledged."""
+        from rclpy.duration import Duration
+
+        deadline = time.monotonic() + timeout_s
+        late = []
+        for pub in self._publishers:
+            left = max(0.0, deadline - time.monotonic())
+            if not pub.publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                late.append(pub.topic)
+        return late

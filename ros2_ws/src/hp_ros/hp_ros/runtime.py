@@ -10,7 +10,9 @@
   for kHz streams); a node with a ``worker`` node gets a MultiThreadedExecutor for it in a
   second thread (``workers`` threads), for callbacks that run long;
 * shutdown, on every exit path: ``node.stopping()`` (if it has one), then up to
-  ``STOP_GRACE_S`` while ``node.busy()`` says work is still finishing, then the executors
+  ``STOP_GRACE_S`` while ``node.busy()`` says work is still finishing, then
+  ``node.final_report()`` (its last count of what it published, and a bounded wait until its
+  subscribers acknowledged everything, so a recorder holds all of it), then the executors
   stop and their threads are joined, then ``node.close()``, the node is destroyed and rclpy
   shut down;
 * exit code: 0 after a signal or a clean finish (the node sets ``finished``), 2 when the
@@ -103,6 +105,9 @@ def _spin(node: Any, stop: threading.Event, workers: int) -> int:
         deadline = time.monotonic() + STOP_GRACE_S
         while busy is not None and busy() and time.monotonic() < deadline and rclpy.ok():
             spin_once(live, 0.05)
+        final = getattr(node, "final_report", None)
+        if final is not None and rclpy.ok():
+            final()
     finally:
         if pool is not None:
             pool.shutdown(timeout_sec=STOP_GRACE_S)

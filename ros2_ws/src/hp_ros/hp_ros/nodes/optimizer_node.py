@@ -49,7 +49,7 @@ from hp_sim.config import VEHICLE_PRESETS, RoadConfig, RunConfig, SuspensionDesi
 from hp_sim.status import ERROR, OK, WARN, Status
 
 from ..convert import config_to_settings, design_to_msg, is_simulated, metrics_from_msgs, metrics_to_dict, params_file_text
-from ..diagnostics import diagnostic_array
+from ..diagnostics import PublishCounter
 from ..params import ParameterSpec, check_parameters, declare, values_of
 from ..qos import latched_qos
 from ..runtime import run_node
@@ -75,6 +75,8 @@ PARAMETERS = (
     ParameterSpec.local("simulator_filter", "", "Regular expression the EvaluateBatch service name must match ('' = any)",
                         read_only=True),
     ParameterSpec.local("min_simulators", 1, "Simulators to wait for before the first evaluation", "", 1, 1000),
+    ParameterSpec.local("wait_for_subscribers", 0, "Start once optimizer_progress and /diagnostics have this many "
+                        "subscribers (e.g. a recorder, so that it holds the whole run)", "", 0, 100, read_only=True),
     ParameterSpec.local("wait_for_simulators_s", 0.0, "Give up when no simulator is found for this long (0 = forever)",
                         "s", 0.0, 1.0e6),
     ParameterSpec.local("request_timeout_s", 120.0, "A simulator silent this long on a request counts as lost", "s",
@@ -105,8 +107,9 @@ class OptimizerNode(Node):
                                                   seed=p["seed"], **self._algo_params), self._config)
         self._out = Path(p["output_dir"])
         self._out.mkdir(parents=True, exist_ok=True)
-        self._progress_pub = self.create_publisher(OptimizerProgress, "optimizer_progress", latched_qos(10))
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.counter = PublishCounter()
+        self._progress_pub = self.counter.create(self, OptimizerProgress, "optimizer_progress", latched_qos(10))
+        self._diag_pub = self.counter.create(self, DiagnosticArray, "/diagnostics", 10)
         self._discovery = self.create_timer(p["discovery_period_s"], self._discover)
         self.create_timer(0.02, self._tick)
         self.create_timer(1.0, self._on_status_timer)
@@ -172,7 +175,7 @@ class OptimizerNode(Node):
         elif 0 < self._p["wait_for_simulators_s"] < now - self._no_sim_since:
             return self._abort(f"no simulator offering {SERVICE_TYPE} for {self._p['wait_for_simulators_s']:g} s")
         ready = self._ready()
-        if run.phase == "waiting" and len(ready) >= self._p["min_simulators"]:
+        if run.phase == "waiting" and len(ready) >= self._p["min_simulators"] and self._listened():
             run.start(now)
         for name in run.overdue(now, self._p["request_timeout_s"]):
             self._quarantine[name] = now + 3.0 * self._p["request_timeout_s"]  # not used again for a while
@@ -193,6 +196,11 @@ class OptimizerNode(Node):
             if run.failure:
                 return self._abort(run.failure)
             self._finish()
+
+    def _listened(self) -> bool:
+        need = self._p["wait_for_subscribers"]
+        return need == 0 or (self._progress_pub.get_subscription_count() >= need
+                             and self._diag_pub.get_subscription_count() >= 1)
 
     def _on_response(self, item: WorkItem, future: Any) -> None:
         if not self.run.is_current(item.token):
@@ -286,7 +294,11 @@ class OptimizerNode(Node):
         status.values.update({"phase": run.phase, "simulators": ",".join(sorted(self._evaluators)),
                               "ready": len(self._ready()), "designs_in_batch": run.pending_rows,
                               "resubmitted_shards": run.resubmitted, "evaluations": run.optimizer.evaluations})
-        self._diag_pub.publish(diagnostic_array([status], self.get_clock().now().to_msg()))
+        self.counter.publish_diagnostics(self._diag_pub, self.get_fully_qualified_name(), [status],
+                                         self.get_clock().now().to_msg())
+
+    def final_report(self) -> None:
+        self.counter.final_report(self, self._diag_pub)
 
     def close(self) -> None:
         for rec in self._recordings:

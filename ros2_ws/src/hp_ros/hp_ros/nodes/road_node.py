@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -42,6 +43,7 @@ from hp_msgs.msg import RoadExcitation
 from hp_sim.config import VEHICLE_PRESETS, RoadConfig, RunConfig, VehicleParams
 from hp_sim.road import RoadProfile, iso8608_road, load_road_csv
 
+from ..diagnostics import PublishCounter
 from ..params import ParameterSpec, check_parameters, declare, values_of
 from ..qos import stream_qos
 from ..runtime import run_node
@@ -88,7 +90,10 @@ class RoadNode(Node):
         # (a relay has no road of its own; an empty profile stands in)
         self._profile = self._make_profile(self._p) if self._p["source"] != "topic" else _NO_ROAD
         self._proposed_profile: RoadProfile | None = None
-        self._publisher = self.create_publisher(RoadExcitation, "road", stream_qos())
+        self.counter = PublishCounter()
+        self._publisher = self.counter.create(self, RoadExcitation, "road", stream_qos())
+        self._diag_pub = self.counter.create(self, DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(1.0, self._on_diagnostics_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self._stream_offset = 0  # samples of the streams before this one (for the stamps)
@@ -101,14 +106,14 @@ class RoadNode(Node):
         if self._p["source"] == "topic":
             self._relay_expected = 0
             self.create_subscription(RoadExcitation, "road_in", self._relay, stream_qos())
-            self.get_logger().info(f"relaying {self.resolve_topic_name('road_in')} -> {self._publisher.topic_name}")
+            self.get_logger().info(f"relaying {self.resolve_topic_name('road_in')} -> {self._publisher.topic}")
         else:
             self._next = WAITING if self._p["autostart"] else IDLE
             self._timer = self.create_timer(self._period_s(), self._tick)
             self.create_service(Trigger, "~/restart", self._on_restart)
             n = self._profile.elevation_m.shape[0]
             self.get_logger().info(
-                f"{self._p['source']} road, {n} samples of {self._p['step_s']:g} s on {self._publisher.topic_name} "
+                f"{self._p['source']} road, {n} samples of {self._p['step_s']:g} s on {self._publisher.topic} "
                 f"at {self._p['rate_factor']:g} x real time"
             )
 
@@ -172,6 +177,17 @@ class RoadNode(Node):
             self.streams_done += 1
             self.get_logger().info(f"stream {self.streams_done} complete: {n} samples")
             self._set_state(WAITING if self._p["loop"] else IDLE)
+
+    def _on_diagnostics_timer(self) -> None:
+        try:
+            self.counter.publish_diagnostics(self._diag_pub, self.get_fully_qualified_name(), [],
+                                             self.get_clock().now().to_msg())
+        except RuntimeError:  # the context went down (SIGINT/SIGTERM) during this callback
+            if rclpy.ok(context=self.context):
+                raise
+
+    def final_report(self) -> None:
+        self.counter.final_report(self, self._diag_pub)
 
     def _on_restart(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         if self._next > 0:

@@ -72,7 +72,7 @@ from ..convert import (
     fill_imu,
     metrics_to_msg,
 )
-from ..diagnostics import diagnostic_array
+from ..diagnostics import PublishCounter
 from ..params import ParameterSpec, check_parameters, declare, values_of
 from ..qos import latched_qos, stream_qos
 from ..runtime import run_node
@@ -123,16 +123,17 @@ class SimulatorNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
-        self.worker = SimulatorWorker(self)
-        self._state_pub = self.create_publisher(RideState, "ride_state", stream_qos())
-        self._imu_pub = self.create_publisher(Imu, "imu", stream_qos(1000))
-        self._clock_pub = self.create_publisher(Clock, "/clock", 10)
-        self._metrics_pub = self.create_publisher(RunMetrics, "run_metrics", latched_qos(10))
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        c = self.counter = PublishCounter()  # what this node and its worker publish, for the record
+        self._state_pub = c.create(self, RideState, "ride_state", stream_qos())
+        self._imu_pub = c.create(self, Imu, "imu", stream_qos(1000))
+        self._clock_pub = c.create(self, Clock, "/clock", 10)
+        self._metrics_pub = c.create(self, RunMetrics, "run_metrics", latched_qos(10))
+        self._diag_pub = c.create(self, DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(RoadExcitation, "road", self._on_road, stream_qos())
         self.create_service(SetSuspensionParams, "set_suspension_params", self._on_set_params)
         self.create_service(GetSuspensionParams, "get_suspension_params", self._on_get_params)
         self._diag_timer = self.create_timer(self.p["diagnostics_period_s"], self._on_diagnostics_timer)
+        self.worker = SimulatorWorker(self)
         self._msgs = (RideState(), Imu(), Clock())  # reused on the live path: publish() serialises at once
         self._last_diag = time.monotonic()
         self.get_logger().info(f"ready: live on {self.resolve_topic_name('road')}, episodes on "
@@ -244,7 +245,8 @@ class SimulatorNode(Node):
         statuses = self.live.statuses(self.get_fully_qualified_name(), now - self._last_diag)
         self._last_diag = now
         try:
-            self._diag_pub.publish(diagnostic_array(statuses, self.get_clock().now().to_msg()))
+            self.counter.publish_diagnostics(self._diag_pub, self.get_fully_qualified_name(), statuses,
+                                             self.get_clock().now().to_msg())
         except RuntimeError:  # the context went down (SIGINT/SIGTERM) during this callback
             if rclpy.ok(context=self.context):
                 raise
@@ -258,6 +260,9 @@ class SimulatorNode(Node):
 
     def busy(self) -> bool:
         return self.worker.active > 0
+
+    def final_report(self) -> None:
+        self.counter.final_report(self, self._diag_pub)
 
     def close(self) -> None:
         """Destroy the worker's entities (after its executor stopped, before the node itself)."""

@@ -43,8 +43,8 @@ class SimulatorWorker(Node):
         self.closing = False
         self.active = 0  # episodes and batches in progress
         self._lock = threading.Lock()
-        self._episode_state_pub = self.create_publisher(RideState, "episode/ride_state", stream_qos())
-        self._episode_road_pub = self.create_publisher(RoadExcitation, "episode/road", stream_qos())
+        self._episode_state_pub = sim.counter.create(self, RideState, "episode/ride_state", stream_qos())
+        self._episode_road_pub = sim.counter.create(self, RoadExcitation, "episode/road", stream_qos())
         self.create_service(EvaluateBatch, "evaluate_batch", self._on_evaluate_batch,
                             callback_group=MutuallyExclusiveCallbackGroup())
         self._episodes = ActionServer(
