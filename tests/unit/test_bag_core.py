@@ -57,9 +57,10 @@ HEADER_MSG = "builtin_interfaces/Time stamp\nstring frame_id\n"
 
 
 def schema_text(name: str) -> str:
-    """ros2msg text of an hp_msgs type from the repository (Header and Time spelled out)."""
+    """ros2msg text of an hp_msgs type from the repository (Header and Time spelled out, as
+    rosbag2 writes them; comments left out)."""
     own = (HP_MSGS / f"{name}.msg").read_text()
-    return own + f"\n{DELIM}\nMSG: std_msgs/msg/Header\n{HEADER_MSG}\n{DELIM}\nMSG: builtin_interfaces/msg/Time\n{TIME_MSG}"
+    return own + f"\n{DELIM}\nMSG: std_msgs/Header\n{HEADER_MSG}\n{DELIM}\nMSG: builtin_interfaces/Time\n{TIME_MSG}"
 
 
 class Cdr:

@@ -1,11 +1,27 @@
 """Self-describing ``ros2msg`` schema text for ROS 2 message types, with no rclpy.
 
 An MCAP file in the ROS 2 profile stores, for every channel's type, the complete message
-definition in the ``ros2msg`` encoding (the format rosbag2 writes):
+definition in the ``ros2msg`` encoding. :func:`ros2msg_schema` writes it byte for byte as
+rosbag2 does (``LocalMessageDefinitionSource::get_full_text`` of rosbag2_cpp), because
+readers depend on the details: Foxglove and Lichtblick (``@foxglove/rosmsg``) look a field
+type up by the exact name of a ``MSG:`` block, so a field ``std_msgs/Header header`` needs a
+block ``MSG: std_msgs/Header``, not ``MSG: std_msgs/msg/Header``.
 
-* the type's own ``.msg`` text first, as it is in the file;
-* then every type it depends on, recursively, exactly once each, every one preceded by a
-  line of 80 ``=`` and a line ``MSG: pkg/msg/Type``.
+* The type's own ``.msg`` text comes first, as it is in the file (comments, blank lines and
+  its final newline kept).
+* The dependencies of a text are the types of its fields, taken by rosbag2's pattern
+  (:data:`FIELD_TYPE_RE`: the first word of a line, minus an array suffix) less the
+  primitive types, each spelled as the field spells it (``std_msgs/Header``, or
+  ``std_msgs/msg/Header`` if a file writes that); a bare name ``Foo`` is ``pkg/Foo`` with
+  ``pkg`` the package of the file it is in. Each text's set is sorted (byte order).
+* They are appended depth first, in that order: for each name not written before (the
+  root's own name is not counted), ``"\n"``, a line of 80 ``=``, a line ``MSG: <name>``,
+  then that type's file text and, recursively, its own dependencies. Files end with a
+  newline, so a blank line precedes each delimiter; nothing follows the last file text.
+
+One deliberate difference: ``wstring`` counts as primitive here. rosbag2's list lacks it,
+so for a type with a ``wstring`` field it looks for a ``wstring.msg``, fails, and writes the
+whole topic as ``ros2idl`` instead; this module only writes ``ros2msg``.
 
 The ``.msg`` files are found through the ament resource index, the way ROS 2 tools find
 them: a package ``pkg`` is installed under the first prefix ``P`` of ``AMENT_PREFIX_PATH``
@@ -17,7 +33,8 @@ any Python process whose ``AMENT_PREFIX_PATH`` is set (``ros2_ws/env.sh`` sets i
 Besides ``pkg/msg/Type``, the parts of services and actions have schemas too, named like
 rclpy's generated classes: ``pkg/srv/Name_Request``, ``pkg/srv/Name_Response``,
 ``pkg/action/Name_Goal``, ``pkg/action/Name_Result``, ``pkg/action/Name_Feedback``; their
-text is the section of the ``.srv`` / ``.action`` file between its ``---`` separators.
+text is the section of the ``.srv`` / ``.action`` file between its ``---`` separators, and
+their dependencies follow the same rules (rosbag2 itself has no schema for these parts).
 """
 
 from __future__ import annotations
@@ -45,7 +62,8 @@ __all__ = [
 #: The line that separates the definitions in a ``ros2msg`` schema (80 ``=``).
 DELIMITER = "=" * 80
 
-#: Built-in field types of the ROS 2 interface language (no dependency).
+#: Built-in field types of the ROS 2 interface language (no dependency). rosbag2's list is
+#: the same without ``wstring`` (see the module docstring).
 PRIMITIVE_TYPES = frozenset(
     {
         "bool", "byte", "char", "float32", "float64",
@@ -64,8 +82,12 @@ _NAME = r"[A-Za-z][A-Za-z0-9_]*"
 _FULL_NAME_RE = re.compile(rf"^({_NAME})/(msg|srv|action)/({_NAME})$")
 _SHORT_NAME_RE = re.compile(rf"^({_NAME})/({_NAME})$")
 _SEPARATOR_RE = re.compile(r"^---[ \t]*$", re.MULTILINE)
-#: Largest nesting of message types followed before giving up (a cycle guard).
-MAX_DEPTH = 64
+#: rosbag2's pattern of a field's type in a .msg text (``MSG_FIELD_TYPE_REGEX``): the first
+#: word of a line, without its array suffix. ``^`` is the start of the text only, and a
+#: bounded string (``string<=8``) does not match (it is primitive anyway).
+FIELD_TYPE_RE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+", re.ASCII)
+#: Largest nesting of message types followed before giving up (rosbag2's limit).
+MAX_DEPTH = 50
 
 
 class SchemaError(ValueError):
@@ -180,31 +202,25 @@ def read_definition(
 
 
 def field_type_dependencies(text: str, package: str) -> list[str]:
-    """The message types that the fields of one definition use, as ``pkg/msg/Type``.
+    """The message types that the fields of one definition use, as rosbag2 lists them.
 
-    In order of first use, each once; primitive types (and so constants) give none.
-    ``package`` resolves bare type names (a bare name means a message of the same package).
+    Each name as the field spells it (``std_msgs/Header``, ``std_msgs/msg/Header``), a bare
+    name ``Foo`` as ``package/Foo``; primitive types (and so constants) give none. Sorted
+    and each once (rosbag2 keeps them in a ``std::set<std::string>``).
     """
-    found: list[str] = []
-    for raw_line in text.splitlines():
-        line = raw_line.strip()
-        if not line or line.startswith("#"):
-            continue
-        type_token = line.split(None, 1)[0]
-        base = type_token.split("[", 1)[0]  # drop "[4]", "[]", "[<=8]"
-        base = base.split("<=", 1)[0]  # drop the bound of "string<=32"
+    found: set[str] = set()
+    for match in FIELD_TYPE_RE.finditer(text):
+        base = match.group(1)
         if base in PRIMITIVE_TYPES:
             continue
-        name = str(parse_interface_name(base, context_package=package))
-        if name not in found:
-            found.append(name)
-    return found
+        found.add(base if "/" in base else f"{package}/{base}")
+    return sorted(found)
 
 
 def ros2msg_schema(
     type_name: str, prefixes: Iterable[os.PathLike[str] | str] | None = None
 ) -> str:
-    """The complete ``ros2msg`` definition of ``type_name``, as rosbag2 stores it in MCAP.
+    """The complete ``ros2msg`` definition of ``type_name``, exactly as rosbag2 stores it in MCAP.
 
     ``type_name``: ``pkg/msg/Type`` (or ``pkg/Type``), or a service/action part such as
     ``hp_msgs/srv/EvaluateBatch_Request``. ``prefixes``: install prefixes to search
@@ -212,34 +228,35 @@ def ros2msg_schema(
     """
     search = ament_prefixes(prefixes)
     root = parse_interface_name(type_name)
-    seen: set[str] = {str(root)}
-    cache: dict[str, str] = {}
+    seen: set[str] = set()  # dependency names as spelled; rosbag2 does not put the root in
+    cache: dict[InterfaceName, str] = {}
 
     def definition(name: InterfaceName) -> str:
-        key = str(name)
-        if key not in cache:
-            cache[key] = read_definition(name, search)
-        return cache[key]
+        if name not in cache:
+            cache[name] = read_definition(name, search)
+        return cache[name]
 
-    def append_dependencies(name: InterfaceName, depth: int, out: list[str]) -> None:
-        if depth > MAX_DEPTH:
+    def append_recursive(name: InterfaceName, depth: int, out: list[str]) -> None:
+        if depth <= 0:
             raise SchemaError(f"type {root}: message types nest deeper than {MAX_DEPTH} levels")
-        for dep in field_type_dependencies(definition(name), name.package):
+        text = definition(name)
+        out.append(text)
+        for dep in field_type_dependencies(text, name.package):
             if dep in seen:
                 continue
             seen.add(dep)
-            dep_name = parse_interface_name(dep)
             out.append(f"\n{DELIMITER}\nMSG: {dep}\n")
-            out.append(definition(dep_name))
-            append_dependencies(dep_name, depth + 1, out)
+            append_recursive(parse_interface_name(dep), depth - 1, out)
 
-    parts = [definition(root)]
-    append_dependencies(root, 1, parts)
+    parts: list[str] = []
+    append_recursive(root, MAX_DEPTH, parts)
     return "".join(parts)
 
 
 def split_ros2msg_schema(schema: str) -> tuple[str, dict[str, str]]:
     """Inverse of :func:`ros2msg_schema`: the root text and ``{dependency name: text}``.
+
+    The names are as the ``MSG:`` lines spell them, in the schema's order.
 
     Raises SchemaError on a malformed schema (a delimiter without a ``MSG:`` line, or a
     dependency given twice).
