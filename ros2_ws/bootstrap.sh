@@ -7,15 +7,18 @@
 #   3. fixup   rewrite the wheels' build-machine paths in <venv>/share/*/cmake/*.cmake
 #   4. build   colcon build --symlink-install of ros2_ws/src (hp_msgs, hp_sim, hp_optimizer,
 #              hp_bag, hp_ros, hp_bringup)
-#   5. env     write ros2_ws/env.sh (source it to get the venv + ROS 2 environment)
+#   5. npm     npm ci in tests/js: Foxglove's libraries, pinned by tests/js/package-lock.json,
+#              for the tests that open bags the way Foxglove does (needs Node.js >= 20, npm)
+#   6. env     write ros2_ws/env.sh (source it to get the venv + ROS 2 environment)
 #
-# Idempotent: steps 2 and 4 are skipped when the stamp of their inputs is unchanged, so a
+# Idempotent: steps 2, 4 and 5 are skipped when the stamp of their inputs is unchanged, so a
 # re-run with nothing changed takes seconds. Logs: ros2_ws/log/bootstrap/. A failing step
 # stops the bootstrap with its name, its log and what to do, and a non-zero exit.
 #
 # Usage: ros2_ws/bootstrap.sh [--force] [--clean] [--quiet]
-#   --force  re-run pip and the build even if the stamps say they are current
-#   --clean  delete .venv, build/, install/ and the stamps first (a from-scratch bootstrap)
+#   --force  re-run pip, the build and npm even if the stamps say they are current
+#   --clean  delete .venv, build/, install/, tests/js/node_modules and the stamps first
+#            (a from-scratch bootstrap)
 #   --quiet  print nothing when everything is already current
 # Environment: HP_TWIN_PYTHON  interpreter for the venv (default: python3 on PATH; must be 3.11)
 set -euo pipefail
@@ -27,6 +30,8 @@ REQUIREMENTS="$WS/requirements.txt"
 LOG_DIR="$WS/log/bootstrap"
 PIP_STAMP="$WS/.bootstrap-stamp-pip"
 BUILD_STAMP="$WS/.bootstrap-stamp-build"
+NPM_STAMP="$WS/.bootstrap-stamp-npm"
+JS_DIR="$REPO/tests/js"
 LOCK_FILE="$WS/.bootstrap-stamp.lock"
 ENV_SCRIPT="$WS/env.sh"
 BASE_PYTHON="${HP_TWIN_PYTHON:-python3}"
@@ -88,6 +93,12 @@ stamp_current() { # stamp_current FILE KEY
     [[ "$FORCE" == 0 && -f "$1" && "$(cat "$1")" == "$2" ]]
 }
 
+# Hash of this script as the pip and build stamps see it: without its npm step (between the
+# '# >>> npm step' and '# <<< npm step' lines), whose edits need no new venv or build.
+bootstrap_key() {
+    sed '/^# >>> npm step/,/^# <<< npm step/d' "$WS/bootstrap.sh" | sha256sum | cut -d' ' -f1
+}
+
 mkdir -p "$LOG_DIR"
 # One bootstrap at a time per workspace (several shells may call hp-twin at once).
 exec 9>"$LOCK_FILE"
@@ -96,8 +107,8 @@ if ! flock -w 1800 9; then
 fi
 
 if [[ "$CLEAN" == 1 ]]; then
-    say "--clean: removing .venv, build, install and stamps"
-    rm -rf "$VENV" "$WS/build" "$WS/install" "$PIP_STAMP" "$BUILD_STAMP" "$ENV_SCRIPT"
+    say "--clean: removing .venv, build, install, tests/js/node_modules and stamps"
+    rm -rf "$VENV" "$WS/build" "$WS/install" "$JS_DIR/node_modules" "$PIP_STAMP" "$BUILD_STAMP" "$NPM_STAMP" "$ENV_SCRIPT"
 fi
 
 t_start=$SECONDS
@@ -122,7 +133,7 @@ assert os.path.isfile(os.path.join(inc, "Python.h")), "no Python.h in " + inc
 fi
 
 # ---------------------------------------------------------------- 2. venv + pip
-pip_key="$(hash_files "$REQUIREMENTS" "$WS/bootstrap.sh")"
+pip_key="$(hash_files "$REQUIREMENTS")-$(bootstrap_key)"
 if venv_ok && stamp_current "$PIP_STAMP" "$pip_key"; then
     :
 else
@@ -183,7 +194,7 @@ mapfile -t build_inputs < <(
 # a file added or removed (a data file that setup.py installs, say) does: hash their names.
 python_tree="$(cd "$REPO" && find "${PYTHON_PACKAGES[@]}" \( -name __pycache__ -o -name '*.egg-info' \) -prune \
     -o -type f ! -name '*.pyc' -print | LC_ALL=C sort | sha256sum | cut -d' ' -f1)"
-build_key="$(hash_files "${build_inputs[@]}" "$WS/bootstrap.sh" "$PIP_STAMP")-$python_tree"
+build_key="$(hash_files "${build_inputs[@]}" "$PIP_STAMP")-$(bootstrap_key)-$python_tree"
 if [[ -f "$WS/install/setup.bash" ]] && stamp_current "$BUILD_STAMP" "$build_key"; then
     :
 else
@@ -214,7 +225,33 @@ else
     say "[build] done in $((SECONDS - t0)) s"
 fi
 
-# ---------------------------------------------------------------- 5. env.sh
+# >>> npm step
+# ---------------------------------------------------------------- 5. npm (tests/js)
+# Foxglove's TypeScript libraries for the tests, exactly as package-lock.json pins them.
+# --prefer-offline: the npm cache is enough once it holds them (no network needed then).
+npm_key="$(hash_files "$JS_DIR/package-lock.json")"
+if [[ -f "$JS_DIR/node_modules/.package-lock.json" ]] && stamp_current "$NPM_STAMP" "$npm_key"; then
+    :
+else
+    did_work=1
+    t0=$SECONDS
+    npm_hint="the test suite decodes bags with Foxglove's libraries under Node.js: install Node.js >= 20 with npm (Debian/Ubuntu: apt-get install nodejs npm, or https://nodejs.org), then re-run $WS/bootstrap.sh."
+    for tool in node npm; do
+        command -v "$tool" >/dev/null 2>&1 || fail "npm" "" "'$tool' is not on PATH; $npm_hint"
+    done
+    node -e 'process.exit(Number(process.versions.node.split(".")[0]) >= 20 ? 0 : 1)' \
+        || fail "npm" "" "node $(node --version) is too old; $npm_hint"
+    say "[npm] npm ci in tests/js (log: $LOG_DIR/npm.log)"
+    rm -f "$NPM_STAMP"
+    run_logged "npm ci" "$LOG_DIR/npm.log" \
+        "read the log: npm needs the registry (network, or ~/.npmrc settings) unless its cache (~/.npm) already holds every package of $JS_DIR/package-lock.json; if package.json and the lock disagree, regenerate the lock with 'npm install' there." \
+        bash -c 'cd "$1" && exec npm ci --prefer-offline --no-audit --no-fund' _ "$JS_DIR"
+    echo "$npm_key" >"$NPM_STAMP"
+    say "[npm] done in $((SECONDS - t0)) s"
+fi
+# <<< npm step
+
+# ---------------------------------------------------------------- 6. env.sh
 env_tmp="$(mktemp "$WS/.env.sh.XXXXXX")"
 cat >"$env_tmp" <<EOF
 # Generated by ros2_ws/bootstrap.sh; do not edit (re-run the bootstrap instead).
