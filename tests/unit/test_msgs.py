@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from msgs_support import filled_message
 
 pytestmark = pytest.mark.ros
 
@@ -28,45 +29,6 @@ DIMENSIONLESS = {
     "population_fitness_max", "population_fitness_std",
     "value", "limit", "margin",  # ConstraintResult: the unit is in its 'unit' field
 }
-
-
-def _message_class(namespaced_type: Any) -> Any:
-    module = importlib.import_module(".".join(namespaced_type.namespaces))
-    return getattr(module, namespaced_type.name)
-
-
-def sample_value(slot_type: Any, salt: int) -> Any:
-    """A value of ``slot_type`` that differs from the field default (salt makes fields differ)."""
-    from rosidl_parser import definition as d
-
-    if isinstance(slot_type, d.BasicType):
-        name = slot_type.typename
-        if name == "boolean":
-            return True
-        if name in ("double", "float", "long double"):
-            return 0.25 + salt  # exactly representable in float32 too
-        if name == "octet":
-            return bytes([salt % 255 + 1])
-        if name in ("char", "wchar"):
-            return chr(ord("a") + salt % 26)
-        return salt % 100 + 1  # every integer type holds 1..100
-    if isinstance(slot_type, d.AbstractGenericString):
-        return f"text-{salt}"
-    if isinstance(slot_type, d.NamespacedType):
-        return filled_message(_message_class(slot_type), salt)
-    if isinstance(slot_type, d.Array):
-        return [sample_value(slot_type.value_type, salt + i) for i in range(slot_type.size)]
-    if isinstance(slot_type, d.AbstractSequence):
-        return [sample_value(slot_type.value_type, salt + i) for i in range(2)]
-    raise TypeError(f"no sample value for slot type {slot_type!r}")
-
-
-def filled_message(cls: Any, salt: int = 1) -> Any:
-    """An instance of ``cls`` with every field set to a non-default value."""
-    msg = cls()
-    for index, (field_name, slot_type) in enumerate(zip(cls.get_fields_and_field_types(), cls.SLOT_TYPES)):
-        setattr(msg, field_name, sample_value(slot_type, salt + 7 * index))
-    return msg
 
 
 def _differs(a: Any, b: Any) -> bool:
