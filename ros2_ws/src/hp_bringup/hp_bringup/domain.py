@@ -62,7 +62,7 @@ class DomainLease:
             handle.close()
             return None
         self.domain_id = domain_id
-        self._handle = handle
+        self._handle: IO[str] | None = handle
         return handle
 
     def release(self) -> None:
