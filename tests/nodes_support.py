@@ -131,6 +131,23 @@ class Processes:
                 pass
 
 
+def marked_processes(variable: str, marker: str) -> list[int]:
+    """PIDs of every process on the machine whose environment holds ``variable=marker``
+    (children and grandchildren inherit it, whatever process group they run in)."""
+    found = []
+    needle = f"{variable}={marker}".encode()
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            env = Path(f"/proc/{entry}/environ").read_bytes()
+        except OSError:
+            continue
+        if needle in env.split(b"\0"):
+            found.append(int(entry))
+    return found
+
+
 def all_alive(*nodes: NodeProcess) -> Callable[[], bool]:
     """A predicate that fails the test as soon as one of ``nodes`` has exited."""
     return lambda: all(n.check_alive() for n in nodes)

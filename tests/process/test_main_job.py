@@ -44,6 +44,52 @@ def test_bag_opens_in_rosbags_and_holds_the_twin_topics(run_folder):
     assert last.sample_index == 3999
 
 
+def test_the_live_run_really_ran_and_the_record_misses_nothing(run_folder):
+    """Every message a publisher reported sending is in the bag, topic by topic, and the
+    live run's 4 s at 1 kHz are there (ride state, Imu, /clock, its scored metrics)."""
+    from hp_bag.accounting import read_summary
+    from hp_bag.reader import BagReader
+
+    with BagReader(run_folder / "bag") as reader:
+        summary = read_summary(reader.custom_data)
+        counts = {t: i.message_count for t, i in reader.topics.items()}
+    for topic in ("/twin/ride_state", "/twin/imu", "/clock"):
+        assert counts[topic] == 4000, topic
+    assert counts["/twin/road"] == 4001 and counts["/twin/run_metrics"] == 1
+    assert counts["/twin/optimizer_progress"] == 4 * 4  # four algorithms, generations 0..3
+    assert set(summary) == set(counts)
+    for topic, account in summary.items():
+        assert account.published == account.recorded == counts[topic], (topic, account)
+        assert account.lost == account.gaps == account.before_subscription == 0, (topic, account)
+    results = json.loads((run_folder / "results.json").read_text())
+    assert results["live_run"]["samples_scored"] == 4000 - 2000  # 4 s, the first 2 s are the warm-up
+    assert results["record"]["/twin/road"]["lost"] == 0
+
+
+def test_every_message_of_the_bag_decodes_with_foxglove(run_folder):
+    """Foxglove's own libraries decode all of it; the values equal rosbags' reading."""
+    from foxglove_support import decode_with_foxglove, dumped_messages, topic_counts, topic_errors
+    from rosbags.highlevel import AnyReader
+
+    report = decode_with_foxglove(run_folder / "bag", ["/twin/optimizer_progress", "/twin/run_metrics"])
+    assert topic_errors(report) == {}
+    counts = topic_counts(report)
+    assert all(ok == total for ok, total in counts.values()), counts
+    assert sum(total for _, total in counts.values()) > 30_000
+    with AnyReader([run_folder / "bag"]) as reader:
+        want = {c.topic: [reader.deserialize(raw, c.msgtype) for _, _, raw in reader.messages(connections=[c])]
+                for c in reader.connections if c.topic in ("/twin/optimizer_progress", "/twin/run_metrics")}
+    dumped = dumped_messages(report)
+    got = {t: dumped[t] for t in want}
+    assert [m["best_fitness"] for m in got["/twin/optimizer_progress"]] == [
+        m.best_fitness for m in want["/twin/optimizer_progress"]]
+    assert [m["generation"] for m in got["/twin/optimizer_progress"]] == [m.generation for m in want["/twin/optimizer_progress"]]
+    live = got["/twin/run_metrics"][0]
+    assert live["objective"] == want["/twin/run_metrics"][0].objective
+    assert live["rms_deflection_m"] == list(want["/twin/run_metrics"][0].rms_deflection_m)
+    assert [c["name"] for c in live["constraints"]] == [c.name for c in want["/twin/run_metrics"][0].constraints]
+
+
 def test_best_fitness_equals_the_one_rescored_from_the_bag(run_folder):
     from hp_ros.telemetry.ride_log import read_ride_signals
     from hp_sim.config import TwinConfig, load_yaml

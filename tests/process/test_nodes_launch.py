@@ -17,6 +17,7 @@ from typing import Any
 
 import pytest
 import yaml
+from nodes_support import marked_processes
 
 from hp_bringup.launch import (
     LaunchConfigError,
@@ -33,19 +34,7 @@ WAIT_S = 60.0
 
 
 def _marked_processes(marker: str) -> list[int]:
-    """PIDs of every process on the machine whose environment holds HP_LAUNCH_TEST=marker."""
-    found = []
-    needle = f"HP_LAUNCH_TEST={marker}".encode()
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            env = Path(f"/proc/{entry}/environ").read_bytes()
-        except OSError:
-            continue
-        if needle in env.split(b"\0"):
-            found.append(int(entry))
-    return found
+    return marked_processes("HP_LAUNCH_TEST", marker)
 
 
 # ------------------------------------------------------------------------------ descriptions

@@ -66,9 +66,10 @@ class DomainLease:
         return handle
 
     def release(self) -> None:
-        if getattr(self, "_handle", None) is not None:
-            fcntl.flock(self._handle, fcntl.LOCK_UN)
-            self._handle.close()
+        handle = getattr(self, "_handle", None)
+        if handle is not None:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            handle.close()
             self._handle = None
 
     def __enter__(self) -> DomainLease:

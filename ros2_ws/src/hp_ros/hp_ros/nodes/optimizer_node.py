@@ -108,7 +108,7 @@ class OptimizerNode(Node):
         self._out = Path(p["output_dir"])
         self._out.mkdir(parents=True, exist_ok=True)
         self.counter = PublishCounter()
-        self._progress_pub = self.counter.create(self, OptimizerProgress, "optimizer_progress", latched_qos(10))
+        self._progress_pub = self.counter.create(self, OptimizerProgress, "optimizer_progress", latched_qos(1000))
         self._diag_pub = self.counter.create(self, DiagnosticArray, "/diagnostics", 10)
         self._discovery = self.create_timer(p["discovery_period_s"], self._discover)
         self.create_timer(0.02, self._tick)

@@ -125,8 +125,8 @@ class SimulatorNode(Node):
 
         c = self.counter = PublishCounter()  # what this node and its worker publish, for the record
         self._state_pub = c.create(self, RideState, "ride_state", stream_qos())
-        self._imu_pub = c.create(self, Imu, "imu", stream_qos(1000))
-        self._clock_pub = c.create(self, Clock, "/clock", 10)
+        self._imu_pub = c.create(self, Imu, "imu", stream_qos())
+        self._clock_pub = c.create(self, Clock, "/clock", stream_qos())  # deep: a busy recorder must not lose it
         self._metrics_pub = c.create(self, RunMetrics, "run_metrics", latched_qos(10))
         self._diag_pub = c.create(self, DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(RoadExcitation, "road", self._on_road, stream_qos())

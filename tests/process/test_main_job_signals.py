@@ -1,0 +1,136 @@
+"""The main job under SIGINT / SIGTERM at each phase, and two main jobs side by side.
+
+A signal stops every node within seconds (none is left behind, whatever process group it
+runs in), the bag is finished with its metadata, and the exit code is 128 + the signal.
+Two jobs on one machine pick different ROS domains and record only their own twin.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+from nodes_support import marked_processes
+
+pytestmark = pytest.mark.ros
+
+TINY = ["--population-size", "6", "--generations", "3", "--duration-s", "4", "--robustness-seeds", "0"]
+#: generations of 10 designs x 4 s: the optimiser phase lasts a few seconds, time to signal it
+LONGER = ["--population-size", "10", "--generations", "40", "--duration-s", "4", "--robustness-seeds", "0"]
+
+
+class Job:
+    """A main job in its own process group, its output collected, its processes marked."""
+
+    def __init__(self, out: Path, args: list[str], env: dict[str, str]) -> None:
+        self.marker = uuid.uuid4().hex
+        self.out = out
+        self.lines: list[str] = []
+        env = dict(env, HP_JOB_TEST=self.marker, PYTHONUNBUFFERED="1")
+        self.p = subprocess.Popen([sys.executable, "-m", "hp_bringup.main_job", "--out", str(out), *args], env=env,
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        self._reader = threading.Thread(target=self._pump, daemon=True)
+        self._reader.start()
+
+    def _pump(self) -> None:
+        assert self.p.stdout is not None
+        for line in self.p.stdout:
+            self.lines.append(line)
+
+    @property
+    def output(self) -> str:
+        return "".join(self.lines)
+
+    def wait_for(self, text: str, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while text not in self.output:
+            if self.p.poll() is not None or time.monotonic() > deadline:
+                pytest.fail(f"the job never printed {text!r} (exit {self.p.poll()}):\n{self.output[-4000:]}")
+            time.sleep(0.05)
+
+    def wait(self, timeout_s: float) -> int:
+        try:
+            return self.p.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"the job did not exit within {timeout_s} s:\n{self.output[-4000:]}")
+        finally:
+            self._reader.join(timeout=5)
+
+    def kill_everything(self) -> None:
+        for pid in marked_processes("HP_JOB_TEST", self.marker):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
+def _env(ros_domain_id: int | None) -> dict[str, str]:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env.pop("ROS_DOMAIN_ID", None)
+    if ros_domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(ros_domain_id)
+    return env
+
+
+@pytest.mark.parametrize("sig, phase, marker, delay_s, args", [
+    (signal.SIGINT, "live run", "live run: ", 1.5, TINY),
+    (signal.SIGTERM, "live run", "live run: ", 1.5, TINY),
+    (signal.SIGINT, "optimiser", "KOA  generation   0", 0.2, LONGER),
+    (signal.SIGTERM, "optimiser", "KOA  generation   0", 0.2, LONGER),
+    (signal.SIGINT, "episodes", "re-running baseline", 0.0, TINY),
+], ids=lambda v: v.name if isinstance(v, signal.Signals) else None)
+def test_a_signal_stops_every_node_finishes_the_bag_and_says_so(sig: signal.Signals, phase: str, marker: str,
+                                                                 delay_s: float, args: list[str], ros_domain_id: int,
+                                                                 tmp_path: Path) -> None:
+    from hp_bag.reader import BagReader
+
+    job = Job(tmp_path / "run", args, _env(ros_domain_id))
+    try:
+        job.wait_for(marker, 120.0)
+        time.sleep(delay_s)
+        assert job.p.poll() is None, f"the job ended before the {phase} phase could be signalled"
+        sent = time.monotonic()
+        job.p.send_signal(sig)
+        code = job.wait(60.0)
+        took = time.monotonic() - sent
+        assert code == 128 + sig, job.output[-4000:]
+        assert f"stopped by {sig.name}" in job.output and "Traceback" not in job.output, job.output[-4000:]
+        assert took < 30.0, f"{took:.1f} s to stop"
+        deadline = time.monotonic() + 5.0
+        while marked_processes("HP_JOB_TEST", job.marker) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert marked_processes("HP_JOB_TEST", job.marker) == [], "a node outlived the job"
+        bag = tmp_path / "run" / "bag"
+        assert (bag / "metadata.yaml").is_file()
+        with BagReader(bag) as reader:  # checks every file in full
+            assert reader.message_count > 0
+    finally:
+        job.kill_everything()
+
+
+def test_two_main_jobs_on_one_machine_keep_to_themselves(tmp_path: Path) -> None:
+    from hp_bag.reader import BagReader
+
+    jobs = [Job(tmp_path / f"run{k}", TINY, _env(None)) for k in (1, 2)]
+    try:
+        codes = [job.wait(400.0) for job in jobs]
+        assert codes == [0, 0], "\n\n".join(job.output[-3000:] for job in jobs)
+        domains = [next(line for line in job.lines if "ROS domain" in line).split("ROS domain ")[1].split()[0]
+                   for job in jobs]
+        assert domains[0] != domains[1]
+        for job in jobs:
+            assert "nothing lost" in job.output
+            with BagReader(job.out / "bag") as reader:
+                counts = {t: i.message_count for t, i in reader.topics.items()}
+            assert counts["/twin/episode/ride_state"] == 2 * 4000 and counts["/twin/ride_state"] == 4000, counts
+            assert counts["/twin/optimizer_progress"] == 4 * 4, counts
+    finally:
+        for job in jobs:
+            job.kill_everything()
