@@ -53,7 +53,10 @@ def _script(name: str) -> str:
 
 
 class Proc:
-    """A child process (hp_bag module or console script) with its output in files."""
+    """A child process (hp_bag module or console script) with its output in files; every one
+    still running when its test ends is killed (:func:`_no_process_outlives_its_test`)."""
+
+    started: list[subprocess.Popen] = []
 
     def __init__(self, ros: Any, tmp: Path, name: str, args: Sequence[str], script: bool = False) -> None:
         env = source_env(ros.env)
@@ -61,6 +64,7 @@ class Proc:
         cmd = [_script(name)] if script else [sys.executable, "-m", f"hp_bag.{name.split('.')[0]}"]
         with self.out.open("w") as o, self.err.open("w") as e:
             self.p = subprocess.Popen([*cmd, *args], stdout=o, stderr=e, env=env, cwd=tmp)
+        Proc.started.append(self.p)
 
     def signal(self, sig: int) -> None:
         self.p.send_signal(sig)
@@ -77,9 +81,16 @@ class Proc:
     def stderr(self) -> str:
         return self.err.read_text()
 
-    def __del__(self) -> None:
-        if getattr(self, "p", None) is not None and self.p.poll() is None:
-            self.p.kill()
+
+
+@pytest.fixture(autouse=True)
+def _no_process_outlives_its_test() -> Any:
+    yield
+    while Proc.started:
+        p = Proc.started.pop()
+        if p.poll() is None:
+            p.kill()
+            p.wait(timeout=10)
 
 
 def reliable(depth: int = 1000, transient: bool = False, best_effort: bool = False) -> Any:
@@ -196,11 +207,15 @@ def test_record_default_topics_raw_and_finish_on_signal(ros: Any, tmp_path: Path
     imu_got = [p for _, _, p in got["/truck/imu"]]
     positions = [imus.index(p) for p in imu_got]
     assert positions == sorted(positions) and len(imu_got) >= 27  # best effort: in order, (almost) all
-    # times: receive time on the system clock; publish time from header.stamp
+    # times: receive time on the system clock; publish time = when the publisher sent it (as
+    # rosbag2 stores it: the DDS source timestamp), not the header stamp
     log_times = [t for t, _, _ in got["/ride_state"]]
     assert t_start <= log_times[0] <= t_end and log_times == sorted(log_times) and log_times[-1] <= time.time_ns()
-    assert [pt for _, pt, _ in got["/ride_state"]] == [k * 1_000_000 for k in range(n_ride)]
-    assert [pt for _, pt, _ in got["/diagnostics"]] == [(100 + k) * 10**9 for k in range(20)]
+    for topic in ("/ride_state", "/diagnostics"):
+        sent_times = [pt for _, pt, _ in got[topic]]
+        assert sent_times == sorted(sent_times) and t_start <= sent_times[0], topic
+        assert all(pt <= lt for lt, pt, _ in got[topic]), topic  # sent before received
+    assert [pt for _, pt, _ in got["/diagnostics"]] != [(100 + k) * 10**9 for k in range(20)]  # not the stamps
 
     expected = {"/ride_state": ("hp_msgs/msg/RideState", rides[:n_ride]), "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", diags),
                 "/truck/imu": ("sensor_msgs/msg/Imu", imu_got)}
@@ -363,7 +378,7 @@ def test_record_replay_record_again(ros: Any, tmp_path: Path) -> None:
     errors: list[float] = []
     for topic in sent:
         assert [p for _, _, p in b[topic]] == sent[topic]  # same bytes, same per-topic order
-        assert [pt for _, pt, _ in b[topic]] == [pt for _, pt, _ in a[topic]]  # header stamps
+        assert all(pb > pa for (_, pa, _), (_, pb, _) in zip(a[topic], b[topic]))  # sent again, later
         errors.extend(abs((tb - start_b) - (ta - start_a)) for (ta, _, _), (tb, _, _) in zip(a[topic], b[topic]))
     errors_ms = np.array(errors) / 1e6
     # Log times are receive times: a sample that DDS has to resend arrives (with the few
@@ -432,12 +447,14 @@ def test_scoring_a_recorded_run_and_replaying_its_road(ros: Any, tmp_path: Path)
 
     # the road, replayed from the log and recorded again, is the original road to the bit,
     # so it drives the simulator exactly as the original did
-    rec2 = Proc(ros, tmp_path, "recorder.again", ["-o", "again", "--topics", "/road"])
-    player = Proc(ros, tmp_path, "player", [str(tmp_path / "run"), "--topics", "/road", "--fast", "--wait-for-subscribers", "1"])
+    # (renamed on the way with the README's form of --remap: FROM:=TO, a separate argument)
+    rec2 = Proc(ros, tmp_path, "recorder.again", ["-o", "again", "--topics", "/road_again"])
+    player = Proc(ros, tmp_path, "player", [str(tmp_path / "run"), "--topics", "/road", "--remap", "/road:=/road_again",
+                                            "--fast", "--wait-for-subscribers", "1"])
     assert player.wait(60) == 0, player.stderr
     rec2.signal(signal.SIGINT)
     assert rec2.wait() == 0, rec2.stderr
-    replayed = read_road_profile(tmp_path / "again")
+    replayed = read_road_profile(tmp_path / "again", "/road_again")
     assert np.array_equal(replayed.elevation_m, road.elevation_m) and np.array_equal(replayed.time_s, road.time_s)
     again = simulate([design], replayed.elevation_m, cfg.vehicle, cfg.strut, cfg.run, full=True)
     assert np.array_equal(again.data[0], sig.data[0])

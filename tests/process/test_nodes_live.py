@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import time
 from typing import Any
 
@@ -531,5 +532,40 @@ def test_the_road_node_relays_a_replayed_road_topic_in_order(ros: Any, ros_domai
         pub.publish(samples[3])  # out of order: relayed, and reported
         ros.spin_until(lambda: alive() and len(got) > len(samples) and "arrived, expected 500" in relay.output,
                        WAIT_S, "the relay to report the reordered sample")
+    finally:
+        procs.close()
+
+
+def test_sigint_during_an_episode_aborts_it_and_the_client_gets_the_reason(ros: Any, ros_domain_id: int) -> None:
+    """The shutdown lets the running episode answer: aborted, "simulator shutting down",
+    then the process exits 0 without a traceback."""
+    from action_msgs.msg import GoalStatus
+
+    from hp_msgs.action import RunEpisode
+    from hp_msgs.msg import SuspensionParams
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    procs = Processes(env)
+    try:
+        sim = procs.start("hp_ros", "simulator", "-r", "__ns:=/stop", "-p", "episode_chunk_s:=0.05",
+                          "-p", "publish_clock:=false")
+        node = ros.node("stop_test")
+        clients = _clients(ros, node, "/stop")
+        alive = all_alive(sim)
+        ros.spin_until(lambda: alive() and clients["episode"].server_is_ready(), WAIT_S, "run_episode")
+        goal = RunEpisode.Goal()
+        goal.params, goal.settings = SuspensionParams(), _settings(duration_s=600.0)  # ten minutes: far from done
+        feedback: list[Any] = []
+        handle = ros.wait_future(clients["episode"].send_goal_async(goal, feedback_callback=feedback.append),
+                                 WAIT_S, "goal acceptance")
+        assert handle.accepted
+        ros.spin_until(lambda: len(feedback) >= 2, WAIT_S, "episode feedback")
+        result_future = handle.get_result_async()
+        sim.process.send_signal(signal.SIGINT)
+        answer = ros.wait_future(result_future, WAIT_S, "the aborted episode's result")
+        assert answer.status == GoalStatus.STATUS_ABORTED
+        assert not answer.result.success and answer.result.reason.startswith("simulator shutting down after ")
+        assert sim.stop(timeout_s=WAIT_S) == 0
+        assert "Traceback" not in sim.output and "ERROR" not in sim.output, sim.output
     finally:
         procs.close()

@@ -3,7 +3,6 @@
 * :func:`header_stamp_ns` reads ``header.stamp`` of a message whose first field is a
   ``std_msgs/Header`` straight from its bytes (the recorder and the optimiser's episode
   recorder use it on raw subscriptions);
-* :func:`starts_with_header` tells from a ``ros2msg`` schema whether that is so;
 * :func:`fixed_layout` / :func:`decode_fixed` decode many messages of a "Header, then
   fixed-size primitives and fixed arrays" type into numpy columns at once (the fast path of
   the ride-log readers; anything else goes through the generic ``mcap_ros2`` decoder).
@@ -22,22 +21,10 @@ import numpy as np
 
 from .schema import DELIMITER
 
-__all__ = ["HEADER_TYPES", "header_stamp_ns", "starts_with_header", "fixed_layout", "decode_fixed"]
+__all__ = ["HEADER_TYPES", "header_stamp_ns", "fixed_layout", "decode_fixed"]
 
 #: How a std_msgs/Header field may be spelled in a .msg file.
 HEADER_TYPES = frozenset({"std_msgs/Header", "std_msgs/msg/Header"})
-
-
-def starts_with_header(schema_text: str) -> bool:
-    """True when a ``ros2msg`` definition's first field is a ``std_msgs/Header``."""
-    for raw in schema_text.splitlines():
-        line = raw.split("#", 1)[0].strip()
-        if not line:
-            continue
-        if line.startswith("=" * 10):
-            return False
-        return line.split()[0] in HEADER_TYPES
-    return False
 
 
 def header_stamp_ns(data: bytes) -> int | None:

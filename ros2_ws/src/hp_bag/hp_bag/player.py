@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .messages import message_class
-from .process import ros_process
+from .process import ros_process, split_ros_args
 from .qos import QosProfile
 from .reader import BagError, BagReader
 
@@ -223,9 +223,7 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args_in = list(sys.argv if argv is None else ["hp-play", *argv])
     try:
-        from rclpy.utilities import remove_ros_args
-
-        args = _parser().parse_args(remove_ros_args(args_in)[1:])
+        args = _parser().parse_args(split_ros_args(args_in)[0][1:])
         options = PlayOptions(
             rate=args.rate, fast=args.fast, topics=tuple(args.topics), remap=parse_remaps(args.remap),
             start_offset_s=args.start_offset_s, loop=args.loop, clock=args.clock,

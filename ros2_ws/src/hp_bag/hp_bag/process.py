@@ -18,7 +18,30 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
-__all__ = ["Stop", "ros_process"]
+__all__ = ["Stop", "split_ros_args", "ros_process"]
+
+
+def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """(the program's own arguments, the ROS arguments) of a command line.
+
+    The ROS arguments are every ``--ros-args ... [--]`` section (what ``ros2 run`` passes on);
+    everything else is the program's, ``FROM:=TO`` tokens included (rclpy would otherwise
+    take those for legacy remapping rules)."""
+    ours: list[str] = []
+    ros: list[str] = []
+    inside = False
+    for token in argv:
+        if token == "--ros-args":
+            inside = True
+            ros.append(token)
+        elif inside and token == "--":
+            inside = False
+            ros.append(token)
+        elif inside:
+            ros.append(token)
+        else:
+            ours.append(token)
+    return ours, ros
 
 
 class Stop(threading.Event):
@@ -33,7 +56,7 @@ class Stop(threading.Event):
 
 @contextmanager
 def ros_process(argv: Sequence[str], node_name: str) -> Iterator[tuple[Any, Stop]]:
-    """rclpy initialised with ``argv`` (its ``--ros-args``), one node, signal handling."""
+    """rclpy initialised with the ``--ros-args`` of ``argv``, one node, signal handling."""
     import rclpy
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
@@ -44,7 +67,8 @@ def ros_process(argv: Sequence[str], node_name: str) -> Iterator[tuple[Any, Stop
         stop.set_because(signal.Signals(signum).name)
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    rclpy.init(args=list(argv), signal_handler_options=SignalHandlerOptions.NO)
+    ours, ros = split_ros_args(argv)
+    rclpy.init(args=[*ours[:1], *ros], signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         node = Node(node_name)

@@ -42,9 +42,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .accounting import CUSTOM_DATA_KEY, PUBLISHED_SUFFIX, Accounting
+from .accounting import CUSTOM_DATA_KEY, Accounting
 from .messages import message_class
-from .process import ros_process
+from .process import ros_process, split_ros_args
 from .qos import QosProfile, adapt_to_offers
 from .schema import SchemaError, ros2msg_schema
 from .writer import BagWriter
@@ -169,11 +169,16 @@ class Recorder:
         self._log = self.log or (lambda text: self.node.get_logger().info(text))
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.clock import Clock, ClockType
+        from rclpy.qos import DurabilityPolicy, QoSProfile
 
         self.accounting = Accounting()
         self._diagnostics_class = DiagnosticArray
-        self._status_pub = self.node.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self._status_sent = 0
+        self._own_prefix = f"{self.node.get_fully_qualified_name()}: "
+        self._own_name = (self.node.get_name(), self.node.get_namespace())
+        # transient local (depth 1): a late subscriber gets the last report; and the offer does
+        # not downgrade the QoS this recorder adapts to on /diagnostics
+        self._status_pub = self.node.create_publisher(
+            DiagnosticArray, "/diagnostics", QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         # steady clock: with use_sim_time the node clock stands still until /clock arrives
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = self.node.create_timer(self.discovery_period_s, self._tick, clock=steady)
@@ -205,7 +210,8 @@ class Recorder:
             type_name = types[0]
             if not self.selection.wants(topic, type_name):
                 continue
-            offers = [_qos_from_rclpy(i.qos_profile) for i in self.node.get_publishers_info_by_topic(topic)]
+            offers = [_qos_from_rclpy(i.qos_profile) for i in self.node.get_publishers_info_by_topic(topic)
+                      if (i.node_name, i.node_namespace) != self._own_name]  # not this recorder's own status
             if not offers:
                 continue  # wait for a publisher: its QoS decides ours
             self._subscribe(topic, type_name, offers)
@@ -239,7 +245,10 @@ class Recorder:
         see = self.accounting.sequences.see
         reports = self._read_reports if rec.type_name == DIAGNOSTICS_TYPE else None
 
-        def store(data: bytes, info: Any, sim: bool) -> None:
+        def store(data: bytes, info: Any, sim: bool) -> int:
+            """Write one message; 1 when written, 0 when skipped."""
+            if reports is not None and not reports(data):
+                return 0  # this recorder's own status: reported live, not recorded
             # receive time = when the recorder takes the message, in the node's clock, kept
             # non-decreasing so that log-time order is arrival order (DDS's own reception
             # stamps are not: a resent sample is delivered in order but stamped late)
@@ -252,15 +261,14 @@ class Recorder:
             seq, gid = info.get("publication_sequence_number"), info.get("publisher_gid")
             if seq is not None and gid:
                 see(topic, bytes(gid["data"]), int(seq))
-            if reports is not None:
-                reports(data)
+            return 1
 
         def on_message(data: bytes, info: Any) -> None:
             # Take what else is waiting without a trip through the executor (a wake-up there
             # costs more than several messages), and linger briefly while messages keep
             # coming; return within LINGER_MAX_S so timers and /clock get their turn.
             sim = clock.ros_time_is_active
-            store(data, info, sim)
+            written = store(data, info, sim)
             n = 1
             sub = rec.subscription
             take = sub.handle.take_message
@@ -282,23 +290,27 @@ class Recorder:
                         time.sleep(LINGER_POLL_S)
                         continue
                     idle_since = None
-                    store(taken[0], taken[1], sim)
+                    written += store(taken[0], taken[1], sim)
                     n += 1
-            rec.count += n
+            rec.count += written
 
         return on_message
 
-    def _read_reports(self, data: bytes) -> None:
-        """Publishers' count reports in a /diagnostics message (low rate: deserialised)."""
+    def _read_reports(self, data: bytes) -> bool:
+        """Publishers' count reports in a /diagnostics message (low rate: deserialised);
+        False for this recorder's own status, which is not recorded."""
         from rclpy.serialization import deserialize_message
 
         try:
             array = deserialize_message(data, self._diagnostics_class)
         except Exception:  # a malformed message from outside: recorded as it came, not read
-            return
+            return True
+        if array.status and all(s.name.startswith(self._own_prefix) for s in array.status):
+            return False
         for status in array.status:
             if Accounting.is_report(status.name):
                 self.accounting.report(status.name, ((kv.key, kv.value) for kv in status.values))
+        return True
 
     def summary(self) -> dict[str, Any]:
         """The accounting of every topic so far (see :mod:`hp_bag.accounting`)."""
@@ -317,13 +329,9 @@ class Recorder:
             f"{sum(self.counts.values())} messages on {len(summary)} topics; none outstanding")
         recorded.values = [KeyValue(key=f"{t}:{k}", value=str(v)) for t, a in summary.items()
                            for k, v in a.to_dict().items() if k in ("recorded", "published", "lost")]
-        self._status_sent += 1
-        published = DiagnosticStatus(name=f"{name}{PUBLISHED_SUFFIX}", level=DiagnosticStatus.OK, hardware_id="hp_bag",
-                                     message="this recorder's own status messages",
-                                     values=[KeyValue(key="/diagnostics", value=str(self._status_sent))])
         array = self._diagnostics_class()
         array.header.stamp = self._clock.now().to_msg()
-        array.status = [recorded, published]
+        array.status = [recorded]
         self._status_pub.publish(array)
 
     def outstanding(self) -> dict[str, int]:
@@ -423,10 +431,8 @@ def metadata_records(files: Sequence[str], entries: Sequence[str]) -> dict[str, 
 
 def main(argv: Sequence[str] | None = None) -> int:
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.utilities import remove_ros_args
-
     args_in = list(sys.argv if argv is None else ["hp-record", *argv])
-    args = _parser().parse_args(remove_ros_args(args_in)[1:])
+    args = _parser().parse_args(split_ros_args(args_in)[0][1:])
     output = Path(args.output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
     try:
         metadata = metadata_records(args.metadata, args.meta)

@@ -77,8 +77,8 @@ PARAMETERS = (
     ParameterSpec.local("min_simulators", 1, "Simulators to wait for before the first evaluation", "", 1, 1000),
     ParameterSpec.local("wait_for_subscribers", 0, "Start once optimizer_progress and /diagnostics have this many "
                         "subscribers (e.g. a recorder, so that it holds the whole run)", "", 0, 100, read_only=True),
-    ParameterSpec.local("wait_for_simulators_s", 0.0, "Give up when no simulator is found for this long (0 = forever)",
-                        "s", 0.0, 1.0e6),
+    ParameterSpec.local("wait_for_simulators_s", 0.0, "Give up when no simulator (or too few subscribers) for this long "
+                        "(0 = forever)", "s", 0.0, 1.0e6),
     ParameterSpec.local("request_timeout_s", 120.0, "A simulator silent this long on a request counts as lost", "s",
                         0.1, 1.0e6),
     ParameterSpec.local("discovery_period_s", 0.5, "Period of the search for simulators", "s", 0.05, 60.0),
@@ -175,8 +175,12 @@ class OptimizerNode(Node):
         elif 0 < self._p["wait_for_simulators_s"] < now - self._no_sim_since:
             return self._abort(f"no simulator offering {SERVICE_TYPE} for {self._p['wait_for_simulators_s']:g} s")
         ready = self._ready()
-        if run.phase == "waiting" and len(ready) >= self._p["min_simulators"] and self._listened():
-            run.start(now)
+        if run.phase == "waiting" and len(ready) >= self._p["min_simulators"]:
+            if self._listened():
+                run.start(now)
+            elif 0 < self._p["wait_for_simulators_s"] < now - self._started:
+                return self._abort(f"fewer than {self._p['wait_for_subscribers']} subscribers on optimizer_progress "
+                                   f"and /diagnostics after {self._p['wait_for_simulators_s']:g} s")
         for name in run.overdue(now, self._p["request_timeout_s"]):
             self._quarantine[name] = now + 3.0 * self._p["request_timeout_s"]  # not used again for a while
             if name in self._evaluators:
