@@ -7,8 +7,9 @@
 #   "rms_wheel_dynamic_load"  pooled RMS wheel dynamic load         <= static load / 3    [N]
 #   "max_abs_roll"            max |roll| over the run               <= 6 deg (0.1047 rad) [rad]
 #   "max_abs_pitch"           max |pitch| over the run              <= 3 deg (0.0524 rad) [rad]
-#   "precharge_front", "precharge_rear"
-#                             charge pressure < static gas pressure (not topped out)    [Pa]
+#   "precharge_fl", "precharge_fr", "precharge_rl", "precharge_rr"
+#                             each strut's charge pressure < its static gas pressure
+#                             (not topped out)                                          [Pa]
 string name
 
 # SI unit symbol of value, limit and margin: "m", "N", "rad" or "Pa".

@@ -2,7 +2,10 @@
 
 Variables (SI, paper Table 2 box): front and rear precharge pressure p_a (Pa), gas
 volume V_a (m^3) and orifice diameter D_d (m), in the order of
-:data:`hp_sim.config.SuspensionDesign.VECTOR_NAMES`.  The fitness of a design is
+:data:`hp_sim.config.SuspensionDesign.VECTOR_NAMES`: the axle form, which the physics maps
+onto the four struts axle-symmetrically (front -> FL and FR, rear -> RL and RR,
+:meth:`hp_sim.config.SuspensionDesign.corners`), so a candidate scores exactly as its
+twelve-variable per-corner equivalent would.  The fitness of a design is
 :func:`hp_sim.scoring.fitness` (eq. 19 when feasible, a ranked infeasible encoding
 otherwise); this module only fixes the problem: the box, the baseline and the one road.
 
@@ -16,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from hp_sim.config import TABLE2_BOUNDS, SuspensionDesign, TwinConfig
+from hp_sim.config import CORNER_KEYS, TABLE2_BOUNDS, CornerDesign, SuspensionDesign, TwinConfig
 from hp_sim.metrics import RideMetrics, evaluate_designs
 from hp_sim.road import RoadProfile, iso8608_road
 from hp_sim.scoring import Assessment, evaluate_batch
@@ -70,7 +73,7 @@ class SuspensionProblem:
         return evaluate_batch(X, self.road, self.config, self.baseline_metrics)
 
     def evaluate(self, X) -> np.ndarray:
-        """Fitness (n,) of designs X (n, 6), SI."""
+        """Fitness (n,) of designs X (n, 6), SI (per-corner (n, 12) rows are scored too)."""
         return self.assess(X).fitness
 
     def describe(self, x) -> dict:
@@ -83,15 +86,28 @@ class SuspensionProblem:
 
 
 def describe_design(x) -> dict:
-    """Flat presentation of a design vector: MPa, L, mm and p_a V_a (J) per axle."""
-    d = SuspensionDesign.from_vector(np.asarray(x, dtype=float).ravel())
+    """Flat presentation of a design: MPa, L, mm and p_a V_a (J) per strut set.
+
+    ``x``: a design object or vector of either form (6 values per axle, 12 per corner).  An
+    axle-symmetric design (every axle form) is described per axle (``front_...``,
+    ``rear_...``, the study's form); any other per corner (``fl_...`` ... ``rr_...``).
+    """
+    if isinstance(x, SuspensionDesign):
+        d: SuspensionDesign | CornerDesign = x
+    elif isinstance(x, CornerDesign):
+        d = x
+    else:
+        v = np.asarray(x, dtype=float).ravel()
+        d = CornerDesign.from_vector(v) if v.size == len(CornerDesign.VECTOR_NAMES) else SuspensionDesign.from_vector(v)
+    if isinstance(d, CornerDesign) and d.axle_symmetric():
+        d = d.axles()
+    parts = zip(("front", "rear"), (d.front, d.rear)) if isinstance(d, SuspensionDesign) else zip(CORNER_KEYS, d.struts)
     out = {}
-    for axle in ("front", "rear"):
-        s = getattr(d, axle)
-        out[f"{axle}_charge_pressure_mpa"] = s.charge_pressure_pa / 1e6
-        out[f"{axle}_gas_volume_l"] = s.gas_volume_m3 * 1e3
-        out[f"{axle}_orifice_diameter_mm"] = s.orifice_diameter_m * 1e3
-        out[f"{axle}_pa_va_product_j"] = s.charge_pressure_pa * s.gas_volume_m3
+    for part, s in parts:
+        out[f"{part}_charge_pressure_mpa"] = s.charge_pressure_pa / 1e6
+        out[f"{part}_gas_volume_l"] = s.gas_volume_m3 * 1e3
+        out[f"{part}_orifice_diameter_mm"] = s.orifice_diameter_m * 1e3
+        out[f"{part}_pa_va_product_j"] = s.charge_pressure_pa * s.gas_volume_m3
     return out
 
 

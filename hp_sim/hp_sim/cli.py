@@ -4,9 +4,14 @@ Examples::
 
     hp-sim-run                                   # baseline design, paper preset, class C, seed 0
     hp-sim-run --front-pa-mpa 7 --front-va-l 2.85 --front-dd-mm 3 --json out.json
+    hp-sim-run --rl-pa-mpa 3.25                  # one strut (rear left) with a lower precharge
     hp-sim-run --config twin.yaml --road-csv road.csv
 
-The design flags are in MPa, L and mm (presentation units); everything inside is SI.
+The design flags are in MPa, L and mm (presentation units); everything inside is SI.  An
+axle flag (``--front-...``, ``--rear-...``) sets both struts of its axle (front -> FL and
+FR, rear -> RL and RR); a corner flag (``--fl-...``, ``--fr-...``, ``--rl-...``,
+``--rr-...``) then sets one strut, so ``--front-pa-mpa 7 --fl-pa-mpa 6`` gives FL 6 and
+FR 7 MPa.  Flags change the design of ``--config`` (default: the baseline on every strut).
 """
 
 from __future__ import annotations
@@ -18,12 +23,19 @@ import sys
 from pathlib import Path
 
 from .config import (
+    AXLE_CORNERS,
+    AXLES,
+    CORNER_KEYS,
+    CORNERS,
     VEHICLE_PRESETS,
+    AnyDesign,
     ConfigError,
+    CornerDesign,
     RunConfig,
     SuspensionDesign,
     TwinConfig,
     VehicleParams,
+    as_corner_design,
     load_yaml,
     strut_design,
 )
@@ -38,15 +50,16 @@ def road_for(config: TwinConfig, csv_path: str | Path | None = None) -> RoadProf
     return iso8608_road(config.road, config.vehicle, config.run)
 
 
-def run_design(config: TwinConfig, road: RoadProfile, baseline: SuspensionDesign | None = None) -> dict:
-    """Metrics of ``config.design`` on ``road`` and its eq. 19 objective against ``baseline``."""
+def run_design(config: TwinConfig, road: RoadProfile, baseline: AnyDesign | None = None) -> dict:
+    """Metrics of ``config.design`` on ``road`` and its eq. 19 objective against ``baseline``
+    (default: the baseline design on every strut); both designs are reported per corner."""
     base = baseline or SuspensionDesign()
     m = evaluate_designs([config.design, base], road.elevation_m, config.vehicle, config.strut, config.run)
     j = objective(m.select([0]), m.select([1]))[0]
     row = m.row(0)
     return {
         "design": config.design.to_dict(),
-        "baseline": base.to_dict(),
+        "baseline": as_corner_design(base).to_dict(),
         "metrics": row,
         "objective": float(j),
         "comfort": comfort_reading(row["accel_cg_wk_rms_m_s2"]),
@@ -57,10 +70,14 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="hp-sim-run", description=__doc__.split("\n\n")[0])
     ap.add_argument("--config", help="TwinConfig YAML (vehicle, strut, design, road, run)")
     ap.add_argument("--preset", choices=VEHICLE_PRESETS, help="vehicle preset (default: paper)")
-    for axle in ("front", "rear"):
-        ap.add_argument(f"--{axle}-pa-mpa", type=float, help=f"{axle} precharge pressure, MPa")
-        ap.add_argument(f"--{axle}-va-l", type=float, help=f"{axle} precharge gas volume, L")
-        ap.add_argument(f"--{axle}-dd-mm", type=float, help=f"{axle} orifice diameter, mm")
+    for axle in AXLES:
+        ap.add_argument(f"--{axle}-pa-mpa", type=float, help=f"{axle} precharge pressure (both struts of the axle), MPa")
+        ap.add_argument(f"--{axle}-va-l", type=float, help=f"{axle} precharge gas volume (both struts), L")
+        ap.add_argument(f"--{axle}-dd-mm", type=float, help=f"{axle} orifice diameter (both struts), mm")
+    for key, corner in zip(CORNER_KEYS, CORNERS):
+        ap.add_argument(f"--{key}-pa-mpa", type=float, help=f"{corner} strut precharge pressure (after the axle flags), MPa")
+        ap.add_argument(f"--{key}-va-l", type=float, help=f"{corner} strut precharge gas volume, L")
+        ap.add_argument(f"--{key}-dd-mm", type=float, help=f"{corner} strut orifice diameter, mm")
     ap.add_argument("--road-class", help="ISO 8608 class A..H")
     ap.add_argument("--road-seed", type=int, help="seed of the road realisation")
     ap.add_argument("--seed", type=int, dest="road_seed", help=argparse.SUPPRESS)  # deprecated name of --road-seed
@@ -76,21 +93,26 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+#: Design flag suffix, the StrutDesign field it sets and the factor to SI.
+_FLAGS = (("pa_mpa", "charge_pressure_pa", 1e6), ("va_l", "gas_volume_m3", 1e-3), ("dd_mm", "orifice_diameter_m", 1e-3))
+
+
 def config_from_args(args: argparse.Namespace) -> TwinConfig:
     cfg = load_yaml(args.config) if args.config else TwinConfig()
     if args.preset:
         cfg = dataclasses.replace(cfg, vehicle=VehicleParams.preset(args.preset))
-    design = cfg.design
-    for axle in ("front", "rear"):
-        strut = getattr(design, axle)
+    struts = list(cfg.design.struts)
+    # the axle flags first (each sets both corners of its axle), then the corner flags
+    for part, corners in [*((axle, AXLE_CORNERS[axle]) for axle in AXLES), *((key, (c,)) for c, key in enumerate(CORNER_KEYS))]:
         changes = {}
-        for flag, field, scale in (("pa_mpa", "charge_pressure_pa", 1e6), ("va_l", "gas_volume_m3", 1e-3),
-                                   ("dd_mm", "orifice_diameter_m", 1e-3)):
-            val = getattr(args, f"{axle}_{flag}")
+        for flag, field, scale in _FLAGS:
+            val = getattr(args, f"{part}_{flag}")
             if val is not None:
                 changes[field] = val * scale
-        values = {**strut.to_dict(), **changes}
-        design = dataclasses.replace(design, **{axle: strut_design(axle, **values)})
+        if changes:
+            for c in corners:
+                struts[c] = strut_design(part, **{**struts[c].to_dict(), **changes})
+    design = CornerDesign(*struts)
     if args.enforce_table2:
         design.check_table2()
     road_changes = {k: v for k, v in (("road_class", args.road_class), ("road_seed", args.road_seed),

@@ -28,6 +28,8 @@ import yaml
 
 #: Corner order used everywhere (index 0..3).
 CORNERS = ("FL", "FR", "RL", "RR")
+#: The corners as design sections, vector names and flags (``rl.charge_pressure_pa``).
+CORNER_KEYS = ("fl", "fr", "rl", "rr")
 #: The axles, and the corners of each (the paper's design gives one strut set per axle).
 AXLES = ("front", "rear")
 AXLE_CORNERS = {"front": (0, 1), "rear": (2, 3)}
@@ -355,17 +357,30 @@ def design_bounds(table2: bool) -> dict[str, tuple[float, float]]:
     return {name: (field_quantity(StrutDesign, name).lo, field_quantity(StrutDesign, name).hi) for name in STRUT_FIELDS}
 
 
-def strut_design(axle: str, charge_pressure_pa: Any, gas_volume_m3: Any, orifice_diameter_m: Any) -> StrutDesign:
-    """StrutDesign whose validation errors name the axle (``front.gas_volume_m3``)."""
+def strut_design(part: str, charge_pressure_pa: Any, gas_volume_m3: Any, orifice_diameter_m: Any) -> StrutDesign:
+    """StrutDesign whose validation errors name the axle or corner ``part``
+    (``front.gas_volume_m3``, ``rl.charge_pressure_pa``)."""
     try:
         return StrutDesign(charge_pressure_pa, gas_volume_m3, orifice_diameter_m)
     except ConfigError as err:
-        raise ConfigError(f"{axle}.{err.field}", err.value, err.allowed) from None
+        raise ConfigError(f"{part}.{err.field}", err.value, err.allowed) from None
+
+
+def _vector_values(x: Any, names: tuple[str, ...], what: str) -> list[Any]:
+    vals = list(x)
+    if len(vals) != len(names):
+        raise ConfigError(f"{what} vector", vals, f"{len(names)} values " + ", ".join(names))
+    return vals
 
 
 @dataclass(frozen=True)
 class SuspensionDesign(_Config):
-    """Front and rear strut designs (the six optimisation variables)."""
+    """Front and rear strut designs: the axle form, the paper's six optimisation variables.
+
+    The physics runs per corner; :meth:`corners` is the one mapping onto the four struts
+    (front -> FL and FR, rear -> RL and RR).  Everything that accepts a design accepts
+    this form or :class:`CornerDesign`.
+    """
 
     SECTIONS: ClassVar[dict[str, type]] = {"front": StrutDesign, "rear": StrutDesign}
 
@@ -380,14 +395,94 @@ class SuspensionDesign(_Config):
 
     @staticmethod
     def from_vector(x: Any) -> SuspensionDesign:
-        vals = list(x)
-        if len(vals) != len(SuspensionDesign.VECTOR_NAMES):
-            raise ConfigError("design vector", vals, "6 values " + ", ".join(SuspensionDesign.VECTOR_NAMES))
+        vals = _vector_values(x, SuspensionDesign.VECTOR_NAMES, "design")
         return SuspensionDesign(strut_design("front", *vals[:3]), strut_design("rear", *vals[3:]))
+
+    def corners(self) -> CornerDesign:
+        """The per-corner design: the front set on FL and FR, the rear set on RL and RR."""
+        return CornerDesign(self.front, self.front, self.rear, self.rear)
 
     def check_table2(self) -> None:
         self.front.check_table2("front.")
         self.rear.check_table2("rear.")
+
+
+@dataclass(frozen=True)
+class CornerDesign(_Config):
+    """One strut design per corner, FL, FR, RL, RR (twelve variables): what a real truck
+    has, where one strut can leak while the other three are fine.
+
+    :meth:`SuspensionDesign.corners` maps the paper's axle form onto it; ``from_dict`` reads
+    either a per-corner mapping (``{fl: ..., fr: ..., rl: ..., rr: ...}``, a missing corner
+    takes the default strut) or an axle-form one (``{front: ..., rear: ...}``, the files of
+    earlier releases).  Errors name the corner (``rl.charge_pressure_pa``).
+    """
+
+    SECTIONS: ClassVar[dict[str, type]] = {key: StrutDesign for key in CORNER_KEYS}
+
+    fl: StrutDesign = field(default_factory=StrutDesign)
+    fr: StrutDesign = field(default_factory=StrutDesign)
+    rl: StrutDesign = field(default_factory=StrutDesign)
+    rr: StrutDesign = field(default_factory=StrutDesign)
+
+    #: Order of :meth:`to_vector`: corner by corner (FL, FR, RL, RR), STRUT_FIELDS within.
+    VECTOR_NAMES: ClassVar[tuple[str, ...]] = tuple(f"{key}.{name}" for key in CORNER_KEYS for name in STRUT_FIELDS)
+
+    @property
+    def struts(self) -> tuple[StrutDesign, StrutDesign, StrutDesign, StrutDesign]:
+        """The four strut designs in corner order."""
+        return (self.fl, self.fr, self.rl, self.rr)
+
+    def to_vector(self) -> tuple[float, ...]:
+        return tuple(float(getattr(strut, name)) for strut in self.struts for name in STRUT_FIELDS)
+
+    @staticmethod
+    def from_vector(x: Any) -> CornerDesign:
+        vals = _vector_values(x, CornerDesign.VECTOR_NAMES, "corner design")
+        return CornerDesign(*(strut_design(key, *vals[3 * i : 3 * i + 3]) for i, key in enumerate(CORNER_KEYS)))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], prefix: str = "") -> CornerDesign:
+        if isinstance(data, Mapping) and data and set(map(str, data)) <= set(AXLES):
+            return SuspensionDesign.from_dict(data, prefix).corners()
+        if isinstance(data, Mapping) and set(map(str, data)) & set(AXLES):
+            key = next(k for k in data if str(k) in AXLES)
+            raise ConfigError(f"{prefix}{key}", data[key], "either the corners " + ", ".join(CORNER_KEYS) +
+                              " or the axles " + ", ".join(AXLES) + ", not both")
+        return super().from_dict(data, prefix)
+
+    def axle_symmetric(self) -> bool:
+        """True when FL equals FR and RL equals RR (an axle-form design)."""
+        return self.fl == self.fr and self.rl == self.rr
+
+    def axles(self) -> SuspensionDesign:
+        """The axle form of an axle-symmetric design; ConfigError naming the first corner
+        variable that differs from its axle partner otherwise."""
+        for first, second in ((0, 1), (2, 3)):
+            a, b = self.struts[first], self.struts[second]
+            for name in STRUT_FIELDS:
+                if getattr(a, name) != getattr(b, name):
+                    raise ConfigError(f"{CORNER_KEYS[second]}.{name}", getattr(b, name),
+                                      f"equal to {CORNER_KEYS[first]}.{name} = {getattr(a, name)!r} "
+                                      "(an axle-form design has one strut set per axle)")
+        return SuspensionDesign(self.fl, self.rl)
+
+    def check_table2(self) -> None:
+        for key, strut in zip(CORNER_KEYS, self.struts):
+            strut.check_table2(key + ".")
+
+
+#: A design in either form; every physics function accepts both.
+AnyDesign = SuspensionDesign | CornerDesign
+
+
+def as_corner_design(design: AnyDesign) -> CornerDesign:
+    """``design`` in the per-corner form (an axle form through :meth:`SuspensionDesign.corners`)."""
+    if isinstance(design, SuspensionDesign):
+        return design.corners()
+    if isinstance(design, CornerDesign):
+        return design
+    raise ConfigError("design", design, "a SuspensionDesign or a CornerDesign")
 
 
 #: Column of each design variable in a design vector (SuspensionDesign.VECTOR_NAMES).
@@ -468,16 +563,26 @@ class RunConfig(_Config):
 
 @dataclass(frozen=True)
 class TwinConfig(_Config):
-    """Everything one simulated run needs; the unit of YAML config files."""
+    """Everything one simulated run needs; the unit of YAML config files.
+
+    ``design`` is per corner (:class:`CornerDesign`), as on a real truck; the axle form
+    (a ``{front: ..., rear: ...}`` section, or a :class:`SuspensionDesign` given to the
+    constructor) is read as its :meth:`SuspensionDesign.corners`.
+    """
 
     SECTIONS: ClassVar[dict[str, type]] = {"vehicle": VehicleParams, "strut": StrutGeometry,
-                                           "design": SuspensionDesign, "road": RoadConfig, "run": RunConfig}
+                                           "design": CornerDesign, "road": RoadConfig, "run": RunConfig}
 
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     strut: StrutGeometry = field(default_factory=StrutGeometry)
-    design: SuspensionDesign = field(default_factory=SuspensionDesign)
+    design: CornerDesign = field(default_factory=CornerDesign)
     road: RoadConfig = field(default_factory=RoadConfig)
     run: RunConfig = field(default_factory=RunConfig)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.design, SuspensionDesign):
+            object.__setattr__(self, "design", self.design.corners())
+        super().__post_init__()
 
     @staticmethod
     def default(preset: str = "paper") -> TwinConfig:

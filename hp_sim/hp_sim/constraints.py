@@ -10,8 +10,10 @@ computed from the telemetry.
 Which value is shown: the deflection and wheel-load constraints apply to every corner
 (the worst corner sets the margin, see :class:`hp_sim.metrics.RideMetrics`), so the row
 shows that worst corner's RMS and its own limit (the static wheel loads differ front and
-rear).  The precharge rows compare each axle's precharge p_a with its static gas
-pressure p_b (strictly below, else the strut is topped out and never simulated).
+rear).  The precharge rows compare each corner's precharge p_a with its static gas
+pressure p_b (strictly below, else the strut is topped out and never simulated), one row
+per strut, so that a leaking strut is checked on its own; an axle-form design gives the
+same value on both corners of an axle.
 """
 
 from __future__ import annotations
@@ -20,18 +22,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import AXLE_CORNERS, AXLES, PRECHARGE_COLUMNS, StrutGeometry, VehicleParams
+from .config import CORNER_KEYS, StrutGeometry, VehicleParams
 from .metrics import PITCH_LIMIT_RAD, ROLL_LIMIT_RAD, RideMetrics
-from .model import corner_designs, design_matrix, static_gas_pressure_pa
+from .model import corner_designs, static_gas_pressure_pa
 
+#: Names of the precharge rows, one per corner FL, FR, RL, RR.
+PRECHARGE_NAMES = tuple(f"precharge_{key}" for key in CORNER_KEYS)
 #: Row names, in table order (the eq. 20 constraints, then the precharge limits).
 CONSTRAINT_NAMES = (
     "rms_deflection",
     "rms_wheel_dynamic_load",
     "max_abs_roll",
     "max_abs_pitch",
-    "precharge_front",
-    "precharge_rear",
+    *PRECHARGE_NAMES,
 )
 #: The RideMetrics margin field of each eq. 20 row.
 MARGIN_FIELDS = {
@@ -65,14 +68,12 @@ class ConstraintRow:
 
 
 def precharge_rows(design, vehicle: VehicleParams, strut: StrutGeometry) -> list[ConstraintRow]:
-    """The two precharge rows of one design (Pa): front and rear p_a against p_b."""
-    x = design_matrix(design)[0]
+    """The four precharge rows of one design in either form (Pa): each corner's p_a
+    against its own p_b, FL, FR, RL, RR."""
+    pa = corner_designs(design)[0, :, 0]
     pb = static_gas_pressure_pa(vehicle, strut)
-    rows = []
-    for axle in AXLES:
-        pa, limit = x[PRECHARGE_COLUMNS[axle]], pb[AXLE_CORNERS[axle][0]]
-        rows.append(ConstraintRow(f"precharge_{axle}", "Pa", float(pa), float(limit), bool(pa < limit)))
-    return rows
+    return [ConstraintRow(name, "Pa", float(pa[c]), float(pb[c]), bool(pa[c] < pb[c]))
+            for c, name in enumerate(PRECHARGE_NAMES)]
 
 
 def constraint_rows(metrics: RideMetrics, i: int, design, vehicle: VehicleParams, strut: StrutGeometry) -> list[ConstraintRow]:
@@ -137,9 +138,9 @@ def ranked_fitness(objective: np.ndarray, metrics: RideMetrics) -> np.ndarray:
 
 
 def topped_out_fitness(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np.ndarray:
-    """Fitness of designs with a topped-out strut (never simulated): above every
-    simulated infeasible design, ``INFEASIBLE_OFFSET * (2 + max (p_a - p_b) / p_b)``
-    (what :meth:`hp_optimizer.problem.SuspensionProblem.assess` gives them)."""
+    """Fitness of designs (either form) with a topped-out strut (never simulated): above
+    every simulated infeasible design, ``INFEASIBLE_OFFSET * (2 + max (p_a - p_b) / p_b)``
+    over the four corners (what :meth:`hp_optimizer.problem.SuspensionProblem.assess` gives them)."""
     pa = corner_designs(designs)[:, :, 0]
     pb = static_gas_pressure_pa(vehicle, strut)
     return INFEASIBLE_OFFSET * (2.0 + np.max((pa - pb) / pb, axis=1))

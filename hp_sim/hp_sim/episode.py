@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import SuspensionDesign, TwinConfig
+from .config import AnyDesign, TwinConfig
 from .integrator import BatchStepper
 from .metrics import RideMetrics, ride_metrics
 from .road import RoadProfile
@@ -38,11 +38,11 @@ class EpisodeChunk:
 
 
 class Episode:
-    """A run of ``design`` with ``config`` on ``road`` (n_steps + 1 samples), in chunks of
-    ``chunk_steps`` samples; ``full``: chunks carry every telemetry channel (else the
-    metric channels only)."""
+    """A run of ``design`` (either form: axle or per corner) with ``config`` on ``road``
+    (n_steps + 1 samples), in chunks of ``chunk_steps`` samples; ``full``: chunks carry
+    every telemetry channel (else the metric channels only)."""
 
-    def __init__(self, design: SuspensionDesign, config: TwinConfig, road: RoadProfile, chunk_steps: int,
+    def __init__(self, design: AnyDesign, config: TwinConfig, road: RoadProfile, chunk_steps: int,
                  full: bool = False) -> None:
         n = config.run.n_steps
         if road.elevation_m.shape != (n + 1, 4):

@@ -27,11 +27,11 @@ from typing import Any
 
 import numpy as np
 
-from .config import CORNERS, ConfigError, RunConfig, SuspensionDesign, TwinConfig
+from .config import CORNER_KEYS, CORNERS, AnyDesign, ConfigError, RunConfig, TwinConfig, as_corner_design
 from .constraints import ConstraintRow, constraint_rows
 from .integrator import BatchStepper, SimulationError
 from .metrics import PITCH_LIMIT_RAD, ROLL_LIMIT_RAD, RideMetrics, ride_metrics
-from .model import static_gas_pressure_pa, topped_out
+from .model import corner_designs, static_gas_pressure_pa, topped_out
 from .road import RoadProfile
 from .scoring import Scorer
 from .signals import ALL_CHANNELS, N_METRIC, RideSignals, group_start
@@ -59,7 +59,7 @@ class LiveScore:
 
     metrics: RideMetrics
     objective: float
-    design: SuspensionDesign
+    design: AnyDesign
     config: TwinConfig
 
     @property
@@ -80,7 +80,7 @@ class LiveStep:
 @dataclass
 class _Run:
     config: TwinConfig
-    design: SuspensionDesign
+    design: AnyDesign
     stepper: BatchStepper
     road: np.ndarray  # (n + 1, 4) samples of the scored window
     metric_rows: np.ndarray  # (1, n, N_METRIC)
@@ -105,9 +105,10 @@ class LiveTwin:
     ``base``: vehicle, strut, run length and warm-up of live runs (the step comes from the
     stream); ``design``: the design the next stream starts with; ``scorer`` gives the
     baseline of the objective; ``decimation``: every n-th sample is marked for publishing.
+    A design may be in either form (axle or per corner).
     """
 
-    def __init__(self, base: TwinConfig, design: SuspensionDesign, scorer: Scorer, decimation: int = 1) -> None:
+    def __init__(self, base: TwinConfig, design: AnyDesign, scorer: Scorer, decimation: int = 1) -> None:
         self.base = base
         self.design = design
         self.scorer = scorer
@@ -126,7 +127,7 @@ class LiveTwin:
         return self._run is not None
 
     @property
-    def design_in_run(self) -> SuspensionDesign:
+    def design_in_run(self) -> AnyDesign:
         """The design of the run in progress (else the one the next stream starts with)."""
         return self._run.design if self._run is not None else self.design
 
@@ -178,7 +179,7 @@ class LiveTwin:
             stepper = BatchStepper(self.design, self.base.vehicle, self.base.strut, period_s, full=True)
         except ValueError as err:
             return self._end(ERROR, f"cannot run this stream: {err}")
-        config = dataclasses.replace(self.base, run=run, design=self.design)
+        config = dataclasses.replace(self.base, run=run, design=as_corner_design(self.design))
         road = np.empty((run.n_steps + 1, 4))
         road[0] = z
         self._pair[1] = z
@@ -259,15 +260,16 @@ class LiveTwin:
         return Status(f"{name}: constraints", WARN if broken or over else OK, message, values)
 
 
-def strut_status(name: str, design: SuspensionDesign, config: TwinConfig) -> Status:
-    """The struts' precharge against their static gas pressure (ERROR when topped out)."""
+def strut_status(name: str, design: AnyDesign, config: TwinConfig) -> Status:
+    """Each strut's precharge against its static gas pressure (ERROR when one is topped
+    out): values ``fl_charge_pressure_pa``, ``fl_static_pressure_pa``, ... per corner."""
     pb = static_gas_pressure_pa(config.vehicle, config.strut)
+    pa = corner_designs(design)[0, :, 0]
     top = topped_out(design, config.vehicle, config.strut)[0]
     message = ("topped out: " + ", ".join(k for k, t in zip(CORNERS, top) if t)) if top.any() else \
         "precharge below static pressure on every strut"
-    return Status(f"{name}: struts", ERROR if top.any() else OK, message, {
-        "front_charge_pressure_pa": design.front.charge_pressure_pa,
-        "front_static_pressure_pa": float(pb[0]),
-        "rear_charge_pressure_pa": design.rear.charge_pressure_pa,
-        "rear_static_pressure_pa": float(pb[2]),
-    })
+    values: dict[str, Any] = {}
+    for c, key in enumerate(CORNER_KEYS):
+        values[f"{key}_charge_pressure_pa"] = float(pa[c])
+        values[f"{key}_static_pressure_pa"] = float(pb[c])
+    return Status(f"{name}: struts", ERROR if top.any() else OK, message, values)

@@ -8,11 +8,17 @@ Everything here works on one design at a time and is compiled with numba; the ba
 integrator in :mod:`hp_sim.integrator` runs these kernels over many designs in parallel.
 :func:`pack_parameters` turns typed configs into the flat parameter rows the kernels read.
 The strut law is also exposed vectorised over numpy arrays (:func:`strut_forces`).
+
+Designs come in either form: the axle form (:class:`hp_sim.config.SuspensionDesign`, the
+paper's six variables) or per corner (:class:`hp_sim.config.CornerDesign`, twelve);
+:func:`design_matrix` maps both onto the per-corner matrix that everything physical reads,
+with the axle form's front set on FL and FR and its rear set on RL and RR.
 """
 
 from __future__ import annotations
 
 import math
+from typing import TypeVar
 
 import numpy as np
 from numba import njit
@@ -20,8 +26,10 @@ from numba import njit
 from .config import (
     AXLES,
     CORNER_AXLE,
+    CORNER_KEYS,
     STRUT_FIELDS,
     ConfigError,
+    CornerDesign,
     StrutDesign,
     StrutGeometry,
     SuspensionDesign,
@@ -57,6 +65,9 @@ _BASE = 10
 C_SL, C_PV, C_YB, C_KC, C_KE, C_MU, C_KT, C_LS, C_LT = (_BASE + 4 * j for j in range(len(_CORNER_FIELDS)))
 N_PARAM = _BASE + 4 * len(_CORNER_FIELDS)
 
+#: A design object of either form (what :func:`check_design` gives back as it came).
+D = TypeVar("D", SuspensionDesign, CornerDesign)
+
 
 class InfeasibleDesignError(ConfigError):
     """A strut is topped out at static load (precharge p_a not below static pressure p_b)."""
@@ -67,26 +78,52 @@ def static_gas_pressure_pa(vehicle: VehicleParams, strut: StrutGeometry) -> np.n
     return np.asarray(vehicle.static_strut_load_n()) / strut.piston_area_m2
 
 
-def design_matrix(designs) -> np.ndarray:
-    """Accept a SuspensionDesign, a sequence of them, or an (N, 6) / (6,) array; return (N, 6)."""
-    if isinstance(designs, SuspensionDesign):
+#: Per-corner columns of the axle-form vector (SuspensionDesign.VECTOR_NAMES): front -> FL, FR; rear -> RL, RR.
+_AXLE_TO_CORNER = np.array([SuspensionDesign.VECTOR_NAMES.index(f"{axle}.{name}")
+                            for axle in CORNER_AXLE for name in STRUT_FIELDS])
+_N_AXLE, _N_CORNER = len(SuspensionDesign.VECTOR_NAMES), len(CornerDesign.VECTOR_NAMES)
+
+
+def _design_rows(designs) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 12) per-corner matrix of ``designs`` and, per row, whether it was given in the
+    axle form (so that an error can name what the caller wrote: ``front.`` or ``fl.``)."""
+    if isinstance(designs, (SuspensionDesign, CornerDesign)):
         designs = [designs]
-    if isinstance(designs, (list, tuple)) and designs and isinstance(designs[0], SuspensionDesign):
-        return np.array([d.to_vector() for d in designs], dtype=float)
+    if isinstance(designs, (list, tuple)) and designs and all(isinstance(d, (SuspensionDesign, CornerDesign)) for d in designs):
+        axle = np.array([isinstance(d, SuspensionDesign) for d in designs])
+        rows = [d.corners().to_vector() if isinstance(d, SuspensionDesign) else d.to_vector() for d in designs]
+        return np.array(rows, dtype=float), axle
     x = np.array(designs, dtype=float)
     if x.ndim == 1:
         x = x[None, :]
-    if x.ndim != 2 or x.shape[1] != 6:
-        raise ConfigError("designs", f"array of shape {x.shape}", "shape (N, 6): " + ", ".join(SuspensionDesign.VECTOR_NAMES))
-    return x
+    if x.ndim != 2 or x.shape[1] not in (_N_AXLE, _N_CORNER):
+        raise ConfigError("designs", f"array of shape {x.shape}",
+                          "shape (N, 6) in the axle form " + ", ".join(SuspensionDesign.VECTOR_NAMES) +
+                          "; or (N, 12) per corner " + ", ".join(CornerDesign.VECTOR_NAMES))
+    if x.shape[1] == _N_AXLE:
+        return x[:, _AXLE_TO_CORNER], np.ones(x.shape[0], dtype=bool)
+    return x, np.zeros(x.shape[0], dtype=bool)
+
+
+def _variable_name(axle_form: bool, corner: int, name: str) -> str:
+    """The name of a corner's variable in the form its design was given in."""
+    return f"{CORNER_AXLE[corner] if axle_form else CORNER_KEYS[corner]}.{name}"
+
+
+def design_matrix(designs) -> np.ndarray:
+    """The per-corner (N, 12) matrix (:data:`hp_sim.config.CornerDesign.VECTOR_NAMES`) of
+    ``designs``: a SuspensionDesign or CornerDesign, a sequence of them (forms may mix), an
+    (N, 6) / (6,) array in the axle form (mapped as :meth:`SuspensionDesign.corners`) or an
+    (N, 12) / (12,) array per corner."""
+    return _design_rows(designs)[0]
 
 
 def corner_designs(designs) -> np.ndarray:
-    """(N, 4, 3) strut variables (p_a, V_a, D_d) of each corner FL FR RL RR: every corner
-    takes its axle's set (the paper's six-variable design)."""
+    """(N, 4, 3) strut variables (p_a, V_a, D_d) of each corner FL FR RL RR, from designs
+    in either form (see :func:`design_matrix`; an axle form puts its front set on FL and FR,
+    its rear set on RL and RR)."""
     x = design_matrix(designs)
-    columns = [[SuspensionDesign.VECTOR_NAMES.index(f"{axle}.{name}") for name in STRUT_FIELDS] for axle in CORNER_AXLE]
-    return x[:, columns]
+    return x.reshape(x.shape[0], 4, len(STRUT_FIELDS))
 
 
 def topped_out(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np.ndarray:
@@ -96,43 +133,57 @@ def topped_out(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np.ndar
 
 
 def validate_designs(designs) -> np.ndarray:
-    """Design variables inside the physical ranges of :class:`hp_sim.config.StrutDesign`,
-    else ConfigError naming row, variable, value and range."""
-    x = design_matrix(designs)
-    for j, name in enumerate(SuspensionDesign.VECTOR_NAMES):
-        q = field_quantity(StrutDesign, name.split(".")[1])
+    """The per-corner (N, 12) matrix of ``designs`` (see :func:`design_matrix`) if every
+    variable lies inside the physical ranges of :class:`hp_sim.config.StrutDesign`, else
+    ConfigError naming row, variable (``designs[3].rl.gas_volume_m3``; ``front.`` ... for a
+    design given in the axle form), value and range."""
+    x, axle = _design_rows(designs)
+    for j in range(x.shape[1]):
+        corner, name = j // len(STRUT_FIELDS), STRUT_FIELDS[j % len(STRUT_FIELDS)]
+        q = field_quantity(StrutDesign, name)
         col = x[:, j]
         bad = ~np.isfinite(col) | (col < q.lo) | (col > q.hi)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            q.check(f"designs[{i}].{name}", float(col[i]))
+            q.check(f"designs[{i}].{_variable_name(bool(axle[i]), corner, name)}", float(col[i]))
     return x
 
 
-def check_design(design: SuspensionDesign, vehicle: VehicleParams, strut: StrutGeometry, *, table2: bool,
-                 prefix: str = "", topped_out_ok: bool = False) -> SuspensionDesign:
-    """``design`` if a simulator with these bounds accepts it, else ConfigError naming the
-    field (``prefix`` + ``front.gas_volume_m3``), the value, the range and its unit.
+def _topped_out_error(name: str, pa: float, pb: float) -> InfeasibleDesignError:
+    return InfeasibleDesignError(name, pa, f"below the static gas pressure p_b = {pb:.4g} Pa (else the strut is topped out)")
+
+
+def check_design(design: D, vehicle: VehicleParams, strut: StrutGeometry, *, table2: bool,
+                 prefix: str = "", topped_out_ok: bool = False) -> D:
+    """``design`` (either form, returned as given) if a simulator with these bounds accepts
+    it, else ConfigError naming the field (``prefix`` + ``front.gas_volume_m3`` for the axle
+    form, ``rl.gas_volume_m3`` per corner), the value, the range and its unit.
 
     ``table2``: the paper's box (else the physical ranges); ``topped_out_ok``: accept a
     topped-out strut (a batch reports it as not simulated instead of refusing it)."""
-    for axle in AXLES:
+    axle_form = isinstance(design, SuspensionDesign)
+    if isinstance(design, SuspensionDesign):
+        parts = list(zip(AXLES, (design.front, design.rear)))
+    elif isinstance(design, CornerDesign):
+        parts = list(zip(CORNER_KEYS, design.struts))
+    else:
+        raise ConfigError(prefix.rstrip(".") or "design", design, "a SuspensionDesign or a CornerDesign")
+    for part, strut_set in parts:
         for name, (lo, hi) in design_bounds(table2).items():
-            value = getattr(getattr(design, axle), name)
-            check_range(f"{prefix}{axle}.{name}", value, lo, hi, unit=field_quantity(StrutDesign, name).unit)
+            check_range(f"{prefix}{part}.{name}", getattr(strut_set, name), lo, hi, unit=field_quantity(StrutDesign, name).unit)
     if not topped_out_ok:
         top = topped_out(design, vehicle, strut)[0]
         if top.any():
             c = int(np.flatnonzero(top)[0])
             pb = static_gas_pressure_pa(vehicle, strut)[c]
-            raise InfeasibleDesignError(
-                f"{prefix}{CORNER_AXLE[c]}.charge_pressure_pa", getattr(design, CORNER_AXLE[c]).charge_pressure_pa,
-                f"below the static gas pressure p_b = {pb:.4g} Pa (else the strut is topped out)")
+            raise _topped_out_error(f"{prefix}{_variable_name(axle_form, c, 'charge_pressure_pa')}",
+                                    float(corner_designs(design)[0, c, 0]), float(pb))
     return design
 
 
 def pack_parameters(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np.ndarray:
-    """Flat kernel parameter rows (N, N_PARAM) for validated, feasible designs.
+    """Flat kernel parameter rows (N, N_PARAM) for validated, feasible designs in either
+    form (see :func:`design_matrix`); each corner's row entries come from its own strut.
 
     Raises :class:`InfeasibleDesignError` for a topped-out strut (never simulated).
     """
@@ -141,11 +192,9 @@ def pack_parameters(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np
     if top.any():
         i, c = map(int, np.argwhere(top)[0])
         pb = static_gas_pressure_pa(vehicle, strut)[c]
-        raise InfeasibleDesignError(
-            f"designs[{i}].{CORNER_AXLE[c]}.charge_pressure_pa",
-            float(corner_designs(x)[i, c, 0]),
-            f"below the static gas pressure p_b = {pb:.4g} Pa (else the strut is topped out)",
-        )
+        axle_form = bool(_design_rows(designs)[1][i])
+        raise _topped_out_error(f"designs[{i}].{_variable_name(axle_form, c, 'charge_pressure_pa')}",
+                                float(corner_designs(x)[i, c, 0]), float(pb))
     n = x.shape[0]
     p = np.zeros((n, N_PARAM))
     v = vehicle
@@ -298,7 +347,8 @@ def strut_forces(y, v, designs, vehicle: VehicleParams, strut: StrutGeometry, co
     """Vectorised strut law for one corner over arrays of y, v (broadcast together).
 
     Returns dict of arrays: force_n (dynamic), stiffness_n_m, damping_n_s_m,
-    gas_force_n (absolute), contact (0/1).  ``designs`` may be one design or (N, 6).
+    gas_force_n (absolute), contact (0/1).  ``designs``: one design in either form (or
+    rows of them; the first row is used), see :func:`design_matrix`.
     """
     p = pack_parameters(designs, vehicle, strut)[0]
     y, v = np.broadcast_arrays(np.asarray(y, float), np.asarray(v, float))

@@ -15,6 +15,10 @@ one (:func:`hp_sim.constraints.topped_out_fitness`).
 * :class:`Scorer`: the roads and baseline metrics of repeated settings (bounded caches)
   around :func:`evaluate_batch` -- what the simulator's batch service and episodes use.
 
+Designs come in either form, mixed or not: the axle form (SuspensionDesign, (N, 6) SI
+arrays, the paper's six variables) or per corner (CornerDesign, (N, 12) SI arrays); an
+axle-form design scores bit for bit like its :meth:`~hp_sim.config.SuspensionDesign.corners`.
+
 The library problem (:class:`hp_optimizer.problem.SuspensionProblem`), the simulator node,
 the optimiser node (scoring the metrics simulators return) and the log scorer all call
 these; nothing else turns metrics into fitness.
@@ -66,8 +70,9 @@ class Assessment:
 
 
 def assess(designs: Any, metrics: RideMetrics | None, baseline: RideMetrics, config: TwinConfig) -> Assessment:
-    """Fitness of a batch (n designs, (n, 6) SI or SuspensionDesigns) given ``metrics``, one
-    row per design that is not topped out, in order (None when every design is)."""
+    """Fitness of a batch (n designs: (n, 6) or (n, 12) SI, or design objects of either
+    form) given ``metrics``, one row per design that is not topped out, in order (None
+    when every design is)."""
     x = validate_designs(designs)
     top = np.asarray(topped_out(x, config.vehicle, config.strut).any(axis=1), dtype=bool)
     simulated = ~top
@@ -87,7 +92,8 @@ def assess(designs: Any, metrics: RideMetrics | None, baseline: RideMetrics, con
 
 
 def evaluate_batch(designs: Any, road: RoadProfile, config: TwinConfig, baseline: RideMetrics) -> Assessment:
-    """Simulate every design of the batch that is not topped out on ``road`` and assess them."""
+    """Simulate every design of the batch (either form, see :func:`assess`) that is not
+    topped out on ``road`` and assess them."""
     x = validate_designs(designs)
     simulated = ~topped_out(x, config.vehicle, config.strut).any(axis=1)
     metrics = None

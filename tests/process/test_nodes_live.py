@@ -235,7 +235,7 @@ def test_live_topics_have_the_right_types_and_plausible_values(ros: Any, twin: A
     struts = statuses["/twin/simulator: struts"]
     assert struts.level == b"\x00"  # OK: precharge below static pressure
     values = {kv.key: float(kv.value) for kv in struts.values}
-    assert values["front_charge_pressure_pa"] < values["front_static_pressure_pa"]
+    assert all(values[f"{k}_charge_pressure_pa"] < values[f"{k}_static_pressure_pa"] for k in ("fl", "fr", "rl", "rr"))
     assert metrics.feasible == (statuses["/twin/simulator: constraints"].message.startswith("last scored run meets"))
 
     # the road node's samples are the library's ISO 8608 road for its seed, bit for bit
@@ -376,7 +376,7 @@ def test_every_kind_of_bad_request_is_rejected_and_leaves_state_unchanged(ros: A
     scored = call(ros, wide["batch"], batch, "batch with a topped-out design")
     assert scored.success, scored.reason
     assert scored.metrics[0].samples_scored == 0 and not scored.metrics[0].feasible
-    assert [c.name for c in scored.metrics[0].constraints if not c.satisfied] == ["precharge_front"]
+    assert [c.name for c in scored.metrics[0].constraints if not c.satisfied] == ["precharge_fl", "precharge_fr"]
     assert scored.fitness[0] > 2e6 > 1.0 == pytest.approx(scored.fitness[1])
     # and a batch with a NaN is refused as a whole, naming the design and field
     batch.designs[1].rear.gas_volume_m3 = math.nan

@@ -152,7 +152,7 @@ def test_subscription_qos_adapts_to_every_offer() -> None:
 def test_run_config_record_round_trips_exactly() -> None:
     cfg = TwinConfig(
         vehicle=VehicleParams.preset("realistic"),
-        design=SuspensionDesign.from_vector([7.0e6, 2.85e-3, 3.0e-3, 7.2e6, 2.31e-3, 3.69e-3]),
+        design=SuspensionDesign.from_vector([7.0e6, 2.85e-3, 3.0e-3, 7.2e6, 2.31e-3, 3.69e-3]).corners(),
         road=RoadConfig(road_class="D", road_seed=17, correlated_tracks=True),
         run=RunConfig(step_s=5e-4, duration_s=4.0, warmup_s=0.5),
     )

@@ -8,7 +8,7 @@ import pytest
 import hp_sim.scoring as scoring_module
 from hp_optimizer.optimize import minimize
 from hp_optimizer.problem import PAPER_KOA, SuspensionProblem, describe_design
-from hp_sim.config import RunConfig, StrutGeometry, SuspensionDesign, TwinConfig
+from hp_sim.config import CornerDesign, RunConfig, StrutDesign, StrutGeometry, SuspensionDesign, TwinConfig
 from hp_sim.constraints import INFEASIBLE_OFFSET, constraint_violation
 
 SHORT = TwinConfig(run=RunConfig(duration_s=4.0, warmup_s=1.0))
@@ -90,6 +90,14 @@ def test_describe_reports_presentation_units_and_pv_product():
     assert d["rear_gas_volume_l"] == pytest.approx(2.31)
     assert d["rear_orifice_diameter_mm"] == pytest.approx(3.69)
     assert d["front_pa_va_product_j"] == pytest.approx(7.0e6 * 2.85e-3)
+    # either form: an axle-symmetric design is shown per axle, any other per corner
+    corners = PAPER_KOA["design"].corners()
+    assert describe_design(corners) == describe_design(corners.to_vector()) == describe_design(PAPER_KOA["design"]) == d
+    leak = CornerDesign(rl=StrutDesign(3.25e6))
+    c = describe_design(np.array(leak.to_vector()))
+    assert c == describe_design(leak) and set(c) == {f"{k}_{v}" for k in ("fl", "fr", "rl", "rr") for v in (
+        "charge_pressure_mpa", "gas_volume_l", "orifice_diameter_mm", "pa_va_product_j")}
+    assert c["rl_charge_pressure_mpa"] == pytest.approx(3.25) and c["fr_charge_pressure_mpa"] == pytest.approx(5.0)
 
 
 def test_study_command_on_the_suspension_problem_reports_the_paper_beside_ours(tmp_path):
@@ -116,3 +124,52 @@ def test_study_command_on_the_suspension_problem_reports_the_paper_beside_ours(t
     assert j > 0.4131 + 0.3  # the paper's 0.4131 is not reachable from its own table
     assert "Against the paper" in (out / "summary.md").read_text()
     assert (out / "convergence.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _corner_rows(x6: np.ndarray) -> np.ndarray:
+    """The explicit twelve-variable per-corner rows of axle-form rows: front -> FL, FR; rear -> RL, RR."""
+    x6 = np.atleast_2d(x6)
+    return np.hstack([x6[:, :3], x6[:, :3], x6[:, 3:], x6[:, 3:]])
+
+
+#: minimize(koa, budget 60, seed 1, population 12) on SHORT, recorded on the axle-level tree
+#: before the per-corner design (commit c4ec3b5): x_best, f_best, history (float.hex).
+RECORDED_KOA = {
+    "paper": (
+        ["0x1.91de20f782b53p+22", "0x1.ea8676fa8156fp-9", "0x1.48ec320d7dde4p-8", "0x1.3af58ac41aec9p+21",
+         "0x1.5d07d34fb360cp-8", "0x1.2707cf48cc374p-8"],
+        "0x1.e7ef7258af43ap-1",
+        ["0x1.eb9ce674e2589p-1"] * 4 + ["0x1.e7ef7258af43ap-1"],
+    ),
+    "small_piston": (  # p_b 6.05 / 6.51 MPa: 24 of the 60 candidates are topped out
+        ["0x1.49ada12279e20p+22", "0x1.700092dcb230cp-8", "0x1.909717363a19ap-8", "0x1.63bc34e2549d1p+21",
+         "0x1.a9a03c69f9860p-9", "0x1.dd2be01db3952p-9"],
+        "0x1.e9d549fe378b0p-1",
+        ["0x1.f99500dbde145p-1"] + ["0x1.ea5135b6a502bp-1"] * 3 + ["0x1.e9d549fe378b0p-1"],
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(RECORDED_KOA))
+def test_six_variable_optimisation_is_bit_identical_to_its_corner_equivalent_and_to_the_axle_release(case):
+    cfg = SHORT if case == "paper" else dataclasses.replace(SHORT, strut=StrutGeometry(piston_area_m2=0.02))
+    p = SuspensionProblem(cfg)
+    assert p.bounds.shape == (6, 2)
+    axle = minimize(p.evaluate, p.bounds, "koa", budget=60, seed=1, pop_size=12)
+    seen: list[np.ndarray] = []
+
+    def per_corner(x6: np.ndarray) -> np.ndarray:  # the same candidates, scored as explicit 12-variable designs
+        x12 = _corner_rows(x6)
+        assert x12.shape[1] == 12
+        f = p.evaluate(x12)
+        seen.append(f)
+        return f
+
+    corner = minimize(per_corner, p.bounds, "koa", budget=60, seed=1, pop_size=12)
+    assert axle.x_best.tobytes() == corner.x_best.tobytes() and axle.f_best == corner.f_best
+    assert axle.history.best_fitness.tobytes() == corner.history.best_fitness.tobytes()
+    x_best, f_best, history = RECORDED_KOA[case]
+    assert [float(v).hex() for v in axle.x_best] == x_best
+    assert float(axle.f_best).hex() == f_best
+    assert [float(v).hex() for v in axle.history.best_fitness] == history
+    assert int(np.sum(np.concatenate(seen) >= 2 * INFEASIBLE_OFFSET)) == (0 if case == "paper" else 24)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hp_sim.cli import main as cli_main
-from hp_sim.config import RoadConfig, RunConfig, StrutGeometry, SuspensionDesign, VehicleParams
+from hp_sim.config import CornerDesign, RoadConfig, RunConfig, StrutDesign, StrutGeometry, SuspensionDesign, VehicleParams
 from hp_sim.metrics import comfort_reading, evaluate_designs, objective, ride_metrics, weighted_rms, wk_weighting
 from hp_sim.road import iso8608_road
 from hp_sim.signals import N_METRIC, RideSignals, group_start
@@ -96,9 +96,20 @@ def test_cli_prints_and_writes_json(tmp_path, capsys):
     out = tmp_path / "m.json"
     assert cli_main(["--duration-s", "4", "--front-pa-mpa", "7", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
-    assert data["design"]["front"]["charge_pressure_pa"] == 7e6
+    # the axle flag sets both struts of its axle; the design is reported per corner
+    assert data["design"]["fl"]["charge_pressure_pa"] == data["design"]["fr"]["charge_pressure_pa"] == 7e6
+    assert data["design"]["rl"]["charge_pressure_pa"] == data["baseline"]["rl"]["charge_pressure_pa"] == 5e6
     assert data["metrics"]["feasible"] in (True, False)
     assert 0 < data["objective"] < 2
     assert "objective J" in capsys.readouterr().out
     assert cli_main(["--duration-s", "4", "--front-va-l", "-1"]) == 2
     assert "front.gas_volume_m3" in capsys.readouterr().err
+    assert cli_main(["--duration-s", "4", "--rr-dd-mm", "0"]) == 2
+    assert "rr.orifice_diameter_m" in capsys.readouterr().err
+
+
+def test_cli_corner_flags_set_one_strut_after_the_axle_flags(tmp_path):
+    out = tmp_path / "m.json"
+    assert cli_main(["--duration-s", "4", "--front-pa-mpa", "7", "--fl-pa-mpa", "6", "--rl-va-l", "3", "--json", str(out)]) == 0
+    design = CornerDesign.from_dict(json.loads(out.read_text())["design"])
+    assert design == CornerDesign(StrutDesign(6e6), StrutDesign(7e6), StrutDesign(gas_volume_m3=3e-3), StrutDesign())

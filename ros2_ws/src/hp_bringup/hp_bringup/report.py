@@ -19,7 +19,7 @@ from scipy.signal import welch
 
 from hp_optimizer.problem import PAPER_KOA, PAPER_TABLE3, describe_design
 from hp_optimizer.study import plot_convergence
-from hp_sim.config import RoadConfig, SuspensionDesign, TwinConfig
+from hp_sim.config import AnyDesign, RoadConfig, TwinConfig
 from hp_sim.metrics import RideMetrics, comfort_reading, evaluate_designs, ride_metrics, wk_weighting
 from hp_sim.road import iso8608_road
 from hp_sim.scoring import fitness
@@ -32,7 +32,7 @@ CORNER_LABELS = ("left front", "right front", "left rear", "right rear")
 class RunRecord:
     """One run's design and its full telemetry (one design: data shape (1, n, C))."""
 
-    design: SuspensionDesign
+    design: AnyDesign
     signals: RideSignals
 
 
@@ -75,7 +75,7 @@ def table3(before: RideMetrics, after: RideMetrics) -> list[dict]:
     return rows
 
 
-def robustness(config: TwinConfig, before: SuspensionDesign, after: SuspensionDesign, seeds: Sequence[int]) -> dict:
+def robustness(config: TwinConfig, before: AnyDesign, after: AnyDesign, seeds: Sequence[int]) -> dict:
     """Improvement of ``after`` over ``before`` on several road seeds: mean and sd (ddof=1)."""
     per: dict[str, list[float]] = {"objective": [], "accel_cg": [], "deflection_pooled": [], "wheel_load_pooled": [],
                                    "accel_wk": []}

@@ -4,7 +4,8 @@ One place for each mapping the nodes need:
 
 * ``SuspensionParams`` <-> :class:`hp_sim.config.SuspensionDesign` (and the simulator's
   parameter names ``front.charge_pressure_pa`` ..., and the ``--params-file`` text that
-  sets them);
+  sets them); the message carries one strut set per axle, so a per-corner
+  :class:`hp_sim.config.CornerDesign` goes out as its axle form when it has one;
 * ``RunSettings`` -> :class:`hp_sim.config.TwinConfig` (defaults filled in from the
   simulator's configuration) and back;
 * a :class:`hp_sim.metrics.RideMetrics` row -> ``RunMetrics`` with its
@@ -33,6 +34,7 @@ from hp_msgs.msg import ConstraintResult, RunMetrics, RunSettings, StrutParams, 
 from hp_sim.config import (
     AXLES,
     STRUT_FIELDS,
+    AnyDesign,
     ConfigError,
     RunConfig,
     SuspensionDesign,
@@ -54,12 +56,15 @@ _ROLL_RATE, _PITCH_RATE = ALL_CHANNELS.index("roll_rate_rad_s"), ALL_CHANNELS.in
 # ----------------------------------------------------------------------------- designs
 
 
-def design_to_msg(design: SuspensionDesign) -> SuspensionParams:
+def design_to_msg(design: AnyDesign) -> SuspensionParams:
+    """The message of a design; a CornerDesign must be axle-symmetric (FL = FR, RL = RR),
+    else ConfigError naming the corner variable that differs (the message has no room for it)."""
+    axles = design if isinstance(design, SuspensionDesign) else design.axles()
     msg = SuspensionParams()
     for axle in AXLES:
         strut: StrutParams = getattr(msg, axle)
         for name in STRUT_FIELDS:
-            setattr(strut, name, float(getattr(getattr(design, axle), name)))
+            setattr(strut, name, float(getattr(getattr(axles, axle), name)))
     return msg
 
 
@@ -190,7 +195,7 @@ def _row_from_msg(msg: ConstraintResult) -> ConstraintRow:
 def metrics_to_msg(
     metrics: RideMetrics,
     i: int,
-    design: SuspensionDesign,
+    design: AnyDesign,
     config: TwinConfig,
     objective: float,
     settings: RunSettings | None = None,
@@ -215,7 +220,7 @@ def metrics_to_msg(
     return msg
 
 
-def unsimulated_metrics_msg(design: SuspensionDesign, config: TwinConfig, settings: RunSettings | None = None) -> RunMetrics:
+def unsimulated_metrics_msg(design: AnyDesign, config: TwinConfig, settings: RunSettings | None = None) -> RunMetrics:
     """RunMetrics of a design that was not simulated because a strut is topped out
     (p_a >= p_b): samples_scored 0, every RMS / maximum / objective NaN (there is no
     telemetry to score), the precharge rows only, feasible false."""

@@ -68,7 +68,7 @@ class EpisodeRecording:
 
     @property
     def design_config(self) -> TwinConfig:
-        return replace(self.config, design=SuspensionDesign.from_vector(self.x))
+        return replace(self.config, design=SuspensionDesign.from_vector(self.x).corners())
 
     def advance(self, now: float, namespaces: list[str], clients: dict[str, ActionClient],
                 baseline: RideMetrics) -> None:

@@ -58,7 +58,7 @@ class SimulatorWorker(Node):
     def _episode_config(self, params: Any, settings: Any) -> TwinConfig:
         design = self._sim.design if params_unset(params) else self._sim.checked(design_from_msg(params, "params."),
                                                                                  "params.")
-        return dataclasses.replace(settings_to_config(settings, self._sim.base), design=design)
+        return dataclasses.replace(settings_to_config(settings, self._sim.base), design=design.corners())
 
     def _work(self, delta: int) -> None:
         with self._lock:
