@@ -50,12 +50,15 @@ class ConfigError(ValueError):
 # --------------------------------------------------------------------------- quantities
 
 
-def _interval(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
+def _interval(lo: float, hi: float, lo_open: bool, hi_open: bool, integer: bool = False) -> str:
+    def f(v: float) -> str:
+        return f"{int(v)}" if integer else f"{v:g}"
+
     if math.isinf(hi):
-        return f"> {lo:g}" if lo_open else f">= {lo:g}"
+        return f"> {f(lo)}" if lo_open else f">= {f(lo)}"
     if math.isinf(lo):
-        return f"< {hi:g}" if hi_open else f"<= {hi:g}"
-    return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+        return f"< {f(hi)}" if hi_open else f"<= {f(hi)}"
+    return f"in {'(' if lo_open else '['}{f(lo)}, {f(hi)}{')' if hi_open else ']'}"
 
 
 @dataclass(frozen=True)
@@ -90,7 +93,7 @@ class Quantity:
         unit = f" {self.unit}" if self.unit else ""
         if math.isinf(self.lo) and math.isinf(self.hi):
             return what + unit
-        return f"{what} {_interval(self.lo, self.hi, self.lo_open, self.hi_open)}{unit}"
+        return f"{what} {_interval(self.lo, self.hi, self.lo_open, self.hi_open, self.kind is int)}{unit}"
 
     def inside(self, v: float) -> bool:
         return not (v < self.lo or v > self.hi or (self.lo_open and v == self.lo) or (self.hi_open and v == self.hi))

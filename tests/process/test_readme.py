@@ -1,0 +1,126 @@
+"""Every command the README gives runs as written.
+
+The commands are every line of the README's fenced ``bash`` blocks and every inline
+``ros2_ws/hp-twin ...`` code span that is a command (not a syntax line with ``...``, ``[``
+or placeholders such as ``CMD``). They run from a scratch folder that links ``ros2_ws`` and
+``tests`` of this checkout (so the files they write land there), in this module's ROS domain,
+the main job first (so that ``runs/latest`` exists for the commands that read its bag). How
+each is run, when running it in full would not fit a test:
+
+* ``hp-twin main`` with the README's options plus a short budget (4 s runs, no robustness
+  seeds; 6 x 3 generations unless the README gives a budget);
+* ``hp-twin test`` with ``--collect-only -q`` (the suite does not run itself);
+* benchmarks and soak scripts with ``--help`` (they print figures over minutes);
+* nodes, the launcher and the recorder for a few seconds, then SIGINT: they must stop cleanly.
+
+A command fails the test on a non-zero exit code, "not found", "No such file" or a traceback.
+The one block for a full ROS 2 install (``source /opt/ros/...``) cannot run here and is only
+checked to be that block.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from nodes_support import REPO
+
+pytestmark = pytest.mark.ros
+
+README = REPO / "README.md"
+SHORT_JOB = ["--duration-s", "4", "--robustness-seeds", "0"]
+TINY_BUDGET = ["--population-size", "6", "--generations", "3"]
+RUN_FOR_S = 6.0
+FAILURE_SIGNS = ("not found", "No such file", "Traceback (most recent call last)")
+
+
+def readme_commands() -> list[str]:
+    text = README.read_text()
+    commands: list[str] = []
+    for block in re.findall(r"```bash\n(.*?)```", text, re.S):
+        if "source /opt/ros/" in block:
+            continue  # the full-ROS block: checked below, not run
+        for line in block.splitlines():
+            line = re.sub(r"\s+#\s.*$", "", line).strip()
+            if line and not line.startswith("#"):
+                commands.append(line)
+    for inline in re.findall(r"`(ros2_ws/hp-twin [^`]+)`", text):
+        if inline not in commands and not re.search(r"\.\.\.|\[|\b[A-Z]{3,}\b", inline):  # not a syntax line
+            commands.append(inline)
+    return commands
+
+
+def _how(command: str) -> tuple[str, list[str]]:
+    """(mode, argv) for one README command (see the module docstring)."""
+    argv = shlex.split(command)
+    if argv[:2] == ["ros2_ws/hp-twin", "main"]:
+        if "--help" in argv:
+            return "run", argv
+        return "job", argv + SHORT_JOB + ([] if "--generations" in argv else TINY_BUDGET)
+    if argv[:2] == ["ros2_ws/hp-twin", "test"]:
+        return "run", argv + ["--collect-only", "-q"]
+    if any(re.search(r"tests/benchmarks/\w+\.py$", a) for a in argv):
+        return "run", argv if "--help" in argv else argv + ["--help"]
+    if any(a in ("hp-launch", "hp-record") for a in argv) or (argv[1:3] == ["run", "hp_ros"]):
+        return "for_a_while", argv
+    return "run", argv
+
+
+@pytest.fixture(scope="module")
+def scratch(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("readme")
+    for name in ("ros2_ws", "tests"):
+        (root / name).symlink_to(REPO / name)
+    (root / "runs").mkdir()
+    return root
+
+
+def _run(argv: list[str], mode: str, cwd: Path, env: dict[str, str], n: int) -> tuple[int, str]:
+    if mode == "job":
+        argv = [*argv, "--out", str(cwd / "runs" / f"twin-readme-{n}")]
+    if mode == "for_a_while":
+        p = subprocess.Popen(argv, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                             start_new_session=True)
+        time.sleep(RUN_FOR_S)
+        still_running = p.poll() is None
+        if still_running:
+            os.killpg(p.pid, signal.SIGINT)
+        try:
+            out, _ = p.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            out, _ = p.communicate()
+            return -9, out + "\n(did not stop within 60 s of SIGINT)"
+        return (p.returncode if still_running else -1000 - p.returncode), out
+    proc = subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
+    return proc.returncode, proc.stdout + proc.stderr
+
+
+def test_the_readme_lists_its_two_commands_first() -> None:
+    commands = readme_commands()
+    assert commands[:2] == ["ros2_ws/hp-twin main", "ros2_ws/hp-twin test"]
+    full = [b for b in re.findall(r"```bash\n(.*?)```", README.read_text(), re.S) if "source /opt/ros/" in b]
+    assert len(full) == 1 and "colcon build" in full[0]
+
+
+def test_every_readme_command_runs(scratch: Path, ros_env: dict[str, str]) -> None:
+    env = dict(ros_env)
+    commands = readme_commands()
+    ordered = sorted(commands, key=lambda c: _how(c)[0] != "job")  # the main jobs first: runs/latest
+    failures = []
+    for n, command in enumerate(ordered):
+        mode, argv = _how(command)
+        code, out = _run(argv, mode, scratch, env, n)
+        bad_sign = next((s for s in FAILURE_SIGNS if s in out), None)
+        if code != 0 or bad_sign:
+            why = f"exit {code}" if code > -1000 else f"ended by itself with {-1000 - code} before SIGINT"
+            failures.append(f"{command}\n  ({mode}: {' '.join(argv)}): {why}"
+                            + (f", printed {bad_sign!r}" if bad_sign else "") + "\n" + out[-1500:])
+    assert not failures, "\n\n".join(failures)
+    assert (scratch / "runs" / "latest" / "bag" / "metadata.yaml").is_file()
