@@ -39,6 +39,7 @@ from .config import (
     load_yaml,
     strut_design,
 )
+from .integrator import SimulationError
 from .metrics import comfort_reading, evaluate_designs, objective
 from .road import RoadProfile, iso8608_road, load_road_csv
 
@@ -46,7 +47,7 @@ from .road import RoadProfile, iso8608_road, load_road_csv
 def road_for(config: TwinConfig, csv_path: str | Path | None = None) -> RoadProfile:
     """The road a run of ``config`` drives: a CSV file if given, else its ISO 8608 road."""
     if csv_path is not None:
-        return load_road_csv(csv_path, config.run)
+        return load_road_csv(csv_path, config.run, "--road-csv")
     return iso8608_road(config.road, config.vehicle, config.run)
 
 
@@ -134,15 +135,22 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = config_from_args(args)
         result = run_design(cfg, road_for(cfg, args.road_csv))
+        if args.json:
+            text = json.dumps(result, indent=2)
+            if args.json == "-":
+                print(text)
+            else:
+                Path(args.json).write_text(text + "\n")
     except (ConfigError, ValueError) as err:
         print(f"hp-sim-run: error: {err}", file=sys.stderr)
         return 2
-    if args.json:
-        text = json.dumps(result, indent=2)
-        if args.json == "-":
-            print(text)
-        else:
-            Path(args.json).write_text(text + "\n")
+    except SimulationError as err:
+        print(f"hp-sim-run: error: the run diverged ({err}); try a smaller --step-s, a smoother road or a design "
+              f"inside Table 2 (--enforce-table2)", file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(f"hp-sim-run: error: --json {args.json}: {err.strerror}", file=sys.stderr)
+        return 2
     m = result["metrics"]
     if args.json != "-":
         print(f"objective J (eq. 19 vs baseline)   {result['objective']:.4f}")

@@ -114,6 +114,7 @@ class LiveTwin:
         self.scorer = scorer
         self.decimation = int(decimation)
         self.status = "waiting for a road stream (sample_index 0)"
+        self.level = OK  # of ``status``: ERROR from a refused or stopped stream until the next one starts
         self.counters = LiveCounters()
         self.total_lost = 0
         self.last_score: LiveScore | None = None
@@ -187,7 +188,7 @@ class LiveTwin:
         self._run = _Run(config, self.design, stepper, road, np.empty((1, run.n_steps, N_METRIC)), self._clock_offset_ns)
         self.running_max[:] = 0.0
         self.stream_contact[:] = 0
-        self.status = f"running: {run.n_steps} samples of {period_s:g} s to score"
+        self.status, self.level = f"running: {run.n_steps} samples of {period_s:g} s to score", OK
         return LiveStep(event=event)
 
     def _end(self, level: int | None, status: str | None) -> LiveStep:
@@ -198,7 +199,7 @@ class LiveTwin:
             self._clock_offset_ns += int(round((run.expected - 1) * run.config.run.step_s * 1e9))
         if status is None or level is None:
             return LiveStep()
-        self.status = status
+        self.status, self.level = status, level
         return LiveStep(event=(level, status))
 
     def _count(self, row: np.ndarray) -> None:
@@ -231,7 +232,7 @@ class LiveTwin:
         """The live diagnostics of the last ``wall_s`` seconds (resets the period counters)."""
         c, self.counters = self.counters, LiveCounters()
         step = self.step_s
-        live_level = ERROR if c.lost else OK
+        live_level = ERROR if c.lost else self.level
         out = [Status(f"{name}: live run", live_level, self.status, {
             "samples_in_period": c.samples,
             "lost_or_reordered_in_period": c.lost,

@@ -22,6 +22,7 @@ import numpy as np
 from scipy.special import k1
 
 from .config import ConfigError, RoadConfig, RunConfig, VehicleParams
+from .csvtable import read_csv_table
 
 
 @dataclass(frozen=True)
@@ -110,43 +111,41 @@ def _correlate(left, other, grid, road: RoadConfig, vehicle: VehicleParams) -> n
     return np.interp(grid, tu, mixed)
 
 
-def load_road_csv(path: str | Path, run: RunConfig) -> RoadProfile:
-    """Road from a CSV of ``time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m`` (header optional),
-    linearly resampled onto the run's grid.  The file must cover [0, duration]."""
-    path = Path(path)
-    rows: list[list[float]] = []
-    with path.open(newline="") as fh:
-        for lineno, row in enumerate(csv.reader(fh), start=1):
-            if not row or row[0].strip().startswith("#"):
-                continue
-            try:
-                vals = [float(c) for c in row]
-            except ValueError:
-                if not rows:
-                    continue  # header line
-                raise ConfigError(f"{path}:{lineno}", row, "five numbers: time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m") from None
-            if len(vals) != 5:
-                raise ConfigError(f"{path}:{lineno}", row, "five columns: time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m")
-            rows.append(vals)
-    if len(rows) < 2:
-        raise ConfigError(str(path), f"{len(rows)} data rows", "at least 2 rows")
-    data = np.array(rows)
-    if not np.isfinite(data).all():
-        raise ConfigError(str(path), "non-finite value", "finite numbers only")
-    t = data[:, 0]
-    if (np.diff(t) <= 0).any():
-        k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
-        raise ConfigError(f"{path}: time_s row {k + 1}", float(t[k]), "strictly increasing times")
+#: Columns of a road CSV, in this order when written (read by name, in any order).
+ROAD_CSV_COLUMNS = ("time_s", "z_fl_m", "z_fr_m", "z_rl_m", "z_rr_m")
+#: Largest wheel elevation a road CSV may hold [m]: a profile about its mean, not a survey.
+MAX_ROAD_ELEVATION_M = 10.0
+
+
+def load_road_csv(path: str | Path, run: RunConfig, field_name: str = "road_csv") -> RoadProfile:
+    """Road from a CSV with the columns :data:`ROAD_CSV_COLUMNS` (by header name, any
+    order, extra columns ignored), linearly resampled onto the run's grid.  The file must
+    cover [0, duration] with strictly increasing times; errors name the file line (and
+    ``field_name`` for a path that is no readable file)."""
+    table = read_csv_table(path, ROAD_CSV_COLUMNS, field_name)
+    t, lines = table.columns["time_s"], table.lines
+    if t.size < 2:
+        raise ConfigError(f"{table.path}: data rows", int(t.size), "at least 2 rows")
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise ConfigError(f"{table.path}:{lines[k]} time_s", float(t[k]),
+                          f"strictly increasing times (line {lines[k - 1]} has {t[k - 1]:g})")
+    z = np.stack([table.columns[name] for name in ROAD_CSV_COLUMNS[1:]], axis=1)
+    big = np.argwhere(np.abs(z) > MAX_ROAD_ELEVATION_M)
+    if big.size:
+        k, c = (int(v) for v in big[0])
+        raise ConfigError(f"{table.path}:{lines[k]} {ROAD_CSV_COLUMNS[1 + c]}", float(z[k, c]),
+                          f"|z| <= {MAX_ROAD_ELEVATION_M:g} m (elevations in metres about the mean: mm given as m?)")
     grid = np.arange(run.n_steps + 1) * run.step_s
     if t[0] > 1e-12 or t[-1] < grid[-1] - 1e-9:
-        raise ConfigError(f"{path}: time_s span", (float(t[0]), float(t[-1])), f"covering [0, {grid[-1]:g}] s")
-    z = np.stack([np.interp(grid, t, data[:, 1 + i]) for i in range(4)], axis=1)
-    return RoadProfile(grid, z)
+        raise ConfigError(f"{table.path}: time_s span", (float(t[0]), float(t[-1])), f"covering [0, {grid[-1]:g}] s")
+    return RoadProfile(grid, np.stack([np.interp(grid, t, z[:, i]) for i in range(4)], axis=1))
 
 
 def save_road_csv(profile: RoadProfile, path: str | Path) -> None:
     with Path(path).open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["time_s", "z_fl_m", "z_fr_m", "z_rl_m", "z_rr_m"])
+        w.writerow(ROAD_CSV_COLUMNS)
         for t, z in zip(profile.time_s, profile.elevation_m):
             w.writerow([repr(float(t))] + [repr(float(v)) for v in z])

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -52,7 +53,7 @@ def run_job(out: Path, args: list[str]) -> dict:
     return row
 
 
-def soak_jobs(runs: int, default: bool) -> int:
+def soak_jobs(runs: int, default: bool, keep: Path) -> int:
     bad = 0
     totals: dict[str, list[int]] = {}
     with tempfile.TemporaryDirectory(prefix="soak_") as tmp:
@@ -69,6 +70,9 @@ def soak_jobs(runs: int, default: bool) -> int:
                   + ("nothing lost" if ok else f"LOST {lost} early {early} mismatch {mismatch}"), flush=True)
             if not ok:
                 print(row["tail"], flush=True)
+                kept = keep / f"job{k}"
+                shutil.copytree(Path(tmp) / f"job{k}", kept, dirs_exist_ok=True)
+                print(f"  (its run folder, logs included: {kept})", flush=True)
             for topic, v in row["topics"].items():
                 acc = totals.setdefault(topic, [0, 0])
                 acc[0] += v[0] or 0
@@ -101,10 +105,12 @@ def main() -> int:
     jobs = sub.add_parser("jobs", help="tiny main jobs in a row")
     jobs.add_argument("--runs", type=int, default=20)
     jobs.add_argument("--default", action="store_true", help="and one main job on its built-in defaults")
+    jobs.add_argument("--keep", type=Path, default=Path(tempfile.gettempdir()) / "hp-soak-failed",
+                      help="where the run folders of failed jobs are kept")
     tests = sub.add_parser("tests", help="the process-level tests in a row")
     tests.add_argument("--runs", type=int, default=20)
     args = ap.parse_args()
-    return soak_jobs(args.runs, args.default) if args.what == "jobs" else soak_tests(args.runs)
+    return soak_jobs(args.runs, args.default, args.keep) if args.what == "jobs" else soak_tests(args.runs)
 
 
 if __name__ == "__main__":

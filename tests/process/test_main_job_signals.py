@@ -134,3 +134,41 @@ def test_two_main_jobs_on_one_machine_keep_to_themselves(tmp_path: Path) -> None
     finally:
         for job in jobs:
             job.kill_everything()
+
+
+def test_a_twin_node_that_dies_ends_the_job_at_once_naming_it(ros_domain_id: int, tmp_path: Path) -> None:
+    """A road node that died used to leave the job waiting 60 s for its ~/restart service."""
+    from hp_bag.reader import BagReader
+
+    job = Job(tmp_path / "run", TINY, _env(ros_domain_id))
+    try:
+        job.wait_for("live run: ", 120.0)
+
+        def road_pids() -> list[int]:
+            out = []
+            for pid in marked_processes("HP_JOB_TEST", job.marker):
+                try:
+                    cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+                except OSError:
+                    continue
+                if any(part.endswith(b"/road") for part in cmd):
+                    out.append(pid)
+            return out
+
+        deadline = time.monotonic() + 30.0
+        while not road_pids() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        pids = road_pids()
+        assert pids, "the road node never started"
+        killed = time.monotonic()
+        for pid in pids:
+            os.kill(pid, signal.SIGKILL)
+        code = job.wait(60.0)
+        assert code == 1, job.output[-4000:]
+        assert time.monotonic() - killed < 30.0
+        assert "the twin processes stopped" in job.output and "road (exit -9)" in job.output, job.output[-4000:]
+        assert "Traceback" not in job.output
+        assert (tmp_path / "run" / "bag" / "metadata.yaml").is_file()  # the record is finished all the same
+        BagReader(tmp_path / "run" / "bag").close()  # opening checks every file in full (BagError if damaged)
+    finally:
+        job.kill_everything()

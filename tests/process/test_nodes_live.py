@@ -446,7 +446,7 @@ def test_a_road_from_csv_drives_the_simulator(ros: Any, ros_domain_id: int, tmp_
         alive = all_alive(sim)
         ros.spin_until(lambda: alive() and node.count_subscribers("/csv/road") >= 1, WAIT_S, "the simulator's road subscription")
         # the road node starts once both the simulator and this test subscribe
-        road_node = procs.start("hp_ros", "road", "-r", "__ns:=/csv", "-p", "source:=csv", "-p", f"csv_path:={path}",
+        road_node = procs.start("hp_ros", "road", "-r", "__ns:=/csv", "-p", "source:=csv", "-p", f"road_csv:={path}",
                                 "-p", f"duration_s:={DURATION_S}", "-p", "rate_factor:=3.0", "-p", "wait_for_subscribers:=2")
         alive = all_alive(sim, road_node)
         ros.spin_until(lambda: alive() and metrics and len(road) >= N_STEPS + 1, WAIT_S, "the CSV road's live run")

@@ -77,9 +77,13 @@ def test_bad_streams_are_refused_with_the_reason_and_the_twin_keeps_going(road) 
     nan[3, 2] = np.nan
     steps = _stream(live, nan)
     assert steps[3].event is not None and steps[3].event[0] == ERROR and "non-finite" in steps[3].event[1]
+    live_run = live.statuses("/sim", 1.0)[0]  # the stopped stream is an ERROR on the diagnostics
+    assert live_run.level == ERROR and "sample 3 has a non-finite elevation" in live_run.message
     refused = live.feed(0, CFG.run.step_s, np.array([np.nan, 0, 0, 0])).event
     assert refused is not None and refused[0] == ERROR
+    assert live.statuses("/sim", 1.0)[0].level == ERROR  # latched until a stream starts
     assert _stream(live, road.elevation_m)[-1].score is not None  # a good stream still runs
+    assert live.statuses("/sim", 1.0)[0].level == OK
 
 
 def test_diagnostics_name_stop_contact_topped_out_struts_and_constraints(road) -> None:

@@ -116,19 +116,73 @@ def test_csv_round_trip_and_resampling(tmp_path):
     np.testing.assert_allclose(r.elevation_m[1000], [0.01, 0.02, 0.03, 0.04], rtol=1e-12)
 
 
+H = "time_s,z_fl_m,z_fr_m,z_rl_m,z_rr_m\n"
+
+
 @pytest.mark.parametrize(
     "text, field",
     [
-        ("0,0,0,0,0\n1,0,0,0\n", ":2"),
-        ("0,0,0,0,0\n0,0,0,0,0\n3,0,0,0,0\n", "time_s row"),
-        ("0,0,0,0,0\n1,0,0,0,0\n", "time_s span"),
-        ("0,0,0,0,0\n2,0,nan,0,0\n3,0,0,0,0\n", "road"),
-        ("0,0,0,0,0\n", "road"),
+        (H + "0,0,0,0,0\n1,0,0,0\n", ":3"),  # a short row, named by its file line
+        (H + "0,0,0,0,0\n0,0,0,0,0\n3,0,0,0,0\n", ":3 time_s"),
+        (H + "0,0,0,0,0\n1,0,0,0,0\n", "time_s span"),
+        (H + "0,0,0,0,0\n2,0,nan,0,0\n3,0,0,0,0\n", ":3 z_fr_m"),
+        (H + "0,0,0,0,0\n", "data rows"),
+        ("0,0,0,0,0\n1,0,0,0,0\n2,0,0,0,0\n", "header line naming the columns"),
+        (H + "0,0,0,0,0\n1,0,0,0,0\n2,0,0,0,0.03\n", ""),  # the control: this one loads
     ],
 )
 def test_bad_csv_is_rejected_with_the_offending_field(tmp_path, text, field):
     path = tmp_path / "road.csv"
     path.write_text(text)
+    run = RunConfig(duration_s=2.0, warmup_s=0.0)
+    if not field:
+        assert load_road_csv(path, run).elevation_m[-1, 3] == pytest.approx(0.03)
+        return
+    with pytest.raises(ConfigError) as err:
+        load_road_csv(path, run)
+    assert field in str(err.value)
+
+
+def test_csv_road_is_read_by_header_name_not_by_position(tmp_path):
+    """A reordered header used to swap corners silently."""
+    path = tmp_path / "road.csv"
+    path.write_text("z_rr_m,time_s,z_fl_m,note_m,z_rl_m,z_fr_m\n"
+                    "0.04,0,0.01,9,0.03,0.02\n0.04,2,0.01,9,0.03,0.02\n")
+    z = load_road_csv(path, RunConfig(duration_s=2.0, warmup_s=0.0)).elevation_m
+    np.testing.assert_array_equal(z[0], [0.01, 0.02, 0.03, 0.04])  # extra column ignored
+
+
+def test_csv_time_in_milliseconds_is_refused_with_the_unit_named(tmp_path):
+    path = tmp_path / "road.csv"
+    path.write_text("time_ms,z_fl_m,z_fr_m,z_rl_m,z_rr_m\n0,0,0,0,0\n2000,0,0,0,0\n")
+    with pytest.raises(ConfigError, match="missing: time_s.*'time_ms'"):
+        load_road_csv(path, RunConfig(duration_s=2.0, warmup_s=0.0))
+
+
+def test_csv_garbage_line_is_refused_with_its_file_line(tmp_path):
+    path = tmp_path / "road.csv"
+    path.write_text("# profiled 2026-11-02\n" + H + "0,0,0,0,0\n\n1,0,oops,0,0\n2,0,0,0,0\n")
     with pytest.raises(ConfigError) as err:
         load_road_csv(path, RunConfig(duration_s=2.0, warmup_s=0.0))
-    assert field in str(err.value)
+    assert f"{path}:5 z_fr_m = 'oops'" in str(err.value)  # file line 5, counting comment and blank lines
+
+
+def test_csv_semicolon_file_is_refused_naming_the_delimiter(tmp_path):
+    path = tmp_path / "road.csv"
+    path.write_text(H.replace(",", ";") + "0;0;0;0;0\n2;0;0;0;0\n")
+    with pytest.raises(ConfigError, match="delimiter = \"';'\".*allowed: commas"):
+        load_road_csv(path, RunConfig(duration_s=2.0, warmup_s=0.0))
+
+
+def test_csv_elevation_in_millimetres_is_refused(tmp_path):
+    path = tmp_path / "road.csv"
+    path.write_text(H + "0,0,0,0,0\n1,25,0,0,0\n2,0,0,0,0\n")
+    with pytest.raises(ConfigError, match=":3 z_fl_m = 25.0.*mm given as m"):
+        load_road_csv(path, RunConfig(duration_s=2.0, warmup_s=0.0))
+
+
+@pytest.mark.parametrize("make, allowed", [(lambda d: d / "absent.csv", "an existing CSV file"),
+                                           (lambda d: d, "not a directory")])
+def test_csv_missing_file_or_directory_is_a_config_error(tmp_path, make, allowed):
+    with pytest.raises(ConfigError, match=allowed):
+        load_road_csv(make(tmp_path), RunConfig(duration_s=2.0, warmup_s=0.0))

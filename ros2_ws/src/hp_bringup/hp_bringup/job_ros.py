@@ -48,6 +48,8 @@ class JobNode:
         self._started = time.monotonic()
         self._last_print = 0.0
         self.finished: set[str] = set()
+        #: Why the job cannot go on ('' while it can): a node process it needs has exited.
+        self.watch: Callable[[], str] = lambda: ""
         self.live_metrics: list[Any] = []
         # transient local, like the publishers: a late match still delivers what was sent
         self.node.create_subscription(OptimizerProgress, f"/{namespace}/optimizer_progress", self._on_progress,
@@ -65,6 +67,9 @@ class JobNode:
         while not done():
             if self.stop.is_set():
                 raise Interrupted(what)
+            dead = self.watch()
+            if dead:
+                raise RuntimeError(f"{dead}, while waiting for {what}")
             if time.monotonic() > deadline:
                 raise RuntimeError(f"timed out after {timeout_s:g} s waiting for {what}")
             self.executor.spin_once(timeout_sec=0.05)
@@ -73,6 +78,9 @@ class JobNode:
         while alive():
             if self.stop.is_set():
                 raise Interrupted("an optimiser")
+            dead = self.watch()
+            if dead:
+                raise RuntimeError(f"{dead}, while an optimiser ran")
             self.executor.spin_once(timeout_sec=0.1)
 
     def node_names(self) -> set[str]:

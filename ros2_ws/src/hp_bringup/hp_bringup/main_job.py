@@ -134,7 +134,7 @@ def parse_options(argv: Sequence[str] | None) -> JobOptions:
                 "warmup_s": "--duration-s"}.get(err.field, err.field)
         raise ValueError(f"{flag}: {err}") from None
     run_dir = args.out or Path("runs") / time.strftime("twin-%Y%m%d-%H%M%S")
-    if run_dir.exists():
+    if run_dir.exists() and (not run_dir.is_dir() or any(run_dir.iterdir())):  # an empty folder is taken
         raise ValueError(f"--out {run_dir}: already exists (choose a new run folder)")
     return JobOptions(run_dir, algorithms, args.population_size, args.generations, args.seed, args.robustness_seeds,
                       args.preset, config)
@@ -220,6 +220,7 @@ class Job:
         """Phases 1-4 (the caller stops the processes: :meth:`stop_all`)."""
         opts, cfg = self.opts, self.opts.config
         self.ros = ros = JobNode(NAMESPACE, opts.budget * len(opts.algorithms), self.stop)
+        ros.watch = self._dead
         other = ros.other_twin()
         if other is not None:
             raise _Refused(f"another twin is running in this ROS domain (node {other}); set another ROS_DOMAIN_ID, or "
@@ -245,6 +246,15 @@ class Job:
             ros.run_episode(SuspensionDesign.from_vector(x), cfg, opts.preset)
             self.results["telemetry_runs"][label] = {"x": [float(v) for v in x]}
         self.results["best"] = {"algorithm": winner, **best}
+
+    def _dead(self) -> str:
+        """'' while the recorder and the twin run, else which of them stopped and why."""
+        for name in ("recorder", "twin"):
+            background = getattr(self, name)
+            if background is not None and not background.thread.is_alive():
+                why = ", ".join(background.launcher.failed) or f"exit {background.code}"
+                return f"the {name} processes stopped ({why}; see {self.logs})"
+        return ""
 
     def _optimise(self, algo: str) -> None:
         assert self.ros is not None
@@ -349,7 +359,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     started = time.monotonic()
-    opts.run_dir.mkdir(parents=True)
+    opts.run_dir.mkdir(parents=True, exist_ok=True)
     cfg = opts.config
     print(f"hp-twin main: {', '.join(a.upper() for a in opts.algorithms)}, population {opts.population_size}, "
           f"{opts.generations} iterations ({opts.budget} evaluations each) on ISO 8608 class {cfg.road.road_class} "

@@ -20,6 +20,7 @@ can change at run time. :meth:`ParameterSpec.of` takes the quantity from a confi
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -31,7 +32,7 @@ from rclpy.parameter import Parameter
 
 from hp_sim.config import ConfigError, Quantity, field_quantity
 
-__all__ = ["ParameterSpec", "declare", "check_parameters", "values_of"]
+__all__ = ["ParameterSpec", "declare", "refuse_unknown", "check_parameters", "values_of", "clash_reason"]
 
 
 @dataclass(frozen=True)
@@ -120,6 +121,19 @@ def declare(node: Node, specs: Sequence[ParameterSpec]) -> dict[str, Any]:
     return values
 
 
+def refuse_unknown(node: Node) -> None:
+    """ValueError (the node cannot start) when a start-up value (``-p``, ``--params-file``)
+    names a parameter the node did not declare: a typo would otherwise be ignored silently."""
+    overrides = getattr(node, "_parameter_overrides", {})  # rclpy's start-up values for this node
+    unknown = sorted(n for n in overrides if not node.has_parameter(n))
+    if unknown:
+        hint = difflib.get_close_matches(unknown[0], list(node._parameters), n=1)
+        raise ValueError(f"parameter {unknown[0]!r} is not a parameter of this node"
+                         + (f" (did you mean {hint[0]!r}?)" if hint else "")
+                         + (f"; also unknown: {', '.join(unknown[1:])}" if unknown[1:] else "")
+                         + f"; `{node.get_name()} --help` lists them")
+
+
 def check_parameters(specs: Sequence[ParameterSpec], parameters: list[Parameter]) -> SetParametersResult:
     """The on-set-parameters verdict for the specs' ranges and choices (first reason wins)."""
     by_name = {s.name: s for s in specs}
@@ -141,3 +155,14 @@ def values_of(specs: Sequence[ParameterSpec], parameters: list[Parameter]) -> di
     """The converted values of the parameters that belong to ``specs`` (others ignored)."""
     by_name = {s.name: s for s in specs}
     return {p.name: by_name[p.name].convert(p.value) for p in parameters if p.name in by_name}
+
+
+def clash_reason(err: ValueError, parameters: list[Parameter]) -> str:
+    """The refusal of a run-time change whose values are each allowed but clash with the
+    node's other parameters: it names what was being set, then the rule it breaks
+    (``duration_s = 0.0015 clashes with the other parameters: warmup_s = 2.0 is invalid ...``)."""
+    names = [p.name for p in parameters]
+    if getattr(err, "field", None) in names or not names:
+        return str(err)
+    setting = ", ".join(f"{p.name} = {p.value!r}" for p in parameters)
+    return f"{setting} clashes with the other parameters: {err}"

@@ -15,15 +15,22 @@
   subscribers acknowledged everything, so a recorder holds all of it), then the executors
   stop and their threads are joined, then ``node.close()``, the node is destroyed and rclpy
   shut down;
-* exit code: 0 after a signal or a clean finish (the node sets ``finished``), 2 when the
-  node refused its start-up parameters ("cannot start: <reason>" on one line), or the node's
-  own ``exit_code``.
+* ``--help`` (before any ``--ros-args``) prints the node's description and its parameter
+  table (name, default, unit, allowed values, read-only) and exits 0 without starting ROS;
+* exit code: 0 after a signal or a clean finish (the node sets ``finished``), 2 when the node
+  cannot start ("<name>: cannot start: <reason>" on one line: an argument rclpy cannot parse,
+  a missing or malformed ``--params-file``, a parameter value the node refuses, a parameter
+  given that the node does not have), or the node's own ``exit_code``.
 """
 
 from __future__ import annotations
 
+import inspect
+import os
+import re
 import signal
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -31,10 +38,15 @@ from typing import Any
 
 import rclpy
 import rclpy.logging
+import yaml
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+
+from hp_bag.process import split_ros_args
+
+from .params import ParameterSpec
 
 __all__ = ["STOP_GRACE_S", "spin_once", "run_node"]
 
@@ -52,21 +64,103 @@ def spin_once(executor: Any, timeout_s: float) -> None:
             raise
 
 
-def run_node(make_node: Callable[[], Node], args: Sequence[str] | None, name: str, workers: int = 3) -> int:
-    """Run one node process (see the module docstring); returns the exit code."""
+def help_text(make_node: Callable[[], Node], name: str, parameters: Sequence[ParameterSpec]) -> str:
+    """What ``<node> --help`` prints: the node's description and its parameter table."""
+    module = sys.modules.get(getattr(make_node, "__module__", ""))
+    about = (inspect.getdoc(module) or inspect.getdoc(make_node) or "").split("\n\n")[0].replace("\n", " ")
+    lines = [f"usage: {name} [--help] [--ros-args [-p NAME:=VALUE]... [--params-file FILE]... [-r FROM:=TO]...]", "",
+             about, "", "parameters (-p NAME:=VALUE or a --params-file at start; `ros2 param set` at run time unless "
+             "read-only):"]
+    for spec in parameters:
+        flags = " (read-only)" if spec.read_only else ""
+        old = f" (deprecated names: {', '.join(spec.aliases)})" if spec.aliases else ""
+        lines.append(f"  {spec.name} = {spec.default!r}{flags}{old}")
+        lines.append(f"      {spec.description()}")
+    return "\n".join(lines)
+
+
+def _rcl_reason(err: Exception) -> str:
+    """An rcl error without the C source locations (``, at /path/file.c:123``)."""
+    text = re.sub(r",? at \S+\.c:\d+", "", str(err)).strip()
+    return text.removeprefix("failed to initialize rcl: ")
+
+
+def _init_quietly(argv: list[str]) -> None:
+    """rclpy.init; what rcl writes to stderr on the way is passed on only if init succeeds
+    (on an argument error rcl logs its own line before raising: the reason we print suffices)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as captured:
+        os.dup2(captured.fileno(), 2)
+        try:
+            rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        captured.seek(0)
+        text = captured.read()
+    if text:
+        sys.stderr.buffer.write(text)
+        sys.stderr.flush()
+
+
+def _params_files(argv: Sequence[str]) -> list[str]:
+    _, ros = split_ros_args(argv)
+    return [ros[i + 1] for i, token in enumerate(ros[:-1]) if token == "--params-file"]
+
+
+def _check_params_file(path: str) -> None:
+    """A --params-file rcl could not read, as one reason (rcl itself would also log an error)."""
+    try:
+        with open(path) as fh:
+            content = yaml.safe_load(fh)
+    except OSError as err:
+        raise ValueError(f"--params-file {path}: {err.strerror}") from None
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark is not None else ""
+        raise ValueError(f"--params-file {path}:{where} not YAML ({getattr(err, 'problem', err)})") from None
+    if not isinstance(content, dict):
+        raise ValueError(f"--params-file {path}: expected NODE_NAME: {{ros__parameters: {{NAME: VALUE, ...}}}} sections")
+
+
+def run_node(make_node: Callable[[], Node], args: Sequence[str] | None, name: str, workers: int = 3,
+             parameters: Sequence[ParameterSpec] = ()) -> int:
+    """Run one node process (see the module docstring); returns the exit code.
+    ``parameters``: the node's parameters, for ``--help``."""
+    argv = list(sys.argv if args is None else args)
+    ours, _ = split_ros_args(argv[1:])
+    if "--help" in ours or "-h" in ours:
+        print(help_text(make_node, name, parameters))
+        return 0
+    if ours:
+        print(f"{name}: cannot start: unknown argument {ours[0]!r} (node arguments go after --ros-args, "
+              f"e.g. --ros-args -p NAME:=VALUE; --help lists the parameters)", file=sys.stderr)
+        return 2
     stop = threading.Event()
 
     def on_signal(signum: int, _frame: Any) -> None:
         stop.set()
 
+    try:
+        for path in _params_files(argv):
+            _check_params_file(path)
+        _init_quietly(argv)
+    except Exception as err:  # an rcl argument error: malformed --ros-args, unreadable --params-file
+        print(f"{name}: cannot start: {_rcl_reason(err)}", file=sys.stderr)
+        return 2
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    rclpy.init(args=list(sys.argv if args is None else args), signal_handler_options=SignalHandlerOptions.NO)
     node: Any = None
     code = 0
     try:
         try:
             node = make_node()
         except ValueError as err:  # a parameter or configuration the node refuses (ConfigError included)
+            rclpy.logging.get_logger(name).error(f"cannot start: {err}")
+            return 2
+        except Exception as err:  # rclpy refused a start-up value (e.g. of a type its descriptor does not allow)
+            if type(err).__module__.split(".")[0] != "rclpy":
+                raise
             rclpy.logging.get_logger(name).error(f"cannot start: {err}")
             return 2
         code = _spin(node, stop, workers)

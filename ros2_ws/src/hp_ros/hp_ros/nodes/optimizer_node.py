@@ -50,7 +50,7 @@ from hp_sim.status import ERROR, OK, WARN, Status
 
 from ..convert import config_to_settings, design_to_msg, is_simulated, metrics_from_msgs, metrics_to_dict, params_file_text
 from ..diagnostics import PublishCounter
-from ..params import ParameterSpec, check_parameters, declare, values_of
+from ..params import ParameterSpec, check_parameters, declare, refuse_unknown, values_of
 from ..qos import latched_qos
 from ..runtime import run_node
 from .recording import EpisodeRecording
@@ -91,6 +91,7 @@ class OptimizerNode(Node):
     def __init__(self) -> None:
         super().__init__("optimizer")
         p = self._p = declare(self, PARAMETERS)
+        refuse_unknown(self)
         self.add_on_set_parameters_callback(lambda params: check_parameters(PARAMETERS, params))
         self.add_post_set_parameters_callback(self._on_parameters_set)
         base = TwinConfig.default(p["vehicle_preset"])
@@ -311,7 +312,7 @@ class OptimizerNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Console script ``optimizer`` (``ros2 run hp_ros optimizer``)."""
-    return run_node(OptimizerNode, args, "optimizer")
+    return run_node(OptimizerNode, args, "optimizer", parameters=PARAMETERS)
 
 
 if __name__ == "__main__":

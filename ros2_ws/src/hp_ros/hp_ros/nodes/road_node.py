@@ -9,7 +9,7 @@ Sources (parameter ``source``):
   (``vehicle_preset``), ``duration_s`` long on a grid of ``step_s``. Deterministic: the
   same parameters give the same samples, bit for bit, as the library (and as the
   simulator's episodes with the same settings).
-* ``csv``: a CSV file (``csv_path``: time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m), resampled
+* ``csv``: a CSV file (``road_csv``: time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m), resampled
   onto the grid by :func:`hp_sim.road.load_road_csv`.
 * ``topic``: relays ``road_in`` (e.g. a road topic replayed from a log) to ``road``,
   checking that no sample is lost or reordered.
@@ -40,11 +40,12 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from hp_msgs.msg import RoadExcitation
-from hp_sim.config import VEHICLE_PRESETS, RoadConfig, RunConfig, VehicleParams
+from hp_sim.config import VEHICLE_PRESETS, ConfigError, RoadConfig, RunConfig, VehicleParams
+from hp_sim.csvtable import check_readable_file
 from hp_sim.road import RoadProfile, iso8608_road, load_road_csv
 
 from ..diagnostics import PublishCounter
-from ..params import ParameterSpec, check_parameters, declare, values_of
+from ..params import ParameterSpec, check_parameters, clash_reason, declare, refuse_unknown, values_of
 from ..qos import stream_qos
 from ..runtime import run_node
 from ..telemetry.ride_codec import fill_road_excitation
@@ -67,15 +68,19 @@ PARAMETERS = (
                         choices=VEHICLE_PRESETS),
     ParameterSpec.of(RunConfig, "step_s"),
     ParameterSpec.of(RunConfig, "duration_s"),
-    ParameterSpec.local("csv_path", "", "Road CSV file for source 'csv' (time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m)"),
+    ParameterSpec.local("road_csv", "", "Road CSV file for source 'csv' (columns time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m)",
+                        aliases=("csv_path",)),
     ParameterSpec.local("rate_factor", 1.0, "Publish at real time x this factor", "", 0.01, 1000.0),
     ParameterSpec.local("loop", False, "Start a new stream when one ends"),
     ParameterSpec.local("autostart", True, "Start the first stream by itself (else on ~/restart)", read_only=True),
     ParameterSpec.local("wait_for_subscribers", 1, "Start a stream once this many subscriptions are matched", "", 0, 100),
     ParameterSpec.local("frame_id", "road", "header.frame_id of the samples"),
+    ParameterSpec.local("max_run_samples", 2_000_000, "Longest stream (duration_s / step_s) this node generates "
+                        "or loads", "", 2, 100_000_000),
 )
 #: Parameters that define the road (take effect at the next stream).
-ROAD_PARAMETERS = ("road_class", "speed_m_s", "road_seed", "correlated_tracks", "vehicle_preset", "step_s", "duration_s", "csv_path")
+ROAD_PARAMETERS = ("road_class", "speed_m_s", "road_seed", "correlated_tracks", "vehicle_preset", "step_s", "duration_s",
+                   "road_csv", "max_run_samples")
 
 
 _NO_ROAD = RoadProfile(np.zeros(1), np.zeros((1, 4)))
@@ -87,6 +92,7 @@ class RoadNode(Node):
     def __init__(self) -> None:
         super().__init__("road")
         self._p = declare(self, PARAMETERS)
+        refuse_unknown(self)
         # (a relay has no road of its own; an empty profile stands in)
         self._profile = self._make_profile(self._p) if self._p["source"] != "topic" else _NO_ROAD
         self._proposed_profile: RoadProfile | None = None
@@ -122,10 +128,16 @@ class RoadNode(Node):
     @staticmethod
     def _make_profile(p: dict[str, Any]) -> RoadProfile:
         run = RunConfig(step_s=p["step_s"], duration_s=p["duration_s"], warmup_s=0.0)
+        if run.n_steps > p["max_run_samples"]:
+            raise ConfigError("duration_s / step_s", run.n_steps,
+                              f"<= max_run_samples = {p['max_run_samples']} (a shorter duration_s, a longer step_s, "
+                              f"or a larger max_run_samples)")
         if p["source"] == "csv":
-            if not p["csv_path"]:
-                raise ValueError("csv_path = '' is invalid; allowed: a CSV file path when source is 'csv'")
-            return load_road_csv(p["csv_path"], run)
+            try:
+                check_readable_file("road_csv", p["road_csv"], "road CSV file")
+                return load_road_csv(p["road_csv"], run)
+            except OSError as err:  # unreadable: permissions, I/O
+                raise ConfigError("road_csv", p["road_csv"], f"a readable road CSV file ({err.strerror})") from None
         road = RoadConfig(road_class=p["road_class"], speed_m_s=p["speed_m_s"], road_seed=p["road_seed"],
                           correlated_tracks=p["correlated_tracks"])
         return iso8608_road(road, VehicleParams.preset(p["vehicle_preset"]), run)
@@ -216,7 +228,10 @@ class RoadNode(Node):
             try:
                 proposed_profile = self._make_profile(proposed)
             except ValueError as err:
-                return SetParametersResult(successful=False, reason=str(err))
+                return SetParametersResult(successful=False, reason=clash_reason(err, parameters))
+            except MemoryError:
+                return SetParametersResult(successful=False, reason="this road does not fit in memory: a shorter "
+                                           "duration_s, a longer step_s or a smaller max_run_samples")
             self._proposed_profile = proposed_profile
         return SetParametersResult(successful=True)
 
@@ -233,7 +248,7 @@ class RoadNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Console script ``road`` (``ros2 run hp_sim road``)."""
-    return run_node(RoadNode, args, "road")
+    return run_node(RoadNode, args, "road", parameters=PARAMETERS)
 
 
 if __name__ == "__main__":

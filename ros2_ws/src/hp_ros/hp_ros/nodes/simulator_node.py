@@ -73,7 +73,7 @@ from ..convert import (
     metrics_to_msg,
 )
 from ..diagnostics import PublishCounter
-from ..params import ParameterSpec, check_parameters, declare, values_of
+from ..params import ParameterSpec, check_parameters, clash_reason, declare, refuse_unknown, values_of
 from ..qos import latched_qos, stream_qos
 from ..runtime import run_node
 from ..telemetry.ride_codec import fill_ride_state, road_sample
@@ -115,6 +115,7 @@ class SimulatorNode(Node):
         self.table2 = bool(self.p["enforce_table2"])
         self._specs = COMMON + design_specs(self.table2)
         design = design_from_parameters(declare(self, self._specs[len(COMMON):]))
+        refuse_unknown(self)
         self.vehicle = VehicleParams.preset(self.p["vehicle_preset"])
         self.base = self._run_defaults(self.p)
         self.design = self.checked(design)
@@ -169,7 +170,7 @@ class SimulatorNode(Node):
                 self.checked(design)
                 self._run_defaults(p)
             except ValueError as err:
-                return SetParametersResult(successful=False, reason=str(err))
+                return SetParametersResult(successful=False, reason=clash_reason(err, parameters))
         return result
 
     def _on_parameters_set(self, parameters: list[Parameter]) -> None:
@@ -272,7 +273,7 @@ class SimulatorNode(Node):
 def main(args: Sequence[str] | None = None) -> int:
     """Console script ``simulator`` (``ros2 run hp_ros simulator``); returns the exit code."""
     numba.set_num_threads(1)  # the live path steps one design: a parallel launch only adds overhead
-    return run_node(SimulatorNode, args, "simulator", workers=3)
+    return run_node(SimulatorNode, args, "simulator", workers=3, parameters=COMMON + design_specs(True))
 
 
 if __name__ == "__main__":

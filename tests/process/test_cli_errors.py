@@ -1,0 +1,105 @@
+"""Every command-line entry point refuses bad input in one line with exit code 2: no
+traceback, nothing started, nothing written (issue 11, "errors as tracebacks").
+
+Each case runs the real executable (the workspace's console script) in a scratch
+directory, with an isolated ROS domain so a node that did start could not disturb others.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+from nodes_support import REPO, executable
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
+
+BAD_YAML = "vehicle: [1, 2\n"
+BAD_PARAMS = "simulator:\n  ros__parameters:\n    duration_s: [1\n"
+GOOD_ROAD = "time_s,z_fl_m,z_fr_m,z_rl_m,z_rr_m\n0,0,0,0,0\n20,0,0,0,0\n"
+SEMICOLON_ROAD = GOOD_ROAD.replace(",", ";")
+
+#: (id, command, expected text in the one error line)
+CASES = [
+    ("sim_run_missing_config", ["hp-sim-run", "--config", "missing.yaml"], "missing.yaml"),
+    ("sim_run_malformed_config", ["hp-sim-run", "--config", "bad.yaml"], "bad.yaml:2"),
+    ("sim_run_pa_in_mpa_typed_as_pa", ["hp-sim-run", "--config", "slip.yaml"], "did you mean 5 MPa"),
+    ("sim_run_missing_road_csv", ["hp-sim-run", "--road-csv", "missing.csv"], "--road-csv = 'missing.csv'"),
+    ("sim_run_semicolon_road_csv", ["hp-sim-run", "--road-csv", "semi.csv"], "semi.csv:1 delimiter"),
+    ("sim_run_json_into_missing_dir", ["hp-sim-run", "--duration-s", "3", "--json", "no/such/dir.json"], "--json"),
+    ("sim_run_bad_step", ["hp-sim-run", "--step-s", "0"], "step_s = 0.0"),
+    ("main_road_class_z", ["main", "--road-class", "Z"], "--road-class"),
+    ("main_duration_1_s", ["main", "--duration-s", "1"], "--duration-s"),
+    ("main_existing_out", ["main", "--out", "existing"], "already exists"),
+    ("main_empty_algorithms", ["main", "--algorithms", ","], "--algorithms"),
+    ("study_empty_algorithms", ["hp-study", "--algorithms", ","], "algorithm"),
+    ("score_missing_bag", ["hp-score", "missing.mcap"], "missing.mcap"),
+    ("score_not_mcap", ["hp-score", "semi.csv"], "not an MCAP file"),
+    ("report_missing_bag", ["hp-report", "missing"], "missing"),
+    ("play_missing_bag", ["hp-play", "missing"], "missing"),
+    ("record_existing_out", ["hp-record", "--out", "existing"], "already exists"),
+    ("node_unknown_argument", ["simulator", "--bogus"], "unknown argument '--bogus'"),
+    ("node_missing_params_file", ["simulator", "--ros-args", "--params-file", "missing.yaml"], "missing.yaml"),
+    ("node_malformed_params_file", ["road", "--ros-args", "--params-file", "badp.yaml"], "not YAML"),
+    ("node_malformed_remap", ["optimizer", "--ros-args", "-r"], "-r"),
+    ("node_parameter_typo", ["simulator", "--ros-args", "-p", "duraton_s:=20"], "did you mean 'duration_s'"),
+    ("node_parameter_out_of_range", ["road", "--ros-args", "-p", "duration_s:=-1"], "duration_s = -1"),
+    ("node_parameter_wrong_type", ["optimizer", "--ros-args", "-p", "generations:=many"], "generations = 'many'"),
+    ("node_parameters_that_clash", ["simulator", "--ros-args", "-p", "duration_s:=1.0"], "warmup_s"),
+]
+
+NODES = {"simulator": "hp_ros", "road": "hp_ros", "optimizer": "hp_ros"}
+
+
+@pytest.fixture
+def scratch(tmp_path: Path, ros_domain_id: int) -> tuple[Path, dict[str, str]]:
+    (tmp_path / "bad.yaml").write_text(BAD_YAML)
+    (tmp_path / "badp.yaml").write_text(BAD_PARAMS)
+    (tmp_path / "slip.yaml").write_text("design:\n  front:\n    charge_pressure_pa: 5.0\n")
+    (tmp_path / "semi.csv").write_text(SEMICOLON_ROAD)
+    (tmp_path / "existing").mkdir()  # an earlier run's folder (an empty folder would be taken)
+    (tmp_path / "existing" / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    return tmp_path, env
+
+
+def _command(argv: list[str]) -> list[str]:
+    head, rest = argv[0], argv[1:]
+    if head == "main":
+        return [str(REPO / "ros2_ws/hp-twin"), "main", *rest]
+    if head in NODES:
+        return [executable(NODES[head], head), *rest]
+    return [head, *rest]  # a command link in ros2_ws/bin (on PATH in the environment)
+
+
+@pytest.mark.parametrize("argv, expected", [c[1:] for c in CASES], ids=[c[0] for c in CASES])
+def test_bad_input_is_one_line_and_exit_2(scratch: tuple[Path, dict[str, str]], argv: list[str], expected: str) -> None:
+    cwd, env = scratch
+    before = sorted(p.name for p in cwd.rglob("*"))
+    proc = subprocess.run(_command(argv), cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
+    out = proc.stdout + proc.stderr
+    errors = [line for line in out.splitlines() if "error" in line.lower() or "cannot start" in line]
+    assert proc.returncode == 2, out
+    assert "Traceback" not in out, out
+    assert len(errors) == 1 and expected in errors[0], out
+    assert sorted(p.name for p in cwd.rglob("*")) == before  # nothing written
+
+
+@pytest.mark.parametrize("node", sorted(NODES))
+def test_node_help_lists_every_parameter_and_starts_nothing(node: str, ros_domain_id: int) -> None:
+    """The nodes used to ignore --help and start (the optimiser then waited forever)."""
+    import importlib
+
+    module = importlib.import_module(f"hp_ros.nodes.{node}_node")
+    specs = module.COMMON + module.design_specs(True) if node == "simulator" else module.PARAMETERS
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    proc = subprocess.run([executable(NODES[node], node), "--help"], env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith(f"usage: {node} ") and "ready" not in proc.stdout + proc.stderr
+    listed = [line.split(" = ")[0].strip() for line in proc.stdout.splitlines() if line.startswith("  ") and " = " in line
+              and not line.startswith("      ")]
+    assert listed == [s.name for s in specs]
+    for spec in specs:  # each with its description, unit and allowed values
+        assert spec.description() in proc.stdout

@@ -1,0 +1,131 @@
+"""Findings of issue 11 against the road node and the simulator's live path: each bad input
+is refused in one line and the node keeps serving (every test ends with a normal request).
+
+One simulator and one CSV road node (namespace /refuse) serve the module.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any
+
+import numpy as np
+import pytest
+from nodes_support import WAIT_S, Processes, all_alive, call, wait_service
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
+
+DURATION_S, WARMUP_S, STEP_S = 2.0, 0.5, 1.0e-3
+NS = "/refuse"
+
+
+@pytest.fixture(scope="module")
+def nodes(ros_domain_id: int, tmp_path_factory: Any) -> Any:
+    from hp_sim.config import RoadConfig, RunConfig, VehicleParams
+    from hp_sim.road import iso8608_road, save_road_csv
+
+    csv = tmp_path_factory.mktemp("road") / "road.csv"
+    save_road_csv(iso8608_road(RoadConfig(road_seed=2), VehicleParams.preset("paper"), RunConfig(duration_s=DURATION_S, warmup_s=0.0)), csv)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env.pop("ROS_STATIC_PEERS", None)
+    procs = Processes(env)
+    sim = procs.start("hp_ros", "simulator", "-r", f"__ns:={NS}", "-p", f"duration_s:={DURATION_S}",
+                      "-p", f"warmup_s:={WARMUP_S}", "-p", "publish_clock:=false", "-p", "diagnostics_period_s:=0.2")
+    road = procs.start("hp_ros", "road", "-r", f"__ns:={NS}", "-p", "source:=csv", "-p", f"road_csv:={csv}",
+                       "-p", f"duration_s:={DURATION_S}", "-p", "autostart:=false", "-p", "rate_factor:=4.0")
+    try:
+        yield {"sim": sim, "road": road, "csv": csv}
+    finally:
+        procs.close()
+
+
+def _set(ros: Any, client: Any, name: str, value: Any) -> Any:
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+    return call(ros, client, request, f"set {name}").results[0]
+
+
+def _get(ros: Any, client: Any, name: str) -> Any:
+    from rcl_interfaces.srv import GetParameters
+
+    return call(ros, client, GetParameters.Request(names=[name]), f"get {name}").values[0]
+
+
+def test_road_csv_typo_at_run_time_is_refused_and_the_road_node_lives(ros: Any, nodes: Any, tmp_path: Any) -> None:
+    """A missing file or a directory set through set_parameters used to kill the road node."""
+    from rcl_interfaces.srv import GetParameters, SetParameters
+    from std_srvs.srv import Trigger
+
+    node = ros.node("csv_typo")
+    set_params = node.create_client(SetParameters, f"{NS}/road/set_parameters")
+    get_params = node.create_client(GetParameters, f"{NS}/road/get_parameters")
+    restart = node.create_client(Trigger, f"{NS}/road/restart")
+    for client in (set_params, get_params, restart):
+        wait_service(ros, client, [nodes["road"]], client.srv_name)
+    good = str(nodes["csv"])
+    semicolons = tmp_path / "semi.csv"
+    semicolons.write_text(nodes["csv"].read_text().replace(",", ";"))
+    for value, allowed in ((str(tmp_path / "missing.csv"), "an existing road CSV file"),
+                           (str(tmp_path), "not a directory"),
+                           (str(semicolons), "allowed: commas")):
+        result = _set(ros, set_params, "road_csv", value)
+        assert not result.successful, value
+        assert "csv" in result.reason and allowed in result.reason, result.reason
+        assert _get(ros, get_params, "road_csv").string_value == good  # state unchanged
+    result = _set(ros, set_params, "duration_s", 1.0e5)  # 1e8 samples: refused before allocating anything
+    assert not result.successful and "max_run_samples = 2000000" in result.reason, result.reason
+    assert _get(ros, get_params, "duration_s").double_value == DURATION_S
+    assert call(ros, restart, Trigger.Request(), "restart").success  # still serving
+    assert all_alive(nodes["road"])()
+
+
+def _road_samples(n: int) -> list[Any]:
+    from hp_msgs.msg import RoadExcitation
+    from hp_ros.telemetry.ride_codec import fill_road_excitation
+
+    z = 0.01 * np.sin(np.arange(n)[:, None] * 0.05 + np.arange(4)[None, :])
+    return [fill_road_excitation(RoadExcitation(), z[k], np.zeros(4), sample_index=k, stamp_ns=k * 1_000_000,
+                                 sample_period_s=STEP_S, speed_m_s=20.0) for k in range(n)]
+
+
+def test_a_nan_road_elevation_is_refused_on_diagnostics_and_the_simulator_lives(ros: Any, nodes: Any) -> None:
+    """One RoadExcitation with elevation_m[0] = NaN used to kill the simulator process."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from hp_msgs.msg import RoadExcitation, RunMetrics
+    from hp_ros.qos import latched_qos, stream_qos
+
+    node = ros.node("nan_road")
+    diagnostics: list[Any] = []
+    metrics: list[Any] = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 100)
+    node.create_subscription(RunMetrics, f"{NS}/run_metrics", metrics.append, latched_qos(10))
+    pub = node.create_publisher(RoadExcitation, f"{NS}/road", stream_qos())
+    alive = all_alive(nodes["sim"])
+    ros.spin_until(lambda: alive() and pub.get_subscription_count() >= 1, WAIT_S, "the simulator's road subscription")
+
+    def errors(text: str) -> list[Any]:
+        return [st for a in diagnostics for st in a.status
+                if st.name == f"{NS}/simulator: live run" and st.level == b"\x02" and text in st.message]
+
+    first = _road_samples(1)[0]
+    first.elevation_m[0] = math.nan  # the first sample of a stream
+    pub.publish(first)
+    ros.spin_until(lambda: alive() and errors("nan, ") and errors("allowed: finite elevations") != [], WAIT_S,
+                   "an ERROR status for the NaN stream start")
+    samples = _road_samples(30)
+    samples[20].elevation_m[2] = math.nan  # and one in the middle of a stream
+    for msg in samples:
+        pub.publish(msg)
+    ros.spin_until(lambda: alive() and errors("sample 20 has a non-finite elevation") != [], WAIT_S,
+                   "an ERROR status naming sample 20")
+    # still alive and serving: a whole clean stream is run and scored
+    before = len(metrics)
+    for msg in _road_samples(int(round(DURATION_S / STEP_S)) + 1):
+        pub.publish(msg)
+    ros.spin_until(lambda: alive() and len(metrics) > before, WAIT_S, "the clean stream's RunMetrics")
+    assert metrics[-1].samples_scored == int(round((DURATION_S - WARMUP_S) / STEP_S))
+    assert math.isfinite(metrics[-1].objective)
