@@ -2,7 +2,7 @@
 
     python tests/benchmarks/bench_nodes.py paper   [--generations 50] [--population 20] [--simulators 1]
     python tests/benchmarks/bench_nodes.py live    [--seconds 60] [--decimation 1]
-    python tests/benchmarks/bench_nodes.py scaling [--designs 20] [--repeats 3]
+    python tests/benchmarks/bench_nodes.py scaling [--designs 20] [--repeats 3] [--processes 1,2,4]
 
 ``paper``: the paper's budget (KOA, population 20, 50 iterations, one 20 s class C road)
 through ROS (simulator process(es) + optimiser process) and, in the same run, the
@@ -15,7 +15,10 @@ and the p50 / p99 / max deviation of the publish period (DDS source timestamps) 
 the receive period from the nominal 1 ms.
 
 ``scaling``: one generation batch (``--designs`` designs, 20 s road) through EvaluateBatch
-on one simulator process (1 and all numba threads) and split over two (1 thread each).
+on one simulator process with all numba threads, and split over 1, 2, 4 ... processes of one
+thread each (``--processes``): the generation time, the scaling efficiency against one
+process (t1 / (n tn)) and the bytes a generation puts on the wire (requests and replies, as
+serialised), to size a study over several machines.
 
 Run inside the environment: ``ros2_ws/hp-twin exec python tests/benchmarks/bench_nodes.py live``.
 Uses ROS_DOMAIN_ID (default 90 here) with localhost discovery.
@@ -174,6 +177,7 @@ def bench_scaling(args: argparse.Namespace) -> None:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
+    from rclpy.serialization import serialize_message
 
     from hp_msgs.msg import RunSettings
     from hp_msgs.srv import EvaluateBatch
@@ -188,7 +192,7 @@ def bench_scaling(args: argparse.Namespace) -> None:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
 
-    def timed(clients: list[Any], label: str) -> None:
+    def timed(clients: list[Any]) -> float:
         parts = np.array_split(np.arange(len(designs)), len(clients))
         warm = EvaluateBatch.Request(designs=designs[:1], settings=RunSettings())
         for c in clients:  # warm: road and baseline cached, code loaded
@@ -202,24 +206,38 @@ def bench_scaling(args: argparse.Namespace) -> None:
             _spin_until(executor, lambda fs=futures: all(f.done() for f in fs), WAIT_S, "the batch")
             times.append(time.perf_counter() - t0)
             assert all(f.result().success for f in futures)
-        t = float(np.median(times))
-        print(f"{label}: {len(designs)} designs x 20 s in {t:.3f} s (median of {args.repeats}) = "
-              f"{len(designs) / t:.1f} designs/s")
+        wire[0] = sum(len(serialize_message(EvaluateBatch.Request(designs=[designs[i] for i in p], settings=RunSettings())))
+                      for p in parts)
+        wire[1] = sum(len(serialize_message(f.result())) for f in futures)
+        return float(np.median(times))
 
+    wire = [0, 0]
+    counts = [int(v) for v in args.processes.split(",")]
+    setups = [("1 simulator, all numba threads", ["0"])] + [
+        (f"{n} simulator{'s' if n > 1 else ''}, 1 thread each", ["1"] * n) for n in counts]
+    one = None
     try:
-        for setup, threads in (("1 simulator, 1 thread", ["1"]), ("1 simulator, all threads", ["0"]),
-                               ("2 simulators, 1 thread each", ["1", "1"])):
+        print(f"one generation: {len(designs)} designs x 20 s of road; median of {args.repeats}; "
+              f"{os.cpu_count()} CPUs")
+        for setup, threads in setups:
             procs = [_start("hp_ros", "simulator", "-r", f"__ns:=/scale_{i}", "-p", f"num_threads:={n}",
                             "-p", "publish_clock:=false") for i, n in enumerate(threads)]
+            clients: list[Any] = []
             try:
-                clients: list[Any] = [node.create_client(EvaluateBatch, f"/scale_{i}/evaluate_batch")
-                                      for i in range(len(procs))]
+                clients = [node.create_client(EvaluateBatch, f"/scale_{i}/evaluate_batch") for i in range(len(procs))]
                 _spin_until(executor, lambda cs=clients: all(c.service_is_ready() for c in cs), WAIT_S, "the simulators")
-                timed(clients, setup)
+                t = timed(clients)
             finally:
                 for c in clients:
                     node.destroy_client(c)
                 _stop(procs)
+            line = f"  {setup:32s} {t:7.3f} s per generation = {len(designs) / t:6.1f} designs/s"
+            if threads[0] == "1":
+                one = one or t
+                line += f"   efficiency {one / (len(threads) * t):.2f}"
+            print(line, flush=True)
+        print(f"  on the wire per generation: requests {wire[0]} B, replies {wire[1]} B "
+              f"({(wire[0] + wire[1]) / len(designs):.0f} B per design)")
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -240,6 +258,7 @@ def main(argv: list[str] | None = None) -> None:
     p = sub.add_parser("scaling")
     p.add_argument("--designs", type=int, default=20)
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--processes", default="1,2,4", help="comma-separated simulator process counts")
     args = ap.parse_args(argv)
     _env()
     {"paper": bench_paper, "live": bench_live, "scaling": bench_scaling}[args.which](args)
