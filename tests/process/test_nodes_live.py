@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from nodes_support import WAIT_S, Processes, all_alive, call, wait_service
+from nodes_support import WAIT_S, Processes, all_alive, call, road_samples, wait_service
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
 
@@ -471,15 +471,6 @@ def test_a_road_from_csv_drives_the_simulator(ros: Any, ros_domain_id: int, tmp_
         procs.close()
 
 
-def _road_samples(n: int, period_s: float = STEP_S) -> list[Any]:
-    from hp_msgs.msg import RoadExcitation
-    from hp_ros.telemetry.ride_codec import fill_road_excitation
-
-    z = 0.01 * np.sin(np.arange(n)[:, None] * 0.05 + np.arange(4)[None, :])
-    return [fill_road_excitation(RoadExcitation(), z[k], np.zeros(4), sample_index=k, stamp_ns=k * 1_000_000,
-                                 sample_period_s=period_s, speed_m_s=20.0) for k in range(n)]
-
-
 def test_a_lost_road_sample_stops_the_live_run_and_is_reported(ros: Any, twin: Any) -> None:
     from diagnostic_msgs.msg import DiagnosticArray
 
@@ -492,7 +483,7 @@ def test_a_lost_road_sample_stops_the_live_run_and_is_reported(ros: Any, twin: A
     pub = node.create_publisher(RoadExcitation, "/twin/road", stream_qos())
     alive = all_alive(*twin.values())
     ros.spin_until(lambda: alive() and pub.get_subscription_count() >= 1, WAIT_S, "the simulator's road subscription")
-    samples = _road_samples(40)
+    samples = road_samples(40)
     for msg in samples[:21] + samples[22:]:  # sample 21 never sent
         pub.publish(msg)
 
@@ -522,7 +513,7 @@ def test_the_road_node_relays_a_replayed_road_topic_in_order(ros: Any, ros_domai
         alive = all_alive(relay)
         ros.spin_until(lambda: alive() and pub.get_subscription_count() >= 1 and node.count_publishers("/relay/road") >= 1,
                        WAIT_S, "the relay's endpoints")
-        samples = _road_samples(500)
+        samples = road_samples(500)
         for msg in samples:
             pub.publish(msg)
         ros.spin_until(lambda: alive() and len(got) >= len(samples), WAIT_S, "every relayed sample")

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from nodes_support import WAIT_S, Processes, all_alive, call, wait_service
+from nodes_support import WAIT_S, Processes, all_alive, call, road_samples, wait_service
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
 
@@ -82,15 +82,6 @@ def test_road_csv_typo_at_run_time_is_refused_and_the_road_node_lives(ros: Any, 
     assert all_alive(nodes["road"])()
 
 
-def _road_samples(n: int) -> list[Any]:
-    from hp_msgs.msg import RoadExcitation
-    from hp_ros.telemetry.ride_codec import fill_road_excitation
-
-    z = 0.01 * np.sin(np.arange(n)[:, None] * 0.05 + np.arange(4)[None, :])
-    return [fill_road_excitation(RoadExcitation(), z[k], np.zeros(4), sample_index=k, stamp_ns=k * 1_000_000,
-                                 sample_period_s=STEP_S, speed_m_s=20.0) for k in range(n)]
-
-
 def test_a_nan_road_elevation_is_refused_on_diagnostics_and_the_simulator_lives(ros: Any, nodes: Any) -> None:
     """One RoadExcitation with elevation_m[0] = NaN used to kill the simulator process."""
     from diagnostic_msgs.msg import DiagnosticArray
@@ -111,12 +102,12 @@ def test_a_nan_road_elevation_is_refused_on_diagnostics_and_the_simulator_lives(
         return [st for a in diagnostics for st in a.status
                 if st.name == f"{NS}/simulator: live run" and st.level == b"\x02" and text in st.message]
 
-    first = _road_samples(1)[0]
+    first = road_samples(1)[0]
     first.elevation_m[0] = math.nan  # the first sample of a stream
     pub.publish(first)
     ros.spin_until(lambda: alive() and errors("nan, ") and errors("allowed: finite elevations") != [], WAIT_S,
                    "an ERROR status for the NaN stream start")
-    samples = _road_samples(30)
+    samples = road_samples(30)
     samples[20].elevation_m[2] = math.nan  # and one in the middle of a stream
     for msg in samples:
         pub.publish(msg)
@@ -124,7 +115,7 @@ def test_a_nan_road_elevation_is_refused_on_diagnostics_and_the_simulator_lives(
                    "an ERROR status naming sample 20")
     # still alive and serving: a whole clean stream is run and scored
     before = len(metrics)
-    for msg in _road_samples(int(round(DURATION_S / STEP_S)) + 1):
+    for msg in road_samples(int(round(DURATION_S / STEP_S)) + 1):
         pub.publish(msg)
     ros.spin_until(lambda: alive() and len(metrics) > before, WAIT_S, "the clean stream's RunMetrics")
     assert metrics[-1].samples_scored == int(round((DURATION_S - WARMUP_S) / STEP_S))
