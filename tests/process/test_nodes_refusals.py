@@ -10,7 +10,6 @@ import math
 import os
 from typing import Any
 
-import numpy as np
 import pytest
 from nodes_support import WAIT_S, Processes, all_alive, call, road_samples, wait_service
 
