@@ -8,7 +8,7 @@ about ROS::
     shard = d.next_shard()              # rows 0..9
     d.assign(shard, "/sim_a/evaluate_batch", now_s)
     ...
-    d.worker_lost("/sim_a/evaluate_batch")   # its shard goes back to the queue
+    d.fail("/sim_a/evaluate_batch")     # its shard goes back to the queue (lost_by remembers who)
     d.complete(shard.index, "/sim_b/evaluate_batch", results)   # results: one per row
     if d.done: rows = d.results()       # in row order
 
@@ -62,6 +62,7 @@ class GenerationDispatch:
     in_flight: dict[str, _Assignment] = field(init=False, default_factory=dict)
     resubmitted: int = field(init=False, default=0)
     served: dict[str, int] = field(init=False, default_factory=dict)
+    lost_by: dict[int, str] = field(init=False, default_factory=dict)  # shard index -> the worker that failed it last
 
     def __post_init__(self) -> None:
         self.shards = [Shard(i, rows) for i, rows in enumerate(split_rows(self.n_rows, self.n_shards))]
@@ -117,6 +118,7 @@ class GenerationDispatch:
             return None
         self.queue.insert(0, assignment.shard.index)
         self.resubmitted += 1
+        self.lost_by[assignment.shard.index] = worker
         return assignment.shard
 
     def overdue(self, now_s: float, timeout_s: float) -> list[str]:

@@ -11,7 +11,7 @@ hands out, and delivers each answer. The run decides everything else::
     ...
     outcome = run.deliver(item, rows)               # rows: (RideMetrics of one run | None, payload)
     if outcome is not None: ...                     # a batch completed: progress, a new best
-    run.worker_failed(worker)                       # its shard goes to another worker
+    run.worker_failed(worker)                       # its shard goes to another worker (item.previous)
 
 Phases: ``waiting`` -> ``baseline`` -> ``generations`` -> ``done``. Every fitness is
 :func:`hp_sim.scoring.assess` of the metrics the evaluators returned against the baseline
@@ -42,12 +42,14 @@ PHASES = ("waiting", "baseline", "generations", "done")
 @dataclass(frozen=True)
 class WorkItem:
     """Rows ``shard.rows`` of the current batch (``designs``, (m, 6) SI) for ``worker``;
-    ``token`` identifies the batch (an answer to an older batch is ignored)."""
+    ``token`` identifies the batch (an answer to an older batch is ignored); ``previous``:
+    the worker that held this shard before and failed ('' for a first assignment)."""
 
     worker: str
     token: int
     shard: Shard
     designs: np.ndarray
+    previous: str = ""
 
 
 @dataclass(frozen=True)
@@ -120,19 +122,19 @@ class OptimisationRun:
             if shard is None:
                 break
             d.assign(shard, worker, now_s)
-            items.append(WorkItem(worker, self._token, shard, self._x[shard.rows]))
+            items.append(WorkItem(worker, self._token, shard, self._x[shard.rows], d.lost_by.get(shard.index, "")))
         return items
 
     def is_current(self, token: int) -> bool:
         return token == self._token and self._x is not None
 
-    def worker_failed(self, worker: str) -> bool:
+    def worker_failed(self, worker: str) -> Shard | None:
         """``worker`` will not answer (it died, timed out, or its request failed): its
-        shard goes back to the queue. True when it held one."""
-        if self._dispatch is None or self._dispatch.fail(worker) is None:
-            return False
-        self.resubmitted += 1
-        return True
+        shard goes back to the front of the queue. Returns that shard (None if it held none)."""
+        shard = None if self._dispatch is None else self._dispatch.fail(worker)
+        if shard is not None:
+            self.resubmitted += 1
+        return shard
 
     def busy_since(self, worker: str) -> float | None:
         """When ``worker`` was given its shard (None if it holds none)."""

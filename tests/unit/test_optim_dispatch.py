@@ -31,7 +31,7 @@ def test_a_lost_workers_shard_is_resubmitted_and_results_come_back_in_row_order(
     with pytest.raises(ValueError):
         d.assign(b, "A", now_s=0.0)
     assert d.overdue(now_s=10.0, timeout_s=5.0) == ["A", "B"]
-    assert d.fail("A") is a and d.resubmitted == 1
+    assert d.fail("A") is a and d.resubmitted == 1 and d.lost_by == {a.index: "A"}  # who lost it, for the log
     assert d.next_shard() is a  # back at the front of the queue
     d.assign(a, "B2", now_s=1.0)
     assert d.complete(b.index, "B", [f"row{i}" for i in b.rows])

@@ -48,9 +48,12 @@ def test_a_run_over_two_workers_with_a_failure_equals_minimize(road) -> None:
         items = run.assign(["A", "B"], now)
         if run.phase == "generations" and not failed_once and len(items) == 2:
             failed_once = True
-            assert run.worker_failed("A")  # its shard goes back to the queue ...
+            lost = run.worker_failed("A")  # its shard goes back to the queue ...
             late = items[0]
-            items = run.assign(["B2"], now) + items[1:]  # ... and to another worker
+            assert lost is late.shard and run.worker_failed("A") is None  # (once)
+            items = run.assign(["B2"], now) + items[1:]  # ... and to another worker, which is told whose it was
+            assert [(i.worker, i.previous) for i in items] == [("B2", "A"), ("B", "")]
+            np.testing.assert_array_equal(items[0].designs, late.designs)
         for item in items:
             out = run.deliver(item, _answer(item, road))
             if out is not None:

@@ -8,11 +8,12 @@ optimiser is built by :func:`hp_optimizer.optimize.make_optimizer` exactly as ``
 builds it, so with the same seed and road the result equals the library's ``minimize`` on
 a :class:`~hp_optimizer.problem.SuspensionProblem`.
 
-* Simulators are discovered at run time (every service of type hp_msgs/srv/EvaluateBatch,
-  any namespace, optionally filtered by ``simulator_filter``); the run starts once
-  ``min_simulators`` are ready. One that leaves the graph or does not answer within
-  ``request_timeout_s`` is reported on /diagnostics and its shard re-submitted to another;
-  with none left the node waits (and says so) until one returns.
+* Simulators (:mod:`.dispatch`) are discovered at run time (every service of type
+  hp_msgs/srv/EvaluateBatch, any namespace, optionally filtered by ``simulator_filter``) and
+  used while their ``heartbeat`` is alive; the run starts once ``min_simulators`` are ready.
+  One that dies (noticed within its heartbeat's lease), leaves the graph or does not answer
+  within ``request_timeout_s`` is reported on /diagnostics and its shard re-submitted at
+  once to an idle one; with none left the node waits (and says so) until one is alive again.
 * Progress: hp_msgs/OptimizerProgress on ``optimizer_progress`` (latched) after every
   generation.
 * With ``record_best`` the baseline and every new best design are run again as episodes,
@@ -27,10 +28,8 @@ from __future__ import annotations
 
 import json
 import math
-import re
 import time
 from collections.abc import Sequence
-from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +40,6 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from hp_msgs.msg import OptimizerProgress, RunMetrics
-from hp_msgs.srv import EvaluateBatch
 from hp_optimizer.optimize import PAPER_ALGORITHMS, make_optimizer
 from hp_optimizer.problem import BOUNDS_SI
 from hp_optimizer.run import BatchOutcome, OptimisationRun, WorkItem
@@ -53,9 +51,8 @@ from ..diagnostics import PublishCounter
 from ..params import ParameterSpec, check_parameters, declare, values_of
 from ..qos import latched_qos
 from ..runtime import run_node
+from .dispatch import SERVICE_TYPE, SimulatorDispatch
 from .recording import EpisodeRecording
-
-SERVICE_TYPE = "hp_msgs/srv/EvaluateBatch"
 
 PARAMETERS = (
     ParameterSpec.local("algorithm", "koa", "Optimisation algorithm", choices=PAPER_ALGORITHMS, read_only=True),
@@ -77,10 +74,10 @@ PARAMETERS = (
     ParameterSpec.local("min_simulators", 1, "Simulators to wait for before the first evaluation", "", 1, 1000),
     ParameterSpec.local("wait_for_subscribers", 0, "Start once optimizer_progress and /diagnostics have this many "
                         "subscribers (e.g. a recorder, so that it holds the whole run)", "", 0, 100, read_only=True),
-    ParameterSpec.local("wait_for_simulators_s", 0.0, "Give up when no simulator (or too few subscribers) for this long "
-                        "(0 = forever)", "s", 0.0, 1.0e6),
-    ParameterSpec.local("request_timeout_s", 120.0, "A simulator silent this long on a request counts as lost", "s",
-                        0.1, 1.0e6),
+    ParameterSpec.local("wait_for_simulators_s", 0.0, "Give up when no live simulator (or too few subscribers) for this "
+                        "long (0 = forever)", "s", 0.0, 1.0e6),
+    ParameterSpec.local("request_timeout_s", 120.0, "A simulator alive but silent this long on a request loses it "
+                        "(a dead one is noticed within its heartbeat_lease_s)", "s", 0.1, 1.0e6),
     ParameterSpec.local("discovery_period_s", 0.5, "Period of the search for simulators", "s", 0.05, 60.0),
 )
 
@@ -99,8 +96,7 @@ class OptimizerNode(Node):
             run=RunConfig(step_s=p["step_s"], duration_s=p["duration_s"], warmup_s=p["warmup_s"]),
             road=RoadConfig(road_class=p["road_class"], speed_m_s=p["speed_m_s"], road_seed=p["road_seed"],
                             correlated_tracks=p["correlated_tracks"]))
-        self._settings = config_to_settings(self._config, vehicle_preset=p["vehicle_preset"])
-        self._filter = re.compile(p["simulator_filter"]) if p["simulator_filter"] else None
+        settings = config_to_settings(self._config, vehicle_preset=p["vehicle_preset"])
         self._algo_params = {"variant": p["koa_variant"]} if p["algorithm"] == "koa" else {}
         pop, gens = p["population_size"], p["generations"]
         self.run = OptimisationRun(make_optimizer(p["algorithm"], BOUNDS_SI, pop_size=pop, budget=pop * (1 + gens),
@@ -110,12 +106,11 @@ class OptimizerNode(Node):
         self.counter = PublishCounter()
         self._progress_pub = self.counter.create(self, OptimizerProgress, "optimizer_progress", latched_qos(1000))
         self._diag_pub = self.counter.create(self, DiagnosticArray, "/diagnostics", 10)
-        self._discovery = self.create_timer(p["discovery_period_s"], self._discover)
+        self.sims = SimulatorDispatch(self, self.run, settings, p["simulator_filter"], self._on_response,
+                                      lambda text: self._publish_status(Status(self._status_name(), WARN, text)))
+        self._discovery = self.create_timer(p["discovery_period_s"], self.sims.discover)
         self.create_timer(0.02, self._tick)
         self.create_timer(1.0, self._on_status_timer)
-        self._evaluators: dict[str, Any] = {}  # EvaluateBatch service name -> client
-        self._quarantine: dict[str, float] = {}  # service name -> monotonic time it may be used again
-        self._events: list[dict[str, Any]] = []
         self._recordings: list[EpisodeRecording] = []
         self._action_clients: dict[str, ActionClient] = {}
         self._started = self._no_sim_since = time.monotonic()
@@ -130,71 +125,26 @@ class OptimizerNode(Node):
         self._p.update(values_of(PARAMETERS, parameters))
         self._discovery.timer_period_ns = int(self._p["discovery_period_s"] * 1e9)
 
-    # ------------------------------------------------------------------ simulators
-
-    def _discover(self) -> None:
-        found = {name for name, types in self.get_service_names_and_types()
-                 if SERVICE_TYPE in types and (self._filter is None or self._filter.search(name))}
-        for name in sorted(found - set(self._evaluators)):
-            self._evaluators[name] = self.create_client(EvaluateBatch, name)
-            self._event("found", name)
-        for name in sorted(set(self._evaluators) - found):
-            self._lose(name, "left the ROS graph")
-
-    def _ready(self) -> list[str]:
-        now = time.monotonic()
-        return [name for name, client in self._evaluators.items()
-                if self._quarantine.get(name, 0.0) <= now and client.service_is_ready()]
-
-    def _lose(self, name: str, why: str) -> None:
-        client = self._evaluators.pop(name, None)
-        if client is None:
-            return
-        moved = self.run.worker_failed(name)
-        self.destroy_client(client)
-        self._event("lost", name, f"{why}; " + ("its shard goes to another simulator" if moved else "it held no work"))
-        self._publish_status(Status(self._status_name(), WARN, f"simulator {name} {why}"))
-
-    def _event(self, kind: str, name: str, detail: str = "") -> None:
-        self._events.append({"time_s": round(time.monotonic() - self._started, 3), "event": kind, "simulator": name,
-                             "detail": detail})
-        text = f"simulator {name}: {kind}{': ' + detail if detail else ''}"
-        if kind == "found":  # (rclpy wants one severity per call site)
-            self.get_logger().info(text)
-        else:
-            self.get_logger().warning(text)
-
     # ------------------------------------------------------------------ the run
 
     def _tick(self) -> None:
         if self.finished:
             return
         now, run = time.monotonic(), self.run
-        if self._evaluators:
+        if self.sims.alive():
             self._no_sim_since = now
         elif 0 < self._p["wait_for_simulators_s"] < now - self._no_sim_since:
-            return self._abort(f"no simulator offering {SERVICE_TYPE} for {self._p['wait_for_simulators_s']:g} s")
-        ready = self._ready()
-        if run.phase == "waiting" and len(ready) >= self._p["min_simulators"]:
+            return self._abort(f"no live simulator offering {SERVICE_TYPE} for {self._p['wait_for_simulators_s']:g} s")
+        if run.phase == "waiting" and len(self.sims.ready()) >= self._p["min_simulators"]:
             if self._listened():
                 run.start(now)
             elif 0 < self._p["wait_for_simulators_s"] < now - self._started:
                 return self._abort(f"fewer than {self._p['wait_for_subscribers']} subscribers on optimizer_progress "
                                    f"and /diagnostics after {self._p['wait_for_simulators_s']:g} s")
-        for name in run.overdue(now, self._p["request_timeout_s"]):
-            self._quarantine[name] = now + 3.0 * self._p["request_timeout_s"]  # not used again for a while
-            if name in self._evaluators:
-                self._lose(name, f"did not answer within {self._p['request_timeout_s']:g} s")
-            else:
-                run.worker_failed(name)
-        for item in run.assign(self._ready(), now):
-            request = EvaluateBatch.Request()
-            request.designs = [design_to_msg(SuspensionDesign.from_vector(x)) for x in item.designs]
-            request.settings = self._settings
-            self._evaluators[item.worker].call_async(request).add_done_callback(partial(self._on_response, item))
+        self.sims.tick(now, self._p["request_timeout_s"])
         recording = next((r for r in self._recordings if r.outcome is None), None)  # one at a time
         if recording is not None and run.baseline is not None:
-            namespaces = [name.rsplit("/", 1)[0] for name in self._ready()]
+            namespaces = [name.rsplit("/", 1)[0] for name in self.sims.ready()]
             recording.advance(now, namespaces, self._action_clients, run.baseline)
         if run.done and all(r.outcome is not None for r in self._recordings):
             if run.failure:
@@ -206,17 +156,9 @@ class OptimizerNode(Node):
         return need == 0 or (self._progress_pub.get_subscription_count() >= need
                              and self._diag_pub.get_subscription_count() >= 1)
 
-    def _on_response(self, item: WorkItem, future: Any) -> None:
+    def _on_response(self, item: WorkItem, response: Any) -> None:
         if not self.run.is_current(item.token):
             return  # an answer to a batch already completed elsewhere
-        try:
-            response = future.result()
-        except Exception as err:  # the request failed in the middleware
-            self.run.worker_failed(item.worker)
-            self._event("error", item.worker, f"request failed: {err}")
-            return
-        if response is None:
-            return
         if not response.success:
             return self._abort(f"simulator {item.worker} refused the batch: {response.reason}")
         rows = [(metrics_from_msgs([m]) if is_simulated(m) else None, m) for m in response.metrics]
@@ -265,7 +207,7 @@ class OptimizerNode(Node):
                       "run": self._config.run.to_dict()},
             best={"metrics": metrics_to_dict(best) if best is not None else None},
             baseline={"metrics": metrics_to_dict(run.baseline_payload)},
-            simulator_events=self._events, recordings=[r.outcome for r in self._recordings],
+            simulator_events=self.sims.events, recordings=[r.outcome for r in self._recordings],
             params_file=str(self._out / "best_params.yaml"))
         (self._out / "result.json").write_text(json.dumps(result, indent=2, allow_nan=False) + "\n")
         (self._out / "best_params.yaml").write_text(params_file_text(
@@ -291,13 +233,14 @@ class OptimizerNode(Node):
     def _publish_status(self, status: Status | None = None) -> None:
         run = self.run
         if status is None:
-            if run.phase in ("waiting", "baseline", "generations") and not self._ready():
+            if run.phase in ("waiting", "baseline", "generations") and not self.sims.ready():
                 status = Status(self._status_name(), WARN, "waiting for a simulator offering " + SERVICE_TYPE)
             else:
                 status = Status(self._status_name(), OK, f"{run.phase}: generation {max(run.optimizer.generation, 0)}")
-        status.values.update({"phase": run.phase, "simulators": ",".join(sorted(self._evaluators)),
-                              "ready": len(self._ready()), "designs_in_batch": run.pending_rows,
-                              "resubmitted_shards": run.resubmitted, "evaluations": run.optimizer.evaluations})
+        status.values.update({"phase": run.phase, "simulators": ",".join(sorted(self.sims.simulators)),
+                              "alive": len(self.sims.alive()), "ready": len(self.sims.ready()),
+                              "designs_in_batch": run.pending_rows, "resubmitted_shards": run.resubmitted,
+                              "evaluations": run.optimizer.evaluations})
         self.counter.publish_diagnostics(self._diag_pub, self.get_fully_qualified_name(), [status],
                                          self.get_clock().now().to_msg())
 

@@ -22,6 +22,10 @@ generator), batches and baselines are :class:`hp_sim.scoring.Scorer`, diagnostic
   parameters ``front.charge_pressure_pa`` ... ``rear.orifice_diameter_m``. A bad design is
   refused with a reason naming the field and range, and the design in effect stays.
 * ``/diagnostics`` every ``diagnostics_period_s``.
+* ``heartbeat`` (std_msgs/Header, :mod:`hp_ros.heartbeat`): liveliness AUTOMATIC with lease
+  ``heartbeat_lease_s``, by which an optimiser notices within a lease that this process died.
+  A second simulator in the same namespace (its ride states would interleave with the
+  first's) is refused: it exits 2, "cannot start: a node named /X already runs on domain N".
 
 Threads: the live path runs on rclpy's EventsExecutor (the one executor of this rclpy that
 keeps up with 1 kHz in Python); episodes, batches and their publishers belong to a second
@@ -73,6 +77,7 @@ from ..convert import (
     metrics_to_msg,
 )
 from ..diagnostics import PublishCounter
+from ..heartbeat import Heartbeat
 from ..params import ParameterSpec, check_parameters, declare, values_of
 from ..qos import latched_qos, stream_qos
 from ..runtime import run_node
@@ -95,6 +100,8 @@ COMMON = (
     ParameterSpec.local("diagnostics_period_s", 1.0, "Period of /diagnostics", "s", 0.05, 60.0),
     ParameterSpec.local("episode_chunk_s", 0.5, "Episode chunk between feedback and cancel checks", "s", 1.0e-3, 100.0),
     ParameterSpec.local("num_threads", 0, "Threads for batch evaluation (0 = all numba threads)", "", 0, 256),
+    ParameterSpec.local("heartbeat_lease_s", 2.0, "Liveliness lease of heartbeat: an optimiser counts this simulator "
+                        "dead this long after its process stopped", "s", 0.2, 600.0, read_only=True),
 )
 RUN_PARAMETERS = ("duration_s", "warmup_s", "step_s", "road_class", "speed_m_s")
 
@@ -134,6 +141,7 @@ class SimulatorNode(Node):
         self.create_service(GetSuspensionParams, "get_suspension_params", self._on_get_params)
         self._diag_timer = self.create_timer(self.p["diagnostics_period_s"], self._on_diagnostics_timer)
         self.worker = SimulatorWorker(self)
+        self.heartbeat = Heartbeat(self, self.p["heartbeat_lease_s"], self._refuse)  # after the worker's service
         self._msgs = (RideState(), Imu(), Clock())  # reused on the live path: publish() serialises at once
         self._last_diag = time.monotonic()
         self.get_logger().info(f"ready: live on {self.resolve_topic_name('road')}, episodes on "
@@ -252,6 +260,11 @@ class SimulatorNode(Node):
                 raise
 
     # ------------------------------------------------------------------ shutdown
+
+    def _refuse(self, why: str) -> None:
+        """Another simulator runs in this namespace: stop at once, exit 2."""
+        self.get_logger().error(f"cannot start: {why}")
+        self.exit_code, self.finished = 2, True
 
     def stopping(self) -> None:
         """A signal arrived: running episodes abort at their next chunk ("simulator
