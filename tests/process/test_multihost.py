@@ -85,16 +85,18 @@ def _assert_library(result: dict, library: Any) -> None:
 def test_paper_budget_over_three_hosts_equals_the_library(lab: NetLab, library: Any, tmp_path: Path) -> None:
     result, log, _ = _study(lab, tmp_path)
     _assert_library(result, library)
-    assert "simulator /host1/evaluate_batch: found" in log and "simulator /host2/evaluate_batch: found" in log
+    assert "simulator /host1/evaluate_batch alive" in log and "simulator /host2/evaluate_batch alive" in log
     sent = [lab.bytes(h)[1] for h in range(3)]
     # both simulator hosts answered over the wire: 1 020 RunMetrics replies are ~1 MB in all
     assert min(sent[0], sent[1]) > 100_000, sent
 
 
 def test_killing_one_hosts_simulator_mid_run_gives_the_library_result(lab: NetLab, library: Any, tmp_path: Path) -> None:
-    result, log, took = _study(lab, tmp_path, kill_at_generation=10)
+    result, log, _ = _study(lab, tmp_path, kill_at_generation=10)
     _assert_library(result, library)
-    assert "/host1" in log.split("generation 10:")[1], "the optimiser never said what happened to /host1"
+    after = log.split("generation 10:")[1]
+    assert "simulator /host1/evaluate_batch died (liveliness lost)" in after, after[-2000:]
+    assert "re-submitted to /host2/evaluate_batch" in after or "its shard waits" in after, after[-2000:]
 
 
 @pytest.fixture
@@ -128,7 +130,7 @@ def test_without_multicast_a_discovery_server_joins_the_hosts(lab_without_multic
 
     (tmp_path / "alone").mkdir()
     code, log = study(_env(), tmp_path / "alone")
-    assert code == 1 and "no simulator offering" in log, log[-2000:]  # the control: no multicast, no discovery
+    assert code == 1 and "no live simulator offering" in log, log[-2000:]  # the control: no multicast, no discovery
     lab.close_processes()
 
     server = shutil.which("fast-discovery-server")
