@@ -119,3 +119,53 @@ def test_a_nan_road_elevation_is_refused_on_diagnostics_and_the_simulator_lives(
     ros.spin_until(lambda: alive() and len(metrics) > before, WAIT_S, "the clean stream's RunMetrics")
     assert metrics[-1].samples_scored == int(round((DURATION_S - WARMUP_S) / STEP_S))
     assert math.isfinite(metrics[-1].objective)
+
+
+def test_a_read_only_twin_refuses_every_write_and_counts_them(ros: Any, ros_domain_id: int) -> None:
+    """Any process on the domain could change a running twin's struts (issue 16, part 3)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rcl_interfaces.srv import GetParameters, SetParameters
+
+    from hp_msgs.msg import StrutParams, SuspensionParams
+    from hp_msgs.srv import EvaluateBatch, GetSuspensionParams, SetSuspensionParams
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    procs = Processes(env)
+    try:
+        shadow = procs.start("hp_ros", "simulator", "-r", "__ns:=/shadow", "-p", "read_only:=true",
+                             "-p", "publish_clock:=false", "-p", "diagnostics_period_s:=0.2")
+        node = ros.node("writer")
+        diagnostics: list[Any] = []
+        node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 100)
+        clients = {"set": node.create_client(SetSuspensionParams, "/shadow/set_suspension_params"),
+                   "get": node.create_client(GetSuspensionParams, "/shadow/get_suspension_params"),
+                   "batch": node.create_client(EvaluateBatch, "/shadow/evaluate_batch"),
+                   "set_params": node.create_client(SetParameters, "/shadow/simulator/set_parameters"),
+                   "get_params": node.create_client(GetParameters, "/shadow/simulator/get_parameters")}
+        for client in clients.values():
+            wait_service(ros, client, [shadow], client.srv_name)
+        design = SuspensionParams(front=StrutParams(charge_pressure_pa=6e6, gas_volume_m3=3e-3, orifice_diameter_m=4e-3),
+                                  rear=StrutParams(charge_pressure_pa=6e6, gas_volume_m3=3e-3, orifice_diameter_m=4e-3))
+        reply = call(ros, clients["set"], SetSuspensionParams.Request(params=design), "set_suspension_params")
+        assert not reply.success and "read-only" in reply.reason and "read_only:=true" in reply.reason
+        assert reply.params.front.charge_pressure_pa == 5e6  # the design in effect, unchanged
+        for name, value in (("front.charge_pressure_pa", 6e6), ("duration_s", 10.0), ("publish_decimation", 10)):
+            result = _set(ros, clients["set_params"], name, value)
+            assert not result.successful and "read-only" in result.reason and name in result.reason, result.reason
+        assert _get(ros, clients["get_params"], "duration_s").double_value == 20.0
+        assert call(ros, clients["get"], GetSuspensionParams.Request(), "get").params.front.charge_pressure_pa == 5e6
+        # reading is not writing: a batch is served
+        batch = EvaluateBatch.Request(designs=[design])
+        batch.settings.duration_s, batch.settings.warmup_s = 2.0, 0.5
+        assert call(ros, clients["batch"], batch, "evaluate_batch").success
+
+        def writes() -> Any:
+            return next((st for a in reversed(diagnostics) for st in a.status if st.name == "/shadow/simulator: writes"), None)
+
+        ros.spin_until(lambda: (w := writes()) is not None and "4 write(s) refused" in w.message, WAIT_S,
+                       "the refused writes on /diagnostics")
+        values = {kv.key: kv.value for kv in writes().values}
+        assert values["refused_set_suspension_params"] == "1" and values["refused_set_parameters"] == "3"
+        assert writes().level == b"\x01"
+    finally:
+        procs.close()

@@ -77,6 +77,7 @@ from ..convert import (
     metrics_to_msg,
 )
 from ..diagnostics import PublishCounter
+from ..access import WriteGuard
 from ..heartbeat import Heartbeat
 from ..params import ParameterSpec, check_parameters, clash_reason, declare, refuse_unknown, values_of
 from ..qos import latched_qos, stream_qos
@@ -100,6 +101,8 @@ COMMON = (
     ParameterSpec.local("diagnostics_period_s", 1.0, "Period of /diagnostics", "s", 0.05, 60.0),
     ParameterSpec.local("episode_chunk_s", 0.5, "Episode chunk between feedback and cancel checks", "s", 1.0e-3, 100.0),
     ParameterSpec.local("num_threads", 0, "Threads for batch evaluation (0 = all numba threads)", "", 0, 256),
+    ParameterSpec.local("read_only", False, "Refuse set_suspension_params and every parameter change (a shadow "
+                        "twin of a real truck)", read_only=True),
     ParameterSpec.local("heartbeat_lease_s", 2.0, "Liveliness lease of heartbeat: an optimiser counts this simulator "
                         "dead this long after its process stopped", "s", 0.2, 600.0, read_only=True),
 )
@@ -119,6 +122,7 @@ class SimulatorNode(Node):
     def __init__(self) -> None:
         super().__init__("simulator")
         self.p = declare(self, COMMON)
+        self.writes = WriteGuard(self.p["read_only"])
         self.table2 = bool(self.p["enforce_table2"])
         self._specs = COMMON + design_specs(self.table2)
         design = design_from_parameters(declare(self, self._specs[len(COMMON):]))
@@ -171,6 +175,9 @@ class SimulatorNode(Node):
         return p, design
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        refused = self.writes.refusal("set_parameters", ", ".join(p.name for p in parameters))
+        if refused:
+            return SetParametersResult(successful=False, reason=refused)
         result = check_parameters(self._specs, parameters)
         if result.successful:
             try:
@@ -193,6 +200,9 @@ class SimulatorNode(Node):
 
     def _on_set_params(self, request: SetSuspensionParams.Request, response: SetSuspensionParams.Response):
         try:
+            refused = self.writes.refusal("set_suspension_params")
+            if refused:
+                raise ValueError(refused)
             design = self.checked(design_from_msg(request.params))
         except ValueError as err:
             response.success, response.reason = False, str(err)
@@ -251,7 +261,8 @@ class SimulatorNode(Node):
 
     def _on_diagnostics_timer(self) -> None:
         now = time.monotonic()
-        statuses = self.live.statuses(self.get_fully_qualified_name(), now - self._last_diag)
+        statuses = [*self.live.statuses(self.get_fully_qualified_name(), now - self._last_diag),
+                    self.writes.status(self.get_fully_qualified_name())]
         self._last_diag = now
         try:
             self.counter.publish_diagnostics(self._diag_pub, self.get_fully_qualified_name(), statuses,
