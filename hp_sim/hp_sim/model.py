@@ -66,7 +66,7 @@ C_SL, C_PV, C_YB, C_KC, C_KE, C_MU, C_KT, C_LS, C_LT = (_BASE + 4 * j for j in r
 N_PARAM = _BASE + 4 * len(_CORNER_FIELDS)
 
 #: A design object of either form (what :func:`check_design` gives back as it came).
-D = TypeVar("D", SuspensionDesign, CornerDesign)
+D = TypeVar("D", bound=SuspensionDesign | CornerDesign)
 
 
 class InfeasibleDesignError(ConfigError):

@@ -333,13 +333,15 @@ def test_every_kind_of_bad_request_is_rejected_and_leaves_state_unchanged(ros: A
         wait_service(ros, client, list(twin.values()), client.srv_name)
     current = _vector(call(ros, clients["get"], GetSuspensionParams.Request(), "get").params)
 
-    def ros_parameters() -> tuple[float, ...]:
+    def ros_parameters() -> tuple[float, ...]:  # the twelve corner parameters, as the six of the axle form
         reply = call(ros, get_params, GetParameters.Request(names=list(DESIGN_PARAMETERS)), "get_parameters")
-        return tuple(v.double_value for v in reply.values)
+        corners = [v.double_value for v in reply.values]
+        assert corners[0:3] == corners[3:6] and corners[6:9] == corners[9:12], corners
+        return tuple(corners[0:3] + corners[6:9])
 
     assert ros_parameters() == current
     for field_name, value, expected in BAD_REQUESTS:
-        x = dict(zip(DESIGN_PARAMETERS, current))
+        x = dict(zip(SuspensionDesign.VECTOR_NAMES, current))
         x[field_name] = value
         request = SetSuspensionParams.Request()
         for axle in ("front", "rear"):  # set the raw value: the message carries NaN / inf as they are
@@ -351,10 +353,11 @@ def test_every_kind_of_bad_request_is_rejected_and_leaves_state_unchanged(ros: A
         assert _vector(reply.params) == current
         assert _vector(call(ros, clients["get"], GetSuspensionParams.Request(), "get").params) == current
         assert ros_parameters() == current
-        # the same value through the ROS parameter service is refused too
-        msg = ParameterMsg(name=field_name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+        # the same value through the ROS parameter service (a corner of that axle) is refused too
+        corner = field_name.replace("front.", "fr.").replace("rear.", "rl.")
+        msg = ParameterMsg(name=corner, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
         result = call(ros, set_params, SetParameters.Request(parameters=[msg]), "set_parameters").results[0]
-        assert not result.successful and field_name in result.reason, result.reason
+        assert not result.successful and corner in result.reason, result.reason
         assert ros_parameters() == current
 
     # a topped-out strut (precharge above the static gas pressure, ~12.7 MPa front) on the
@@ -365,11 +368,11 @@ def test_every_kind_of_bad_request_is_rejected_and_leaves_state_unchanged(ros: A
     request = SetSuspensionParams.Request()
     request.params = _design_msg(topped)
     reply = call(ros, wide["set"], request, "set a topped-out design")
-    assert not reply.success and "front.charge_pressure_pa" in reply.reason and "static gas pressure" in reply.reason
+    assert not reply.success and "fl.charge_pressure_pa" in reply.reason and "static gas pressure" in reply.reason
     assert _vector(call(ros, wide["get"], GetSuspensionParams.Request(), "get").params) == wide_current
     # ... an episode of it is refused, a batch reports it as not simulated and ranks it last
     result, _, _ = _episode(ros, wide["episode"], _design_msg(topped), _settings())
-    assert not result.success and "front.charge_pressure_pa" in result.reason
+    assert not result.success and "fl.charge_pressure_pa" in result.reason
     from hp_msgs.srv import EvaluateBatch
 
     batch = EvaluateBatch.Request()

@@ -149,7 +149,7 @@ def test_a_read_only_twin_refuses_every_write_and_counts_them(ros: Any, ros_doma
         reply = call(ros, clients["set"], SetSuspensionParams.Request(params=design), "set_suspension_params")
         assert not reply.success and "read-only" in reply.reason and "read_only:=true" in reply.reason
         assert reply.params.front.charge_pressure_pa == 5e6  # the design in effect, unchanged
-        for name, value in (("front.charge_pressure_pa", 6e6), ("duration_s", 10.0), ("publish_decimation", 10)):
+        for name, value in (("fl.charge_pressure_pa", 6e6), ("duration_s", 10.0), ("publish_decimation", 10)):
             result = _set(ros, clients["set_params"], name, value)
             assert not result.successful and "read-only" in result.reason and name in result.reason, result.reason
         assert _get(ros, clients["get_params"], "duration_s").double_value == 20.0

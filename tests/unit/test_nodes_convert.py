@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hp_sim.config import ConfigError, RunConfig, StrutGeometry, SuspensionDesign, TwinConfig
+from hp_sim.config import ConfigError, CornerDesign, RunConfig, StrutDesign, StrutGeometry, SuspensionDesign, TwinConfig
 from hp_sim.constraints import CONSTRAINT_NAMES, constraint_rows, margins_from_rows, ranked_fitness, topped_out_fitness
 from hp_sim.metrics import evaluate_designs, objective
 from hp_sim.road import iso8608_road
@@ -77,19 +77,37 @@ ros = pytest.mark.ros
 
 @ros
 def test_design_messages_round_trip_and_bad_values_name_the_field() -> None:
+    from hp_msgs.msg import StrutParams, SuspensionParams
     from hp_ros.convert import design_from_msg, design_to_msg, params_unset
 
-    d = SuspensionDesign.from_vector([7.0e6, 2.85e-3, 3.0e-3, 7.2e6, 2.31e-3, 3.69e-3])
-    msg = design_to_msg(d)
-    assert design_from_msg(msg) == d and not params_unset(msg)
-    from hp_msgs.msg import SuspensionParams
-
     assert params_unset(SuspensionParams())
+    d = SuspensionDesign.from_vector([7.0e6, 2.85e-3, 3.0e-3, 7.2e6, 2.31e-3, 3.69e-3])
+    msg = design_to_msg(d)  # an axle-symmetric design: both forms filled
+    assert msg.fl == msg.fr == msg.front and msg.rl == msg.rr == msg.rear and msg.front.charge_pressure_pa == 7.0e6
+    assert design_from_msg(msg) == d.corners() and not params_unset(msg)
+    # the axle form of earlier releases: front -> FL, FR; rear -> RL, RR
+    old = SuspensionParams(front=msg.front, rear=msg.rear)
+    assert design_from_msg(old) == d
     for value in (math.nan, math.inf, 0.0, -1.0):
-        msg.rear.gas_volume_m3 = value
+        old.rear.gas_volume_m3 = value
         with pytest.raises(ConfigError) as err:
-            design_from_msg(msg, "designs[3].")
+            design_from_msg(old, "designs[3].")
         assert err.value.field == "designs[3].rear.gas_volume_m3"
+    # one strut losing gas: per corner, and the axle fields of the reply stay zero
+    leak = CornerDesign(d.front, d.front, StrutDesign(3.5e6, 2.31e-3, 3.69e-3), d.rear)
+    msg = design_to_msg(leak)
+    assert msg.rl.charge_pressure_pa == 3.5e6 and msg.front == StrutParams() and msg.rear == StrutParams()
+    assert design_from_msg(msg) == leak
+    msg.rl.gas_volume_m3 = math.nan
+    with pytest.raises(ConfigError) as err:
+        design_from_msg(msg, "params.")
+    assert err.value.field == "params.rl.gas_volume_m3"
+    # both forms, disagreeing: refused, naming the axle field
+    both = design_to_msg(leak)
+    both.rear = StrutParams(charge_pressure_pa=7.2e6, gas_volume_m3=2.31e-3, orifice_diameter_m=3.69e-3)
+    with pytest.raises(ConfigError) as err:
+        design_from_msg(both)
+    assert err.value.field == "rear.charge_pressure_pa" and "rl.charge_pressure_pa = 3500000.0" in str(err.value)
 
 
 @ros
@@ -135,15 +153,15 @@ def test_run_metrics_messages_give_back_the_same_metrics_and_fitness(scored: dic
 
 
 @ros
-def test_params_file_sets_the_six_simulator_parameters() -> None:
+def test_params_file_sets_the_twelve_corner_parameters() -> None:
     import yaml
 
     from hp_ros.convert import DESIGN_PARAMETERS, params_file_text
 
     d = SuspensionDesign.from_vector([7.0e6, 2.85e-3, 3.0e-3, 7.2e6, 2.31e-3, 3.69e-3])
     data = yaml.safe_load(params_file_text(d, comment="best of a run"))
-    flat = {f"{axle}.{k}": v for axle, fields in data["/**"]["ros__parameters"].items() for k, v in fields.items()}
-    assert tuple(flat) == DESIGN_PARAMETERS and tuple(flat.values()) == d.to_vector()
+    flat = {f"{corner}.{k}": v for corner, fields in data["/**"]["ros__parameters"].items() for k, v in fields.items()}
+    assert tuple(flat) == DESIGN_PARAMETERS and tuple(flat.values()) == d.corners().to_vector()
 
 
 @ros

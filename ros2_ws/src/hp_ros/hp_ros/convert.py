@@ -2,10 +2,11 @@
 
 One place for each mapping the nodes need:
 
-* ``SuspensionParams`` <-> :class:`hp_sim.config.SuspensionDesign` (and the simulator's
-  parameter names ``front.charge_pressure_pa`` ..., and the ``--params-file`` text that
-  sets them); the message carries one strut set per axle, so a per-corner
-  :class:`hp_sim.config.CornerDesign` goes out as its axle form when it has one;
+* ``SuspensionParams`` <-> :class:`hp_sim.config.CornerDesign` (per corner) or
+  :class:`hp_sim.config.SuspensionDesign` (the axle form of earlier messages), the
+  simulator's parameter names ``fl.charge_pressure_pa`` ... (and the axle names
+  ``front.charge_pressure_pa`` ... that set two corners at start-up), and the
+  ``--params-file`` text that sets them;
 * ``RunSettings`` -> :class:`hp_sim.config.TwinConfig` (defaults filled in from the
   simulator's configuration) and back;
 * a :class:`hp_sim.metrics.RideMetrics` row -> ``RunMetrics`` with its
@@ -32,22 +33,31 @@ import yaml
 
 from hp_msgs.msg import ConstraintResult, RunMetrics, RunSettings, StrutParams, SuspensionParams
 from hp_sim.config import (
+    AXLE_CORNERS,
     AXLES,
+    CORNER_KEYS,
     STRUT_FIELDS,
     AnyDesign,
     ConfigError,
+    CornerDesign,
     RunConfig,
+    StrutDesign,
     SuspensionDesign,
     TwinConfig,
     VehicleParams,
+    as_corner_design,
     strut_design,
 )
 from hp_sim.constraints import ConstraintRow, constraint_rows, margins_from_rows, precharge_rows
 from hp_sim.metrics import RideMetrics
 from hp_sim.signals import ALL_CHANNELS
 
-#: The simulator's design parameters, in SuspensionDesign.VECTOR_NAMES order.
-DESIGN_PARAMETERS = SuspensionDesign.VECTOR_NAMES
+#: The simulator's design parameters: one strut set per corner, in CornerDesign.VECTOR_NAMES
+#: order (``fl.charge_pressure_pa`` ... ``rr.orifice_diameter_m``).
+DESIGN_PARAMETERS = CornerDesign.VECTOR_NAMES
+#: The corners each axle-form parameter (``front.charge_pressure_pa``) sets, read at start-up.
+AXLE_PARAMETER_CORNERS = {f"{axle}.{name}": tuple(f"{CORNER_KEYS[c]}.{name}" for c in AXLE_CORNERS[axle])
+                          for axle in AXLES for name in STRUT_FIELDS}
 _PITCH, _ROLL = ALL_CHANNELS.index("pitch_rad"), ALL_CHANNELS.index("roll_rad")
 _HEAVE_ACC = ALL_CHANNELS.index("accel_cg_m_s2")
 _ROLL_RATE, _PITCH_RATE = ALL_CHANNELS.index("roll_rate_rad_s"), ALL_CHANNELS.index("pitch_rate_rad_s")
@@ -56,56 +66,81 @@ _ROLL_RATE, _PITCH_RATE = ALL_CHANNELS.index("roll_rate_rad_s"), ALL_CHANNELS.in
 # ----------------------------------------------------------------------------- designs
 
 
+def _fill(strut: StrutParams, design: StrutDesign) -> None:
+    for name in STRUT_FIELDS:
+        setattr(strut, name, float(getattr(design, name)))
+
+
 def design_to_msg(design: AnyDesign) -> SuspensionParams:
-    """The message of a design; a CornerDesign must be axle-symmetric (FL = FR, RL = RR),
-    else ConfigError naming the corner variable that differs (the message has no room for it)."""
-    axles = design if isinstance(design, SuspensionDesign) else design.axles()
+    """The message of a design: the corners always, the axle fields too when the design is
+    axle-symmetric (else they stay zero)."""
+    corners = as_corner_design(design)
     msg = SuspensionParams()
-    for axle in AXLES:
-        strut: StrutParams = getattr(msg, axle)
-        for name in STRUT_FIELDS:
-            setattr(strut, name, float(getattr(getattr(axles, axle), name)))
+    for key, strut in zip(CORNER_KEYS, corners.struts):
+        _fill(getattr(msg, key), strut)
+    if corners.axle_symmetric():
+        axles = corners.axles()
+        _fill(msg.front, axles.front)
+        _fill(msg.rear, axles.rear)
     return msg
 
 
-def design_from_msg(msg: SuspensionParams, prefix: str = "") -> SuspensionDesign:
-    """The design of a message; ConfigError naming ``prefix + 'front.gas_volume_m3'`` etc.
-    for a value that is NaN, infinite or not positive."""
-    struts = []
-    for axle in AXLES:
-        values = [getattr(getattr(msg, axle), name) for name in STRUT_FIELDS]
+def _set(strut: StrutParams) -> bool:
+    return any(getattr(strut, name) != 0.0 for name in STRUT_FIELDS)
+
+
+def design_from_msg(msg: SuspensionParams, prefix: str = "") -> AnyDesign:
+    """The design of a message (see SuspensionParams.msg): a CornerDesign when its corners are
+    set, else the axle form. ConfigError naming ``prefix + 'rl.gas_volume_m3'`` (or
+    ``front. ...``) for a value that is NaN, infinite or not positive, and for axle fields
+    that disagree with the corners."""
+
+    def strut(where: str, values: StrutParams) -> StrutDesign:
         try:
-            struts.append(strut_design(axle, *values))
+            return strut_design(where, *(getattr(values, name) for name in STRUT_FIELDS))
         except ConfigError as err:
             raise ConfigError(prefix + err.field, err.value, err.allowed) from None
-    return SuspensionDesign(*struts)
+
+    if not any(_set(getattr(msg, key)) for key in CORNER_KEYS):
+        return SuspensionDesign(*(strut(axle, getattr(msg, axle)) for axle in AXLES))
+    corners = CornerDesign(*(strut(key, getattr(msg, key)) for key in CORNER_KEYS))
+    for axle in AXLES:
+        given = getattr(msg, axle)
+        if not _set(given):
+            continue
+        for c in AXLE_CORNERS[axle]:
+            for name in STRUT_FIELDS:
+                if getattr(given, name) != getattr(corners.struts[c], name):
+                    raise ConfigError(f"{prefix}{axle}.{name}", getattr(given, name),
+                                      f"0 (unset) or equal to {CORNER_KEYS[c]}.{name} = "
+                                      f"{getattr(corners.struts[c], name)!r}: the corners are set")
+    return corners
 
 
 def params_unset(msg: SuspensionParams) -> bool:
-    """True for a default-constructed SuspensionParams (all six values 0): "use the
-    parameters in effect"."""
-    return all(getattr(getattr(msg, axle), name) == 0.0 for axle in AXLES for name in STRUT_FIELDS)
+    """True for a default-constructed SuspensionParams (every value 0): "use the design in effect"."""
+    return not any(_set(getattr(msg, part)) for part in (*AXLES, *CORNER_KEYS))
 
 
-def design_from_parameters(values: dict[str, float]) -> SuspensionDesign:
-    """Design from the six parameter values keyed by :data:`DESIGN_PARAMETERS`."""
-    return SuspensionDesign.from_vector([values[name] for name in DESIGN_PARAMETERS])
+def design_from_parameters(values: dict[str, float]) -> CornerDesign:
+    """Design from the twelve parameter values keyed by :data:`DESIGN_PARAMETERS`."""
+    return CornerDesign.from_vector([values[name] for name in DESIGN_PARAMETERS])
 
 
-def design_parameters(design: SuspensionDesign) -> dict[str, float]:
-    """The six parameter values of a design, keyed by :data:`DESIGN_PARAMETERS`."""
-    return dict(zip(DESIGN_PARAMETERS, (float(v) for v in design.to_vector())))
+def design_parameters(design: AnyDesign) -> dict[str, float]:
+    """The twelve parameter values of a design, keyed by :data:`DESIGN_PARAMETERS`."""
+    return dict(zip(DESIGN_PARAMETERS, (float(v) for v in as_corner_design(design).to_vector())))
 
 
-def params_file_text(design: SuspensionDesign, node: str = "/**", comment: str = "") -> str:
-    """A ROS 2 ``--params-file`` YAML that sets a simulator's design parameters.
+def params_file_text(design: AnyDesign, node: str = "/**", comment: str = "") -> str:
+    """A ROS 2 ``--params-file`` YAML that sets a simulator's design parameters (per corner).
 
     ``node`` is the node the file applies to (``/**`` = any node in any namespace).
     """
-    nested: dict[str, Any] = {axle: {} for axle in AXLES}
+    nested: dict[str, Any] = {key: {} for key in CORNER_KEYS}
     for name, value in design_parameters(design).items():
-        axle, field_name = name.split(".")
-        nested[axle][field_name] = value
+        corner, field_name = name.split(".")
+        nested[corner][field_name] = value
     text = yaml.safe_dump({node: {"ros__parameters": nested}}, sort_keys=False)
     header = "".join(f"# {line}\n" for line in comment.splitlines())
     return header + text

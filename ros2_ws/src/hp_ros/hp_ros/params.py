@@ -13,7 +13,8 @@ can change at run time. :meth:`ParameterSpec.of` takes the quantity from a confi
   out-of-range one (ValueError: the node exits 2 with "cannot start").
 * A spec's ``aliases`` are deprecated names of the parameter (earlier releases): given at
   start-up (command line, ``--params-file``) they set the parameter, with a warning; set
-  at run time they are refused with a reason naming the new name.
+  at run time they are refused with a reason naming the new name. One alias may stand for
+  several parameters (the simulator's ``front.charge_pressure_pa`` sets ``fl.`` and ``fr.``).
 * :func:`check_parameters` is the on-set-parameters verdict: the first reason wins.
 """
 
@@ -30,9 +31,11 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from hp_sim.config import ConfigError, Quantity, field_quantity
+from hp_sim.config import ConfigError, Quantity, TwinConfig, field_quantity, load_yaml
+from hp_sim.csvtable import check_readable_file
 
-__all__ = ["ParameterSpec", "declare", "refuse_unknown", "check_parameters", "values_of", "clash_reason"]
+__all__ = ["ParameterSpec", "declare", "refuse_unknown", "check_parameters", "values_of", "clash_reason", "CONFIG_SPEC",
+           "truck_config"]
 
 
 @dataclass(frozen=True)
@@ -106,13 +109,17 @@ def declare(node: Node, specs: Sequence[ParameterSpec]) -> dict[str, Any]:
     for spec in specs:
         alias_value = None
         for alias in spec.aliases:
-            old = node.declare_parameter(alias, None, ParameterDescriptor(
-                description=f"deprecated name of {spec.name}", dynamic_typing=True)).value
+            if node.has_parameter(alias):  # an alias of several parameters (an axle name of two corners)
+                old = node.get_parameter(alias).value
+            else:
+                targets = [s.name for s in specs if alias in s.aliases]
+                old = node.declare_parameter(alias, None, ParameterDescriptor(
+                    description=f"deprecated name of {', '.join(targets)}", dynamic_typing=True)).value
             if old is not None:
                 node.get_logger().warning(f"parameter {alias} is deprecated: use {spec.name} (taking {alias} = {old!r})")
                 alias_value = old
         plain = ParameterDescriptor(description=spec.description(), dynamic_typing=True)
-        if alias_value is not None:
+        if alias_value is not None and spec.name not in getattr(node, "_parameter_overrides", {}):  # the new name wins
             value = node.declare_parameter(spec.name, alias_value, plain, ignore_override=True).value
         else:
             value = node.declare_parameter(spec.name, spec.default, plain).value
@@ -137,11 +144,14 @@ def refuse_unknown(node: Node) -> None:
 def check_parameters(specs: Sequence[ParameterSpec], parameters: list[Parameter]) -> SetParametersResult:
     """The on-set-parameters verdict for the specs' ranges and choices (first reason wins)."""
     by_name = {s.name: s for s in specs}
-    aliases = {a: s.name for s in specs for a in s.aliases}
+    aliases: dict[str, list[str]] = {}
+    for s in specs:
+        for a in s.aliases:
+            aliases.setdefault(a, []).append(s.name)
     for parameter in parameters:
         if parameter.name in aliases:
             return SetParametersResult(successful=False, reason=(
-                f"{parameter.name} is a deprecated name read at start-up only; set {aliases[parameter.name]}"))
+                f"{parameter.name} is a deprecated name read at start-up only; set {' and '.join(aliases[parameter.name])}"))
         spec = by_name.get(parameter.name)
         if spec is None:
             continue
@@ -166,3 +176,20 @@ def clash_reason(err: ValueError, parameters: list[Parameter]) -> str:
         return str(err)
     setting = ", ".join(f"{p.name} = {p.value!r}" for p in parameters)
     return f"{setting} clashes with the other parameters: {err}"
+
+
+#: The truck's configuration file, shared by the nodes that model a truck.
+CONFIG_SPEC = ParameterSpec.local(
+    "config", "", "TwinConfig YAML of the truck: vehicle (masses, inertias, axle positions, tyres), strut geometry "
+    "(piston and annulus areas, valve constants) and design; replaces vehicle_preset ('' = the preset)", read_only=True)
+
+
+def truck_config(node: Node, values: dict[str, Any]) -> TwinConfig:
+    """The truck a node models: its ``config`` file, else its ``vehicle_preset``. ConfigError
+    (the node cannot start) for an unreadable or invalid file, or when both are given."""
+    if not values["config"]:
+        return TwinConfig.default(values["vehicle_preset"])
+    if "vehicle_preset" in getattr(node, "_parameter_overrides", {}):
+        raise ConfigError("vehicle_preset", values["vehicle_preset"], "not given with config (the file holds the vehicle)")
+    check_readable_file("config", values["config"], "TwinConfig YAML file")
+    return load_yaml(values["config"])

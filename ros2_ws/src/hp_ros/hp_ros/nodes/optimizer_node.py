@@ -48,7 +48,7 @@ from hp_sim.status import ERROR, OK, WARN, Status
 
 from ..convert import config_to_settings, design_to_msg, is_simulated, metrics_from_msgs, metrics_to_dict, params_file_text
 from ..diagnostics import PublishCounter
-from ..params import ParameterSpec, check_parameters, declare, refuse_unknown, values_of
+from ..params import CONFIG_SPEC, ParameterSpec, check_parameters, declare, refuse_unknown, truck_config, values_of
 from ..qos import latched_qos
 from ..runtime import run_node
 from .dispatch import SERVICE_TYPE, SimulatorDispatch
@@ -65,6 +65,7 @@ PARAMETERS = (
     ParameterSpec.of(RoadConfig, "speed_m_s", read_only=True, aliases=("vehicle_speed_m_s",)),
     *(ParameterSpec.of(RoadConfig, name, read_only=True) for name in ("road_class", "road_seed", "correlated_tracks")),
     ParameterSpec.local("vehicle_preset", "paper", "Vehicle preset", choices=VEHICLE_PRESETS, read_only=True),
+    CONFIG_SPEC,
     ParameterSpec.local("output_dir", "optimizer_output", "Directory of result.json, best_params.yaml, recordings/",
                         read_only=True),
     ParameterSpec.local("record_best", False, "Record and re-score the baseline and every new best design",
@@ -91,13 +92,14 @@ class OptimizerNode(Node):
         refuse_unknown(self)
         self.add_on_set_parameters_callback(lambda params: check_parameters(PARAMETERS, params))
         self.add_post_set_parameters_callback(self._on_parameters_set)
-        base = TwinConfig.default(p["vehicle_preset"])
+        base = truck_config(self, p)  # with a config file, the simulators must be started with the same one
+        self._preset = "" if p["config"] else p["vehicle_preset"]  # RunSettings.vehicle_preset: "" = theirs
         self._config = TwinConfig(
             vehicle=base.vehicle, strut=base.strut,
             run=RunConfig(step_s=p["step_s"], duration_s=p["duration_s"], warmup_s=p["warmup_s"]),
             road=RoadConfig(road_class=p["road_class"], speed_m_s=p["speed_m_s"], road_seed=p["road_seed"],
                             correlated_tracks=p["correlated_tracks"]))
-        settings = config_to_settings(self._config, vehicle_preset=p["vehicle_preset"])
+        settings = config_to_settings(self._config, vehicle_preset=self._preset)
         self._algo_params = {"variant": p["koa_variant"]} if p["algorithm"] == "koa" else {}
         pop, gens = p["population_size"], p["generations"]
         self.run = OptimisationRun(make_optimizer(p["algorithm"], BOUNDS_SI, pop_size=pop, budget=pop * (1 + gens),
@@ -173,7 +175,7 @@ class OptimizerNode(Node):
             if self._p["record_best"]:
                 self._recordings.append(EpisodeRecording(
                     self, label, outcome.best_x.copy(), outcome.best_fitness, self._out / "recordings" / label,
-                    self._config, self._p["vehicle_preset"], self._p["request_timeout_s"]))
+                    self._config, self._preset, self._p["request_timeout_s"]))
         if outcome.generation >= 0:
             self._publish_progress(outcome)
 
@@ -204,7 +206,7 @@ class OptimizerNode(Node):
         best: RunMetrics | None = run.best_payload
         result = run.result_record(
             time.monotonic(), algorithm_params=self._algo_params, seed=p["seed"],
-            settings={"vehicle_preset": p["vehicle_preset"], "road": self._config.road.to_dict(),
+            settings={"vehicle_preset": p["vehicle_preset"], "config": p["config"], "road": self._config.road.to_dict(),
                       "run": self._config.run.to_dict()},
             best={"metrics": metrics_to_dict(best) if best is not None else None},
             baseline={"metrics": metrics_to_dict(run.baseline_payload)},

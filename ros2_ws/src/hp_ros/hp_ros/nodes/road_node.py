@@ -45,7 +45,7 @@ from hp_sim.csvtable import check_readable_file
 from hp_sim.road import RoadProfile, iso8608_road, load_road_csv
 
 from ..diagnostics import PublishCounter
-from ..params import ParameterSpec, check_parameters, clash_reason, declare, refuse_unknown, values_of
+from ..params import CONFIG_SPEC, ParameterSpec, check_parameters, clash_reason, declare, refuse_unknown, truck_config, values_of
 from ..qos import stream_qos
 from ..runtime import run_node
 from ..telemetry.ride_codec import fill_road_excitation
@@ -66,6 +66,7 @@ PARAMETERS = (
     ParameterSpec.of(RoadConfig, "correlated_tracks", aliases=("correlated",)),
     ParameterSpec.local("vehicle_preset", "paper", "Vehicle whose wheelbase sets the front-to-rear delay",
                         choices=VEHICLE_PRESETS),
+    CONFIG_SPEC,
     ParameterSpec.of(RunConfig, "step_s"),
     ParameterSpec.of(RunConfig, "duration_s"),
     ParameterSpec.local("road_csv", "", "Road CSV file for source 'csv' (columns time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m)",
@@ -93,6 +94,7 @@ class RoadNode(Node):
         super().__init__("road")
         self._p = declare(self, PARAMETERS)
         refuse_unknown(self)
+        self._truck = truck_config(self, self._p)  # the wheelbase: of the config file, else of the preset
         # (a relay has no road of its own; an empty profile stands in)
         self._profile = self._make_profile(self._p) if self._p["source"] != "topic" else _NO_ROAD
         self._proposed_profile: RoadProfile | None = None
@@ -125,8 +127,7 @@ class RoadNode(Node):
 
     # ------------------------------------------------------------------ road
 
-    @staticmethod
-    def _make_profile(p: dict[str, Any]) -> RoadProfile:
+    def _make_profile(self, p: dict[str, Any]) -> RoadProfile:
         run = RunConfig(step_s=p["step_s"], duration_s=p["duration_s"], warmup_s=0.0)
         if run.n_steps > p["max_run_samples"]:
             raise ConfigError("duration_s / step_s", run.n_steps,
@@ -140,7 +141,8 @@ class RoadNode(Node):
                 raise ConfigError("road_csv", p["road_csv"], f"a readable road CSV file ({err.strerror})") from None
         road = RoadConfig(road_class=p["road_class"], speed_m_s=p["speed_m_s"], road_seed=p["road_seed"],
                           correlated_tracks=p["correlated_tracks"])
-        return iso8608_road(road, VehicleParams.preset(p["vehicle_preset"]), run)
+        vehicle = self._truck.vehicle if p["config"] else VehicleParams.preset(p["vehicle_preset"])
+        return iso8608_road(road, vehicle, run)
 
     def _sample(self, k: int, z: np.ndarray, rate: np.ndarray) -> RoadExcitation:
         """Sample k of the current stream (a reused message: publish() serialises it at once)."""
@@ -224,6 +226,8 @@ class RoadNode(Node):
         if not result.successful:
             return result
         proposed = {**self._p, **values_of(PARAMETERS, parameters)}
+        if self._p["config"] and any(p.name == "vehicle_preset" for p in parameters):
+            return SetParametersResult(successful=False, reason=f"vehicle_preset: the vehicle is {self._p['config']}'s")
         if self._p["source"] != "topic" and any(p.name in ROAD_PARAMETERS for p in parameters):
             try:
                 proposed_profile = self._make_profile(proposed)

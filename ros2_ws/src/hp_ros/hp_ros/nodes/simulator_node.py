@@ -19,7 +19,8 @@ generator), batches and baselines are :class:`hp_sim.scoring.Scorer`, diagnostic
   ``evaluate_batch``): many designs on the same settings. Params all zero = the design in
   effect.
 * The design: services ``set_suspension_params`` / ``get_suspension_params`` and the six
-  parameters ``front.charge_pressure_pa`` ... ``rear.orifice_diameter_m``. A bad design is
+  twelve parameters ``fl.charge_pressure_pa`` ... ``rr.orifice_diameter_m`` (the axle names
+  ``front.charge_pressure_pa`` ... set two corners at start-up). A bad design is
   refused with a reason naming the field and range, and the design in effect stays.
 * ``/diagnostics`` every ``diagnostics_period_s``.
 * ``heartbeat`` (std_msgs/Header, :mod:`hp_ros.heartbeat`): liveliness AUTOMATIC with lease
@@ -35,6 +36,7 @@ node, ``<name>_worker``, spun by a MultiThreadedExecutor in its own thread
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -50,24 +52,15 @@ from sensor_msgs.msg import Imu
 
 from hp_msgs.msg import RideState, RoadExcitation, RunMetrics
 from hp_msgs.srv import GetSuspensionParams, SetSuspensionParams
-from hp_sim.config import (
-    AXLES,
-    STRUT_FIELDS,
-    VEHICLE_PRESETS,
-    RoadConfig,
-    RunConfig,
-    StrutDesign,
-    SuspensionDesign,
-    TwinConfig,
-    VehicleParams,
-    design_bounds,
-)
+from hp_sim.config import VEHICLE_PRESETS, AnyDesign, RoadConfig, RunConfig, StrutDesign, SuspensionDesign, TwinConfig, design_bounds
 from hp_sim.live import LiveStep, LiveTwin
 from hp_sim.model import check_design
 from hp_sim.scoring import Scorer
 from hp_sim.status import ERROR
 
+from ..access import WriteGuard
 from ..convert import (
+    AXLE_PARAMETER_CORNERS,
     DESIGN_PARAMETERS,
     design_from_msg,
     design_from_parameters,
@@ -77,9 +70,8 @@ from ..convert import (
     metrics_to_msg,
 )
 from ..diagnostics import PublishCounter
-from ..access import WriteGuard
 from ..heartbeat import Heartbeat
-from ..params import ParameterSpec, check_parameters, clash_reason, declare, refuse_unknown, values_of
+from ..params import CONFIG_SPEC, ParameterSpec, check_parameters, clash_reason, declare, refuse_unknown, truck_config, values_of
 from ..qos import latched_qos, stream_qos
 from ..runtime import run_node
 from ..telemetry.ride_codec import fill_ride_state, road_sample
@@ -88,6 +80,7 @@ from .simulator_worker import SimulatorWorker
 COMMON = (
     ParameterSpec.local("vehicle_preset", "paper", "Vehicle preset (paper Table 1, or realistic inertias)",
                         choices=VEHICLE_PRESETS, read_only=True),
+    CONFIG_SPEC,
     ParameterSpec.local("enforce_table2", True, "Refuse designs outside the paper's Table 2 box", read_only=True),
     ParameterSpec.of(RunConfig, "duration_s"),
     ParameterSpec.of(RunConfig, "warmup_s"),
@@ -109,11 +102,15 @@ COMMON = (
 RUN_PARAMETERS = ("duration_s", "warmup_s", "step_s", "road_class", "speed_m_s")
 
 
-def design_specs(table2: bool) -> tuple[ParameterSpec, ...]:
-    """The six design parameters, checked against the Table 2 box or the physical ranges."""
-    bounds, default = design_bounds(table2), design_parameters(SuspensionDesign())
-    return tuple(ParameterSpec.of(StrutDesign, name, name=f"{axle}.{name}", default=default[f"{axle}.{name}"],
-                                  lo=bounds[name][0], hi=bounds[name][1]) for axle in AXLES for name in STRUT_FIELDS)
+def design_specs(table2: bool, design: AnyDesign | None = None) -> tuple[ParameterSpec, ...]:
+    """The twelve design parameters (``fl.charge_pressure_pa`` ...), checked against the Table 2
+    box or the physical ranges, defaults from ``design`` (the baseline); the axle names
+    (``front.charge_pressure_pa``) set two corners at start-up."""
+    bounds, default = design_bounds(table2), design_parameters(design or SuspensionDesign())
+    aliases = {corner: axle for axle, corners in AXLE_PARAMETER_CORNERS.items() for corner in corners}
+    return tuple(ParameterSpec.of(StrutDesign, name.split(".")[1], name=name, default=default[name],
+                                  lo=bounds[name.split(".")[1]][0], hi=bounds[name.split(".")[1]][1],
+                                  aliases=(aliases[name],)) for name in DESIGN_PARAMETERS)
 
 
 class SimulatorNode(Node):
@@ -124,10 +121,11 @@ class SimulatorNode(Node):
         self.p = declare(self, COMMON)
         self.writes = WriteGuard(self.p["read_only"])
         self.table2 = bool(self.p["enforce_table2"])
-        self._specs = COMMON + design_specs(self.table2)
+        self.truck = truck_config(self, self.p)  # vehicle and strut geometry; its design is the default
+        self._specs = COMMON + design_specs(self.table2, self.truck.design)
         design = design_from_parameters(declare(self, self._specs[len(COMMON):]))
         refuse_unknown(self)
-        self.vehicle = VehicleParams.preset(self.p["vehicle_preset"])
+        self.vehicle = self.truck.vehicle
         self.base = self._run_defaults(self.p)
         self.design = self.checked(design)
         self.scorer = Scorer(self.p["road_csv"] or None)
@@ -158,14 +156,14 @@ class SimulatorNode(Node):
         """Vehicle, run and road defaults of parameter values ``p`` (ConfigError if they clash)."""
         run = RunConfig(step_s=p["step_s"], duration_s=p["duration_s"], warmup_s=p["warmup_s"])
         road = RoadConfig(road_class=p["road_class"], speed_m_s=p["speed_m_s"])
-        return TwinConfig(vehicle=self.vehicle, run=run, road=road)
+        return dataclasses.replace(self.truck, run=run, road=road)
 
-    def checked(self, design: SuspensionDesign, prefix: str = "", topped_out_ok: bool = False) -> SuspensionDesign:
+    def checked(self, design: AnyDesign, prefix: str = "", topped_out_ok: bool = False) -> AnyDesign:
         """``design`` if this simulator accepts it, else ConfigError naming field, value and range."""
         return check_design(design, self.vehicle, self.base.strut, table2=self.table2, prefix=prefix,
                             topped_out_ok=topped_out_ok)
 
-    def _proposed(self, parameters: list[Parameter]) -> tuple[dict[str, Any], SuspensionDesign]:
+    def _proposed(self, parameters: list[Parameter]) -> tuple[dict[str, Any], AnyDesign]:
         changed = values_of(self._specs, parameters)
         p = {**self.p, **changed}
         design = self.design

@@ -22,7 +22,7 @@ from rclpy.node import Node
 from hp_msgs.action import RunEpisode
 from hp_msgs.msg import RideState, RoadExcitation
 from hp_msgs.srv import EvaluateBatch
-from hp_sim.config import TwinConfig
+from hp_sim.config import TwinConfig, as_corner_design
 from hp_sim.episode import Episode
 
 from ..convert import design_from_msg, metrics_to_msg, params_unset, settings_to_config, unsimulated_metrics_msg
@@ -58,7 +58,7 @@ class SimulatorWorker(Node):
     def _episode_config(self, params: Any, settings: Any) -> TwinConfig:
         design = self._sim.design if params_unset(params) else self._sim.checked(design_from_msg(params, "params."),
                                                                                  "params.")
-        return dataclasses.replace(settings_to_config(settings, self._sim.base), design=design.corners())
+        return dataclasses.replace(settings_to_config(settings, self._sim.base), design=as_corner_design(design))
 
     def _work(self, delta: int) -> None:
         with self._lock:
