@@ -100,9 +100,8 @@ class JobNode:
 
     # ------------------------------------------------------------------ the live run
 
-    def live_run(self, duration_s: float) -> Any:
-        """Start the road stream once the simulator and the recorder are subscribed, and wait
-        for the live run's scored metrics."""
+    def start_live_run(self) -> None:
+        """Start the road stream once the simulator and the recorder are subscribed."""
         self.spin_until(lambda: self._restart.service_is_ready(), 60.0, "the road node's ~/restart service")
         topics = [f"/{self.ns}/road", f"/{self.ns}/ride_state", f"/{self.ns}/imu", "/clock", f"/{self.ns}/run_metrics"]
         self.spin_until(lambda: self.subscribed_by(f"/{self.ns}/road", f"/{self.ns}/simulator")
@@ -111,6 +110,9 @@ class JobNode:
         answer = self.call(self._restart, self._trigger_type(), "the road stream to start")
         if not answer.success:
             raise RuntimeError(f"the road node did not start its stream: {answer.message}")
+
+    def live_run_metrics(self, duration_s: float) -> Any:
+        """Wait for the scored metrics of the live run :meth:`start_live_run` started."""
         self.spin_until(lambda: bool(self.live_metrics), duration_s * 3.0 + 60.0, "the live run's metrics")
         return self.live_metrics[-1]
 

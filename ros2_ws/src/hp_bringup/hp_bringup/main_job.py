@@ -229,9 +229,10 @@ class Job:
         self.recorder = _Background(_recorder(opts), self.logs, "recorder")
         ros.spin_until(lambda: "/recorder" in ros.node_names(), 60.0, "the recorder to start")
         self.twin = _Background(_twin(opts), self.logs, "twin")
+        ros.start_live_run()
         print(f"hp-twin main: live run: {cfg.run.duration_s:g} s of ISO 8608 class {cfg.road.road_class} road "
-              "streamed in real time", flush=True)
-        live = ros.live_run(cfg.run.duration_s)
+              "streaming in real time", flush=True)
+        live = ros.live_run_metrics(cfg.run.duration_s)
         self.results["live_run"] = metrics_to_dict(live)
         print(f"  live run scored: objective {live.objective:.6f} (baseline design), body acceleration RMS "
               f"{live.rms_body_accel_cg_m_s2:.4f} m/s^2, feasible {live.feasible}", flush=True)
