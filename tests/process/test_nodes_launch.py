@@ -139,6 +139,48 @@ def test_stop_escalates_from_sigint_to_sigterm_to_sigkill_and_leaves_no_orphans(
     assert _marked_processes(marker) == []  # grandchildren included
 
 
+def test_nodes_stop_in_stop_order_groups_a_recorder_last(monkeypatch: Any, tmp_path: Path) -> None:
+    """A node of stop_order 1 is signalled only once every node of order 0 has exited."""
+    log = tmp_path / "stops.log"
+    script = tmp_path / "logger.py"
+    script.write_text(textwrap.dedent(f"""
+        import signal, sys, time
+        def stop(*_):
+            time.sleep(0.3)  # a node that takes a moment to stop
+            with open({str(log)!r}, "a") as f:
+                f.write(sys.argv[1] + "\\n")
+            sys.exit(0)
+        signal.signal(signal.SIGINT, stop)
+        print("ready", flush=True)
+        time.sleep(300)
+    """))
+    wrapper = tmp_path / "logger"
+    wrapper.write_text(f"#!/bin/sh\nexec {sys.executable} {script} \"$@\"\n")
+    wrapper.chmod(0o755)
+    monkeypatch.setattr("hp_bringup.launch.executable_path", lambda package, executable: wrapper)
+    spec = parse_launch({"nodes": [
+        {"name": "recorder", "package": "x", "executable": "logger", "args": ["recorder"], "stop_order": 1},
+        {"name": "a", "package": "x", "executable": "logger", "args": ["a"]},
+        {"name": "b", "package": "x", "executable": "logger", "args": ["b"]},
+    ]}, tmp_path)
+    out = io.StringIO()
+    launcher = Launcher(spec, out=out, sigint_timeout_s=5.0, sigterm_timeout_s=1.0)
+
+    def stop_when_ready() -> None:
+        deadline = time.monotonic() + WAIT_S
+        while out.getvalue().count("] ready") < 3 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        launcher.request_stop()
+
+    threading.Thread(target=stop_when_ready, daemon=True).start()
+    assert launcher.run() == 0, out.getvalue()
+    order = log.read_text().split()
+    assert sorted(order[:2]) == ["a", "b"] and order[2] == "recorder", order
+    with pytest.raises(LaunchConfigError) as err:
+        parse_launch({"nodes": [{"name": "a", "package": "x", "executable": "y", "stop_order": 10}]}, tmp_path)
+    assert err.value.field == "nodes[0].stop_order"
+
+
 # ------------------------------------------------------------------------------ real nodes
 
 

@@ -516,3 +516,24 @@ def test_damaged_or_truncated_logs_are_refused_with_one_line(scored_bag, tmp_pat
     ok = _run_cli("hp_ros.telemetry.score", str(bag), "--topic", "/ride_state", "--baseline-topic", "/baseline/ride_state")
     assert ok.returncode == 0, ok.stderr
     assert_rel(json.loads(ok.stdout)["objective"], objective(scored_bag[2], scored_bag[3])[0])
+
+
+def test_topic_selection_defaults_names_regex_and_exclude() -> None:
+    from hp_bag.recorder import TopicSelection
+
+    imu, ride, diag = "sensor_msgs/msg/Imu", "hp_msgs/msg/RideState", "diagnostic_msgs/msg/DiagnosticArray"
+    default = TopicSelection()
+    assert default.wants("/truck_01/ride_state", ride) and default.wants("/clock", "rosgraph_msgs/msg/Clock")
+    assert not default.wants("/chatter", "std_msgs/msg/String")
+    assert not default.wants("/a/_action/status", ride)  # hidden unless named
+    one_truck = TopicSelection(regex=r"^/truck_01/")
+    assert one_truck.wants("/truck_01/ride_state", ride) and one_truck.wants("/truck_01/diagnostics", diag)
+    assert not one_truck.wants("/truck_02/ride_state", ride) and not one_truck.wants("/truck_011/imu", imu)
+    assert not one_truck.wants("/clock", "rosgraph_msgs/msg/Clock")  # the regex applies to the defaults too
+    assert one_truck.wants("/truck_01/clock", "rosgraph_msgs/msg/Clock")  # a truck's own clock (a fleet)
+    assert not one_truck.wants("/truck_01/chatter", "std_msgs/msg/String")  # ... and keeps their type rule
+    both = TopicSelection(all_topics=True, regex=r"^/truck_01/", exclude=r"/imu$")
+    assert both.wants("/truck_01/chatter", "std_msgs/msg/String") and not both.wants("/truck_01/imu", imu)
+    for bad in ({"regex": "("}, {"exclude": "[a"}):
+        with pytest.raises(ValueError, match=f"{next(iter(bad))} = .*not a regular expression"):
+            TopicSelection(**bad)  # type: ignore[arg-type]

@@ -1,7 +1,8 @@
 """Recorder node (``hp-record``): chosen topics, received raw, into a rosbag2 MCAP bag.
 
-* Topics: by default every topic whose type is ``hp_msgs/*``, ``sensor_msgs/msg/Imu`` or
-  ``diagnostic_msgs/msg/DiagnosticArray``, and ``/clock``; or the topics named; or all. They
+* Topics: by default every topic whose type is ``hp_msgs/*``, ``sensor_msgs/msg/Imu``,
+  ``diagnostic_msgs/msg/DiagnosticArray`` or ``rosgraph_msgs/msg/Clock``, and ``/clock``
+  whatever its type; or the topics named; or all; ``--regex`` keeps only matching names. They
   are discovered at run time (a topic that appears later is picked up within one discovery
   period) and subscribed with ``raw=True``: the CDR bytes go to the file as received, never
   deserialised.
@@ -59,7 +60,8 @@ __all__ = [
 ]
 
 #: Types recorded by default (prefix match) ...
-DEFAULT_TYPE_PREFIXES = ("hp_msgs/", "sensor_msgs/msg/Imu", "diagnostic_msgs/msg/DiagnosticArray")
+DEFAULT_TYPE_PREFIXES = ("hp_msgs/", "sensor_msgs/msg/Imu", "diagnostic_msgs/msg/DiagnosticArray",
+                         "rosgraph_msgs/msg/Clock")
 #: ... and topics recorded by default whatever their type.
 DEFAULT_TOPICS = ("/clock",)
 #: Messages taken from one subscription per wake-up before other work gets a turn ...
@@ -74,24 +76,29 @@ LINGER_POLL_S = 0.0001
 @dataclass(frozen=True)
 class TopicSelection:
     """Which topics to record: ``topics`` by name (absolute), else all (``all_topics``), else
-    the defaults; ``exclude`` (a regular expression on the name) drops matches."""
+    the defaults; ``regex`` (a regular expression searched in the name) keeps only matches
+    (``ros2 bag record --regex``), ``exclude`` drops matches."""
 
     topics: tuple[str, ...] = ()
     all_topics: bool = False
     exclude: str | None = None
+    regex: str | None = None
 
     def __post_init__(self) -> None:
-        if self.exclude is not None:
-            try:
-                re.compile(self.exclude)
-            except re.error as exc:
-                raise ValueError(f"exclude = {self.exclude!r}: not a regular expression ({exc})") from None
+        for name, pattern in (("exclude", self.exclude), ("regex", self.regex)):
+            if pattern is not None:
+                try:
+                    re.compile(pattern)
+                except re.error as exc:
+                    raise ValueError(f"{name} = {pattern!r}: not a regular expression ({exc})") from None
         bad = [t for t in self.topics if not t.startswith("/")]
         if bad:
             raise ValueError(f"topics {bad!r}: expected absolute names (starting with '/')")
 
     def wants(self, topic: str, type_name: str) -> bool:
         if self.exclude is not None and re.search(self.exclude, topic):
+            return False
+        if self.regex is not None and not re.search(self.regex, topic):
             return False
         if any(part.startswith("_") for part in topic.split("/")) and topic not in self.topics:
             return False  # hidden topics (action feedback and status) only when named, as rosbag2 does
@@ -382,6 +389,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--topics", nargs="+", default=(), metavar="TOPIC", help="record only these topics")
     ap.add_argument("--all", action="store_true", help="record every topic (except /rosout, /parameter_events)")
     ap.add_argument("--exclude", help="regular expression: do not record matching topic names")
+    ap.add_argument("-e", "--regex", help="regular expression: record only matching topic names (of those selected)")
     ap.add_argument("--metadata", action="append", default=[], metavar="NAME=FILE",
                     help="store the mapping in FILE (YAML or JSON; non-text values JSON-encoded) as the MCAP "
                          "metadata record NAME of every file")
@@ -436,7 +444,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     output = Path(args.output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
     try:
         metadata = metadata_records(args.metadata, args.meta)
-        selection = TopicSelection(tuple(args.topics), args.all, args.exclude)
+        selection = TopicSelection(tuple(args.topics), args.all, args.exclude, args.regex)
         writer = BagWriter(
             output, chunk_size_bytes=args.chunk_size_kb * 1024, chunk_interval_s=args.chunk_interval_s,
             max_file_bytes=int(args.max_file_size_mb * 2**20), max_file_duration_s=args.max_file_duration_s,

@@ -24,10 +24,12 @@ Description (YAML)::
         required: true             # default: a non-zero exit stops everything (launcher exits 1)
         exit_stops_all: false      # a clean exit (0) of this node ends the launch (e.g. an optimiser)
         nice: 0                    # scheduling priority, 0..19 (higher = yields the CPU to the others)
+        stop_order: 0              # 0..9: stopped after every node of a lower order has exited
+                                   # (a recorder: 1, so that it holds what the others sent)
 
 Strings may use ``${VAR}`` environment variables. Every node runs in its own process
 group, its output lines are prefixed ``[namespace/name]`` and collected on the launcher's stdout
-(and in ``<log-dir>/<namespace>_<name>.log``). Ctrl-C (SIGINT) or SIGTERM stops every node: SIGINT to
+(and in ``<log-dir>/<namespace>_<name>.log``). Ctrl-C (SIGINT) or SIGTERM stops every node, lowest ``stop_order`` first: SIGINT to
 each process group, then SIGTERM after ``--sigint-timeout``, then SIGKILL after
 ``--sigterm-timeout``; the launcher returns once every group is empty (no orphans).
 Exit code: 0 when every node ended cleanly, 1 when one failed, 2 for a bad description.
@@ -46,9 +48,12 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 import yaml
+
+if TYPE_CHECKING:
+    from .fleet import FleetOptions
 
 #: Where shipped descriptions live, relative to a package's share directory.
 SHARE_SUBDIR = "launch"
@@ -78,6 +83,7 @@ class NodeSpec:
     required: bool = True
     exit_stops_all: bool = False
     nice: int = 0
+    stop_order: int = 0
 
     @property
     def fully_qualified_name(self) -> str:
@@ -122,7 +128,7 @@ def _node_spec(i: int, item: Any, base_dir: Path) -> NodeSpec:
     if not isinstance(item, dict):
         raise LaunchConfigError(where, item, "a mapping with name, package, executable")
     known = {"name", "package", "executable", "namespace", "parameters", "remappings", "args", "ros_args", "env",
-             "required", "exit_stops_all", "nice"}
+             "required", "exit_stops_all", "nice", "stop_order"}
     for key in item:
         if key not in known:
             raise LaunchConfigError(f"{where}.{key}", item[key], "one of " + ", ".join(sorted(known)))
@@ -164,6 +170,10 @@ def _node_spec(i: int, item: Any, base_dir: Path) -> NodeSpec:
     if isinstance(nice, bool) or not isinstance(nice, int) or not 0 <= nice <= 19:
         raise LaunchConfigError(f"{where}.nice", nice, "an integer in [0, 19]")
     flags["nice"] = nice
+    stop_order = item.get("stop_order", 0)
+    if isinstance(stop_order, bool) or not isinstance(stop_order, int) or not 0 <= stop_order <= 9:
+        raise LaunchConfigError(f"{where}.stop_order", stop_order, "an integer in [0, 9]")
+    flags["stop_order"] = stop_order
     return NodeSpec(
         name=item["name"], package=item["package"], executable=item["executable"], namespace=namespace,
         parameters=tuple(parameters), remappings=remappings, args=_str_list(f"{where}.args", item.get("args")),
@@ -212,12 +222,17 @@ def find_description(name_or_path: str) -> Path:
     raise LaunchConfigError("description", name_or_path, "an existing .yaml file or a shipped name: " + ", ".join(shipped))
 
 
-def load_launch(name_or_path: str) -> LaunchSpec:
+def load_launch(name_or_path: str, fleet: FleetOptions | None = None) -> LaunchSpec:
+    """A description file's LaunchSpec, a ``fleet`` block expanded (see :mod:`hp_bringup.fleet`)."""
+    from .fleet import expand_fleet
+
     path = find_description(name_or_path)
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as err:
         raise LaunchConfigError(str(path), "unparsable YAML", f"valid YAML ({err})") from None
+    if isinstance(data, dict):
+        data = expand_fleet(data, fleet)
     return parse_launch(data, path.parent, path)
 
 
@@ -378,7 +393,11 @@ class Launcher:
         self.say("stop requested: stopping every node")
 
     def _stop_all(self) -> None:
-        live = [r for r in self._running if r.returncode is None]
+        for order in sorted({r.spec.stop_order for r in self._running}):
+            self._stop_group([r for r in self._running if r.spec.stop_order == order])
+
+    def _stop_group(self, group: list[_Running]) -> None:
+        live = [r for r in group if r.returncode is None]
         for sig, timeout in ((signal.SIGINT, self.sigint_timeout_s), (signal.SIGTERM, self.sigterm_timeout_s),
                              (signal.SIGKILL, 5.0)):
             live = [r for r in live if r.process.poll() is None]
@@ -392,7 +411,7 @@ class Launcher:
             if sig != signal.SIGKILL and any(r.process.poll() is None for r in live):
                 self.say(f"still running after {signal.Signals(sig).name} + {timeout:g} s: "
                          + ", ".join(r.spec.label for r in live if r.process.poll() is None))
-        for r in self._running:
+        for r in group:
             code = r.process.wait()
             if r.returncode is None:
                 r.returncode = code
@@ -406,14 +425,22 @@ class Launcher:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="hp-launch", description=__doc__.splitlines()[0])
-    parser.add_argument("description", help="a launch description .yaml, or a shipped name (live_twin, optimization, two_trucks)")
+    parser.add_argument("description", help="a launch description .yaml, or a shipped name (live_twin, optimization, two_trucks, fleet)")
     parser.add_argument("--log-dir", type=Path, help="also write each node's output to LOG_DIR/<name>.log")
     parser.add_argument("--sigint-timeout", type=float, default=10.0, help="seconds to wait after SIGINT (default 10)")
     parser.add_argument("--sigterm-timeout", type=float, default=5.0, help="seconds to wait after SIGTERM (default 5)")
     parser.add_argument("--dry-run", action="store_true", help="print the command of every node and exit")
+    fleet = parser.add_argument_group("fleets (descriptions with a 'fleet' block, e.g. 'fleet')")
+    fleet.add_argument("--trucks", type=int, help="number of trucks, /truck_01 ... (default: the file's)")
+    fleet.add_argument("--recording", choices=("per_truck", "fleet", "none"),
+                       help="a bag per truck, one bag for the fleet, or none (default: the file's)")
+    fleet.add_argument("--bag-dir", help="where the bags (and optimiser results) go (default: runs/fleet-<time>)")
+    fleet.add_argument("--optimize", metavar="TRUCK", help="also start the optimiser for this truck (truck_NN)")
     args = parser.parse_args(argv)
     try:
-        spec = load_launch(args.description)
+        from .fleet import FleetOptions
+
+        spec = load_launch(args.description, FleetOptions(args.trucks, args.recording, args.bag_dir, args.optimize))
         if args.dry_run:
             with tempfile.TemporaryDirectory() as tmp:
                 for node in spec.nodes:

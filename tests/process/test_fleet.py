@@ -1,0 +1,171 @@
+"""A fleet (issue 16, part 2): three trucks in their own namespaces, a bag per truck or one
+for the fleet; no topic crosses from one truck to another, each bag holds its own truck only."""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import threading
+import uuid
+from pathlib import Path
+from typing import Any
+
+import pytest
+from nodes_support import executable, marked_processes
+
+from hp_bringup.fleet import FleetOptions, expand_fleet
+from hp_bringup.launch import LaunchConfigError, find_description, load_launch
+
+TRUCKS = ("truck_01", "truck_02", "truck_03")
+WAIT_S = 90.0
+
+
+# ------------------------------------------------------------------------------ the expansion
+
+
+def test_the_fleet_description_expands_into_namespaced_trucks_and_their_recorders(tmp_path: Path) -> None:
+    spec = load_launch("fleet", FleetOptions(bag_dir=str(tmp_path), optimize="truck_02"))
+    by_fqn = {n.fully_qualified_name: n for n in spec.nodes}
+    assert sorted(by_fqn) == sorted([f"/{t}/{n}" for t in TRUCKS for n in ("road", "simulator", "recorder")]
+                                    + ["/truck_02/optimizer"])
+    for fqn, node in by_fqn.items():
+        truck = fqn.split("/")[1]
+        assert dict(node.remappings)["/diagnostics"] == f"/{truck}/diagnostics"
+        assert dict(node.remappings)["/clock"] == f"/{truck}/clock"
+    seeds = [next(p for p in by_fqn[f"/{t}/road"].parameters if isinstance(p, dict))["road_seed"] for t in TRUCKS]
+    assert seeds == [1, 2, 3]  # "{index}" became the number
+    assert by_fqn["/truck_03/recorder"].args == ("-o", f"{tmp_path}/truck_03/bag", "--regex", "^/truck_03/")
+    assert {n.stop_order for n in spec.nodes if n.name == "recorder"} == {1}  # they hold what the trucks sent
+    assert {n.stop_order for n in spec.nodes if n.name != "recorder"} == {0}
+    optimizer = {k: v for p in by_fqn["/truck_02/optimizer"].parameters if isinstance(p, dict) for k, v in p.items()}
+    assert optimizer["simulator_filter"] == "^/truck_02/" and optimizer["road_seed"] == 2
+    assert optimizer["output_dir"] == f"{tmp_path}/truck_02/optimizer"
+
+    one_bag = load_launch("fleet", FleetOptions(trucks=5, recording="fleet", bag_dir=str(tmp_path)))
+    recorders = [n for n in one_bag.nodes if n.executable == "hp-record"]
+    assert len(one_bag.nodes) == 11 and [r.fully_qualified_name for r in recorders] == ["/fleet_recorder"]
+    assert recorders[0].args[-1] == r"^/truck_\d{2}/"
+    assert not any(n.executable == "hp-record" for n in load_launch("fleet", FleetOptions(recording="none")).nodes)
+
+
+@pytest.mark.parametrize("options, field", [
+    (FleetOptions(trucks=0), "fleet.trucks"),
+    (FleetOptions(trucks=100), "fleet.trucks"),
+    (FleetOptions(recording="per_axle"), "fleet.recording"),
+    (FleetOptions(optimize="truck_04"), "--optimize"),
+    (FleetOptions(optimize="lorry_01"), "--optimize"),
+])
+def test_bad_fleet_options_are_refused_naming_the_field(options: FleetOptions, field: str) -> None:
+    with pytest.raises(LaunchConfigError) as err:
+        load_launch("fleet", options)
+    assert err.value.field == field
+
+
+def test_fleet_options_on_a_description_without_a_fleet_are_refused() -> None:
+    with pytest.raises(LaunchConfigError, match="--trucks.*only with a description that has a 'fleet' block"):
+        load_launch("live_twin", FleetOptions(trucks=2))
+    data = {"fleet": {"truck": [{"name": "road", "package": "hp_ros", "executable": "road", "namespace": "/x"}]}}
+    with pytest.raises(LaunchConfigError, match=r"fleet.truck\[0\].namespace"):
+        expand_fleet(data)
+    assert find_description("fleet").name == "fleet.yaml"
+
+
+# ------------------------------------------------------------------------------ three live trucks
+
+
+def _run_fleet(ros: Any, tmp_path: Path, recording: str) -> tuple[Path, dict[str, list[tuple[str, str]]], str]:
+    """Start three trucks, wait until every simulator streams, take the graph, stop (SIGINT)."""
+    from hp_msgs.msg import RideState
+    from hp_ros.qos import stream_qos
+
+    marker = uuid.uuid4().hex
+    bags = tmp_path / "fleet"
+    process = subprocess.Popen([executable("hp_bringup", "hp-launch"), "fleet", "--recording", recording,
+                                "--bag-dir", str(bags), "--log-dir", str(tmp_path / "logs"), "--sigint-timeout", "20"],
+                               env=dict(ros.env, HP_LAUNCH_TEST=marker), stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    lines: list[str] = []
+    assert process.stdout is not None
+    stdout = process.stdout
+    reader = threading.Thread(target=lambda: lines.extend(stdout), daemon=True)
+    reader.start()
+    graph: dict[str, list[tuple[str, str]]] = {}
+    try:
+        node = ros.node(f"fleet_watch_{recording}")
+        seen: dict[str, int] = dict.fromkeys(TRUCKS, 0)
+        for truck in TRUCKS:
+            def count(_msg: Any, t: str = truck) -> None:
+                seen[t] += 1
+            node.create_subscription(RideState, f"/{truck}/ride_state", count, stream_qos(100))
+        ros.spin_until(lambda: process.poll() is None and min(seen.values()) >= 200, WAIT_S,
+                       "every truck's simulator streaming ride_state")
+        for name, _types in node.get_topic_names_and_types():
+            ends = [("pub", f"{i.node_namespace.rstrip('/')}/{i.node_name}")
+                    for i in node.get_publishers_info_by_topic(name)]
+            ends += [("sub", f"{i.node_namespace.rstrip('/')}/{i.node_name}")
+                     for i in node.get_subscriptions_info_by_topic(name)]
+            graph[name] = ends
+    finally:
+        process.send_signal(signal.SIGINT)
+        code = process.wait(timeout=WAIT_S)
+        reader.join(timeout=10)
+    text = "".join(lines)
+    assert code == 0, text[-4000:]
+    assert marked_processes("HP_LAUNCH_TEST", marker) == []
+    return bags, graph, text
+
+
+def _truck_of(name: str) -> str | None:
+    match = re.match(r"^/(truck_\d{2})/", name)
+    return match.group(1) if match else None
+
+
+def _assert_no_topic_crosses(graph: dict[str, list[tuple[str, str]]], watcher_prefix: str) -> None:
+    for topic, ends in graph.items():
+        if topic in ("/rosout", "/parameter_events"):
+            continue  # ROS's own, one per domain
+        truck = _truck_of(topic)
+        for kind, node in ends:
+            if node.startswith(watcher_prefix) or node == "/fleet_recorder":
+                continue
+            assert _truck_of(node + "/") == truck, f"{node} ({kind}) on {topic}"
+    for truck in TRUCKS:  # and each truck is wired within itself
+        assert ("pub", f"/{truck}/road") in graph[f"/{truck}/road"]
+        assert ("sub", f"/{truck}/simulator") in graph[f"/{truck}/road"]
+        assert ("pub", f"/{truck}/simulator") in graph[f"/{truck}/diagnostics"]
+
+
+def _bag_topics(bag: Path) -> dict[str, int]:
+    from hp_bag.accounting import read_summary
+    from hp_bag.reader import BagReader
+
+    with BagReader(bag) as reader:
+        counts = {t: i.message_count for t, i in reader.topics.items()}
+        summary = read_summary(reader.custom_data)
+    lost = {t: a.lost for t, a in summary.items() if a.lost}
+    assert not lost, f"{bag}: lost {lost}"
+    return counts
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(300)
+def test_three_trucks_keep_to_their_namespaces_and_each_bag_holds_its_own_truck(ros: Any, tmp_path: Path) -> None:
+    bags, graph, _text = _run_fleet(ros, tmp_path, "per_truck")
+    _assert_no_topic_crosses(graph, "/fleet_watch")
+    for truck in TRUCKS:
+        counts = _bag_topics(bags / truck / "bag")
+        assert all(_truck_of(t) == truck for t in counts), (truck, sorted(counts))
+        for topic in ("ride_state", "imu", "road", "diagnostics", "clock"):
+            assert counts.get(f"/{truck}/{topic}", 0) > 0, (truck, topic, counts)
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(300)
+def test_one_bag_for_the_fleet_holds_every_truck_apart(ros: Any, tmp_path: Path) -> None:
+    bags, graph, _text = _run_fleet(ros, tmp_path, "fleet")
+    _assert_no_topic_crosses(graph, "/fleet_watch")
+    counts = _bag_topics(bags / "fleet_bag")
+    assert {_truck_of(t) for t in counts} == set(TRUCKS), sorted(counts)
+    for truck in TRUCKS:
+        assert counts[f"/{truck}/ride_state"] > 0 and counts[f"/{truck}/road"] > 0
