@@ -147,8 +147,9 @@ class RoughnessEstimator:
             raise ValueError(f"measured stroke mean square {measured.tolist()} m^2 is not above the sensor noise "
                              f"({stroke_noise_m:g} m): the truck is standing still or the noise is overstated")
         duration = min(window_s, self.max_simulated_s)
-        g, slope, last = ISO8608_GQ_M3["C"], 1.0, None
-        for iteration in range(1, self.max_iterations + 1):
+        g, slope, last, iterations = ISO8608_GQ_M3["C"], 1.0, None, 0
+        while iterations < self.max_iterations:
+            iterations += 1
             model = self.model_mean_square(g, speed_m_s, duration)
             total = float(model.mean(axis=0).sum())
             if last is not None and abs(math.log(g / last[0])) > 1e-6:  # secant on log(response) vs log(G)
@@ -168,4 +169,4 @@ class RoughnessEstimator:
             class_range=(iso8608_class(lo), iso8608_class(hi)),
             measured_rms_m=tuple(float(v) for v in np.sqrt(measured)),
             modelled_rms_m=tuple(float(v) for v in np.sqrt(model.mean(axis=0))),
-            iterations=iteration, window_s=window_s)
+            iterations=iterations, window_s=window_s)
