@@ -99,6 +99,17 @@ def test_shipped_descriptions_are_found_in_the_source_tree_without_an_ament_inde
 # ------------------------------------------------------------------------------ escalation
 
 
+def _stop_when_ready(launcher: Launcher, out: io.StringIO, nodes: int) -> None:
+    """Ask ``launcher`` to stop (from a thread) once ``nodes`` of its nodes printed "ready"."""
+    def stop() -> None:
+        deadline = time.monotonic() + WAIT_S
+        while out.getvalue().count("] ready") < nodes and time.monotonic() < deadline:
+            time.sleep(0.05)
+        launcher.request_stop()
+
+    threading.Thread(target=stop, daemon=True).start()
+
+
 def test_stop_escalates_from_sigint_to_sigterm_to_sigkill_and_leaves_no_orphans(monkeypatch: Any, tmp_path: Path) -> None:
     """Nodes that ignore SIGINT (and SIGTERM) are stopped by the next signal; a child they
     started in their process group does not survive them."""
@@ -121,14 +132,7 @@ def test_stop_escalates_from_sigint_to_sigterm_to_sigkill_and_leaves_no_orphans(
     spec = LaunchSpec(nodes=(NodeSpec("soft", "x", "stubborn"), NodeSpec("hard", "x", "stubborn", args=("--ignore-term",))))
     out = io.StringIO()
     launcher = Launcher(spec, out=out, sigint_timeout_s=0.5, sigterm_timeout_s=0.5)
-
-    def stop_when_ready() -> None:
-        deadline = time.monotonic() + WAIT_S
-        while out.getvalue().count("] ready") < 2 and time.monotonic() < deadline:
-            time.sleep(0.05)
-        launcher.request_stop()
-
-    threading.Thread(target=stop_when_ready, daemon=True).start()
+    _stop_when_ready(launcher, out, 2)
     start = time.monotonic()
     code = launcher.run()
     log = out.getvalue()
@@ -165,14 +169,7 @@ def test_nodes_stop_in_stop_order_groups_a_recorder_last(monkeypatch: Any, tmp_p
     ]}, tmp_path)
     out = io.StringIO()
     launcher = Launcher(spec, out=out, sigint_timeout_s=5.0, sigterm_timeout_s=1.0)
-
-    def stop_when_ready() -> None:
-        deadline = time.monotonic() + WAIT_S
-        while out.getvalue().count("] ready") < 3 and time.monotonic() < deadline:
-            time.sleep(0.05)
-        launcher.request_stop()
-
-    threading.Thread(target=stop_when_ready, daemon=True).start()
+    _stop_when_ready(launcher, out, 3)
     assert launcher.run() == 0, out.getvalue()
     order = log.read_text().split()
     assert sorted(order[:2]) == ["a", "b"] and order[2] == "recorder", order
