@@ -99,6 +99,14 @@ def test_shipped_descriptions_are_found_in_the_source_tree_without_an_ament_inde
 # ------------------------------------------------------------------------------ escalation
 
 
+def _every_executable_runs(monkeypatch: Any, script: Path) -> None:
+    """Make every node's executable the Python ``script`` (its arguments passed on)."""
+    wrapper = script.with_suffix("")
+    wrapper.write_text(f"#!/bin/sh\nexec {sys.executable} {script} \"$@\"\n")
+    wrapper.chmod(0o755)
+    monkeypatch.setattr("hp_bringup.launch.executable_path", lambda package, executable: wrapper)
+
+
 def _stop_when_ready(launcher: Launcher, out: io.StringIO, nodes: int) -> None:
     """Ask ``launcher`` to stop (from a thread) once ``nodes`` of its nodes printed "ready"."""
     def stop() -> None:
@@ -124,10 +132,7 @@ def test_stop_escalates_from_sigint_to_sigterm_to_sigkill_and_leaves_no_orphans(
         print("ready", flush=True)
         time.sleep(300)
     """))
-    wrapper = tmp_path / "stubborn"
-    wrapper.write_text(f"#!/bin/sh\nexec {sys.executable} {script} \"$@\"\n")
-    wrapper.chmod(0o755)
-    monkeypatch.setattr("hp_bringup.launch.executable_path", lambda package, executable: wrapper)
+    _every_executable_runs(monkeypatch, script)
     monkeypatch.setenv("HP_LAUNCH_TEST", marker)
     spec = LaunchSpec(nodes=(NodeSpec("soft", "x", "stubborn"), NodeSpec("hard", "x", "stubborn", args=("--ignore-term",))))
     out = io.StringIO()
@@ -158,10 +163,7 @@ def test_nodes_stop_in_stop_order_groups_a_recorder_last(monkeypatch: Any, tmp_p
         print("ready", flush=True)
         time.sleep(300)
     """))
-    wrapper = tmp_path / "logger"
-    wrapper.write_text(f"#!/bin/sh\nexec {sys.executable} {script} \"$@\"\n")
-    wrapper.chmod(0o755)
-    monkeypatch.setattr("hp_bringup.launch.executable_path", lambda package, executable: wrapper)
+    _every_executable_runs(monkeypatch, script)
     spec = parse_launch({"nodes": [
         {"name": "recorder", "package": "x", "executable": "logger", "args": ["recorder"], "stop_order": 1},
         {"name": "a", "package": "x", "executable": "logger", "args": ["a"]},
