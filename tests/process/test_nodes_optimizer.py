@@ -249,3 +249,40 @@ def test_second_simulator_with_the_same_name_is_refused(ros: Any, ros_domain_id:
         assert "cannot start" not in first.output
     finally:
         procs.close()
+
+
+def test_a_simulator_killed_during_a_recording_episode_loses_it_at_once(ros: Any, ros_domain_id: int,
+                                                                         tmp_path: Path) -> None:
+    """record_best's episode on a simulator that died used to wait out request_timeout_s
+    (120 s): the recording now moves to a live simulator as soon as the heartbeat is lost,
+    and every recording still re-scores to its batch fitness."""
+    duration_s = 60.0  # an episode long enough to be killed in the middle of
+    procs = Processes(_env(ros_domain_id))
+    try:
+        sims = {ns: _simulator(procs, ns, "num_threads:=1") for ns in ("/rec_a", "/rec_b")}
+        opt = _optimizer(procs, tmp_path, duration_s, "-p", "min_simulators:=2", "-p", "record_best:=true",
+                         pop=4, gens=0)
+        opened = re.compile(r"recording baseline: episode on (/rec_[ab])")
+        ros.spin_until(lambda: opt.check_alive() and opened.search(opt.output) is not None, 3 * WAIT_S,
+                       "the baseline recording to start")
+        found = opened.search(opt.output)
+        assert found is not None
+        victim = found[1]
+        survivor = next(ns for ns in sims if ns != victim)
+        ros.spin_until(lambda: (tmp_path / "recordings" / "baseline").exists(), WAIT_S, "the recording's bag")
+        time.sleep(1.0)  # the goal is out (0.5 s after the match) and the episode runs
+        sims[victim].kill()
+        moved = f"recording baseline: simulator {victim} died (liveliness lost) during the episode"
+        noticed_s = ros.spin_until(lambda: opt.check_alive() and moved in opt.output, 3 * WAIT_S,
+                                   "the recording to give up the dead simulator")
+        assert _wait_exit(ros, opt, "the optimiser to finish") == 0, opt.output
+        result = json.loads((tmp_path / "result.json").read_text())
+        print(f"recording moved {noticed_s:.2f} s after SIGKILL")
+        assert noticed_s < 5 * 2.0  # a few heartbeat leases, not request_timeout_s
+        recordings = result["recordings"]
+        assert recordings[0]["label"] == "baseline" and recordings[0]["simulator"] == survivor, recordings[0]
+        for rec in recordings:
+            assert "error" not in rec and rec["agree"], rec
+            assert rec["samples"] == int(round(duration_s / 1e-3))
+    finally:
+        procs.close()

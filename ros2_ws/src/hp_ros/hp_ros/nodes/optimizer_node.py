@@ -148,7 +148,8 @@ class OptimizerNode(Node):
         recording = next((r for r in self._recordings if r.outcome is None), None)  # one at a time
         if recording is not None and run.baseline is not None:
             namespaces = [name.rsplit("/", 1)[0] for name in self.sims.ready()]
-            recording.advance(now, namespaces, self._action_clients, run.baseline)
+            alive = [name.rsplit("/", 1)[0] for name in self.sims.alive()]
+            recording.advance(now, namespaces, self._action_clients, run.baseline, alive)
         if run.done and all(r.outcome is not None for r in self._recordings):
             if run.failure:
                 return self._abort(run.failure)

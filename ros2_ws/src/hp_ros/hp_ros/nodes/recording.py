@@ -10,6 +10,7 @@ of one such check and advances it one step per call of :meth:`EpisodeRecording.a
 
 from __future__ import annotations
 
+import shutil
 from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
@@ -65,17 +66,23 @@ class EpisodeRecording:
         self._result: Any = None
         self._received = 0
         self._deadline = 0.0
+        self._attempt = 0
 
     @property
     def design_config(self) -> TwinConfig:
         return replace(self.config, design=SuspensionDesign.from_vector(self.x).corners())
 
     def advance(self, now: float, namespaces: list[str], clients: dict[str, ActionClient],
-                baseline: RideMetrics) -> None:
+                baseline: RideMetrics, alive: list[str] | None = None) -> None:
         """One step: pick a simulator (the first of ``namespaces``), subscribe, send the goal
-        once the topic matched, score once the episode's samples are in (or time out)."""
+        once the topic matched, score once the episode's samples are in (or time out). A
+        simulator that is no longer ``alive`` (its heartbeat lost) loses the episode at once:
+        the recording starts again on another one."""
         if self.outcome is not None:
             return
+        if self.simulator and alive is not None and self.simulator not in alive:
+            self._abandon(f"simulator {self.simulator} died (liveliness lost) during the episode; "
+                          "running it again on another simulator")
         if not self.simulator:
             if not namespaces:
                 return
@@ -89,7 +96,7 @@ class EpisodeRecording:
                 goal = RunEpisode.Goal()
                 goal.params = design_to_msg(SuspensionDesign.from_vector(self.x))
                 goal.settings = config_to_settings(self.config, self.vehicle_preset, publish_telemetry=True)
-                client.send_goal_async(goal).add_done_callback(self._on_goal_response)
+                client.send_goal_async(goal).add_done_callback(partial(self._on_goal_response, self._attempt))
                 self._goal_sent = True
                 self._deadline = now + self.timeout_s
         elif self._result is not None and (self._received >= self.config.run.n_steps or now > self._deadline):
@@ -97,8 +104,22 @@ class EpisodeRecording:
         if self.outcome is None and now > self._deadline:
             self.close({"error": f"no complete episode within {self.timeout_s:g} s"})
 
+    def _abandon(self, why: str) -> None:
+        """Drop the attempt on the current simulator: its partial bag, subscription and any
+        late answer (callbacks of an old attempt are ignored)."""
+        self.node.get_logger().warning(f"recording {self.label}: {why}")
+        if self._writer is not None and not self._writer.finished:
+            self._writer.finish()
+        if self._subscription is not None:
+            self.node.destroy_subscription(self._subscription)
+        shutil.rmtree(self.path, ignore_errors=True)
+        self._writer, self._subscription, self._client = None, None, None
+        self.simulator, self._matched_since, self._goal_sent = "", None, False
+        self._result, self._received, self._attempt = None, 0, self._attempt + 1
+
     def _open(self, namespace: str, clients: dict[str, ActionClient], now: float) -> None:
         self.simulator = namespace
+        self.node.get_logger().info(f"recording {self.label}: episode on {namespace}")
         topic = f"{namespace}/episode/ride_state"
         self._writer = BagWriter(self.path, metadata={RUN_CONFIG_RECORD: run_config_metadata(self.design_config)})
         self._topic_id = self._writer.add_topic(topic, "hp_msgs/msg/RideState")
@@ -115,14 +136,18 @@ class EpisodeRecording:
         self._writer.write(self._topic_id, data, stamp, stamp)
         self._received += 1
 
-    def _on_goal_response(self, future: Any) -> None:
+    def _on_goal_response(self, attempt: int, future: Any) -> None:
+        if attempt != self._attempt:
+            return  # the answer of a simulator given up on
         handle = future.result()
         if handle is None or not handle.accepted:
             self.close({"error": "episode goal rejected"})
             return
-        handle.get_result_async().add_done_callback(partial(self._on_episode_result))
+        handle.get_result_async().add_done_callback(partial(self._on_episode_result, attempt))
 
-    def _on_episode_result(self, future: Any) -> None:
+    def _on_episode_result(self, attempt: int, future: Any) -> None:
+        if attempt != self._attempt:
+            return
         result = future.result().result
         if not result.success:
             self.close({"error": f"episode failed: {result.reason}"})
