@@ -22,6 +22,8 @@ setup(
         "console_scripts": [
             # the library study (every algorithm over several seeds, no ROS)
             "hp-study = hp_optimizer.study:main",
+            # re-tuning one truck's charge pressures for its roads and loads
+            "hp-retune = hp_optimizer.retune:main",
         ],
     },
 )

@@ -642,3 +642,16 @@ def load_yaml(path: str | Path) -> TwinConfig:
 
 def dump_yaml(config: TwinConfig, path: str | Path) -> None:
     Path(path).write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
+
+
+def params_file_text(design: AnyDesign, extra: Mapping[str, Any] | None = None, node: str = "/**",
+                     comment: str = "") -> str:
+    """A ROS 2 ``--params-file`` YAML for a simulator node: its twelve per-corner design
+    parameters (``fl.charge_pressure_pa`` ... ``rr.orifice_diameter_m``, nested per corner)
+    after the ``extra`` parameters (e.g. ``config``: a TwinConfig file). ``node`` is the node
+    the file applies to (``/**``: any node in any namespace); ``comment`` heads the file."""
+    params: dict[str, Any] = dict(extra or {})
+    for key, strut in zip(CORNER_KEYS, as_corner_design(design).struts):
+        params[key] = {name: float(getattr(strut, name)) for name in STRUT_FIELDS}
+    header = "".join(f"# {line}\n" for line in comment.splitlines())
+    return header + yaml.safe_dump({node: {"ros__parameters": params}}, sort_keys=False)

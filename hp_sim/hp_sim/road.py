@@ -149,3 +149,13 @@ def save_road_csv(profile: RoadProfile, path: str | Path) -> None:
         w.writerow(ROAD_CSV_COLUMNS)
         for t, z in zip(profile.time_s, profile.elevation_m):
             w.writerow([repr(float(t))] + [repr(float(v)) for v in z])
+
+
+def road_at_roughness(road: RoadConfig, vehicle: VehicleParams, run: RunConfig, roughness_m3: float) -> RoadProfile:
+    """The random road of ``road`` (its seed, speed, tracks) at G_q(n0) = ``roughness_m3``
+    instead of its class's: the process is linear in its amplitude, so the elevation scales
+    with sqrt(G_q) and any roughness between the classes is reached exactly."""
+    if not math.isfinite(roughness_m3) or roughness_m3 <= 0.0:
+        raise ConfigError("roughness_m3", roughness_m3, "a finite G_q(n0) > 0 m^3 (class C: 256e-6)")
+    base = iso8608_road(road, vehicle, run)
+    return RoadProfile(base.time_s, base.elevation_m * math.sqrt(roughness_m3 / road.roughness_m3))

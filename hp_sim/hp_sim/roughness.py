@@ -32,7 +32,7 @@ import numpy as np
 
 from .config import ISO8608_GQ_M3, ROAD_CLASSES, RoadConfig, RunConfig, TwinConfig
 from .integrator import simulate
-from .road import iso8608_road
+from .road import road_at_roughness
 
 #: ISO 8608 class limits: a class spans a factor 4 of G_q(n0) around its geometric mean.
 CLASS_LOWER_LIMITS_M3 = {c: g / 2.0 for c, g in ISO8608_GQ_M3.items()}
@@ -105,14 +105,13 @@ class RoughnessEstimator:
         """(realisations, 4) mean-square stroke of the twin at G_q(n0) = ``roughness_m3``."""
         cfg = self.config
         run = RunConfig(step_s=cfg.run.step_s, duration_s=duration_s, warmup_s=0.0)
-        scale = math.sqrt(roughness_m3 / ISO8608_GQ_M3["C"])  # elevation scales with sqrt(G_q)
         warmup = int(round(min(2.0, duration_s / 4.0) / run.step_s))  # settle from the static state
         out = np.empty((self.realisations, 4))
         for r in range(self.realisations):
             road = RoadConfig(road_class="C", speed_m_s=speed_m_s, road_seed=self.seed + 7919 * (r + 1),
                               correlated_tracks=cfg.road.correlated_tracks)
-            profile = iso8608_road(road, cfg.vehicle, run)
-            signals = simulate([cfg.design], profile.elevation_m * scale, cfg.vehicle, cfg.strut, run)
+            profile = road_at_roughness(road, cfg.vehicle, run, roughness_m3)
+            signals = simulate([cfg.design], profile.elevation_m, cfg.vehicle, cfg.strut, run)
             out[r] = band_mean_square(signals.group("deflection")[0, warmup:], run.step_s, self.band_hz)
         return out
 

@@ -22,6 +22,7 @@ GOOD_ROAD = "time_s,z_fl_m,z_fr_m,z_rl_m,z_rr_m\n0,0,0,0,0\n20,0,0,0,0\n"
 SEMICOLON_ROAD = GOOD_ROAD.replace(",", ";")
 
 #: (id, command, expected text in the one error line)
+RETUNE = ["--road-class", "C", "--empty-sprung-mass-kg", "30000", "--out", "o"]
 CASES = [
     ("sim_run_missing_config", ["hp-sim-run", "--config", "missing.yaml"], "missing.yaml"),
     ("sim_run_malformed_config", ["hp-sim-run", "--config", "bad.yaml"], "bad.yaml:2"),
@@ -40,6 +41,13 @@ CASES = [
     ("report_missing_bag", ["hp-report", "missing"], "missing"),
     ("play_missing_bag", ["hp-play", "missing"], "missing"),
     ("record_existing_out", ["hp-record", "--out", "existing"], "already exists"),
+    ("retune_missing_config", ["hp-retune", "--config", "missing.yaml", *RETUNE], "missing.yaml"),
+    ("retune_empty_mass_in_tonnes", ["hp-retune", "--config", "truck.yaml", "--road-class", "C",
+                                     "--empty-sprung-mass-kg", "30", "--out", "o"], "did you mean 30 t"),
+    ("retune_negative_roughness", ["hp-retune", "--config", "truck.yaml", "--roughness-m3", "-1",
+                                   "--empty-sprung-mass-kg", "30000", "--out", "o"], "roughness_m3 = -1.0"),
+    ("retune_existing_out", ["hp-retune", "--config", "truck.yaml", "--road-class", "C", "--empty-sprung-mass-kg",
+                             "30000", "--out", "existing"], "--out"),
     ("node_unknown_argument", ["simulator", "--bogus"], "unknown argument '--bogus'"),
     ("node_missing_params_file", ["simulator", "--ros-args", "--params-file", "missing.yaml"], "missing.yaml"),
     ("node_malformed_params_file", ["road", "--ros-args", "--params-file", "badp.yaml"], "not YAML"),
@@ -59,6 +67,7 @@ def scratch(tmp_path: Path, ros_domain_id: int) -> tuple[Path, dict[str, str]]:
     (tmp_path / "badp.yaml").write_text(BAD_PARAMS)
     (tmp_path / "slip.yaml").write_text("design:\n  front:\n    charge_pressure_pa: 5.0\n")
     (tmp_path / "semi.csv").write_text(SEMICOLON_ROAD)
+    (tmp_path / "truck.yaml").write_text("vehicle:\n  sprung_mass_kg: 51200.0\n")
     (tmp_path / "existing").mkdir()  # an earlier run's folder (an empty folder would be taken)
     (tmp_path / "existing" / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")

@@ -156,7 +156,8 @@ def test_run_metrics_messages_give_back_the_same_metrics_and_fitness(scored: dic
 def test_params_file_sets_the_twelve_corner_parameters() -> None:
     import yaml
 
-    from hp_ros.convert import DESIGN_PARAMETERS, params_file_text
+    from hp_ros.convert import DESIGN_PARAMETERS
+    from hp_sim.config import params_file_text
 
     d = SuspensionDesign.from_vector([7.0e6, 2.85e-3, 3.0e-3, 7.2e6, 2.31e-3, 3.69e-3])
     data = yaml.safe_load(params_file_text(d, comment="best of a run"))

@@ -29,7 +29,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import yaml
 
 from hp_msgs.msg import ConstraintResult, RunMetrics, RunSettings, StrutParams, SuspensionParams
 from hp_sim.config import (
@@ -130,20 +129,6 @@ def design_from_parameters(values: dict[str, float]) -> CornerDesign:
 def design_parameters(design: AnyDesign) -> dict[str, float]:
     """The twelve parameter values of a design, keyed by :data:`DESIGN_PARAMETERS`."""
     return dict(zip(DESIGN_PARAMETERS, (float(v) for v in as_corner_design(design).to_vector())))
-
-
-def params_file_text(design: AnyDesign, node: str = "/**", comment: str = "") -> str:
-    """A ROS 2 ``--params-file`` YAML that sets a simulator's design parameters (per corner).
-
-    ``node`` is the node the file applies to (``/**`` = any node in any namespace).
-    """
-    nested: dict[str, Any] = {key: {} for key in CORNER_KEYS}
-    for name, value in design_parameters(design).items():
-        corner, field_name = name.split(".")
-        nested[corner][field_name] = value
-    text = yaml.safe_dump({node: {"ros__parameters": nested}}, sort_keys=False)
-    header = "".join(f"# {line}\n" for line in comment.splitlines())
-    return header + text
 
 
 # ----------------------------------------------------------------------------- run settings

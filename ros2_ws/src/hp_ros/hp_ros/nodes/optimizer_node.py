@@ -43,10 +43,10 @@ from hp_msgs.msg import OptimizerProgress, RunMetrics
 from hp_optimizer.optimize import PAPER_ALGORITHMS, make_optimizer
 from hp_optimizer.problem import BOUNDS_SI
 from hp_optimizer.run import BatchOutcome, OptimisationRun, WorkItem
-from hp_sim.config import VEHICLE_PRESETS, RoadConfig, RunConfig, SuspensionDesign, TwinConfig
+from hp_sim.config import VEHICLE_PRESETS, RoadConfig, RunConfig, SuspensionDesign, TwinConfig, params_file_text
 from hp_sim.status import ERROR, OK, WARN, Status
 
-from ..convert import config_to_settings, design_to_msg, is_simulated, metrics_from_msgs, metrics_to_dict, params_file_text
+from ..convert import config_to_settings, design_to_msg, is_simulated, metrics_from_msgs, metrics_to_dict
 from ..diagnostics import PublishCounter
 from ..params import CONFIG_SPEC, ParameterSpec, check_parameters, declare, refuse_unknown, truck_config, values_of
 from ..qos import latched_qos

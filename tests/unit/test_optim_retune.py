@@ -1,0 +1,68 @@
+"""Re-tuning a truck's charges (hp_optimizer.retune): the truck's own struts score exactly 1
+on every case, charges are the only variables, a small KOA run improves on the truck and is
+reproducible; roads at any roughness are the class road scaled exactly."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hp_optimizer.problem import PAPER_KOA
+from hp_optimizer.retune import ChargeRetuneProblem, LoadCase, retune
+from hp_sim.config import ISO8608_GQ_M3, ConfigError, RoadConfig, RunConfig, TwinConfig, VehicleParams
+from hp_sim.road import iso8608_road, road_at_roughness
+
+LOADS = (LoadCase("loaded", VehicleParams().sprung_mass_kg), LoadCase("empty", 0.6 * VehicleParams().sprung_mass_kg))
+
+
+def _problem(**kw: object) -> ChargeRetuneProblem:
+    args: dict = {"truck": TwinConfig.default(), "roughness_m3": 1.5 * ISO8608_GQ_M3["C"], "load_cases": LOADS,
+                  "roads": 2, "duration_s": 6.0, "warmup_s": 1.0, **kw}
+    return ChargeRetuneProblem(**args)
+
+
+def test_a_road_at_any_roughness_is_the_class_road_scaled_exactly() -> None:
+    vehicle, run = VehicleParams(), RunConfig(duration_s=2.0, warmup_s=0.5)
+    road = RoadConfig(road_class="C", road_seed=4)
+    base = iso8608_road(road, vehicle, run).elevation_m
+    np.testing.assert_array_equal(road_at_roughness(road, vehicle, run, 4 * ISO8608_GQ_M3["C"]).elevation_m, 2.0 * base)
+    with pytest.raises(ConfigError, match="roughness_m3"):
+        road_at_roughness(road, vehicle, run, math.nan)
+
+
+def test_the_trucks_own_charges_score_one_on_every_case_and_only_charges_move() -> None:
+    problem = _problem()
+    assert len(problem.cases) == 4 and problem.names[0] == "fl.charge_pressure_pa"
+    current = np.array([s.charge_pressure_pa for s in problem.truck.design.struts])
+    np.testing.assert_allclose(problem.case_fitness(current[None, :])[:, 0], 1.0, rtol=1e-12)  # eq. 19 of itself
+    rows = problem.designs([[3e6, 4e6, 5e6, 6e6]])
+    truck = np.asarray(problem.truck.design.to_vector())
+    np.testing.assert_array_equal(rows[0, 0::3], [3e6, 4e6, 5e6, 6e6])
+    np.testing.assert_array_equal(rows[0, 1::3], truck[1::3])
+    np.testing.assert_array_equal(rows[0, 2::3], truck[2::3])
+    with pytest.raises(ValueError, match=r"charges shape \(1, 6\)"):
+        problem.designs(np.zeros((1, 6)))
+
+
+def test_a_small_koa_retune_improves_on_the_truck_for_both_loads_and_repeats() -> None:
+    problem = _problem()
+    first = retune(problem, budget=60, pop_size=10, seed=3, reference=PAPER_KOA["design"].corners())
+    print(f"recommended {[round(c / 1e6, 3) for c in first.charges_pa]} MPa, fitness {first.fitness:.4f}, "
+          f"by load {first.by_load_case}, paper's single-road optimum {first.reference}")
+    assert first.evaluations == 60 and first.cases == 4
+    assert first.fitness < 1.0 and all(v < 1.0 for v in first.by_load_case.values())
+    assert first.fitness == pytest.approx(np.mean(list(first.by_load_case.values())), rel=1e-12)
+    again = retune(problem, budget=60, pop_size=10, seed=3)
+    assert again.charges_pa == first.charges_pa and again.fitness == first.fitness
+    assert set(first.reference["by_load_case"]) == {"loaded", "empty"}
+
+
+def test_bad_problem_settings_are_refused_naming_them() -> None:
+    with pytest.raises(ConfigError, match="load_cases"):
+        _problem(load_cases=())
+    with pytest.raises(ConfigError, match="roads"):
+        _problem(roads=0)
+    with pytest.raises(ConfigError, match="sprung_mass_kg = 1.0"):
+        _problem(load_cases=(LoadCase("absurd", 1.0),))
