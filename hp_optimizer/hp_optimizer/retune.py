@@ -11,11 +11,10 @@ truck's own estimated roughness G_q(n0) (:func:`hp_sim.road.road_at_roughness`),
 paper's class C.
 
 Cost: ``cases`` simulations per design. The problem runs at ``step_s`` (default 2 ms, twice
-the paper's step): the L-stable ROS2 integrator's metrics at 2 ms differ from 1 ms by a
-median 0.1-0.7 % (at most 1.5 % on the objective's terms over a random Table 2 sample),
+the paper's step): the L-stable ROS2 integrator's terms of eq. 19 at 2 ms differ from 1 ms on
+the same road by under 0.7 % over a random Table 2 sample (tests/unit/test_optim_retune.py),
 against the 6-17 % by which they move between 20 s road realisations; so the re-tune is
-twice as cheap at no cost in what it can tell apart (the recommended design is re-scored at
-1 ms in :func:`retune`).
+twice as cheap at no cost in what it can tell apart.
 """
 
 from __future__ import annotations

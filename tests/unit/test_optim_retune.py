@@ -66,3 +66,23 @@ def test_bad_problem_settings_are_refused_naming_them() -> None:
         _problem(roads=0)
     with pytest.raises(ConfigError, match="sprung_mass_kg = 1.0"):
         _problem(load_cases=(LoadCase("absurd", 1.0),))
+
+
+def test_the_retune_step_of_2_ms_keeps_the_objective_terms_within_2_percent_of_1_ms() -> None:
+    """Why the re-tune may run at 2 ms: on the same road (every other sample), the terms of
+    eq. 19 move far less than between road realisations (6-17 %)."""
+    from hp_sim.config import TABLE2_BOUNDS
+    from hp_sim.metrics import evaluate_designs
+
+    cfg = TwinConfig.default()
+    lo, hi = (np.array([TABLE2_BOUNDS[n][i] for n in TABLE2_BOUNDS] * 2) for i in (0, 1))
+    x = lo + (hi - lo) * np.random.default_rng(0).random((12, 6))
+    fine, coarse = RunConfig(step_s=1e-3, duration_s=20.0), RunConfig(step_s=2e-3, duration_s=20.0)
+    road = iso8608_road(cfg.road, cfg.vehicle, fine).elevation_m
+    m1 = evaluate_designs(x, road, cfg.vehicle, cfg.strut, fine)
+    m2 = evaluate_designs(x, road[::2], cfg.vehicle, cfg.strut, coarse)
+    for name in ("accel_cg_rms_m_s2", "deflection_rms_pooled_m", "wheel_load_rms_pooled_n"):
+        a, b = getattr(m1, name), getattr(m2, name)
+        rel = np.abs(b - a) / a
+        print(f"{name}: 2 ms vs 1 ms, median {np.median(rel):.4f}, max {rel.max():.4f}")
+        assert rel.max() < 0.02
