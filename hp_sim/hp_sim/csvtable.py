@@ -60,9 +60,12 @@ def _unit_slip(name: str, header: tuple[str, ...]) -> str:
     return ""
 
 
-def read_csv_table(path: str | os.PathLike[str], required: tuple[str, ...], field_name: str = "csv file") -> CsvTable:
+def read_csv_table(path: str | os.PathLike[str], required: tuple[str, ...], field_name: str = "csv file", *,
+                   allow_missing: bool = False) -> CsvTable:
     """The ``required`` columns of the CSV file ``path`` as float arrays (see the module
-    docstring); ``field_name``: what names the path in an error (a parameter, a flag)."""
+    docstring); ``field_name``: what names the path in an error (a parameter, a flag).
+    ``allow_missing``: an empty field or ``nan`` is a missing sample (NaN in the column)
+    instead of an error (a logged signal may drop out; the caller counts them)."""
     p = check_readable_file(field_name, path, "CSV file")
     expected = ",".join(required)
     header: tuple[str, ...] | None = None
@@ -82,6 +85,9 @@ def read_csv_table(path: str | os.PathLike[str], required: tuple[str, ...], fiel
                     raise ConfigError(f"{p}:{lineno}", ",".join(row), f"{len(header)} comma-separated fields ({','.join(header)})")
                 values = []
                 for name, i in zip(required, index):
+                    if allow_missing and row[i].strip().lower() in ("", "nan"):
+                        values.append(float("nan"))
+                        continue
                     try:
                         v = float(row[i])
                     except ValueError:

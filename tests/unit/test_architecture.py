@@ -1,8 +1,8 @@
 """Package boundaries: dependencies run one way, the cores import without ROS, nodes stay thin.
 
 Layers (lowest first): the physics core ``hp_sim``; the optimiser core ``hp_optimizer`` (on
-hp_sim); the generic logging tools ``hp_bag`` (on nothing of ours); the ROS adapters
-``hp_ros`` (on all three and hp_msgs); the bring-up ``hp_bringup`` (on everything).
+hp_sim); the generic logging tools ``hp_bag`` (on nothing of ours); the identification from vehicle logs ``hp_ident`` (on
+those three, without ROS); the ROS adapters ``hp_ros`` (on all four and hp_msgs); the bring-up ``hp_bringup`` (on everything).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ PACKAGES = {
     "hp_sim": REPO / "hp_sim",
     "hp_optimizer": REPO / "hp_optimizer",
     "hp_bag": REPO / "ros2_ws/src/hp_bag",
+    "hp_ident": REPO / "ros2_ws/src/hp_ident",
     "hp_ros": REPO / "ros2_ws/src/hp_ros",
     "hp_bringup": REPO / "ros2_ws/src/hp_bringup",
 }
@@ -28,16 +29,17 @@ ALLOWED = {
     "hp_sim": set(),
     "hp_optimizer": {"hp_sim"},
     "hp_bag": set(),
-    "hp_ros": {"hp_sim", "hp_optimizer", "hp_bag", "hp_msgs"},
-    "hp_bringup": {"hp_sim", "hp_optimizer", "hp_bag", "hp_ros", "hp_msgs"},
+    "hp_ident": {"hp_sim", "hp_optimizer", "hp_bag"},
+    "hp_ros": {"hp_sim", "hp_optimizer", "hp_bag", "hp_ident", "hp_msgs"},
+    "hp_bringup": {"hp_sim", "hp_optimizer", "hp_bag", "hp_ident", "hp_ros", "hp_msgs"},
 }
 OURS = set(PACKAGES) | {"hp_msgs"}
 #: What the pure layers must never import (at module level or inside a function).
 ROS = {"rclpy", "rcl_interfaces", "ament_index_python", "hp_msgs", "std_msgs", "sensor_msgs", "diagnostic_msgs",
        "rosgraph_msgs", "std_srvs", "builtin_interfaces", "action_msgs"}
 #: Modules that import without ROS: the cores, the generic bag tools (their nodes import rclpy
-#: only when they run) and the twin's log code.
-PURE = ["hp_sim", "hp_optimizer", "hp_bag", "hp_ros.telemetry"]
+#: only when they run), the identification and the twin's log code.
+PURE = ["hp_sim", "hp_optimizer", "hp_bag", "hp_ident", "hp_ros.telemetry"]
 NODE_MODULE_LINES = 320
 
 

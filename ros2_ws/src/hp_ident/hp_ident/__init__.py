@@ -1,0 +1,1 @@
+"""Strut identification from vehicle telemetry (pure: no ROS imports; see README "Identification")."""

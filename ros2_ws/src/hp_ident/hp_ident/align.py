@@ -1,0 +1,172 @@
+"""Signals at their own rates and with jitter onto one time base, with a data-quality report.
+
+Per signal, in this order: non-finite values and values outside the plausible range of their
+kind are dropped; stamps out of order are sorted; repeated stamps keep their first sample;
+intervals longer than ``gap_factor`` times the signal's median period are gaps. Each of those
+is an :class:`Issue` with a count; while the share of samples lost stays at most
+``max_bad_fraction`` it is a warning, beyond that (or when a stamp jumps back by more than
+``max_backstep_s``) a :class:`~hp_ident.logs.LogError` names the topic, the time and the value.
+
+The time base: uniform at ``rate_hz`` (default: the median rate of the stroke signals), time 0
+= the earliest stamp of any signal (the log's origin, to which a road CSV's ``time_s`` refers).
+Each signal is interpolated linearly onto it; a sample is valid for a signal only inside that
+signal's span and outside its gaps (nothing is interpolated across a gap).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .logs import LogError, RawSeries
+from .telemetry_map import SIGNAL_RANGES
+
+__all__ = ["AlignOptions", "Issue", "AlignedLog", "align"]
+
+
+@dataclass(frozen=True)
+class AlignOptions:
+    rate_hz: float | None = None
+    gap_factor: float = 2.5
+    max_bad_fraction: float = 0.05
+    max_backstep_s: float = 1.0
+    min_duration_s: float = 2.0
+
+
+@dataclass(frozen=True)
+class Issue:
+    """Something wrong with one signal: ``kind`` nan / out_of_range / out_of_order / duplicate / gap."""
+
+    signal: str
+    where: str
+    kind: str
+    count: int
+    first_time_s: float
+    first_value: float
+    severity: str = "warning"
+    detail: str = ""
+
+    def line(self) -> str:
+        return (f"{self.severity}: {self.where} [{self.signal}]: {self.count} {self.kind} "
+                f"(first at t = {self.first_time_s:.4f} s, value {self.first_value:.6g}){' ' + self.detail if self.detail else ''}")
+
+
+@dataclass
+class AlignedLog:
+    """Signals on one time base: ``time_s`` (n,) from the log's origin, ``values[id]`` (n,),
+    ``valid[id]`` (n,) bool; ``origin_s`` the origin's stamp; ``issues`` the report."""
+
+    time_s: np.ndarray
+    origin_s: float
+    values: dict[str, np.ndarray]
+    valid: dict[str, np.ndarray]
+    issues: list[Issue] = field(default_factory=list)
+    rates_hz: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def rate_hz(self) -> float:
+        return 1.0 / float(self.time_s[1] - self.time_s[0])
+
+    def stack(self, ids: list[str]) -> tuple[np.ndarray, np.ndarray]:
+        """(n, k) values and (n,) mask valid for all of ``ids``."""
+        v = np.stack([self.values[i] for i in ids], axis=1)
+        ok = np.logical_and.reduce([self.valid[i] for i in ids])
+        return v, ok
+
+
+def _relative(origin: float, t: float) -> float:
+    return float(t - origin)
+
+
+def _clean(series: RawSeries, origin: float, opts: AlignOptions, issues: list[Issue]) -> tuple[np.ndarray, np.ndarray, float]:
+    """(times, values, median period) of one signal after dropping and sorting, issues appended."""
+    s = series
+    t, v = np.asarray(s.time_s, float), np.asarray(s.value, float)
+    n0 = t.size
+    if n0 < 2:
+        raise LogError(f"{s.where}: {n0} samples of {s.spec.id} (need a recorded signal)")
+
+    def note(kind: str, mask: np.ndarray, detail: str = "") -> None:
+        k = int(np.count_nonzero(mask))
+        if not k:
+            return
+        i = int(np.flatnonzero(mask)[0])
+        issue = Issue(s.spec.id, s.where, kind, k, _relative(origin, t[i]), float(v[i]), detail=detail)
+        if k > opts.max_bad_fraction * n0:
+            raise LogError(f"{s.where}: {k} of {n0} samples of {s.spec.id} are {kind.replace('_', ' ')} "
+                           f"(first at t = {issue.first_time_s:.4f} s, value {issue.first_value:.6g}{detail}); "
+                           f"at most {opts.max_bad_fraction:.0%} can be skipped")
+        issues.append(issue)
+
+    bad_t = ~np.isfinite(t)
+    if bad_t.any():
+        i = int(np.flatnonzero(bad_t)[0])
+        raise LogError(f"{s.where}: stamp of sample {i} of {s.spec.id} is {t[i]}")
+    nan = ~np.isfinite(v)
+    note("nan", nan)
+    lo, hi = SIGNAL_RANGES[s.spec.kind]
+    out = np.isfinite(v) & ((v < lo) | (v > hi))
+    note("out_of_range", out, f"; plausible {s.spec.kind} range [{lo:g}, {hi:g}] SI")
+    keep = ~(nan | out)
+    t, v = t[keep], v[keep]
+    back = np.diff(t) < 0
+    if back.any():
+        jump = float(np.max(-np.diff(t)))
+        if jump > opts.max_backstep_s:
+            i = int(np.argmax(-np.diff(t))) + 1
+            raise LogError(f"{s.where}: stamp of {s.spec.id} jumps back by {jump:.3f} s at t = {_relative(origin, t[i]):.4f} s "
+                           f"(after {_relative(origin, t[i - 1]):.4f} s): a clock reset, not jitter; split the log")
+        mask = np.zeros(t.size, bool)
+        mask[1:] = back
+        note("out_of_order", mask, " (sorted)")
+        order = np.argsort(t, kind="stable")
+        t, v = t[order], v[order]
+    dup = np.zeros(t.size, bool)
+    dup[1:] = np.diff(t) == 0
+    note("duplicate", dup, " (first kept)")
+    t, v = t[~dup], v[~dup]
+    dt = np.diff(t)
+    period = float(np.median(dt))
+    if not period > 0:
+        raise LogError(f"{s.where}: {s.spec.id} has no increasing stamps")
+    return t, v, period
+
+
+def align(raw: dict[str, RawSeries], opts: AlignOptions | None = None) -> AlignedLog:
+    """All of ``raw`` on one time base (see the module docstring)."""
+    opts = opts or AlignOptions()
+    origin = min(float(np.nanmin(r.time_s)) for r in raw.values())
+    issues: list[Issue] = []
+    cleaned = {sid: _clean(r, origin, opts, issues) for sid, r in raw.items()}
+    rates = {sid: 1.0 / c[2] for sid, c in cleaned.items()}
+    rate = opts.rate_hz or float(np.median([rates[s] for s in rates if s.startswith("stroke")] or list(rates.values())))
+    end = min(c[0][-1] for c in cleaned.values())
+    start = max(c[0][0] for c in cleaned.values())
+    if end - start < opts.min_duration_s:
+        raise LogError(f"the signals overlap for {max(end - start, 0.0):.3f} s only (from t = {start - origin:.3f} s "
+                       f"to {end - origin:.3f} s); at least {opts.min_duration_s:g} s needed")
+    n = int(np.floor((max(c[0][-1] for c in cleaned.values()) - origin) * rate + 1e-6)) + 1
+    grid_rel = np.arange(n) / rate
+    grid = origin + grid_rel
+    values, valid = {}, {}
+    for sid, (t, v, period) in cleaned.items():
+        values[sid] = np.interp(grid, t, v)
+        ok = (grid >= t[0] - 1e-9) & (grid <= t[-1] + 1e-9)
+        gaps = np.flatnonzero(np.diff(t) > opts.gap_factor * period)
+        if gaps.size:
+            lost = float(np.sum(np.diff(t)[gaps] - period))
+            g0 = int(gaps[0])
+            issues.append(Issue(sid, raw[sid].where, "gap", int(gaps.size), float(t[g0] - origin), float(t[g0 + 1] - t[g0]),
+                                detail=f"(longest {np.max(np.diff(t)[gaps]):.4f} s, {lost:.3f} s in all; not interpolated)"))
+            if lost > opts.max_bad_fraction * (t[-1] - t[0]):
+                raise LogError(f"{raw[sid].where}: {sid} has {gaps.size} gaps, {lost:.3f} s of {t[-1] - t[0]:.3f} s "
+                               f"(first at t = {t[g0] - origin:.4f} s, {t[g0 + 1] - t[g0]:.4f} s long); at most "
+                               f"{opts.max_bad_fraction:.0%} can be skipped")
+            lo = np.searchsorted(grid, t[gaps], side="right")
+            hi = np.searchsorted(grid, t[gaps + 1], side="left")
+            for a, b in zip(lo, hi):
+                ok[a:b] = False
+        values[sid][~ok] = np.nan
+        valid[sid] = ok
+    return AlignedLog(grid_rel, origin, values, valid, issues, rates)

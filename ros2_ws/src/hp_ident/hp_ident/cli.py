@@ -1,0 +1,132 @@
+"""``hp-identify`` and ``hp-virtual-truck`` (no ROS needed).
+
+Exit codes: 0 done, 2 a bad option or a log that cannot be used (one line naming what and
+why), 1 an unexpected failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from hp_sim.config import CORNER_KEYS, ROAD_CLASSES, ConfigError, TwinConfig, load_yaml
+
+from .align import AlignOptions
+from .health import Thresholds
+from .logs import LogError
+from .telemetry_map import TelemetryMap
+
+__all__ = ["identify_main", "virtual_truck_main"]
+
+
+def _fail(prog: str, msg: str) -> int:
+    print(f"{prog}: {msg}", file=sys.stderr)
+    return 2
+
+
+def _config(path: str | None) -> TwinConfig:
+    return load_yaml(path) if path else TwinConfig.default()
+
+
+def identify_main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="hp-identify", description="Identify a truck's struts from its log (README, Identification).")
+    ap.add_argument("log", help="rosbag2 directory, bare .mcap file, or .csv (the CSV form)")
+    ap.add_argument("--road", help="road CSV under the wheels (time_s from the log's first stamp): enables the output-error fit")
+    ap.add_argument("--map", dest="map_path", help="telemetry map YAML (default: the default convention)")
+    ap.add_argument("--config", help="TwinConfig YAML of the truck's nominal design and geometry (default: Table 1, Table 2 level 2)")
+    ap.add_argument("--out", required=True, help="output directory")
+    ap.add_argument("--low-charge-fraction", type=float, default=0.15)
+    ap.add_argument("--orifice-fraction", type=float, default=0.20)
+    ap.add_argument("--fit-polytropic-index", action="store_true", help="fit r per strut too (weakly identified)")
+    ap.add_argument("--algorithm", default="koa", choices=["koa", "ga", "pso", "gwo", "random"])
+    ap.add_argument("--budget", type=int, default=240, help="evaluations of the global stage (default 240)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--rate-hz", type=float, default=None, help="time base rate (default: the strokes' median rate)")
+    ap.add_argument("--empty-sprung-mass-kg", type=float, default=None, help="unladen sprung mass: report the payload")
+    ap.add_argument("--no-figures", action="store_true")
+    args = ap.parse_args(argv)
+    from .identify import IdentifyOptions, identify
+    from .outputs import write_outputs
+
+    try:
+        telemetry = TelemetryMap.load(args.map_path) if args.map_path else TelemetryMap.default()
+        if args.budget < 1:
+            raise ConfigError("--budget", args.budget, "an integer >= 1")
+        if args.rate_hz is not None and not 1.0 <= args.rate_hz <= 10000.0:
+            raise ConfigError("--rate-hz", args.rate_hz, "[1, 10000] Hz")
+        opts = IdentifyOptions(thresholds=Thresholds(args.low_charge_fraction, args.orifice_fraction),
+                               align=AlignOptions(rate_hz=args.rate_hz), fit_index=args.fit_polytropic_index,
+                               algorithm=args.algorithm, budget=args.budget, seed=args.seed,
+                               empty_sprung_mass_kg=args.empty_sprung_mass_kg)
+        ident = identify(args.log, road=args.road, telemetry=telemetry, config=_config(args.config), options=opts)
+        paths = write_outputs(ident, args.out, figures=not args.no_figures)
+    except (ConfigError, LogError) as exc:
+        return _fail("hp-identify", str(exc))
+    for issue in ident.aligned.issues:
+        print(issue.line())
+    for v in ident.verdicts:
+        print(v.line())
+    m = ident.sprung_mass
+    print(f"sprung mass {m.value:.1f} kg ± {1.96 * m.std:.1f}; wrote {paths['params']}, {paths['json']}, {paths['report']} "
+          f"({ident.timings_s['total']:.1f} s)")
+    return 0
+
+
+def _corner_values(flag: str, items: Sequence[str], scale: float) -> dict[str, float]:
+    out = {}
+    for item in items:
+        corner, _, value = item.partition("=")
+        if corner not in CORNER_KEYS:
+            raise ConfigError(flag, item, f"CORNER=VALUE with CORNER one of {', '.join(CORNER_KEYS)}")
+        try:
+            out[corner] = float(value) * scale
+        except ValueError:
+            raise ConfigError(flag, item, "CORNER=NUMBER") from None
+    return out
+
+
+def virtual_truck_main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="hp-virtual-truck",
+                                 description="Telemetry of a truck with known struts, from the simulator (default convention).")
+    ap.add_argument("--config", help="TwinConfig YAML of the nominal truck (default: Table 1, Table 2 level 2)")
+    ap.add_argument("--duration-s", type=float, default=20.0)
+    ap.add_argument("--sprung-mass-kg", type=float, default=None, help="the payload, as the sprung mass")
+    ap.add_argument("--charge-loss", nargs="*", default=[], metavar="CORNER=FRACTION", help="e.g. rl=0.35: 35 %% of p_a V_a lost")
+    ap.add_argument("--orifice-mm", nargs="*", default=[], metavar="CORNER=MM", help="e.g. fr=3.5: a partly blocked orifice")
+    ap.add_argument("--road-class", choices=ROAD_CLASSES, default=None)
+    ap.add_argument("--road-seed", type=int, default=None)
+    ap.add_argument("--rate-hz", type=float, default=500.0)
+    ap.add_argument("--noise-seed", type=int, default=0)
+    ap.add_argument("--ideal", action="store_true", help="no noise, no jitter, no dropped messages")
+    ap.add_argument("--map", dest="map_path", help="write the MCAP in this telemetry map's convention")
+    ap.add_argument("--mcap", help="write a bare .mcap here")
+    ap.add_argument("--csv", help="write the CSV form here")
+    ap.add_argument("--road-csv", help="write the road under the wheels here")
+    args = ap.parse_args(argv)
+    from .synth import SensorModel, VirtualTruck, truck_config, write_csv, write_mcap, write_road_csv
+
+    try:
+        if not (args.mcap or args.csv):
+            raise ConfigError("--mcap/--csv", "none", "at least one output")
+        for p in (args.mcap, args.csv, args.road_csv):
+            if p and Path(p).exists():
+                raise ConfigError("output", p, "a path that does not exist yet")
+        telemetry = TelemetryMap.load(args.map_path) if args.map_path else TelemetryMap.default()
+        cfg = truck_config(_config(args.config), duration_s=args.duration_s, sprung_mass_kg=args.sprung_mass_kg,
+                           charge_loss=_corner_values("--charge-loss", args.charge_loss, 1.0),
+                           orifice_m=_corner_values("--orifice-mm", args.orifice_mm, 1e-3),
+                           road_class=args.road_class, road_seed=args.road_seed)
+        sensors = SensorModel.ideal(args.rate_hz) if args.ideal else SensorModel(rate_hz=args.rate_hz, seed=args.noise_seed)
+        log = VirtualTruck(cfg, sensors).log(telemetry)
+        if args.mcap:
+            write_mcap(log, args.mcap, telemetry)
+        if args.csv:
+            write_csv(log, args.csv)
+        if args.road_csv:
+            write_road_csv(log, args.road_csv)
+    except (ConfigError, ValueError) as exc:
+        return _fail("hp-virtual-truck", str(exc))
+    print(f"wrote {', '.join(p for p in (args.mcap, args.csv, args.road_csv) if p)}: {args.duration_s:g} s at {args.rate_hz:g} Hz")
+    return 0

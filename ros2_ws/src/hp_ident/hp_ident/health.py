@@ -1,0 +1,79 @@
+"""Health verdicts per corner, each with its evidence (estimate, 95 % interval, threshold).
+
+* **low gas charge**: p_a V_a more than ``low_charge_fraction`` (default 15 %) below the
+  nominal design's;
+* **orifice out of spec**: D_d differs from nominal by more than ``orifice_fraction``
+  (default 20 %).
+
+The verdict goes by the estimate; ``confident`` says whether the whole 95 % interval lies
+beyond the threshold (else the data cannot rule the other side out).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from hp_sim.config import CORNER_KEYS, ConfigError, CornerDesign
+
+from .fits import Estimate
+
+__all__ = ["Thresholds", "Verdict", "verdicts"]
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    low_charge_fraction: float = 0.15
+    orifice_fraction: float = 0.20
+
+    def __post_init__(self) -> None:
+        for name in ("low_charge_fraction", "orifice_fraction"):
+            v = getattr(self, name)
+            if not 0.0 < v < 1.0:
+                raise ConfigError(name, v, "a fraction in (0, 1)")
+
+
+@dataclass(frozen=True)
+class Verdict:
+    corner: str
+    check: str
+    fault: bool
+    confident: bool
+    estimate: Estimate
+    nominal: float
+    threshold: str
+    method: str
+    unit: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"corner": self.corner, "check": self.check, "fault": self.fault, "confident": self.confident,
+                "estimate": self.estimate.as_dict(self.unit), "nominal": self.nominal, "threshold": self.threshold,
+                "method": self.method}
+
+    def line(self) -> str:
+        lo, hi = self.estimate.ci95
+        state = "FAULT" if self.fault else "ok"
+        return (f"{self.corner} {self.check}: {state}{'' if self.confident or not self.fault else ' (not certain)'} "
+                f"estimate {self.estimate.value:.5g} {self.unit} [95 %: {lo:.5g}, {hi:.5g}], nominal {self.nominal:.5g}, "
+                f"fault if {self.threshold} ({self.method})")
+
+
+def verdicts(pv: list[Estimate], pv_method: str, d: list[Estimate] | None, d_method: str, nominal: CornerDesign,
+             thresholds: Thresholds) -> list[Verdict]:
+    out = []
+    for i, c in enumerate(CORNER_KEYS):
+        s = nominal.struts[i]
+        pv_nom = s.charge_pressure_pa * s.gas_volume_m3
+        limit = (1.0 - thresholds.low_charge_fraction) * pv_nom
+        e = pv[i]
+        out.append(Verdict(c, "low gas charge", e.value < limit, e.ci95[1] < limit, e, pv_nom,
+                           f"p_a V_a < {limit:.5g} J ({thresholds.low_charge_fraction:.0%} below nominal)", pv_method, "J"))
+        if d is not None:
+            dn = s.orifice_diameter_m
+            lo, hi = dn * (1 - thresholds.orifice_fraction), dn * (1 + thresholds.orifice_fraction)
+            e = d[i]
+            fault = not lo <= e.value <= hi
+            confident = e.ci95[1] < lo or e.ci95[0] > hi
+            out.append(Verdict(c, "orifice out of spec", fault, confident, e, dn,
+                               f"D_d outside [{lo:.5g}, {hi:.5g}] m ({thresholds.orifice_fraction:.0%} of nominal)", d_method, "m"))
+    return out

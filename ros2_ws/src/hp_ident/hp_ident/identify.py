@@ -1,0 +1,257 @@
+"""Identification of a truck's struts from its log: what ``hp-identify`` runs.
+
+Methods, by the signals they need (README, "Identification"):
+
+1. strut level (pressure + stroke per corner; no road, no IMU): p_b, static corner load,
+   sprung mass, CG, payload change, p_a V_a (and r with ``fit_index``);
+2. body level (adds the IMU's vertical specific force): the orifice diameters from the heave
+   equation (road-free);
+3. output error (adds the road under the wheels): p_a V_a and D_d of every corner by fitting
+   the whole twin to pressures, strokes and body acceleration (KOA, then Levenberg-Marquardt).
+
+The verdicts use the best method the data allow (3, else 2 for D_d and 1 for p_a V_a).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hp_sim.config import CORNER_KEYS, ConfigError, StrutGeometry, TwinConfig
+from hp_sim.csvtable import read_csv_table
+from hp_sim.road import ROAD_CSV_COLUMNS
+
+from .align import AlignedLog, AlignOptions, align
+from .fits import DampingFit, Estimate, StrutFit, fit_damping, fit_strut
+from .health import Thresholds, Verdict, verdicts
+from .logs import LogError, read_log
+from .output_error import CHANNELS, OutputErrorFit, fit_output_error
+from .telemetry_map import TelemetryMap
+
+__all__ = ["IdentifyOptions", "Identification", "identify", "load_road", "IDENTIFIABILITY"]
+
+IDENTIFIABILITY = ("The gas spring depends on p_a and V_a only through their product p_a V_a (the static state is "
+                   "p_b, V_b = p_a V_a / p_b): ride data identify p_a V_a, never p_a and V_a apart. identified.yaml keeps "
+                   "the configured V_a and sets p_a = (p_a V_a) / V_a.")
+
+
+@dataclass(frozen=True)
+class IdentifyOptions:
+    thresholds: Thresholds = field(default_factory=Thresholds)
+    align: AlignOptions = field(default_factory=AlignOptions)
+    fit_index: bool = False
+    algorithm: str = "koa"
+    budget: int = 240
+    pop_size: int = 16
+    seed: int = 0
+    settle_s: float = 2.0
+    output_error: bool = True
+    empty_sprung_mass_kg: float | None = None
+
+
+@dataclass
+class Identification:
+    config: TwinConfig  # the nominal truck
+    aligned: AlignedLog
+    struts: list[StrutFit]
+    sprung_mass: Estimate
+    cg_to_front: Estimate
+    damping: DampingFit | None
+    output_error: OutputErrorFit | None
+    verdicts: list[Verdict]
+    timings_s: dict[str, float]
+    log_path: str
+    telemetry_source: str
+    road_path: str | None
+    options: IdentifyOptions
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def charge_pv(self) -> tuple[list[Estimate], str]:
+        if self.output_error is not None:
+            return list(self.output_error.charge_pv_j), "output error"
+        return [s.charge_pv_j for s in self.struts], "strut level"
+
+    @property
+    def orifice(self) -> tuple[list[Estimate] | None, str]:
+        if self.output_error is not None:
+            return list(self.output_error.orifice_m), "output error"
+        if self.damping is not None:
+            return list(self.damping.orifice_m), "body level"
+        return None, "none"
+
+    def identified_config(self) -> TwinConfig:
+        """The nominal truck with the identified sprung mass, CG, index and design."""
+        cfg = self.config
+        wheelbase = cfg.vehicle.wheelbase_m
+        vehicle = replace(cfg.vehicle, sprung_mass_kg=self.sprung_mass.value, cg_to_front_axle_m=self.cg_to_front.value,
+                          cg_to_rear_axle_m=wheelbase - self.cg_to_front.value)
+        strut = cfg.strut
+        if self.options.fit_index:
+            strut = replace(strut, polytropic_index=float(np.mean([s.polytropic_index.value for s in self.struts])))
+        pv, _ = self.charge_pv
+        d, _ = self.orifice
+        struts = []
+        for i, s in enumerate(cfg.design.struts):
+            struts.append(replace(s, charge_pressure_pa=pv[i].value / s.gas_volume_m3,
+                                  orifice_diameter_m=d[i].value if d is not None else s.orifice_diameter_m))
+        return replace(cfg, vehicle=vehicle, strut=strut, design=type(cfg.design)(*struts))
+
+
+def load_road(path: str | Path, end_s: float, step_s: float = 1.0e-3) -> np.ndarray:
+    """Road CSV (the simulator's format; ``time_s`` from the log's origin) on the twin's grid 0..end."""
+    table = read_csv_table(path, ROAD_CSV_COLUMNS, "--road")
+    t = table.columns["time_s"]
+    if t.size < 2 or (np.diff(t) <= 0).any():
+        k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1 if t.size >= 2 else 0
+        raise ConfigError(f"{table.path}:{table.lines[k] if t.size else 0} time_s", float(t[k]) if t.size else 0.0,
+                          "strictly increasing times, at least 2 rows")
+    n = int(np.floor(end_s / step_s + 1e-6)) + 3
+    grid = np.arange(n) * step_s
+    if t[0] > 1e-9 or t[-1] < end_s - step_s:
+        raise ConfigError(f"{table.path}: time_s span", (float(t[0]), float(t[-1])),
+                          f"covering the log, [0, {end_s:.3f}] s from its first stamp")
+    return np.stack([np.interp(grid, t, table.columns[c]) for c in ROAD_CSV_COLUMNS[1:]], axis=1)
+
+
+def _mass_and_cg(struts: list[StrutFit], config: TwinConfig) -> tuple[Estimate, Estimate]:
+    area, g = config.strut.piston_area_m2, config.vehicle.gravity_m_s2
+    loads = np.array([s.static_pressure_pa.value * area for s in struts])
+    var = np.array([(s.static_pressure_pa.std * area) ** 2 for s in struts])
+    total = loads.sum()
+    mass = Estimate(total / g, float(np.sqrt(var.sum())) / g)
+    rear = loads[2:].sum()
+    wb = config.vehicle.wheelbase_m
+    a = wb * rear / total
+    # d a / d load_i: front loads wb*(-rear)/total^2, rear loads wb*(total-rear)/total^2
+    grad = np.array([-rear, -rear, total - rear, total - rear]) * wb / total**2
+    return mass, Estimate(float(a), float(np.sqrt(np.sum(grad**2 * var))))
+
+
+def identify(log_path: str | Path, *, road: str | Path | None = None, telemetry: TelemetryMap | None = None,
+             config: TwinConfig | None = None, options: IdentifyOptions | None = None) -> Identification:
+    options = options or IdentifyOptions()
+    config = config or TwinConfig.default()
+    telemetry = telemetry or TelemetryMap.default()
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    raw = read_log(log_path, telemetry)
+    al = align(raw, options.align)
+    timings["read_and_align"] = time.perf_counter() - t0
+    lag = max(10, int(round(0.1 * al.rate_hz)))
+    notes = [IDENTIFIABILITY]
+    # 1. strut level
+    t1 = time.perf_counter()
+    struts = []
+    for c in CORNER_KEYS:
+        ok = al.valid[f"pressure_{c}"] & al.valid[f"stroke_{c}"]
+        try:
+            struts.append(fit_strut(c, al.values[f"stroke_{c}"][ok], al.values[f"pressure_{c}"][ok], config.strut,
+                                    fit_index=options.fit_index, lag=lag))
+        except ValueError as exc:
+            raise LogError(f"strut-level fit: {exc}") from None
+    mass, cg = _mass_and_cg(struts, config)
+    timings["strut_level"] = time.perf_counter() - t1
+    # 2. body level
+    t2 = time.perf_counter()
+    ids_p, ids_y = [f"pressure_{c}" for c in CORNER_KEYS], [f"stroke_{c}" for c in CORNER_KEYS]
+    P, okp = al.stack(ids_p)
+    Y, oky = al.stack(ids_y)
+    ok = okp & oky & al.valid["accel_z"]
+    geometry: StrutGeometry = config.strut
+    if options.fit_index:
+        geometry = replace(geometry, polytropic_index=float(np.mean([s.polytropic_index.value for s in struts])))
+    d_nominal = np.array([s.orifice_diameter_m for s in config.design.struts])
+    try:
+        damping: DampingFit | None = fit_damping(P, Y, al.values["accel_z"], ok, al.rate_hz, mass.value, geometry,
+                                                 d_nominal, lag=lag)
+    except ValueError as exc:
+        damping = None
+        notes.append(f"body-level fit not possible: {exc}")
+    timings["body_level"] = time.perf_counter() - t2
+    # 3. output error
+    oe = None
+    if road is not None and options.output_error:
+        t3 = time.perf_counter()
+        road_z = load_road(road, float(al.time_s[-1]))
+        vehicle = replace(config.vehicle, sprung_mass_kg=mass.value, cg_to_front_axle_m=cg.value,
+                          cg_to_rear_axle_m=config.vehicle.wheelbase_m - cg.value)
+        meas = np.stack([al.values[ch] for ch in CHANNELS], axis=1)
+        okm = np.logical_and.reduce([al.valid[ch] for ch in CHANNELS])
+        pv0 = np.array([s.charge_pv_j.value for s in struts])
+        d0 = np.array([e.value for e in damping.orifice_m]) if damping is not None else d_nominal
+        d0 = np.clip(d0, 0.3 * d_nominal, 3.0 * d_nominal)
+        va = np.array([s.gas_volume_m3 for s in config.design.struts])
+        oe = fit_output_error(al.time_s, meas, okm, road_z, vehicle, geometry, va, pv0, d0, algorithm=options.algorithm,
+                              budget=options.budget, pop_size=options.pop_size, seed=options.seed,
+                              settle_s=options.settle_s, lag=lag)
+        timings["output_error"] = time.perf_counter() - t3
+    ident = Identification(config, al, struts, mass, cg, damping, oe, [], timings, str(log_path), telemetry.source,
+                           None if road is None else str(road), options, notes)
+    pv, pv_method = ident.charge_pv
+    d, d_method = ident.orifice
+    ident.verdicts = verdicts(pv, pv_method, d, d_method, config.design, options.thresholds)
+    timings["total"] = time.perf_counter() - t0
+    return ident
+
+
+def summary_dict(ident: Identification) -> dict[str, Any]:
+    """What ``identification.json`` holds."""
+    al = ident.aligned
+    cfg = ident.config
+    area = cfg.strut.piston_area_m2
+    pv, pv_method = ident.charge_pv
+    d, d_method = ident.orifice
+    corners = {}
+    for i, c in enumerate(CORNER_KEYS):
+        s = ident.struts[i]
+        nominal = cfg.design.struts[i]
+        entry: dict[str, Any] = {
+            "static_pressure_pa": s.static_pressure_pa.as_dict("Pa"),
+            "static_load_n": Estimate(s.static_pressure_pa.value * area, s.static_pressure_pa.std * area).as_dict("N"),
+            "charge_pv_j": pv[i].as_dict("J") | {"method": pv_method},
+            "charge_pv_strut_level_j": s.charge_pv_j.as_dict("J"),
+            "charge_pressure_pa": None, "gas_volume_m3": None,
+            "polytropic_index": (s.polytropic_index.as_dict("") | {"fitted": True}) if s.index_fitted
+            else {"value": s.polytropic_index.value, "fitted": False},
+            "nominal": {"charge_pressure_pa": nominal.charge_pressure_pa, "gas_volume_m3": nominal.gas_volume_m3,
+                        "charge_pv_j": nominal.charge_pressure_pa * nominal.gas_volume_m3,
+                        "orifice_diameter_m": nominal.orifice_diameter_m},
+            "strut_fit": {"samples": s.n_samples, "pressure_rms_pa": s.rms_pa},
+        }
+        if d is not None:
+            entry["orifice_diameter_m"] = d[i].as_dict("m") | {"method": d_method}
+        if ident.damping is not None:
+            entry["orifice_diameter_body_level_m"] = ident.damping.orifice_m[i].as_dict("m")
+        corners[c] = entry
+    mass = ident.sprung_mass
+    vehicle = {
+        "sprung_mass_kg": mass.as_dict("kg"),
+        "payload_change_kg": Estimate(mass.value - cfg.vehicle.sprung_mass_kg, mass.std).as_dict("kg"),
+        "configured_sprung_mass_kg": cfg.vehicle.sprung_mass_kg,
+        "cg_to_front_axle_m": ident.cg_to_front.as_dict("m"),
+    }
+    if ident.options.empty_sprung_mass_kg is not None:
+        vehicle["payload_kg"] = Estimate(mass.value - ident.options.empty_sprung_mass_kg, mass.std).as_dict("kg")
+    quality: dict[str, Any] = {"strut_level_pressure_rms_pa": {s.corner: s.rms_pa for s in ident.struts}}
+    if ident.damping is not None:
+        quality["body_level_heave_rms_n"] = ident.damping.rms_n
+    if ident.output_error is not None:
+        oe = ident.output_error
+        quality["output_error_rms"] = oe.rms
+        quality["output_error"] = {"samples": oe.n_samples, "evaluations": oe.evaluations, "iterations": oe.iterations,
+                                   "global_algorithm": oe.global_algorithm, "seconds": oe.elapsed_s}
+    return {
+        "log": ident.log_path, "telemetry_map": ident.telemetry_source, "road": ident.road_path,
+        "methods": {"strut_level": True, "body_level": ident.damping is not None, "output_error": ident.output_error is not None},
+        "data": {"duration_s": float(al.time_s[-1]), "rate_hz": al.rate_hz, "signal_rates_hz": al.rates_hz,
+                 "valid_fraction": {k: float(np.mean(v)) for k, v in al.valid.items()},
+                 "issues": [i.__dict__ for i in al.issues]},
+        "corners": corners, "vehicle": vehicle, "fit_quality": quality,
+        "verdicts": [v.as_dict() for v in ident.verdicts],
+        "thresholds": ident.options.thresholds.__dict__, "notes": ident.notes, "timings_s": ident.timings_s,
+    }

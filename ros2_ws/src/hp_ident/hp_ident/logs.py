@@ -1,0 +1,173 @@
+"""Vehicle logs in: a rosbag2 directory, a bare ``.mcap`` file, or the CSV form.
+
+Every signal of a :class:`~hp_ident.telemetry_map.TelemetryMap` becomes a :class:`RawSeries`
+(stamps from ``header.stamp`` in s, values in SI) as recorded: no sorting, no dropping, so that
+:mod:`hp_ident.align` can count what is wrong. A missing topic, a topic of another type, a
+field the type does not have, a message that does not decode or a damaged file is a
+:class:`LogError` naming the topic (and the message's log time).
+
+CSV form (one row per sample, header line first, ``#`` comments): :data:`CSV_COLUMNS`; an
+empty field or ``nan`` is a missing sample.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hp_bag.reader import BagError, BagReader
+from hp_sim.config import CORNER_KEYS, ConfigError
+from hp_sim.csvtable import read_csv_table
+
+from .sensor_cdr import FAST_TYPES, CdrError, decode_columns
+from .telemetry_map import SignalSpec, TelemetryMap
+
+__all__ = ["LogError", "RawSeries", "read_log", "CSV_COLUMNS", "csv_column"]
+
+
+class LogError(ValueError):
+    """A log that cannot be used: the message names the file or topic, the time and the value."""
+
+
+@dataclass(frozen=True)
+class RawSeries:
+    """One signal as recorded: ``time_s`` (header stamps, s) and ``value`` (SI), same length."""
+
+    spec: SignalSpec
+    time_s: np.ndarray
+    value: np.ndarray
+
+    @property
+    def where(self) -> str:
+        return self.spec.topic if not self.spec.key else f"{self.spec.topic} ({self.spec.field}[{self.spec.key}])"
+
+
+def csv_column(kind: str, corner: str | None) -> str:
+    """The CSV form's column of a signal."""
+    if kind == "pressure":
+        return f"p_{corner}_pa"
+    if kind == "stroke":
+        return f"y_{corner}_m"
+    return {"accel_z": "imu_az_m_s2", "roll_rate": "imu_wx_rad_s", "pitch_rate": "imu_wy_rad_s"}[kind]
+
+
+#: The CSV form's columns.
+CSV_COLUMNS = ("time_s", *(f"p_{c}_pa" for c in CORNER_KEYS), *(f"y_{c}_m" for c in CORNER_KEYS),
+               "imu_az_m_s2", "imu_wx_rad_s", "imu_wy_rad_s")
+
+
+def read_log(path: str | os.PathLike[str], telemetry: TelemetryMap | None = None) -> dict[str, RawSeries]:
+    """Every mapped signal of the log at ``path`` (bag directory, ``.mcap`` file or ``.csv``)."""
+    telemetry = telemetry or TelemetryMap.default()
+    p = Path(path)
+    if not p.exists():
+        raise LogError(f"{p}: no such log (a rosbag2 directory, an .mcap file or a .csv file)")
+    if p.is_file() and p.suffix.lower() == ".csv":
+        return _read_csv(p, telemetry)
+    try:
+        with BagReader(p) as bag:
+            return _read_bag(bag, telemetry)
+    except BagError as exc:
+        raise LogError(str(exc)) from None
+
+
+def _read_csv(path: Path, telemetry: TelemetryMap) -> dict[str, RawSeries]:
+    try:
+        table = read_csv_table(path, CSV_COLUMNS, "LOG", allow_missing=True)
+    except ConfigError as exc:
+        raise LogError(str(exc)) from None
+    t = table.columns["time_s"]
+    out = {}
+    for sid, spec in telemetry.specs.items():
+        csv_spec = SignalSpec(spec.kind, spec.corner, f"{path.name}:{csv_column(spec.kind, spec.corner)}", "csv",
+                              csv_column(spec.kind, spec.corner))
+        out[sid] = RawSeries(csv_spec, t.copy(), table.columns[csv_spec.field].copy())
+    return out
+
+
+_STEP = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?")
+
+
+def _get_path(obj: Any, path: str) -> Any:
+    for part in path.split("."):
+        m = _STEP.fullmatch(part)
+        assert m is not None  # the map checked the syntax
+        obj = getattr(obj, m.group(1))
+        if m.group(2) is not None:
+            obj = obj[int(m.group(2))]
+    return obj
+
+
+def _generic_columns(bag: BagReader, topic: str, specs: list[SignalSpec]) -> dict[str, np.ndarray]:
+    stamps: list[int] = []
+    cols: dict[str, list[float]] = {s.column: [] for s in specs}
+    for msg, obj in bag.decoded_messages([topic]):
+        try:
+            stamp = obj.header.stamp
+            stamps.append(int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
+        except AttributeError:
+            raise LogError(f"{topic}: type {msg.type_name} has no header.stamp (the convention times samples by it)") from None
+        for s in specs:
+            try:
+                if s.key is None:
+                    v = _get_path(obj, s.field)
+                else:
+                    keys = list(_get_path(obj, s.key_field))
+                    arr = _get_path(obj, s.field)
+                    v = arr[keys.index(s.key)] if s.key in keys and keys.index(s.key) < len(arr) else float("nan")
+                cols[s.column].append(float(v))
+            except (AttributeError, IndexError, TypeError, ValueError):
+                raise LogError(f"{topic}: field {s.column!r} not in {msg.type_name} (message at log time "
+                               f"{msg.log_time_ns * 1e-9:.6f} s)") from None
+    out = {k: np.asarray(v, dtype=float) for k, v in cols.items()}
+    out["header.stamp_ns"] = np.asarray(stamps, dtype=np.int64)
+    return out
+
+
+def _read_bag(bag: BagReader, telemetry: TelemetryMap) -> dict[str, RawSeries]:
+    by_topic: dict[str, list[SignalSpec]] = {}
+    for spec in telemetry.specs.values():
+        info = bag.topics.get(spec.topic)
+        if info is None:
+            recorded = ", ".join(sorted(bag.topics)) or "none"
+            raise LogError(f"{bag.path}: no topic {spec.topic!r} for signal {spec.id} ({telemetry.source}; recorded: {recorded})")
+        if info.type_name != spec.type_name:
+            raise LogError(f"{bag.path}: topic {spec.topic!r} has type {info.type_name}, expected {spec.type_name} "
+                           f"for signal {spec.id} ({telemetry.source})")
+        by_topic.setdefault(spec.topic, []).append(spec)
+    fast = [t for t, specs in by_topic.items() if specs[0].type_name in FAST_TYPES]
+    datas: dict[str, list[bytes]] = {t: [] for t in fast}
+    if fast:  # one pass over the chunks for every fast topic
+        for msg in bag.messages(fast):
+            datas[msg.topic].append(msg.data)
+    out: dict[str, RawSeries] = {}
+    for topic, specs in by_topic.items():
+        type_name = specs[0].type_name
+        if type_name in FAST_TYPES:
+            try:
+                cols = decode_columns(type_name, datas.pop(topic))
+            except CdrError as exc:
+                raise LogError(f"{bag.path}: topic {topic!r}: {exc}") from None
+            missing = [s for s in specs if s.column not in cols]
+            if missing and type_name != "sensor_msgs/msg/JointState":
+                raise LogError(f"{bag.path}: topic {topic!r}: field {missing[0].field!r} not in {type_name}")
+            for s in missing:  # a joint that no message names
+                raise LogError(f"{bag.path}: topic {topic!r}: no message names {s.key_field} {s.key!r} "
+                               f"(signal {s.id}; names seen: {_names(cols)})")
+        else:
+            cols = _generic_columns(bag, topic, specs)
+        t = cols["header.stamp_ns"].astype(np.int64)
+        t_s = t * 1e-9
+        for s in specs:
+            out[s.id] = RawSeries(s, t_s, cols[s.column] * s.factor + s.offset)
+    return out
+
+
+def _names(cols: dict[str, np.ndarray]) -> str:
+    names = sorted({k.split("=", 1)[1].rstrip("]") for k in cols if "=" in k})
+    return ", ".join(names) or "none"

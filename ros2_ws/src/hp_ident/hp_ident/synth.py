@@ -1,0 +1,237 @@
+"""A virtual truck: telemetry of a truck whose struts are known, from the project's simulator.
+
+:class:`VirtualTruck` is a plain class (the next step publishes it live from a node): give it a
+:class:`~hp_sim.config.TwinConfig` (vehicle incl. payload, strut geometry, per-corner design,
+road) and a :class:`SensorModel`; :meth:`VirtualTruck.log` simulates the run (1 ms steps) and
+returns a :class:`TruckLog`: per signal the sensor samples at the log rate, with white noise,
+late stamps (jitter) and dropped messages. :func:`write_mcap` writes it as a bare ``.mcap`` in
+the default convention (or any :class:`~hp_ident.telemetry_map.TelemetryMap` whose signals sit
+in FluidPressure, JointState and Imu messages), :func:`write_csv` in the CSV form, and
+:func:`write_road_csv` the road under the wheels (the simulator's road format; time 0 = the
+log's first stamp, the run's start).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from hp_bag.writer import BagWriter
+from hp_sim.config import CORNER_KEYS, RunConfig, TwinConfig
+from hp_sim.integrator import simulate
+from hp_sim.road import RoadProfile, iso8608_road, save_road_csv
+from hp_sim.signals import ALL_CHANNELS
+
+from .logs import CSV_COLUMNS
+from .sensor_cdr import encode_fluid_pressure, encode_imu, encode_joint_state
+from .telemetry_map import SignalSpec, TelemetryMap
+
+__all__ = ["SensorModel", "TruckLog", "VirtualTruck", "write_mcap", "write_csv", "write_road_csv", "ORIGIN_NS"]
+
+#: Stamp of the first sample (2025-06-15 15:06:40 UTC): a plausible wall-clock time.
+ORIGIN_NS = 1_750_000_000 * 1_000_000_000
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Noise (1 sigma, SI), stamp jitter (late by up to ``jitter_s``), message drop rate, rate."""
+
+    rate_hz: float = 500.0
+    pressure_noise_pa: float = 20.0e3
+    stroke_noise_m: float = 0.1e-3
+    accel_noise_m_s2: float = 0.05
+    gyro_noise_rad_s: float = 0.002
+    jitter_s: float = 0.1e-3
+    drop_fraction: float = 0.005
+    seed: int = 0
+
+    @staticmethod
+    def ideal(rate_hz: float = 500.0) -> SensorModel:
+        return SensorModel(rate_hz, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass
+class TruckLog:
+    """Sensor samples per signal id: ``time_ns[id]`` (stamps) and ``value[id]`` (SI), plus
+    what is true: ``config`` (the truck) and ``road``. Signals of one topic share stamps."""
+
+    config: TwinConfig
+    road: RoadProfile
+    time_ns: dict[str, np.ndarray] = field(default_factory=dict)
+    value: dict[str, np.ndarray] = field(default_factory=dict)
+    #: index of each sample on the nominal grid (k / rate_hz from the origin)
+    index: dict[str, np.ndarray] = field(default_factory=dict)
+    rate_hz: float = 500.0
+
+
+def _channel(data: np.ndarray, name: str) -> np.ndarray:
+    return data[:, ALL_CHANNELS.index(name)]
+
+
+class VirtualTruck:
+    """Simulate a known truck and sample its sensors (see the module docstring)."""
+
+    def __init__(self, config: TwinConfig, sensors: SensorModel | None = None) -> None:
+        self.config = config
+        self.sensors = sensors or SensorModel()
+        step = config.run.step_s
+        ratio = 1.0 / (self.sensors.rate_hz * step)
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(f"rate_hz = {self.sensors.rate_hz:g}: the log rate must divide the simulator's "
+                             f"{1.0 / step:g} Hz (e.g. 500, 250, 1000)")
+        self.decimation = int(round(ratio))
+
+    def truth(self) -> tuple[np.ndarray, RoadProfile, np.ndarray]:
+        """(times from the start [s], road, (n, 11) true signals: p x4, y x4, a_z incl. g, roll rate, pitch rate)."""
+        cfg = self.config
+        road = iso8608_road(cfg.road, cfg.vehicle, cfg.run)
+        sig = simulate(cfg.design, road.elevation_m, cfg.vehicle, cfg.strut, cfg.run, full=True)
+        d = sig.data[0]
+        g = cfg.vehicle.gravity_m_s2
+        roll, pitch = _channel(d, "roll_rad"), _channel(d, "pitch_rad")
+        az = np.cos(roll) * np.cos(pitch) * (_channel(d, "accel_cg_m_s2") + g)  # body-frame specific force at the CG
+        wx = _channel(d, "roll_rate_rad_s")
+        wy = np.cos(roll) * _channel(d, "pitch_rate_rad_s")
+        cols = [_channel(d, f"gas_pressure_{c}_pa") for c in CORNER_KEYS] + [_channel(d, f"deflection_{c}_m") for c in CORNER_KEYS]
+        out = np.stack(cols + [az, wx, wy], axis=1)[:: self.decimation]
+        return sig.time_s[:: self.decimation], road, out
+
+    def log(self, telemetry: TelemetryMap | None = None) -> TruckLog:
+        telemetry = telemetry or TelemetryMap.default()
+        t, road, true = self.truth()
+        s = self.sensors
+        rng = np.random.default_rng(s.seed)
+        noise = [s.pressure_noise_pa] * 4 + [s.stroke_noise_m] * 4 + [s.accel_noise_m_s2] + [s.gyro_noise_rad_s] * 2
+        order = [f"pressure_{c}" for c in CORNER_KEYS] + [f"stroke_{c}" for c in CORNER_KEYS] + ["accel_z", "roll_rate", "pitch_rate"]
+        log = TruckLog(self.config, road, rate_hz=s.rate_hz)
+        topics: dict[str, list[str]] = {}
+        for sid in order:
+            topics.setdefault(telemetry.specs[sid].topic, []).append(sid)
+        base_ns = ORIGIN_NS + np.round(t * 1e9).astype(np.int64)
+        for sids in topics.values():
+            n = t.size
+            keep = rng.random(n) >= s.drop_fraction
+            keep[0] = True  # the first stamp is the log's origin: keep it exact
+            late = np.round(rng.uniform(0.0, s.jitter_s, n) * 1e9).astype(np.int64)
+            late[0] = 0
+            stamps = (base_ns + late)[keep]
+            for sid in sids:
+                j = order.index(sid)
+                log.time_ns[sid] = stamps
+                log.index[sid] = np.flatnonzero(keep)
+                log.value[sid] = (true[:, j] + noise[j] * rng.standard_normal(n))[keep]
+        return log
+
+
+def _raw(spec: SignalSpec, value: np.ndarray) -> np.ndarray:
+    """SI -> what the map's sensor reports (inverse of the map's conversion)."""
+    return (value - spec.offset) / spec.factor
+
+
+def write_mcap(log: TruckLog, path: str | os.PathLike[str], telemetry: TelemetryMap | None = None) -> Path:
+    """``log`` as a bare ``.mcap`` file (rosbag2's storage format; no ``metadata.yaml``)."""
+    telemetry = telemetry or TelemetryMap.default()
+    out = Path(path)
+    if out.exists():
+        raise FileExistsError(f"{out} exists")
+    by_topic: dict[str, list[SignalSpec]] = {}
+    for sid in log.value:
+        spec = telemetry.specs[sid]
+        by_topic.setdefault(spec.topic, []).append(spec)
+    with tempfile.TemporaryDirectory(dir=out.parent if out.parent.exists() else None) as tmp:
+        bag_dir = Path(tmp) / "bag"
+        with BagWriter(bag_dir) as writer:
+            streams = []
+            for topic, specs in by_topic.items():
+                tid = writer.add_topic(topic, specs[0].type_name)
+                streams.append((tid, specs, log.time_ns[specs[0].id], [_raw(s, log.value[s.id]) for s in specs]))
+            messages = []
+            for tid, specs, stamps, raws in streams:
+                encode = _encoder(specs)
+                for k in range(stamps.size):
+                    messages.append((int(stamps[k]), tid, encode(int(stamps[k]), [float(r[k]) for r in raws])))
+            messages.sort(key=lambda m: m[0])
+            for stamp, tid, data in messages:
+                writer.write(tid, data, stamp)
+        files = sorted(bag_dir.glob("*.mcap"))
+        shutil.move(str(files[0]), out)
+    return out
+
+
+def _encoder(specs: list[SignalSpec]):
+    type_name = specs[0].type_name
+    if type_name == "sensor_msgs/msg/FluidPressure":
+        if len(specs) != 1 or specs[0].field != "fluid_pressure":
+            raise ValueError(f"{specs[0].topic}: one FluidPressure signal in field fluid_pressure per topic")
+        return lambda stamp, v: encode_fluid_pressure(stamp, "strut", v[0])
+    if type_name == "sensor_msgs/msg/JointState":
+        if any(s.field != "position" or s.key is None or s.key_field != "name" for s in specs):
+            raise ValueError(f"{specs[0].topic}: JointState signals must be position selected by name")
+        names = [str(s.key) for s in specs]
+        return lambda stamp, v: encode_joint_state(stamp, "base_link", names, v)
+    if type_name == "sensor_msgs/msg/Imu":
+        slots = {"angular_velocity.x": 0, "angular_velocity.y": 1, "angular_velocity.z": 2,
+                 "linear_acceleration.x": 3, "linear_acceleration.y": 4, "linear_acceleration.z": 5}
+        idx = []
+        for s in specs:
+            if s.field not in slots:
+                raise ValueError(f"{s.topic}: Imu field {s.field!r} cannot be written (one of {', '.join(slots)})")
+            idx.append(slots[s.field])
+
+        def imu(stamp: int, v: list[float]) -> bytes:
+            vec = [0.0] * 6
+            for i, x in zip(idx, v):
+                vec[i] = x
+            return encode_imu(stamp, "imu_link", vec[:3], vec[3:])
+        return imu
+    raise ValueError(f"{specs[0].topic}: the virtual truck writes FluidPressure, JointState and Imu, not {type_name}")
+
+
+def write_csv(log: TruckLog, path: str | os.PathLike[str]) -> Path:
+    """``log`` in the CSV form: one row per nominal sample time (what an exporter that puts all
+    signals on one clock writes); a sample that was not received is an empty field."""
+    ids = [f"pressure_{c}" for c in CORNER_KEYS] + [f"stroke_{c}" for c in CORNER_KEYS] + ["accel_z", "roll_rate", "pitch_rate"]
+    n = 1 + max(int(log.index[i].max()) for i in ids)
+    cols = np.full((n, len(ids)), np.nan)
+    for j, sid in enumerate(ids):
+        cols[log.index[sid], j] = log.value[sid]
+    out = Path(path)
+    with out.open("w") as fh:
+        fh.write(",".join(CSV_COLUMNS) + "\n")
+        for k in range(n):
+            fh.write(f"{k / log.rate_hz:.9f}," + ",".join("" if math.isnan(x) else repr(float(x)) for x in cols[k]) + "\n")
+    return out
+
+
+def write_road_csv(log: TruckLog, path: str | os.PathLike[str]) -> Path:
+    save_road_csv(log.road, Path(path))
+    return Path(path)
+
+
+def truck_config(base: TwinConfig, *, duration_s: float, sprung_mass_kg: float | None = None,
+                 charge_loss: dict[str, float] | None = None, orifice_m: dict[str, float] | None = None,
+                 road_class: str | None = None, road_seed: int | None = None) -> TwinConfig:
+    """``base`` with a payload (sprung mass), leaking struts (fraction of p_a V_a lost, taken
+    off p_a) and orifices of other diameters; the run lasts ``duration_s``."""
+    struts = list(base.design.struts)
+    for corner, loss in (charge_loss or {}).items():
+        i = CORNER_KEYS.index(corner)
+        struts[i] = replace(struts[i], charge_pressure_pa=struts[i].charge_pressure_pa * (1.0 - loss))
+    for corner, d in (orifice_m or {}).items():
+        i = CORNER_KEYS.index(corner)
+        struts[i] = replace(struts[i], orifice_diameter_m=d)
+    design = type(base.design)(*struts)
+    vehicle = base.vehicle if sprung_mass_kg is None else replace(base.vehicle, sprung_mass_kg=sprung_mass_kg)
+    road = base.road
+    if road_class is not None:
+        road = replace(road, road_class=road_class)
+    if road_seed is not None:
+        road = replace(road, road_seed=road_seed)
+    run = RunConfig(step_s=base.run.step_s, duration_s=duration_s, warmup_s=min(base.run.warmup_s, 0.5 * duration_s))
+    return replace(base, vehicle=vehicle, design=design, road=road, run=run)

@@ -1,0 +1,172 @@
+"""Which topic, type and field carries each signal the identification reads: the telemetry map.
+
+Signals (SI after the map's scale and offset): ``pressure`` and ``stroke`` per corner (fl, fr,
+rl, rr; gas pressure absolute [Pa], strut compression from the static ride height [m]),
+``accel_z`` (body vertical specific force at the CG, gravity included [m/s^2]), ``roll_rate``
+and ``pitch_rate`` (REP-103 body rates [rad/s]). :meth:`TelemetryMap.default` is the default convention
+(README, "Telemetry convention"); a YAML file adapts another stack without code::
+
+    signals:
+      - {signal: pressure, corner: fl, topic: /hyd/fl, type: sensor_msgs/msg/FluidPressure,
+         field: fluid_pressure, unit: bar}
+      - {signal: stroke, corner: fl, topic: /susp/js, type: sensor_msgs/msg/JointState,
+         field: position, key: susp_fl, unit: mm, scale: -1}   # extension positive there
+      - {signal: accel_z, topic: /ins/imu, type: sensor_msgs/msg/Imu, field: linear_acceleration.z}
+
+value_SI = raw * unit_factor * scale + offset. ``field`` is a path of attributes and indices
+(``linear_acceleration.z``, ``data[2]``); ``key`` picks the element of an array field whose
+entry in the array ``key_field`` (default ``name``) equals it (JointState). Signals the file
+leaves out keep the default convention's entry. Errors name the file, the entry and the value.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from hp_sim.config import CORNER_KEYS, ConfigError, read_yaml
+
+__all__ = ["SignalSpec", "TelemetryMap", "SIGNALS", "UNITS", "signal_id", "SIGNAL_RANGES"]
+
+#: Signal kinds: (per corner?, SI unit).
+SIGNALS = {"pressure": (True, "Pa"), "stroke": (True, "m"), "accel_z": (False, "m/s^2"),
+           "roll_rate": (False, "rad/s"), "pitch_rate": (False, "rad/s")}
+#: Plausible SI range of each kind: a value outside is a sensor fault (counted, or an error).
+SIGNAL_RANGES = {"pressure": (1.0e3, 1.0e8), "stroke": (-1.0, 1.0), "accel_z": (-200.0, 200.0),
+                 "roll_rate": (-50.0, 50.0), "pitch_rate": (-50.0, 50.0)}
+#: Unit names a map may give, and their SI factor.
+UNITS = {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6, "bar": 1e5, "mbar": 1e2, "psi": 6894.757293168,
+         "m": 1.0, "cm": 1e-2, "mm": 1e-3, "m/s^2": 1.0, "g": 9.80665, "rad/s": 1.0, "deg/s": 0.017453292519943295}
+_UNIT_KIND = {"Pa": "pressure", "kPa": "pressure", "MPa": "pressure", "bar": "pressure", "mbar": "pressure",
+              "psi": "pressure", "m": "stroke", "cm": "stroke", "mm": "stroke", "m/s^2": "accel_z", "g": "accel_z",
+              "rad/s": "rate", "deg/s": "rate"}
+_PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?)*$")
+_KEYS = {"signal", "corner", "topic", "type", "field", "key", "key_field", "unit", "scale", "offset"}
+
+
+def signal_id(kind: str, corner: str | None) -> str:
+    return f"{kind}_{corner}" if corner else kind
+
+
+@dataclass(frozen=True)
+class SignalSpec:
+    """Where one signal is: topic, type, field path (+ key), and its conversion to SI."""
+
+    kind: str
+    corner: str | None
+    topic: str
+    type_name: str
+    field: str
+    key: str | None = None
+    key_field: str = "name"
+    unit: str | None = None
+    scale: float = 1.0
+    offset: float = 0.0
+
+    @property
+    def id(self) -> str:
+        return signal_id(self.kind, self.corner)
+
+    @property
+    def column(self) -> str:
+        """The column name of the fast decoders (:mod:`hp_ident.sensor_cdr`)."""
+        return f"{self.field}[{self.key_field}={self.key}]" if self.key is not None else self.field
+
+    @property
+    def factor(self) -> float:
+        return UNITS[self.unit] * self.scale if self.unit else self.scale
+
+
+def _default_specs() -> dict[str, SignalSpec]:
+    specs = {}
+    for c in CORNER_KEYS:
+        specs[signal_id("pressure", c)] = SignalSpec("pressure", c, f"/truck/suspension/{c}/pressure",
+                                                     "sensor_msgs/msg/FluidPressure", "fluid_pressure")
+        specs[signal_id("stroke", c)] = SignalSpec("stroke", c, "/truck/suspension/joint_states",
+                                                   "sensor_msgs/msg/JointState", "position", key=f"strut_{c}")
+    specs["accel_z"] = SignalSpec("accel_z", None, "/truck/imu", "sensor_msgs/msg/Imu", "linear_acceleration.z")
+    specs["roll_rate"] = SignalSpec("roll_rate", None, "/truck/imu", "sensor_msgs/msg/Imu", "angular_velocity.x")
+    specs["pitch_rate"] = SignalSpec("pitch_rate", None, "/truck/imu", "sensor_msgs/msg/Imu", "angular_velocity.y")
+    return specs
+
+
+@dataclass(frozen=True)
+class TelemetryMap:
+    """Every signal's :class:`SignalSpec`, keyed by signal id (``pressure_fl`` ... ``pitch_rate``)."""
+
+    specs: dict[str, SignalSpec]
+    source: str = "default convention"
+
+    @staticmethod
+    def default() -> TelemetryMap:
+        return TelemetryMap(_default_specs())
+
+    @staticmethod
+    def load(path: str | Path) -> TelemetryMap:
+        data = read_yaml(path)
+        where = str(path)
+        if not isinstance(data, dict) or not isinstance(data.get("signals"), list):
+            raise ConfigError(where, type(data).__name__, "a YAML mapping with a list 'signals' of entries")
+        specs = _default_specs()
+        for i, entry in enumerate(data["signals"]):
+            spec = _parse_entry(f"{where}: signals[{i}]", entry, specs)
+            specs[spec.id] = spec
+        return TelemetryMap(specs, where)
+
+    def topics(self) -> dict[str, str]:
+        """topic -> type, of every signal."""
+        return {s.topic: s.type_name for s in self.specs.values()}
+
+
+def _parse_entry(where: str, entry: Any, defaults: dict[str, SignalSpec]) -> SignalSpec:
+    if not isinstance(entry, dict):
+        raise ConfigError(where, entry, "a mapping with signal, topic, type, field")
+    unknown = sorted(set(entry) - _KEYS)
+    if unknown:
+        raise ConfigError(f"{where}.{unknown[0]}", entry[unknown[0]], f"one of the keys {', '.join(sorted(_KEYS))}")
+    kind = entry.get("signal")
+    if kind not in SIGNALS:
+        raise ConfigError(f"{where}.signal", kind, f"one of {', '.join(SIGNALS)}")
+    per_corner = SIGNALS[kind][0]
+    corner = entry.get("corner")
+    if per_corner and corner not in CORNER_KEYS:
+        raise ConfigError(f"{where}.corner", corner, f"one of {', '.join(CORNER_KEYS)} for a {kind} signal")
+    if not per_corner and corner is not None:
+        raise ConfigError(f"{where}.corner", corner, f"absent: {kind} is a body signal")
+    base = defaults[signal_id(kind, corner)]
+    spec = replace(base, key=None, unit=None, scale=1.0, offset=0.0)
+    topic = entry.get("topic", base.topic)
+    if not isinstance(topic, str) or not topic.startswith("/") or any(ch.isspace() for ch in topic):
+        raise ConfigError(f"{where}.topic", topic, "an absolute ROS topic name such as '/truck/imu'")
+    type_name = entry.get("type", base.type_name)
+    if not isinstance(type_name, str) or type_name.count("/") != 2:
+        raise ConfigError(f"{where}.type", type_name, "a ROS 2 type name pkg/msg/Type")
+    field = entry.get("field", base.field)
+    if not isinstance(field, str) or not _PATH.match(field):
+        raise ConfigError(f"{where}.field", field, "a field path such as 'fluid_pressure', 'linear_acceleration.z' or 'data[2]'")
+    key = entry.get("key", base.key if field == base.field and type_name == base.type_name else None)
+    if key is not None and not isinstance(key, str):
+        raise ConfigError(f"{where}.key", key, "a string (the element's name in key_field)")
+    unit = entry.get("unit")
+    if unit is not None:
+        if unit not in UNITS:
+            raise ConfigError(f"{where}.unit", unit, f"one of {', '.join(UNITS)}")
+        want = "rate" if kind.endswith("_rate") else kind
+        if _UNIT_KIND[unit] != want:
+            raise ConfigError(f"{where}.unit", unit, f"a unit of {kind} (SI: {SIGNALS[kind][1]})")
+    numbers = {}
+    for name, default in (("scale", 1.0), ("offset", 0.0)):
+        v = entry.get(name, default)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v or abs(v) == float("inf"):
+            raise ConfigError(f"{where}.{name}", v, "a finite number")
+        numbers[name] = float(v)
+    if numbers["scale"] == 0.0:
+        raise ConfigError(f"{where}.scale", 0.0, "a non-zero number")
+    key_field = entry.get("key_field", "name")
+    if not isinstance(key_field, str) or not _PATH.match(key_field):
+        raise ConfigError(f"{where}.key_field", key_field, "a field name")
+    return replace(spec, topic=topic, type_name=type_name, field=field, key=key, key_field=key_field, unit=unit,
+                   scale=numbers["scale"], offset=numbers["offset"])
+
