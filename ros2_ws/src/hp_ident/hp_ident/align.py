@@ -2,7 +2,8 @@
 
 Per signal, in this order: non-finite values and values outside the plausible range of their
 kind are dropped; stamps out of order are sorted; repeated stamps keep their first sample;
-intervals longer than ``gap_factor`` times the signal's median period are gaps. Each of those
+intervals longer than ``gap_factor`` times the signal's median period are gaps, shorter ones
+above 1.5 periods dropped samples. Each of those
 is an :class:`Issue` with a count; while the share of samples lost stays at most
 ``max_bad_fraction`` it is a warning, beyond that (or when a stamp jumps back by more than
 ``max_backstep_s``) a :class:`~hp_ident.logs.LogError` names the topic, the time and the value.
@@ -36,7 +37,8 @@ class AlignOptions:
 
 @dataclass(frozen=True)
 class Issue:
-    """Something wrong with one signal: ``kind`` nan / out_of_range / out_of_order / duplicate / gap."""
+    """Something wrong with one signal: ``kind`` nan / out_of_range / out_of_order / duplicate /
+    dropped (one or two samples missing: interpolated) / gap (longer: not interpolated)."""
 
     signal: str
     where: str
@@ -153,7 +155,14 @@ def align(raw: dict[str, RawSeries], opts: AlignOptions | None = None) -> Aligne
     for sid, (t, v, period) in cleaned.items():
         values[sid] = np.interp(grid, t, v)
         ok = (grid >= t[0] - 1e-9) & (grid <= t[-1] + 1e-9)
-        gaps = np.flatnonzero(np.diff(t) > opts.gap_factor * period)
+        dt = np.diff(t)
+        short = np.flatnonzero((dt > 1.5 * period) & (dt <= opts.gap_factor * period))
+        if short.size:  # a sample or two missing: interpolated over, but counted
+            missing = int(np.sum(np.round(dt[short] / period) - 1))
+            k0 = int(short[0])
+            issues.append(Issue(sid, raw[sid].where, "dropped", missing, float(t[k0] - origin), float(dt[k0]),
+                                detail="(missing samples between neighbours; interpolated)"))
+        gaps = np.flatnonzero(dt > opts.gap_factor * period)
         if gaps.size:
             lost = float(np.sum(np.diff(t)[gaps] - period))
             g0 = int(gaps[0])

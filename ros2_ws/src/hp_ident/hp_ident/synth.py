@@ -50,6 +50,8 @@ class SensorModel:
     jitter_s: float = 0.1e-3
     drop_fraction: float = 0.005
     seed: int = 0
+    #: an outage: (signal id, start [s], length [s]): that signal's topic sends nothing meanwhile
+    outage: tuple[str, float, float] | None = None
 
     @staticmethod
     def ideal(rate_hz: float = 500.0) -> SensorModel:
@@ -102,10 +104,13 @@ class VirtualTruck:
         out = np.stack(cols + [az, wx, wy], axis=1)[:: self.decimation]
         return sig.time_s[:: self.decimation], road, out
 
-    def log(self, telemetry: TelemetryMap | None = None) -> TruckLog:
+    def log(self, telemetry: TelemetryMap | None = None, truth: tuple[np.ndarray, RoadProfile, np.ndarray] | None = None,
+            sensors: SensorModel | None = None) -> TruckLog:
+        """Sensor samples of the run (``truth``: a :meth:`truth` computed before, to draw many
+        noisy logs of one run; ``sensors``: another sensor model at the same rate)."""
         telemetry = telemetry or TelemetryMap.default()
-        t, road, true = self.truth()
-        s = self.sensors
+        t, road, true = truth if truth is not None else self.truth()
+        s = sensors or self.sensors
         rng = np.random.default_rng(s.seed)
         noise = [s.pressure_noise_pa] * 4 + [s.stroke_noise_m] * 4 + [s.accel_noise_m_s2] + [s.gyro_noise_rad_s] * 2
         order = [f"pressure_{c}" for c in CORNER_KEYS] + [f"stroke_{c}" for c in CORNER_KEYS] + ["accel_z", "roll_rate", "pitch_rate"]
@@ -117,6 +122,8 @@ class VirtualTruck:
         for sids in topics.values():
             n = t.size
             keep = rng.random(n) >= s.drop_fraction
+            if s.outage is not None and s.outage[0] in sids:
+                keep &= ~((t >= s.outage[1]) & (t < s.outage[1] + s.outage[2]))
             keep[0] = True  # the first stamp is the log's origin: keep it exact
             late = np.round(rng.uniform(0.0, s.jitter_s, n) * 1e9).astype(np.int64)
             late[0] = 0
@@ -154,8 +161,12 @@ def write_mcap(log: TruckLog, path: str | os.PathLike[str], telemetry: Telemetry
             messages = []
             for tid, specs, stamps, raws in streams:
                 encode = _encoder(specs)
+                # received 1 ms after the sample was due (the stamp may be off: jitter, faults)
+                index = log.index.get(specs[0].id)
+                received = (ORIGIN_NS + np.round((index / log.rate_hz + 1e-3) * 1e9).astype(np.int64)
+                            if index is not None and index.size == stamps.size else stamps)
                 for k in range(stamps.size):
-                    messages.append((int(stamps[k]), tid, encode(int(stamps[k]), [float(r[k]) for r in raws])))
+                    messages.append((int(received[k]), tid, encode(int(stamps[k]), [float(r[k]) for r in raws])))
             messages.sort(key=lambda m: m[0])
             for stamp, tid, data in messages:
                 writer.write(tid, data, stamp)

@@ -1,0 +1,137 @@
+"""Bad logs (issue 13): a missing topic, a topic of the wrong type, NaNs, values out of range,
+a truncated MCAP, stamps out of order, repeated messages, a clock jump: each is a clear error
+naming topic, time and value, or a counted warning with a result that stays right; never a
+wrong answer without a word."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hp_ident.align import align
+from hp_ident.cli import identify_main
+from hp_ident.identify import identify
+from hp_ident.logs import LogError, read_log
+from hp_ident.synth import SensorModel, TruckLog, VirtualTruck, truck_config, write_csv, write_mcap
+from hp_ident.telemetry_map import TelemetryMap
+
+from hp_sim.config import ConfigError, TwinConfig
+
+
+@pytest.fixture(scope="module")
+def truck() -> tuple[TwinConfig, VirtualTruck, tuple]:
+    cfg = truck_config(TwinConfig.default(), duration_s=5.0, charge_loss={"fr": 0.35})
+    vt = VirtualTruck(cfg, SensorModel(rate_hz=250.0, seed=3, drop_fraction=0.0))
+    return cfg, vt, vt.truth()
+
+
+def _log(truck: tuple) -> TruckLog:
+    cfg, vt, truth = truck
+    return vt.log(truth=truth)
+
+
+def _copy(log: TruckLog, **changes: dict) -> TruckLog:
+    out = TruckLog(log.config, log.road, dict(log.time_ns), dict(log.value), dict(log.index), log.rate_hz)
+    for name, d in changes.items():
+        getattr(out, name).update(d)
+    return out
+
+
+def _pv_fr(path: Path) -> float:
+    return identify(path).struts[1].charge_pv_j.value
+
+
+def test_missing_topic_is_an_error_naming_it_and_what_was_recorded(truck: tuple, tmp_path: Path) -> None:
+    log = _log(truck)
+    for sid in ("accel_z", "roll_rate", "pitch_rate"):
+        del log.value[sid], log.time_ns[sid], log.index[sid]
+    path = write_mcap(log, tmp_path / "no_imu.mcap")
+    with pytest.raises(LogError, match=r"no topic '/truck/imu' for signal accel_z .*recorded: /truck/suspension/fl/pressure"):
+        read_log(path)
+
+
+def test_wrong_type_is_an_error_naming_topic_and_both_types(truck: tuple, tmp_path: Path) -> None:
+    path = write_mcap(_log(truck), tmp_path / "log.mcap")
+    bad_map = tmp_path / "map.yaml"
+    bad_map.write_text("signals:\n  - {signal: accel_z, topic: /truck/suspension/fl/pressure, type: sensor_msgs/msg/Imu, "
+                       "field: linear_acceleration.z}\n")
+    with pytest.raises(LogError, match=r"topic '/truck/suspension/fl/pressure' has type sensor_msgs/msg/FluidPressure, "
+                                       r"expected sensor_msgs/msg/Imu for signal accel_z"):
+        read_log(path, TelemetryMap.load(bad_map))
+
+
+def test_bad_map_entries_name_the_entry_and_the_allowed_values(tmp_path: Path) -> None:
+    bad = tmp_path / "map.yaml"
+    bad.write_text("signals:\n  - {signal: pressure, corner: fl, unit: mm}\n")
+    with pytest.raises(ConfigError, match=r"signals\[0\]\.unit = 'mm' is invalid; allowed: a unit of pressure"):
+        TelemetryMap.load(bad)
+    bad.write_text("signals:\n  - {signal: stroke, corner: xl}\n")
+    with pytest.raises(ConfigError, match=r"signals\[0\]\.corner = 'xl'.*one of fl, fr, rl, rr"):
+        TelemetryMap.load(bad)
+
+
+def test_a_few_nans_and_spikes_are_counted_and_skipped_many_are_an_error(truck: tuple, tmp_path: Path) -> None:
+    clean = _log(truck)
+    ref = _pv_fr(write_mcap(clean, tmp_path / "clean.mcap"))
+    p = clean.value["pressure_fr"].copy()
+    p[100:112] = np.nan  # 1 %
+    p[500] = 0.0  # a dead reading: below the plausible range
+    few = write_mcap(_copy(clean, value={"pressure_fr": p}), tmp_path / "few.mcap")
+    al = align(read_log(few))
+    kinds = {(i.signal, i.kind): i for i in al.issues}
+    assert kinds[("pressure_fr", "nan")].count == 12 and kinds[("pressure_fr", "nan")].severity == "warning"
+    assert abs(kinds[("pressure_fr", "nan")].first_time_s - 100 / 250) < 1e-3
+    assert kinds[("pressure_fr", "out_of_range")].count == 1
+    assert _pv_fr(few) == pytest.approx(ref, rel=2e-3)  # the result stays right
+    p[1000:1150] = np.nan  # 13 %: too much to skip
+    many = write_mcap(_copy(clean, value={"pressure_fr": p}), tmp_path / "many.mcap")
+    with pytest.raises(LogError, match=r"/truck/suspension/fr/pressure: 162 of 1250 samples of pressure_fr are nan "
+                                       r"\(first at t = 0\.400\d s, value nan\); at most 5% can be skipped"):
+        identify(many)
+    # the same through CSV: empty fields are missing samples
+    csv = write_csv(_copy(clean, value={"pressure_fr": p}), tmp_path / "many.csv")
+    with pytest.raises(LogError, match=r"many\.csv:p_fr_pa: 162 of 1250 samples of pressure_fr are nan"):
+        identify(csv)
+
+
+def test_stamps_out_of_order_and_repeats_are_counted_and_sorted_a_clock_jump_is_an_error(truck: tuple, tmp_path: Path) -> None:
+    clean = _log(truck)
+    ref = _pv_fr(write_mcap(clean, tmp_path / "clean.mcap"))
+    t = clean.time_ns["pressure_fr"].copy()
+    for k in range(50, 1200, 100):  # 12 pairs: the later sample's stamp arrives first
+        t[k], t[k + 1] = t[k + 1], t[k]
+    swapped = _copy(clean, time_ns={"pressure_fr": t})
+    v = swapped.value["pressure_fr"].copy()
+    for k in range(50, 1200, 100):
+        v[k], v[k + 1] = v[k + 1], v[k]
+    swapped.value["pressure_fr"] = v
+    path = write_mcap(swapped, tmp_path / "swapped.mcap")
+    issues = {(i.signal, i.kind): i for i in align(read_log(path)).issues}
+    assert issues[("pressure_fr", "out_of_order")].count == 12
+    assert _pv_fr(path) == pytest.approx(ref, rel=1e-9)  # sorted back: the very same samples
+    # a message recorded twice: the repeat is counted and dropped
+    idx = np.sort(np.concatenate([np.arange(1250), [300, 301, 302]]))
+    dup = _copy(clean, time_ns={"pressure_fr": clean.time_ns["pressure_fr"][idx]}, value={"pressure_fr": clean.value["pressure_fr"][idx]},
+                index={"pressure_fr": clean.index["pressure_fr"][idx]})
+    issues = {(i.signal, i.kind): i for i in align(read_log(write_mcap(dup, tmp_path / "dup.mcap"))).issues}
+    assert issues[("pressure_fr", "duplicate")].count == 3
+    # the stamp clock jumps back 3 s: no sorting can mend that
+    jump = clean.time_ns["pressure_fr"].copy()
+    jump[700:] -= 3_000_000_000
+    with pytest.raises(LogError, match=r"stamp of pressure_fr jumps back by 2\.99\d s at t = .*a clock reset"):
+        identify(write_mcap(_copy(clean, time_ns={"pressure_fr": jump}), tmp_path / "jump.mcap"))
+
+
+def test_truncated_mcap_is_refused_with_one_line_and_exit_2(truck: tuple, tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    path = write_mcap(_log(truck), tmp_path / "log.mcap")
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    assert identify_main([str(cut), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "cut.mcap" in err and "truncated" in err, err
+    assert not (tmp_path / "out").exists()
+    assert identify_main([str(tmp_path / "nothing.mcap"), "--out", str(tmp_path / "out")]) == 2
+    assert "no such log" in capsys.readouterr().err
