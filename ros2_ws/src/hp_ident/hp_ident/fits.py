@@ -156,8 +156,20 @@ def fit_damping(pressure: np.ndarray, stroke: np.ndarray, accel_z: np.ndarray, o
                 sprung_mass_kg: float, strut: StrutGeometry, d0: np.ndarray, *, lag: int = 50,
                 window_s: float = 0.02) -> DampingFit:
     """Heave-equation fit of the four orifice diameters (see module doc); arrays (n, 4), (n, 4), (n,)
-    on a uniform time base with mask ``ok``; ``d0`` the starting diameters [m]."""
+    on a uniform time base with mask ``ok``; ``d0`` the starting diameters [m].
+
+    The strut rates come from a smoothing derivative, and the damper law is nonlinear in them,
+    so the smoothing biases D_d slightly; the fit is repeated with a window 1.6 times longer and
+    the change is added (in quadrature) to each standard error as the method's own uncertainty."""
     w = max(5, int(round(window_s * rate_hz)) | 1)
+    first = _fit_damping(pressure, stroke, accel_z, ok, rate_hz, sprung_mass_kg, strut, d0, lag, w)
+    wide = _fit_damping(pressure, stroke, accel_z, ok, rate_hz, sprung_mass_kg, strut, d0, lag, int(1.6 * w) | 1)
+    ds = tuple(Estimate(a.value, math.hypot(a.std, a.value - b.value)) for a, b in zip(first.orifice_m, wide.orifice_m))
+    return DampingFit(ds, first.offset_n, first.n_samples, first.rms_n, w)  # type: ignore[arg-type]
+
+
+def _fit_damping(pressure: np.ndarray, stroke: np.ndarray, accel_z: np.ndarray, ok: np.ndarray, rate_hz: float,
+                 sprung_mass_kg: float, strut: StrutGeometry, d0: np.ndarray, lag: int, w: int) -> DampingFit:
     h = 1.0 / rate_hz
     filled_y = np.where(ok[:, None], stroke, 0.0)
     v = savgol_filter(filled_y, w, 3, deriv=1, delta=h, axis=0)

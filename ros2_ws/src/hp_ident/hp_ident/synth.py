@@ -28,11 +28,11 @@ from hp_sim.integrator import simulate
 from hp_sim.road import RoadProfile, iso8608_road, save_road_csv
 from hp_sim.signals import ALL_CHANNELS
 
-from .logs import CSV_COLUMNS
+from .logs import CSV_COLUMNS, RawSeries
 from .sensor_cdr import encode_fluid_pressure, encode_imu, encode_joint_state
 from .telemetry_map import SignalSpec, TelemetryMap
 
-__all__ = ["SensorModel", "TruckLog", "VirtualTruck", "write_mcap", "write_csv", "write_road_csv", "ORIGIN_NS"]
+__all__ = ["SensorModel", "TruckLog", "VirtualTruck", "raw_series", "write_mcap", "write_csv", "write_road_csv", "ORIGIN_NS"]
 
 #: Stamp of the first sample (2025-06-15 15:06:40 UTC): a plausible wall-clock time.
 ORIGIN_NS = 1_750_000_000 * 1_000_000_000
@@ -134,6 +134,12 @@ class VirtualTruck:
                 log.index[sid] = np.flatnonzero(keep)
                 log.value[sid] = (true[:, j] + noise[j] * rng.standard_normal(n))[keep]
         return log
+
+
+def raw_series(log: TruckLog, telemetry: TelemetryMap | None = None) -> dict[str, RawSeries]:
+    """``log`` as the log readers give it (in memory: no file between the truck and the fit)."""
+    telemetry = telemetry or TelemetryMap.default()
+    return {sid: RawSeries(telemetry.specs[sid], log.time_ns[sid] * 1e-9, log.value[sid].copy()) for sid in log.value}
 
 
 def _raw(spec: SignalSpec, value: np.ndarray) -> np.ndarray:
