@@ -178,6 +178,41 @@ class _File:
     decoders: DecoderFactory
 
 
+_MESSAGE_OPCODE = 0x05
+
+
+def _chunk_messages(chunk: Chunk) -> list[tuple[int, int, int, int, bytes]]:
+    """(channel id, sequence, log time, publish time, data) of every message record of a chunk,
+    its CRC checked. A direct parse of the decompressed records (several times faster than
+    ``breakup_chunk`` on many small messages); compressions other than zstd and none go
+    through ``breakup_chunk``."""
+    if chunk.compression not in ("zstd", ""):
+        return [(r.channel_id, r.sequence, r.log_time, r.publish_time, bytes(r.data))
+                for r in breakup_chunk(chunk, validate_crc=True) if isinstance(r, Message)]
+    data = zstandard.decompress(chunk.data, chunk.uncompressed_size) if chunk.compression == "zstd" else bytes(chunk.data)
+    if chunk.uncompressed_crc:
+        crc = zlib.crc32(data)
+        if crc != chunk.uncompressed_crc:
+            raise CRCValidationError(expected=chunk.uncompressed_crc, actual=crc, record=chunk)
+    out = []
+    pos, end = 0, len(data)
+    unpack = struct.unpack_from
+    while pos < end:
+        if pos + 9 > end:
+            raise McapError(f"chunk record header cut at byte {pos} of {end}")
+        opcode, length = unpack("<BQ", data, pos)
+        pos += 9
+        if pos + length > end:
+            raise McapError(f"chunk record of {length} bytes overruns the chunk at byte {pos} of {end}")
+        if opcode == _MESSAGE_OPCODE:
+            if length < 22:
+                raise McapError(f"message record of {length} bytes (at least 22)")
+            channel_id, sequence, log_time, publish_time = unpack("<HIQQ", data, pos)
+            out.append((channel_id, sequence, log_time, publish_time, data[pos + 22 : pos + length]))
+        pos += length
+    return out
+
+
 class BagReader:
     """Messages and metadata of a bag directory or a single ``.mcap`` file (see module doc)."""
 
@@ -323,23 +358,18 @@ class BagReader:
                 try:
                     f.stream.seek(index.chunk_start_offset + 1 + 8)
                     chunk = Chunk.read(ReadDataStream(f.stream))
-                    records = breakup_chunk(chunk, validate_crc=True)
+                    records = _chunk_messages(chunk)
                 except DAMAGE_ERRORS as exc:
                     raise BagError(
                         f"{f.path}: damaged chunk at byte {index.chunk_start_offset} ({type(exc).__name__}: {exc})"
                     ) from None
-                for record in records:
-                    if not isinstance(record, Message):
-                        continue
-                    ch = channels.get(record.channel_id)
+                for channel_id, sequence, log_time, publish_time, data in records:
+                    ch = channels.get(channel_id)
                     if ch is None:
-                        raise BagError(f"{f.path}: message on unknown channel {record.channel_id}")
+                        raise BagError(f"{f.path}: message on unknown channel {channel_id}")
                     if wanted is not None and ch.topic not in wanted:
                         continue
-                    yield BagMessage(
-                        ch.topic, types[record.channel_id], record.log_time, record.publish_time,
-                        record.sequence, bytes(record.data),
-                    )
+                    yield BagMessage(ch.topic, types[channel_id], log_time, publish_time, sequence, data)
 
     def decoded_messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[BagMessage, Any]]:
         """(message, decoded object) pairs; objects from the ``mcap_ros2`` decoder (attribute access)."""

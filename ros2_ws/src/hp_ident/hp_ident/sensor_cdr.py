@@ -112,7 +112,7 @@ def _fluid_columns(datas: Sequence[bytes]) -> dict[str, np.ndarray]:
     return cols
 
 
-def _joint_state(data: bytes) -> tuple[int, list[str], dict[str, list[float]]]:
+def _joint_state(data: bytes, offsets: dict[str, int] | None = None) -> tuple[int, list[str], dict[str, list[float]]]:
     if len(data) < 16 or data[:2] != b"\x00\x01":
         raise ValueError("not little-endian CDR")
     body = memoryview(data)[4:]
@@ -139,6 +139,8 @@ def _joint_state(data: bytes) -> tuple[int, list[str], dict[str, list[float]]]:
         pos += 4
         if n:
             pos = align(pos, 8)
+        if offsets is not None:
+            offsets[field] = 4 + pos  # in the message, encapsulation included
         arrays[field] = list(struct.unpack_from(f"<{n}d", body, pos))
         pos += 8 * n
     if pos > len(body):
@@ -146,8 +148,42 @@ def _joint_state(data: bytes) -> tuple[int, list[str], dict[str, list[float]]]:
     return sec * 1_000_000_000 + nsec, names, arrays
 
 
+def _joint_uniform(datas: Sequence[bytes]) -> dict[str, np.ndarray] | None:
+    """The fast path: every message has the first one's frame, joint names and array sizes
+    (what one driver publishes), so the arrays sit at the same offsets in each."""
+    first = datas[0]
+    offsets: dict[str, int] = {}
+    try:
+        _, names, arrays = _joint_state(first, offsets)
+    except (struct.error, ValueError, UnicodeDecodeError):
+        return None
+    size, n = len(first), len(names)
+    if not n or len(arrays["position"]) != n or any(len(d) != size for d in datas):
+        return None
+    start, stop = offsets["position"], offsets["position"] + 8 * n
+    prefix, suffix = first[12:start], first[stop:]  # frame id, names, counts; and whatever follows
+    if any(d[12:start] != prefix or d[stop:] != suffix for d in datas):
+        return None
+    block = np.frombuffer(b"".join(datas), dtype=np.uint8).reshape(len(datas), size)
+    sec = block[:, 4:8].copy().view("<i4")[:, 0].astype(np.int64)
+    nsec = block[:, 8:12].copy().view("<u4")[:, 0].astype(np.int64)
+    pos = block[:, start:stop].copy().view("<f8")
+    out = {f"position[name={name}]": pos[:, j].copy() for j, name in enumerate(names)}
+    for field in ("velocity", "effort"):
+        if len(arrays[field]) == n:  # same layout, arrays of the same length: read them too
+            a = offsets[field]
+            vals = block[:, a : a + 8 * n].copy().view("<f8")
+            out.update({f"{field}[name={name}]": vals[:, j].copy() for j, name in enumerate(names)})
+    out["header.stamp_ns"] = sec * 1_000_000_000 + nsec
+    return out
+
+
 def _joint_columns(datas: Sequence[bytes]) -> dict[str, np.ndarray]:
     """Columns ``position[name=strut_fl]`` ... (NaN where a message lacks that joint)."""
+    if datas:
+        fast = _joint_uniform(datas)
+        if fast is not None:
+            return fast
     stamps = np.empty(len(datas), dtype=np.int64)
     values: dict[str, np.ndarray] = {}
     for i, d in enumerate(datas):
