@@ -50,8 +50,9 @@ class Issue:
     detail: str = ""
 
     def line(self) -> str:
+        what = (f"interval {self.first_value:.4f} s" if self.kind in ("gap", "dropped") else f"value {self.first_value:.6g}")
         return (f"{self.severity}: {self.where} [{self.signal}]: {self.count} {self.kind} "
-                f"(first at t = {self.first_time_s:.4f} s, value {self.first_value:.6g}){' ' + self.detail if self.detail else ''}")
+                f"(first at t = {self.first_time_s:.4f} s, {what}){' ' + self.detail if self.detail else ''}")
 
 
 @dataclass

@@ -111,8 +111,8 @@ def virtual_truck_main(argv: Sequence[str] | None = None) -> int:
         if not (args.mcap or args.csv):
             raise ConfigError("--mcap/--csv", "none", "at least one output")
         for p in (args.mcap, args.csv, args.road_csv):
-            if p and Path(p).exists():
-                raise ConfigError("output", p, "a path that does not exist yet")
+            if p and Path(p).is_dir():
+                raise ConfigError("output", p, "a file path, not a directory")
         telemetry = TelemetryMap.load(args.map_path) if args.map_path else TelemetryMap.default()
         cfg = truck_config(_config(args.config), duration_s=args.duration_s, sprung_mass_kg=args.sprung_mass_kg,
                            charge_loss=_corner_values("--charge-loss", args.charge_loss, 1.0),
@@ -120,6 +120,10 @@ def virtual_truck_main(argv: Sequence[str] | None = None) -> int:
                            road_class=args.road_class, road_seed=args.road_seed)
         sensors = SensorModel.ideal(args.rate_hz) if args.ideal else SensorModel(rate_hz=args.rate_hz, seed=args.noise_seed)
         log = VirtualTruck(cfg, sensors).log(telemetry)
+        for p in (args.mcap, args.csv, args.road_csv):  # generated files: written afresh
+            if p:
+                Path(p).parent.mkdir(parents=True, exist_ok=True)
+                Path(p).unlink(missing_ok=True)
         if args.mcap:
             write_mcap(log, args.mcap, telemetry)
         if args.csv:
