@@ -1,8 +1,8 @@
 """Output-error fit of the whole twin to a log when the road under the wheels is known.
 
 The twin (hp_sim's 7-DOF model, 1 ms steps, from static equilibrium at the road's time 0 = the
-log's origin) is driven by the measured road; its gas pressures, strokes and body specific
-force are compared with the log's at every valid sample after ``settle_s``. Unknowns: p_a V_a
+log's origin) is driven by the measured road; its gas pressures, strokes, body specific
+force and roll and pitch rates are compared with the log's at every valid sample after ``settle_s``. Unknowns: p_a V_a
 and D_d of each corner (eight, in logarithms), the vehicle as identified (sprung mass and CG
 from the static loads). Each channel is weighted by the inverse of its residual RMS.
 
@@ -22,19 +22,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from hp_optimizer.optimize import make_optimizer
-from hp_sim.config import StrutGeometry, VehicleParams
-from hp_sim.integrator import BatchStepper
+from hp_sim.config import ConfigError, StrutGeometry, VehicleParams
+from hp_sim.integrator import BatchStepper, SimulationError
 from hp_sim.signals import ALL_CHANNELS
 
 from .fits import Estimate
 
 __all__ = ["OutputErrorFit", "TwinOutputs", "fit_output_error", "CHANNELS"]
 
-#: Compared channels: gas pressure x4, stroke x4, body specific force.
+#: Compared channels: gas pressure x4, stroke x4, body specific force, roll and pitch rate.
 CHANNELS = ("pressure_fl", "pressure_fr", "pressure_rl", "pressure_rr", "stroke_fl", "stroke_fr", "stroke_rl", "stroke_rr",
-            "accel_z")
+            "accel_z", "roll_rate", "pitch_rate")
 _SIM = [ALL_CHANNELS.index(f"gas_pressure_{c}_pa") for c in ("fl", "fr", "rl", "rr")] + \
-       [ALL_CHANNELS.index(f"deflection_{c}_m") for c in ("fl", "fr", "rl", "rr")] + [ALL_CHANNELS.index("accel_cg_m_s2")]
+       [ALL_CHANNELS.index(f"deflection_{c}_m") for c in ("fl", "fr", "rl", "rr")] + \
+       [ALL_CHANNELS.index(name) for name in ("accel_cg_m_s2", "roll_rate_rad_s", "pitch_rate_rad_s", "roll_rad", "pitch_rad")]
+_N = len(CHANNELS)
 
 
 class TwinOutputs:
@@ -64,7 +66,8 @@ class TwinOutputs:
         return x
 
     def __call__(self, pv: np.ndarray, d: np.ndarray) -> np.ndarray:
-        """(N, n, 9) channels at the times (specific force includes g)."""
+        """(N, n, 11) channels at the times: what the body's sensors read (REP-103 body frame: the
+        specific force includes g and the attitude, the pitch rate the roll's cosine)."""
         stepper = BatchStepper(self.designs(pv, d), self.vehicle, self.strut, self.step, full=True)
         n = stepper.n_designs
         out = np.empty((n, self.n_steps, len(_SIM)))
@@ -73,7 +76,10 @@ class TwinOutputs:
             b = min(a + chunk, self.n_steps)
             o = stepper.advance(self.road[a : b + 1])
             out[:, a:b] = o[:, :, _SIM]
-        out[:, :, 8] += self.vehicle.gravity_m_s2
+        roll, pitch = out[:, :, 11], out[:, :, 12]
+        out[:, :, 8] = np.cos(roll) * np.cos(pitch) * (out[:, :, 8] + self.vehicle.gravity_m_s2)
+        out[:, :, 10] *= np.cos(roll)
+        out = out[:, :, :_N]
         self.calls += n
         f = self.frac[None, :, None]
         return (1.0 - f) * out[:, self.j0] + f * out[:, np.minimum(self.j0 + 1, self.n_steps - 1)]
@@ -100,7 +106,7 @@ def fit_output_error(times_s: np.ndarray, measured: np.ndarray, ok: np.ndarray, 
                      strut: StrutGeometry, gas_volume_m3: np.ndarray, pv0: np.ndarray, d0: np.ndarray, *,
                      algorithm: str = "koa", budget: int = 240, pop_size: int = 16, seed: int = 0, settle_s: float = 2.0,
                      global_window_s: float = 20.0, lag: int = 50, max_iterations: int = 20) -> OutputErrorFit:
-    """See the module docstring. ``measured`` (n, 9) in :data:`CHANNELS` order on ``times_s``; ``ok`` mask."""
+    """See the module docstring. ``measured`` (n, 11) in :data:`CHANNELS` order on ``times_s``; ``ok`` mask."""
     t_start = time.perf_counter()
     use = ok & (times_s >= settle_s) & np.isfinite(measured).all(axis=1)
     if np.count_nonzero(use) < 200:
@@ -108,7 +114,7 @@ def fit_output_error(times_s: np.ndarray, measured: np.ndarray, ok: np.ndarray, 
     t, y = times_s[use], measured[use]
     twin = TwinOutputs(vehicle, strut, road_z, 1.0e-3, t, gas_volume_m3)
     theta0 = np.concatenate([np.log(pv0), np.log(d0)])
-    sigma = np.empty(9)
+    sigma = np.empty(_N)
     sigma[:] = np.std(y, axis=0) * 0.1 + 1e-12
 
     def resid(theta: np.ndarray, model: TwinOutputs, meas: np.ndarray) -> np.ndarray:
@@ -132,7 +138,7 @@ def fit_output_error(times_s: np.ndarray, measured: np.ndarray, ok: np.ndarray, 
         X = opt.ask()
         try:
             f = np.mean(resid(X, twin_short, y[short]) ** 2, axis=(1, 2))
-        except Exception:  # a design the integrator cannot run: worst fitness
+        except (SimulationError, ConfigError):  # a batch the integrator cannot run: worst fitness
             f = np.full(X.shape[0], np.inf)
         opt.tell(f)
         k = int(np.argmin(f))
@@ -153,7 +159,7 @@ def fit_output_error(times_s: np.ndarray, measured: np.ndarray, ok: np.ndarray, 
         batch[1:] += h * np.eye(8)
         rr = resid(batch, twin, y)
         r = rr[0]
-        J = ((rr[1:] - r[None]) / h).reshape(8, -1).T  # (n*9, 8)
+        J = ((rr[1:] - r[None]) / h).reshape(8, -1).T  # (n * channels, 8)
         rv = r.ravel()
         cost = float(rv @ rv)
         A, g = J.T @ J, J.T @ rv
@@ -172,7 +178,7 @@ def fit_output_error(times_s: np.ndarray, measured: np.ndarray, ok: np.ndarray, 
     batch[1:] += h * np.eye(8)
     rr = resid(batch, twin, y)
     r = rr[0]
-    J3 = (rr[1:] - r[None]) / h  # (8, n, 9)
+    J3 = (rr[1:] - r[None]) / h  # (8, n, channels)
     scores = np.einsum("knc,nc->nk", J3, r)  # per time sample
     bread = np.linalg.pinv(np.einsum("knc,mnc->km", J3, J3))
     meat = scores.T @ scores

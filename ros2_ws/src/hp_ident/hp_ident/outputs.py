@@ -78,7 +78,9 @@ def _figures(ident: Identification, fig_dir: Path) -> list[tuple[str, str]]:
         fig.savefig(fig_dir / "traces.png", dpi=110)
         plt.close(fig)
         out.append(("Time traces, measured and twin (first 5 s after settling)", "figures/traces.png"))
-        fig, axes = plt.subplots(3, 3, figsize=(11, 8))
+        fig, axes = plt.subplots(3, 4, figsize=(13, 8))
+        for ax in axes.ravel()[len(CHANNELS):]:
+            ax.axis("off")
         for j, (ch, ax) in enumerate(zip(CHANNELS, axes.ravel())):
             r = oe.modelled[:, j] - oe.measured[:, j]
             ax.hist(r, bins=80)
