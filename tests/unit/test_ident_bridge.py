@@ -1,0 +1,74 @@
+"""The telemetry bridge: the sensor messages hp_ident writes and reads are standard CDR (the
+generic ROS 2 decoder of mcap_ros2 reads the same values as the fast decoders), a map's units
+and scales are applied, and the polytropic index, when asked for, is recovered."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hp_bag.reader import BagReader
+from hp_ident.align import align
+from hp_ident.fits import fit_strut
+from hp_ident.logs import _generic_columns, read_log
+from hp_ident.synth import SensorModel, VirtualTruck, raw_series, truck_config, write_mcap
+from hp_ident.telemetry_map import TelemetryMap
+from hp_sim.config import CORNER_KEYS, TwinConfig
+
+OTHER_MAP = Path(__file__).resolve().parents[2] / "ros2_ws/src/hp_ident/maps/other_stack.yaml"
+
+
+@pytest.fixture(scope="module")
+def small_log():
+    cfg = truck_config(TwinConfig.default(), duration_s=3.0)
+    return VirtualTruck(cfg, SensorModel(rate_hz=250.0, seed=2)).log()
+
+
+def test_messages_decode_alike_through_the_generic_ros2_decoder(small_log, tmp_path: Path) -> None:
+    path = write_mcap(small_log, tmp_path / "log.mcap")
+    fast = read_log(path)
+    with BagReader(path) as bag:
+        assert bag.topics["/truck/imu"].type_name == "sensor_msgs/msg/Imu"
+        msg, imu = next(bag.decoded_messages(["/truck/imu"]))
+        assert imu.orientation_covariance[0] == -1.0 and imu.header.frame_id == "imu_link"  # orientation absent (REP-145)
+        _, js = next(bag.decoded_messages(["/truck/suspension/joint_states"]))
+        assert list(js.name) == [f"strut_{c}" for c in CORNER_KEYS] and len(js.velocity) == 0
+        for sid, spec in TelemetryMap.default().specs.items():
+            generic = _generic_columns(bag, spec.topic, [spec])
+            np.testing.assert_array_equal(generic[spec.column], fast[sid].value)
+            np.testing.assert_array_equal(generic["header.stamp_ns"] * 1e-9, fast[sid].time_s)
+    # and what was written is what the truck measured
+    np.testing.assert_array_equal(fast["pressure_rl"].value, small_log.value["pressure_rl"])
+    np.testing.assert_array_equal(fast["stroke_fr"].value, small_log.value["stroke_fr"])
+
+
+def test_a_map_converts_units_signs_and_offsets(small_log, tmp_path: Path) -> None:
+    telemetry = TelemetryMap.load(OTHER_MAP)
+    path = write_mcap(small_log, tmp_path / "other.mcap", telemetry)
+    with BagReader(path) as bag:
+        assert "/hyd/strut_fl/pressure" in bag.topics and "/truck/imu" not in bag.topics
+        _, p = next(bag.decoded_messages(["/hyd/strut_fl/pressure"]))
+        assert p.fluid_pressure == pytest.approx((small_log.value["pressure_fl"][0] - 101325.0) / 1e5, rel=1e-12)  # bar gauge
+        _, js = next(bag.decoded_messages(["/chassis/joint_states"]))
+        assert js.position[0] == pytest.approx(-small_log.value["stroke_fl"][0] * 1e3, rel=1e-12)  # mm, extension positive
+    raw = read_log(path, telemetry)
+    for sid in ("pressure_fl", "stroke_rr", "accel_z"):
+        np.testing.assert_allclose(raw[sid].value, small_log.value[sid], rtol=1e-12)
+
+
+def test_the_polytropic_index_is_recovered_when_fitted() -> None:
+    base = TwinConfig.default()
+    cfg = truck_config(replace(base, strut=replace(base.strut, polytropic_index=1.3)), duration_s=10.0,
+                       road_class="D", road_seed=4)
+    al = align(raw_series(VirtualTruck(cfg, SensorModel(seed=4)).log()))
+    for c in CORNER_KEYS:
+        ok = al.valid[f"pressure_{c}"] & al.valid[f"stroke_{c}"]
+        fit = fit_strut(c, al.values[f"stroke_{c}"][ok], al.values[f"pressure_{c}"][ok], base.strut, fit_index=True)
+        fixed = fit_strut(c, al.values[f"stroke_{c}"][ok], al.values[f"pressure_{c}"][ok], base.strut)
+        print(f"\n{c}: r = {fit.polytropic_index.value:.4f} ± {1.96 * fit.polytropic_index.std:.4f} (true 1.3); "
+              f"with r fixed at 1.4 the pressure RMS is {fixed.rms_pa / fit.rms_pa:.2f} x the fitted one's")
+        assert abs(fit.polytropic_index.value - 1.3) < max(0.02, 3 * fit.polytropic_index.std)
+        assert fit.rms_pa < fixed.rms_pa
