@@ -16,9 +16,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from hp_ident.identify import IdentifyOptions, identify
 from hp_ident.synth import SensorModel, VirtualTruck, truck_config, write_csv, write_mcap, write_road_csv
-
 from hp_sim.config import TwinConfig
 
 

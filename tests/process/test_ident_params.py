@@ -18,9 +18,9 @@ pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
 
 def test_identified_params_file_starts_the_simulator_on_the_identified_truck(ros: Any, ros_domain_id: int,
                                                                            tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from hp_ident.cli import identify_main, virtual_truck_main
     from rcl_interfaces.srv import GetParameters
 
+    from hp_ident.cli import identify_main, virtual_truck_main
     from hp_msgs.srv import GetSuspensionParams
     from hp_sim.config import load_yaml
 

@@ -9,13 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from hp_ident.align import align
 from hp_ident.cli import identify_main
 from hp_ident.identify import identify
 from hp_ident.logs import LogError, read_log
 from hp_ident.synth import SensorModel, TruckLog, VirtualTruck, truck_config, write_csv, write_mcap
 from hp_ident.telemetry_map import TelemetryMap
-
 from hp_sim.config import ConfigError, TwinConfig
 
 

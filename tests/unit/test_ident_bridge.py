@@ -9,13 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from hp_bag.reader import BagReader
 from hp_ident.align import align
 from hp_ident.fits import fit_strut
 from hp_ident.logs import _generic_columns, read_log
 from hp_ident.synth import SensorModel, VirtualTruck, raw_series, truck_config, write_mcap
 from hp_ident.telemetry_map import TelemetryMap
-
-from hp_bag.reader import BagReader
 from hp_sim.config import CORNER_KEYS, TwinConfig
 
 OTHER_MAP = Path(__file__).resolve().parents[2] / "ros2_ws/src/hp_ident/maps/other_stack.yaml"

@@ -8,10 +8,10 @@ level) and D_d (body level), which are cheap enough to repeat 40 times. ``-s`` p
 from __future__ import annotations
 
 import numpy as np
+
 from hp_ident.align import align
 from hp_ident.fits import Z95, fit_damping, fit_strut
 from hp_ident.synth import SensorModel, VirtualTruck, raw_series, truck_config
-
 from hp_sim.config import CORNER_KEYS, TwinConfig
 
 REPEATS = 40

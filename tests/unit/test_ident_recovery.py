@@ -12,10 +12,10 @@ from typing import Any
 
 import numpy as np
 import pytest
+
 from hp_ident.identify import Identification, IdentifyOptions, identify
 from hp_ident.synth import SensorModel, VirtualTruck, truck_config, write_csv, write_mcap, write_road_csv
 from hp_ident.telemetry_map import TelemetryMap
-
 from hp_sim.config import CORNER_KEYS, TwinConfig
 
 REPO = Path(__file__).resolve().parents[2]
