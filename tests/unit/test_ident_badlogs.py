@@ -134,4 +134,4 @@ def test_truncated_mcap_is_refused_with_one_line_and_exit_2(truck: tuple, tmp_pa
     assert len(err.splitlines()) == 1 and "cut.mcap" in err and "truncated" in err, err
     assert not (tmp_path / "out").exists()
     assert identify_main([str(tmp_path / "nothing.mcap"), "--out", str(tmp_path / "out")]) == 2
-    assert "no such log" in capsys.readouterr().err
+    assert "error: " in (err := capsys.readouterr().err) and "no such log" in err

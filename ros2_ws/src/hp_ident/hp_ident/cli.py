@@ -22,7 +22,7 @@ __all__ = ["identify_main", "virtual_truck_main"]
 
 
 def _fail(prog: str, msg: str) -> int:
-    print(f"{prog}: {msg}", file=sys.stderr)
+    print(f"{prog}: error: {msg}", file=sys.stderr)
     return 2
 
 
