@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hp_bag.reader import BagReader
+from hp_bag.reader import BagError, BagReader
 from hp_ident.align import align
 from hp_ident.fits import fit_strut
 from hp_ident.logs import _generic_columns, read_log
@@ -72,3 +72,24 @@ def test_the_polytropic_index_is_recovered_when_fitted() -> None:
               f"with r fixed at 1.4 the pressure RMS is {fixed.rms_pa / fit.rms_pa:.2f} x the fitted one's")
         assert abs(fit.polytropic_index.value - 1.3) < max(0.02, 3 * fit.polytropic_index.std)
         assert fit.rms_pa < fixed.rms_pa
+
+
+def test_the_direct_chunk_parse_equals_mcaps_own_and_still_checks_crcs(small_log, tmp_path: Path) -> None:
+    from mcap.reader import make_reader
+
+    path = write_mcap(small_log, tmp_path / "log.mcap")
+    with path.open("rb") as fh:
+        theirs = [(c.topic, m.log_time, m.publish_time, m.sequence, bytes(m.data)) for _, c, m in make_reader(fh).iter_messages()]
+    with BagReader(path) as bag:
+        ours = [(m.topic, m.log_time_ns, m.publish_time_ns, m.sequence, m.data) for m in bag.messages()]
+    assert sorted(ours) == sorted(theirs) and len(ours) == sum(v.size for k, v in small_log.time_ns.items()
+                                                             if k in ("pressure_fl", "pressure_fr", "pressure_rl",
+                                                                      "pressure_rr", "stroke_fl", "accel_z"))
+    with path.open("rb") as fh:
+        first = min(make_reader(fh).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    data = bytearray(path.read_bytes())
+    data[first.chunk_start_offset + first.chunk_length // 2] ^= 0x40  # inside the first chunk's records
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    with BagReader(bad, validate=False) as bag, pytest.raises(BagError, match="damaged chunk at byte"):
+        list(bag.messages())
