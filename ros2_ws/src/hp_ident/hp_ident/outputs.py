@@ -8,9 +8,9 @@ import json
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from hp_sim.config import CORNER_KEYS, STRUT_FIELDS, dump_yaml
+from hp_sim.config import CORNER_KEYS, dump_yaml
+from hp_sim.config import params_file_text as design_params_file
 
 from .identify import Identification, summary_dict
 from .output_error import CHANNELS
@@ -22,14 +22,11 @@ def params_file_text(ident: Identification, config_path: Path) -> str:
     """A ROS 2 params file for the simulator node: the twelve per-corner design parameters, the
     identified truck's TwinConfig (``config``) and ``enforce_table2: false`` (an identified
     strut may lie outside the paper's optimisation box)."""
-    cfg = ident.identified_config()
-    params: dict[str, object] = {"config": str(config_path.resolve()), "enforce_table2": False}
-    for c, strut in zip(CORNER_KEYS, cfg.design.struts):
-        params[c] = {name: float(getattr(strut, name)) for name in STRUT_FIELDS}
-    head = (f"# Identified by hp-identify from {ident.log_path}\n"
-            "# p_a V_a is what the data identify; V_a is the configured one and p_a = (p_a V_a) / V_a.\n"
-            "# Use: ros2_ws/hp-twin run hp_ros simulator --ros-args --params-file identified.yaml\n")
-    return head + yaml.safe_dump({"/**": {"ros__parameters": params}}, sort_keys=False)
+    return design_params_file(
+        ident.identified_config().design, {"config": str(config_path.resolve()), "enforce_table2": False},
+        comment=f"Identified by hp-identify from {ident.log_path}\n"
+                "p_a V_a is what the data identify; V_a is the configured one and p_a = (p_a V_a) / V_a.\n"
+                "Use: ros2_ws/hp-twin run hp_ros simulator --ros-args --params-file identified.yaml")
 
 
 def _figures(ident: Identification, fig_dir: Path) -> list[tuple[str, str]]:

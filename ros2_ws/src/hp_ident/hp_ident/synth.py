@@ -26,7 +26,7 @@ from hp_bag.writer import BagWriter
 from hp_sim.config import CORNER_KEYS, RunConfig, TwinConfig
 from hp_sim.integrator import simulate
 from hp_sim.road import RoadProfile, iso8608_road, save_road_csv
-from hp_sim.signals import ALL_CHANNELS
+from hp_sim.virtual_truck import truck_signals
 
 from .logs import CSV_COLUMNS, RawSeries
 from .sensor_cdr import encode_fluid_pressure, encode_imu, encode_joint_state
@@ -72,10 +72,6 @@ class TruckLog:
     rate_hz: float = 500.0
 
 
-def _channel(data: np.ndarray, name: str) -> np.ndarray:
-    return data[:, ALL_CHANNELS.index(name)]
-
-
 class VirtualTruck:
     """Simulate a known truck and sample its sensors (see the module docstring)."""
 
@@ -94,14 +90,7 @@ class VirtualTruck:
         cfg = self.config
         road = iso8608_road(cfg.road, cfg.vehicle, cfg.run)
         sig = simulate(cfg.design, road.elevation_m, cfg.vehicle, cfg.strut, cfg.run, full=True)
-        d = sig.data[0]
-        g = cfg.vehicle.gravity_m_s2
-        roll, pitch = _channel(d, "roll_rad"), _channel(d, "pitch_rad")
-        az = np.cos(roll) * np.cos(pitch) * (_channel(d, "accel_cg_m_s2") + g)  # body-frame specific force at the CG
-        wx = _channel(d, "roll_rate_rad_s")
-        wy = np.cos(roll) * _channel(d, "pitch_rate_rad_s")
-        cols = [_channel(d, f"gas_pressure_{c}_pa") for c in CORNER_KEYS] + [_channel(d, f"deflection_{c}_m") for c in CORNER_KEYS]
-        out = np.stack(cols + [az, wx, wy], axis=1)[:: self.decimation]
+        out = truck_signals(sig.data[0, :: self.decimation], cfg.vehicle.gravity_m_s2)
         return sig.time_s[:: self.decimation], road, out
 
     def log(self, telemetry: TelemetryMap | None = None, truth: tuple[np.ndarray, RoadProfile, np.ndarray] | None = None,
