@@ -145,7 +145,8 @@ class RoughnessEstimator:
         if not (measured > 0.0).all():
             raise ValueError(f"measured stroke mean square {measured.tolist()} m^2 is not above the sensor noise "
                              f"({stroke_noise_m:g} m): the truck is standing still or the noise is overstated")
-        duration = min(window_s, self.max_simulated_s)
+        step = self.config.run.step_s
+        duration = math.floor(min(window_s, self.max_simulated_s) / step + 1e-9) * step  # whole steps
         g, slope, last, iterations = ISO8608_GQ_M3["C"], 1.0, None, 0
         while iterations < self.max_iterations:
             iterations += 1

@@ -105,3 +105,21 @@ def test_road_free_methods_alone_find_the_leak_and_the_blocked_orifice(tmp_path:
         _check("road_free", cfg, ident, False)
     finally:
         del CASES["road_free"]
+
+
+@pytest.mark.parametrize("road_class", ["B", "E"])
+def test_the_road_roughness_is_read_from_a_leaking_trucks_strokes(tmp_path: Path, road_class: str) -> None:
+    """hp-identify --speed-m-s: the identified truck (a strut down 35 %, noise, drops) gives the
+    road's class and G_q(n0) (the issue asks for a factor 1.5; the estimate is far closer)."""
+    from hp_sim.config import ISO8608_GQ_M3
+
+    cfg = truck_config(TwinConfig.default(), duration_s=30.0, road_seed=11, road_class=road_class,
+                       charge_loss={"rl": 0.35})
+    log = VirtualTruck(cfg, SensorModel(seed=5)).log()
+    path = write_mcap(log, tmp_path / "truck.mcap")
+    ident = identify(path, options=IdentifyOptions(speed_m_s=cfg.road.speed_m_s))
+    assert ident.roughness is not None
+    ratio = ident.roughness.roughness_m3 / ISO8608_GQ_M3[road_class]
+    print(f"\nclass {road_class}: G_q {ident.roughness.roughness_m3:.4g} m^3 (ratio {ratio:.3f}), "
+          f"class {ident.roughness.road_class}, {ident.timings_s['road_roughness']:.1f} s")
+    assert ident.roughness.road_class == road_class and 1 / 1.2 < ratio < 1.2

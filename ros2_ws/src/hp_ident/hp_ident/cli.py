@@ -45,6 +45,8 @@ def identify_main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rate-hz", type=float, default=None, help="time base rate (default: the strokes' median rate)")
     ap.add_argument("--empty-sprung-mass-kg", type=float, default=None, help="unladen sprung mass: report the payload")
+    ap.add_argument("--speed-m-s", type=float, default=None,
+                    help="the truck's speed over the log: estimate the road's ISO 8608 roughness too")
     ap.add_argument("--no-figures", action="store_true")
     args = ap.parse_args(argv)
     from .identify import IdentifyOptions, identify
@@ -59,7 +61,7 @@ def identify_main(argv: Sequence[str] | None = None) -> int:
         opts = IdentifyOptions(thresholds=Thresholds(args.low_charge_fraction, args.orifice_fraction),
                                align=AlignOptions(rate_hz=args.rate_hz), fit_index=args.fit_polytropic_index,
                                algorithm=args.algorithm, budget=args.budget, seed=args.seed,
-                               empty_sprung_mass_kg=args.empty_sprung_mass_kg)
+                               empty_sprung_mass_kg=args.empty_sprung_mass_kg, speed_m_s=args.speed_m_s)
         ident = identify(args.log, road=args.road, telemetry=telemetry, config=_config(args.config), options=opts)
         paths = write_outputs(ident, args.out, figures=not args.no_figures)
     except (ConfigError, LogError) as exc:
@@ -68,6 +70,10 @@ def identify_main(argv: Sequence[str] | None = None) -> int:
         print(issue.line())
     for v in ident.verdicts:
         print(v.line())
+    if ident.roughness is not None:
+        r = ident.roughness
+        print(f"road roughness G_q(n0) {r.roughness_m3:.4g} m^3 (90 % {r.interval_m3[0]:.4g} .. {r.interval_m3[1]:.4g}), "
+              f"ISO 8608 class {r.road_class}")
     m = ident.sprung_mass
     print(f"sprung mass {m.value:.1f} kg ± {1.96 * m.std:.1f}; wrote {paths['params']}, {paths['json']}, {paths['report']} "
           f"({ident.timings_s['total']:.1f} s)")

@@ -24,6 +24,7 @@ import numpy as np
 from hp_sim.config import CORNER_KEYS, ConfigError, StrutGeometry, TwinConfig
 from hp_sim.csvtable import read_csv_table
 from hp_sim.road import ROAD_CSV_COLUMNS
+from hp_sim.roughness import RoughnessEstimate, RoughnessEstimator
 
 from .align import AlignedLog, AlignOptions, align
 from .fits import DampingFit, Estimate, StrutFit, fit_damping, fit_strut
@@ -51,6 +52,8 @@ class IdentifyOptions:
     settle_s: float = 2.0
     output_error: bool = True
     empty_sprung_mass_kg: float | None = None
+    #: the truck's speed over the log [m/s]: with it, the road's roughness is estimated too
+    speed_m_s: float | None = None
 
 
 @dataclass
@@ -69,6 +72,7 @@ class Identification:
     road_path: str | None
     options: IdentifyOptions
     notes: list[str] = field(default_factory=list)
+    roughness: RoughnessEstimate | None = None  # with options.speed_m_s
 
     @property
     def charge_pv(self) -> tuple[list[Estimate], str]:
@@ -195,8 +199,26 @@ def identify(log_path: str | Path, *, road: str | Path | None = None, telemetry:
     pv, pv_method = ident.charge_pv
     d, d_method = ident.orifice
     ident.verdicts = verdicts(pv, pv_method, d, d_method, config.design, options.thresholds)
+    if options.speed_m_s is not None:
+        t4 = time.perf_counter()
+        ident.roughness = _roughness(ident, options.speed_m_s)
+        timings["road_roughness"] = time.perf_counter() - t4
     timings["total"] = time.perf_counter() - t0
     return ident
+
+
+def _roughness(ident: Identification, speed_m_s: float) -> RoughnessEstimate:
+    """The road's G_q(n0) from the strokes, with the identified truck (invalid samples filled
+    linearly: a handful of dropped samples does not move a band power)."""
+    al = ident.aligned
+    strokes = np.empty((al.time_s.size, 4))
+    for i, c in enumerate(CORNER_KEYS):
+        ok = al.valid[f"stroke_{c}"]
+        strokes[:, i] = np.interp(al.time_s, al.time_s[ok], al.values[f"stroke_{c}"][ok])
+    try:
+        return RoughnessEstimator(ident.identified_config()).estimate(strokes, 1.0 / al.rate_hz, speed_m_s)
+    except ValueError as exc:
+        raise LogError(f"road roughness: {exc}") from None
 
 
 def summary_dict(ident: Identification) -> dict[str, Any]:
@@ -253,5 +275,8 @@ def summary_dict(ident: Identification) -> dict[str, Any]:
                  "issues": [i.__dict__ for i in al.issues]},
         "corners": corners, "vehicle": vehicle, "fit_quality": quality,
         "verdicts": [v.as_dict() for v in ident.verdicts],
+        "road_roughness": None if ident.roughness is None else {
+            **ident.roughness.to_dict(), "speed_m_s": ident.options.speed_m_s,
+            "method": "the identified twin's 2-25 Hz stroke response matched (hp_sim.roughness)"},
         "thresholds": ident.options.thresholds.__dict__, "notes": ident.notes, "timings_s": ident.timings_s,
     }
