@@ -2,9 +2,10 @@
 truck's telemetry stack reads a real one (no ROS; the ``virtual_truck`` node publishes it).
 
 :func:`truck_signals` turns full telemetry rows into what a truck measures: per corner the
-gas pressure (absolute) and the strut's compression from the **nominal** static ride height
-(a sagging strut shows), the body IMU at the CG in the REP-103 body frame (vertical specific
-force with gravity, +g at rest; roll rate; pitch rate). :class:`TruckStream` runs a truck
+gas pressure (absolute) and the strut's compression from its own static point or from the
+nominal truck's ride height (a sagging strut shows; :data:`STROKE_REFERENCES`), the body IMU
+at the CG in the REP-103 body frame (vertical specific force with gravity, +g at rest; roll
+rate; pitch rate). :class:`TruckStream` runs a truck
 (a TwinConfig, its road, :mod:`hp_sim.faults` developing while it drives) chunk by chunk
 and returns those signals with white sensor noise, at a rate that divides the integrator's.
 """
@@ -17,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import CORNER_KEYS, ConfigError, TwinConfig, as_corner_design
+from .config import CORNER_KEYS, ConfigError, CornerDesign, TwinConfig, as_corner_design
 from .faults import StrutFault, design_at, static_stroke_m
 from .integrator import BatchStepper
 from .model import pack_parameters
@@ -30,6 +31,11 @@ TRUCK_SIGNALS = (*(f"pressure_{c}" for c in CORNER_KEYS), *(f"stroke_{c}" for c 
 _P, _Y = group_start("gas_pressure"), group_start("deflection")
 _AZ, _ROLL, _PITCH = (ALL_CHANNELS.index(n) for n in ("accel_cg_m_s2", "roll_rad", "pitch_rad"))
 _WX, _WY = ALL_CHANNELS.index("roll_rate_rad_s"), ALL_CHANNELS.index("pitch_rate_rad_s")
+#: Where the stroke sensor reads zero: ``static``, the strut's own static point (a stack that
+#: zeroes its sensors at rest under load; what hp-identify's strut fit assumes), or
+#: ``nominal``, the nominal truck's static ride height (a fixed calibration: a leaking strut
+#: shows its sag).
+STROKE_REFERENCES = ("static", "nominal")
 #: How often the faults' design is refreshed while driving [s].
 FAULT_UPDATE_S = 0.1
 
@@ -65,12 +71,15 @@ class TruckStream:
     sensor samples due since the last call (every ``decimation``-th integrator sample)."""
 
     def __init__(self, config: TwinConfig, faults: Sequence[StrutFault] = (), noise: SensorNoise | None = None,
-                 rate_hz: float = 500.0, seed: int = 0, road: RoadProfile | None = None) -> None:
+                 rate_hz: float = 500.0, seed: int = 0, road: RoadProfile | None = None,
+                 stroke_reference: str = "static") -> None:
         step = config.run.step_s
         ratio = 1.0 / (rate_hz * step)
         if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ConfigError("rate_hz", rate_hz, f"a rate that divides the integrator's {1.0 / step:g} Hz (e.g. 500, 250)")
-        self.config, self.faults = config, tuple(faults)
+        if stroke_reference not in STROKE_REFERENCES:
+            raise ConfigError("stroke_reference", stroke_reference, "one of " + ", ".join(STROKE_REFERENCES))
+        self.config, self.faults, self.stroke_reference = config, tuple(faults), stroke_reference
         self.nominal = as_corner_design(config.design)
         self.decimation = int(round(ratio))
         self.road = road if road is not None else iso8608_road(config.road, config.vehicle, config.run)
@@ -91,7 +100,8 @@ class TruckStream:
         """Integrator samples the road holds (the stream ends there)."""
         return self.road.elevation_m.shape[0] - 1
 
-    def design_now(self) -> object:
+    def design_now(self) -> CornerDesign:
+        """The design in effect (the faults applied at the current drive time)."""
         return design_at(self.nominal, self.faults, self.sample * self.config.run.step_s)
 
     def advance_to(self, sample: int) -> tuple[np.ndarray, np.ndarray]:
@@ -118,4 +128,5 @@ class TruckStream:
         cfg = self.config
         design = design_at(self.nominal, self.faults, self.sample * cfg.run.step_s)
         self._stepper.params = pack_parameters([design], cfg.vehicle, cfg.strut)
-        self._sag = static_stroke_m(design, cfg.vehicle, cfg.strut) - self._base_stroke
+        if self.stroke_reference == "nominal":
+            self._sag = static_stroke_m(design, cfg.vehicle, cfg.strut) - self._base_stroke

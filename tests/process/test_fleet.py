@@ -35,7 +35,7 @@ def test_the_fleet_description_expands_into_namespaced_trucks_and_their_recorder
         assert dict(node.remappings)["/clock"] == f"/{truck}/clock"
     seeds = [next(p for p in by_fqn[f"/{t}/road"].parameters if isinstance(p, dict))["road_seed"] for t in TRUCKS]
     assert seeds == [1, 2, 3]  # "{index}" became the number
-    assert by_fqn["/truck_03/recorder"].args == ("-o", f"{tmp_path}/truck_03/bag", "--regex", "^/truck_03/")
+    assert by_fqn["/truck_03/recorder"].args == ("-o", f"{tmp_path}/truck_03/bag", "--all", "--regex", "^/truck_03/")
     assert {n.stop_order for n in spec.nodes if n.name == "recorder"} == {1}  # they hold what the trucks sent
     assert {n.stop_order for n in spec.nodes if n.name != "recorder"} == {0}
     optimizer = {k: v for p in by_fqn["/truck_02/optimizer"].parameters if isinstance(p, dict) for k, v in p.items()}

@@ -38,8 +38,9 @@ def test_live_chunks_equal_one_run_and_the_signals_are_the_twins_channels() -> N
 def test_a_leak_sags_its_corner_only_while_the_static_pressure_stays() -> None:
     cfg = _config(12.0)
     leak = StrutFault("rl", "leak", start_s=2.0, rate_per_s=0.05)  # 25 % lost at 7 s, 50 % at 12 s
-    healthy = TruckStream(cfg, noise=QUIET).advance_to(10**9)[1]
-    leaking = TruckStream(cfg, [leak], noise=QUIET).advance_to(10**9)[1]
+    healthy = TruckStream(cfg, noise=QUIET, stroke_reference="nominal").advance_to(10**9)[1]
+    leaking = TruckStream(cfg, [leak], noise=QUIET, stroke_reference="nominal").advance_to(10**9)[1]
+    zeroed = TruckStream(cfg, [leak], noise=QUIET).advance_to(10**9)[1]  # zero at the strut's own static point
     late = slice(-1000, None)  # the last 2 s, 45-50 % of the charge lost
     sag = leaking[late, 4:8].mean(axis=0) - healthy[late, 4:8].mean(axis=0)
     expected = (static_stroke_m(design_at(cfg.design, [leak], 11.0), cfg.vehicle, cfg.strut)
@@ -49,6 +50,7 @@ def test_a_leak_sags_its_corner_only_while_the_static_pressure_stays() -> None:
     assert np.abs(sag[[0, 1, 3]]).max() < 0.1 * sag[2]  # the other corners move little (body tilts)
     p_late = leaking[late, 0:4].mean(axis=0)
     np.testing.assert_allclose(p_late, static_gas_pressure_pa(cfg.vehicle, cfg.strut), rtol=0.03)
+    assert abs(zeroed[late, 6].mean() - healthy[late, 6].mean()) < 0.1 * sag[2]
     # the stiffer gas spring: larger pressure swings on the leaking corner
     assert leaking[late, 2].std() > 1.2 * healthy[late, 2].std()
 
@@ -61,3 +63,5 @@ def test_sensor_noise_has_its_sigma_and_the_rate_must_divide_the_step() -> None:
     np.testing.assert_allclose((noisy - clean).std(axis=0), noise.sigmas(), rtol=0.1)
     with pytest.raises(ConfigError, match="rate_hz = 300"):
         TruckStream(cfg, rate_hz=300.0)
+    with pytest.raises(ConfigError, match="stroke_reference = 'axle'"):
+        TruckStream(cfg, stroke_reference="axle")

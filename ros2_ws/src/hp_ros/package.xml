@@ -12,6 +12,7 @@
   <exec_depend>hp_sim</exec_depend>
   <exec_depend>hp_optimizer</exec_depend>
   <exec_depend>hp_bag</exec_depend>
+  <exec_depend>hp_ident</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -24,6 +24,7 @@ setup(
             "road = hp_ros.nodes.road_node:main",
             "simulator = hp_ros.nodes.simulator_node:main",
             "optimizer = hp_ros.nodes.optimizer_node:main",
+            "virtual_truck = hp_ros.nodes.virtual_truck_node:main",
             # offline scoring of a recorded run (no ROS needed)
             "hp-score = hp_ros.telemetry.score:main",
         ],

@@ -5,7 +5,7 @@ node entries before it is checked like any other::
 
     fleet:
       trucks: 3               # /truck_01 ... /truck_03              (hp-launch --trucks N)
-      recording: per_truck    # per_truck: one recorder and bag per truck, BAG_DIR/truck_NN/bag
+      recording: per_truck    # per_truck: one recorder and bag per truck, BAG_DIR/truck_NN/bag (every topic of the truck)
                               # fleet: one recorder, one bag BAG_DIR/fleet_bag; none  (--recording)
       bag_dir: runs/fleet     # default runs/fleet-<date>-<time>                     (--bag-dir)
       truck:                  # the nodes of one truck; in every string {truck} is truck_NN and
@@ -88,7 +88,7 @@ def _in_namespace(entry: Any, where: str, truck: str) -> dict[str, Any]:
 
 def _recorder(name: str, namespace: str, output: str, regex: str) -> dict[str, Any]:
     node: dict[str, Any] = {"name": name, "package": "hp_bag", "executable": "hp-record",
-                            "args": ["-o", output, "--regex", regex], "stop_order": 1}
+                            "args": ["-o", output, "--all", "--regex", regex], "stop_order": 1}
     if namespace:
         node["namespace"] = namespace
         node["remappings"] = _own_topics(namespace)
@@ -128,12 +128,12 @@ def expand_fleet(data: dict[str, Any], options: FleetOptions | None = None) -> d
     nodes: list[Any] = list(copy.deepcopy(data.get("nodes") or []))
     for index in range(1, trucks + 1):
         truck = truck_name(index)
+        if recording == "per_truck":  # (first: it is listening when the truck starts)
+            nodes.append(_recorder("recorder", f"/{truck}", f"{bag_dir}/{truck}/bag", f"^/{truck}/"))
         for k, entry in enumerate(template):
             nodes.append(_in_namespace(_substitute(copy.deepcopy(entry), truck, index), f"fleet.truck[{k}]", truck))
-        if recording == "per_truck":
-            nodes.append(_recorder("recorder", f"/{truck}", f"{bag_dir}/{truck}/bag", f"^/{truck}/"))
     if recording == "fleet":
-        nodes.append(_recorder("fleet_recorder", "", f"{bag_dir}/fleet_bag", r"^/truck_\d{2}/"))
+        nodes.insert(0, _recorder("fleet_recorder", "", f"{bag_dir}/fleet_bag", r"^/truck_\d{2}/"))
     if options.optimize is not None:
         match = _TRUCK_NAME.match(options.optimize.strip("/"))
         if match is None or not 1 <= int(match.group(1)) <= trucks:
