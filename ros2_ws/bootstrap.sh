@@ -6,7 +6,7 @@
 #   2. venv    create ros2_ws/.venv and pip-install ros2_ws/requirements.txt (pinned)
 #   3. fixup   rewrite the wheels' build-machine paths in <venv>/share/*/cmake/*.cmake
 #   4. build   colcon build --symlink-install of ros2_ws/src (hp_msgs, hp_sim, hp_optimizer,
-#              hp_bag, hp_ros, hp_bringup); the hp-* command-line tools linked into ros2_ws/bin
+#              hp_bag, hp_ros, hp_live, hp_bringup); the hp-* command-line tools linked into ros2_ws/bin
 #   5. npm     npm ci in tests/js: Foxglove's libraries, pinned by tests/js/package-lock.json,
 #              for the tests that open bags the way Foxglove does (needs Node.js >= 20, npm)
 #   6. env     write ros2_ws/env.sh (source it to get the venv + ROS 2 environment)
@@ -178,7 +178,7 @@ fi
 
 # ---------------------------------------------------------------- 4. colcon build
 # The ament_python packages (paths from the repository root), in dependency order.
-PYTHON_PACKAGES=(hp_sim hp_optimizer ros2_ws/src/hp_bag ros2_ws/src/hp_ros ros2_ws/src/hp_bringup)
+PYTHON_PACKAGES=(hp_sim hp_optimizer ros2_ws/src/hp_bag ros2_ws/src/hp_ros ros2_ws/src/hp_live ros2_ws/src/hp_bringup)
 build_inputs=()
 mapfile -t build_inputs < <(
     cd "$REPO" && {

@@ -110,3 +110,47 @@ def differences(expected: Any, decoded: Any, where: str = "msg") -> list[str]:
     else:
         same = type(decoded) is type(expected) and decoded == expected
     return [] if same else [f"{where}: {decoded!r}, expected {expected!r}"]
+
+
+CLIENT = JS_DIR / "ws_client.mjs"
+
+
+def _node_and_libraries() -> str:
+    node = shutil.which("node")
+    if node is None:
+        pytest.fail("node is not on PATH: install Node.js >= 20 with npm (Debian: apt-get install nodejs npm), "
+                    "then run ros2_ws/bootstrap.sh (it installs tests/js)")
+    for lib in ("@foxglove/ws-protocol", "ws"):
+        if not (JS_DIR / "node_modules" / lib).is_dir():
+            pytest.fail(f"{lib} is not installed in {JS_DIR / 'node_modules'}: run ros2_ws/bootstrap.sh")
+    return node
+
+
+def bridge_client_command(url: str, *options: str) -> list[str]:
+    """The command line of tests/js/ws_client.mjs (an independent Foxglove WebSocket client)
+    on ``url`` with ``options`` (listed at the top of ws_client.mjs)."""
+    return [_node_and_libraries(), str(CLIENT), url, *options]
+
+
+def watch_bridge(url: str, *options: str, timeout_s: float = 120.0) -> dict[str, Any]:
+    """Run tests/js/ws_client.mjs against a Foxglove WebSocket server and return its JSON
+    report: the channels advertised, per subscribed topic the messages received and decoded
+    with Foxglove's libraries (``--dump TOPIC``: the decoded messages), the time broadcasts.
+    Fails the test when the client cannot connect or gives no report."""
+    cmd = bridge_client_command(url, *options)
+    try:
+        proc = subprocess.run(cmd, cwd=JS_DIR, capture_output=True, text=True, timeout=timeout_s)
+    except subprocess.TimeoutExpired as exc:
+        pytest.fail(f"ws_client.mjs {url} did not finish within {timeout_s} s; stderr:\n{exc.stderr!r}")
+    return parse_client_report(proc.returncode, proc.stdout, proc.stderr)
+
+
+def parse_client_report(code: int | None, stdout: str, stderr: str) -> dict[str, Any]:
+    """The JSON report of a finished ws_client.mjs run (fails the test without one)."""
+    if code != 0:
+        pytest.fail(f"ws_client.mjs exited {code}; stderr:\n{stderr}")
+    try:
+        report: dict[str, Any] = json.loads(stdout)
+    except ValueError:
+        pytest.fail(f"ws_client.mjs gave no JSON report; stderr:\n{stderr}\nstdout (start):\n{stdout[:2000]}")
+    return report

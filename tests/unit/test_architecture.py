@@ -2,7 +2,8 @@
 
 Layers (lowest first): the physics core ``hp_sim``; the optimiser core ``hp_optimizer`` (on
 hp_sim); the generic logging tools ``hp_bag`` (on nothing of ours); the ROS adapters
-``hp_ros`` (on all three and hp_msgs); the bring-up ``hp_bringup`` (on everything).
+``hp_ros`` (on all three and hp_msgs); the live view ``hp_live`` (bridge, page, terminal
+tools: on hp_bag, hp_msgs and hp_ros's node runtime); the bring-up ``hp_bringup`` (on everything).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ PACKAGES = {
     "hp_optimizer": REPO / "hp_optimizer",
     "hp_bag": REPO / "ros2_ws/src/hp_bag",
     "hp_ros": REPO / "ros2_ws/src/hp_ros",
+    "hp_live": REPO / "ros2_ws/src/hp_live",
     "hp_bringup": REPO / "ros2_ws/src/hp_bringup",
 }
 #: Which of our packages each package may import.
@@ -29,7 +31,8 @@ ALLOWED = {
     "hp_optimizer": {"hp_sim"},
     "hp_bag": set(),
     "hp_ros": {"hp_sim", "hp_optimizer", "hp_bag", "hp_msgs"},
-    "hp_bringup": {"hp_sim", "hp_optimizer", "hp_bag", "hp_ros", "hp_msgs"},
+    "hp_live": {"hp_bag", "hp_msgs", "hp_ros"},
+    "hp_bringup": {"hp_sim", "hp_optimizer", "hp_bag", "hp_ros", "hp_live", "hp_msgs"},
 }
 OURS = set(PACKAGES) | {"hp_msgs"}
 #: What the pure layers must never import (at module level or inside a function).
@@ -88,7 +91,7 @@ def test_the_pure_layers_import_no_ros_even_lazily(prefix: str) -> None:
     bad = [f"{module} imports {name}" for module, path in _modules(package) if module.startswith(prefix)
            for name in _imports(path, module) if name.split(".")[0] in ROS
            and not (package == "hp_bag" and module in ("hp_bag.recorder", "hp_bag.player", "hp_bag.process",
-                                                        "hp_bag.messages"))
+                                                        "hp_bag.messages", "hp_bag.discovery"))
            and not (module == "hp_ros.telemetry.ride_codec" and name == "hp_msgs.msg")]
     assert not bad, "\n".join(bad)
 

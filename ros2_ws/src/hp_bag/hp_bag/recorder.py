@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from .accounting import CUSTOM_DATA_KEY, Accounting
+from .discovery import TopicDiscovery, rclpy_qos
 from .messages import message_class
 from .process import ros_process, split_ros_args
 from .qos import QosProfile, adapt_to_offers
@@ -102,30 +103,6 @@ class TopicSelection:
         return topic in DEFAULT_TOPICS or type_name.startswith(DEFAULT_TYPE_PREFIXES)
 
 
-def _qos_from_rclpy(q: Any) -> QosProfile:
-    def t(d: Any) -> dict[str, int]:
-        ns = int(d.nanoseconds)
-        return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
-
-    return QosProfile.from_dict({
-        "history": int(q.history), "depth": int(q.depth), "reliability": int(q.reliability),
-        "durability": int(q.durability), "deadline": t(q.deadline), "lifespan": t(q.lifespan),
-        "liveliness": int(q.liveliness), "liveliness_lease_duration": t(q.liveliness_lease_duration),
-        "avoid_ros_namespace_conventions": bool(q.avoid_ros_namespace_conventions),
-    })
-
-
-def _rclpy_qos(p: QosProfile) -> Any:
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    return QoSProfile(
-        history=HistoryPolicy[p.history.upper()],
-        depth=max(1, p.depth),
-        reliability=ReliabilityPolicy[p.reliability.upper()],
-        durability=DurabilityPolicy[p.durability.upper()],
-    )
-
-
 DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 
 
@@ -163,7 +140,7 @@ class Recorder:
         if not 1 <= self.queue_depth <= 1_000_000:
             raise ValueError(f"queue_depth = {self.queue_depth}: expected 1 .. 1000000")
         self._recorded: dict[str, _Recorded] = {}
-        self._skipped: set[str] = set()
+        self._discovery = TopicDiscovery(self.node, self.selection.wants, self._warn_skip)
         self._last_log_ns = [0]  # latest log time written (shared by all topics)
         self._clock = self.node.get_clock()
         self._log = self.log or (lambda text: self.node.get_logger().info(text))
@@ -174,7 +151,6 @@ class Recorder:
         self.accounting = Accounting()
         self._diagnostics_class = DiagnosticArray
         self._own_prefix = f"{self.node.get_fully_qualified_name()}: "
-        self._own_name = (self.node.get_name(), self.node.get_namespace())
         # transient local (depth 1): a late subscriber gets the last report; and the offer does
         # not downgrade the QoS this recorder adapts to on /diagnostics
         self._status_pub = self.node.create_publisher(
@@ -200,24 +176,10 @@ class Recorder:
 
     def discover(self) -> None:
         """Subscribe to every matching topic that has a publisher and is not recorded yet."""
-        for topic, types in self.node.get_topic_names_and_types():
-            if topic in self._recorded or topic in self._skipped:
-                continue
-            if len(types) != 1:
-                if any(self.selection.wants(topic, t) for t in types):
-                    self._skip(topic, f"it has several types ({', '.join(types)})")
-                continue
-            type_name = types[0]
-            if not self.selection.wants(topic, type_name):
-                continue
-            offers = [_qos_from_rclpy(i.qos_profile) for i in self.node.get_publishers_info_by_topic(topic)
-                      if (i.node_name, i.node_namespace) != self._own_name]  # not this recorder's own status
-            if not offers:
-                continue  # wait for a publisher: its QoS decides ours
-            self._subscribe(topic, type_name, offers)
+        for found in self._discovery.poll():
+            self._subscribe(found.topic, found.type_name, list(found.offers))
 
-    def _skip(self, topic: str, why: str) -> None:
-        self._skipped.add(topic)
+    def _warn_skip(self, topic: str, why: str) -> None:
         self.node.get_logger().warning(f"not recording {topic}: {why}")
 
     def _subscribe(self, topic: str, type_name: str, offers: list[QosProfile]) -> None:
@@ -225,13 +187,13 @@ class Recorder:
             msg_class = message_class(type_name)
             schema = ros2msg_schema(type_name)
         except (ImportError, AttributeError, ValueError, SchemaError) as exc:
-            self._skip(topic, f"type {type_name} is not available here ({exc})")
+            self._discovery.skip(topic, f"type {type_name} is not available here ({exc})")
             return
         tid = self.writer.add_topic(topic, type_name, offers, schema_text=schema)
         rec = _Recorded(topic, type_name, tid)
         qos = adapt_to_offers(offers, self.queue_depth)
         rec.subscription = self.node.create_subscription(
-            msg_class, topic, self._callback(rec), _rclpy_qos(qos), raw=True
+            msg_class, topic, self._callback(rec), rclpy_qos(qos), raw=True
         )
         self._recorded[topic] = rec
         self._log(f"recording {topic} [{type_name}] ({qos.reliability}, {qos.durability}, {qos.history})")

@@ -1,0 +1,209 @@
+"""The Foxglove WebSocket bridge (hp_live foxglove_bridge) against the live twin, watched by an
+independent client of the protocol (@foxglove/ws-protocol under Node, tests/js/ws_client.mjs)
+that decodes every message with Foxglove's own @foxglove/rosmsg2-serialization.
+
+One bridge, simulator and road node (namespace /twin, a 2 s road looping at real time) serve
+the module; the bridge starts first, so every twin topic is found at run time.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+import os
+import socket
+import subprocess
+import time
+from typing import Any
+
+import pytest
+from foxglove_support import JS_DIR, bridge_client_command, parse_client_report, watch_bridge
+from nodes_support import WAIT_S, Processes, all_alive
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(400)]
+
+DURATION_S, WARMUP_S = 2.0, 0.5
+#: The twin's topics the bridge must advertise (the episode ones carry data only during an episode).
+TWIN_TOPICS = ("/twin/ride_state", "/twin/imu", "/twin/road", "/clock", "/twin/run_metrics", "/diagnostics",
+               "/twin/heartbeat", "/twin/episode/ride_state", "/twin/episode/road")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def start_bridge(procs: Processes, *ros_args: str) -> tuple[Any, str]:
+    """A bridge process on a free port, once its server listens; returns it and its URL."""
+    port = free_port()
+    bridge = procs.start("hp_live", "foxglove_bridge", "-p", f"port:={port}", *ros_args)
+    deadline = time.monotonic() + WAIT_S
+    while "Foxglove WebSocket server on" not in bridge.output:
+        bridge.check_alive()
+        assert time.monotonic() < deadline, f"the bridge did not start:\n{bridge.output}"
+        time.sleep(0.1)
+    return bridge, f"ws://127.0.0.1:{port}"
+
+
+@pytest.fixture(scope="module")
+def twin(ros_domain_id: int) -> Any:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env.pop("ROS_STATIC_PEERS", None)
+    procs = Processes(env)
+    bridge, url = start_bridge(procs, "-p", "discovery_period_s:=0.2")
+    sim = procs.start("hp_ros", "simulator", "-r", "__ns:=/twin", "-p", f"duration_s:={DURATION_S}",
+                      "-p", f"warmup_s:={WARMUP_S}", "-p", "diagnostics_period_s:=0.25")
+    road = procs.start("hp_ros", "road", "-r", "__ns:=/twin", "-p", f"duration_s:={DURATION_S}", "-p", "loop:=true",
+                       "-p", "wait_for_subscribers:=1")
+    try:
+        yield {"url": url, "procs": procs, "nodes": (bridge, sim, road), "bridge": bridge}
+    finally:
+        procs.close()
+
+
+def plain(value: Any) -> Any:
+    """An rclpy message as the JSON the JS client prints (nested dicts, lists, numbers)."""
+    if hasattr(value, "get_fields_and_field_types"):
+        return {name: plain(getattr(value, name)) for name in value.get_fields_and_field_types()}
+    if isinstance(value, (list, tuple, array.array)) or type(value).__name__ == "ndarray":
+        return [plain(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    return value
+
+
+class Client:
+    """ws_client.mjs running in the background; its report goes to a file (a pipe would fill)."""
+
+    def __init__(self, url: str, out_dir: Any, *options: str) -> None:
+        self.out = open(out_dir / f"client-{time.monotonic_ns()}.json", "w+")  # noqa: SIM115 (closed in report())
+        self.err = open(f"{self.out.name}.stderr", "w+")  # noqa: SIM115
+        self.process = subprocess.Popen(bridge_client_command(url, *options), cwd=JS_DIR, stdout=self.out,
+                                        stderr=self.err, text=True)
+
+    def done(self) -> bool:
+        return self.process.poll() is not None
+
+    def report(self, timeout_s: float = 120.0) -> dict[str, Any]:
+        try:
+            self.process.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+        self.out.seek(0)
+        self.err.seek(0)
+        try:
+            return parse_client_report(self.process.returncode, self.out.read(), self.err.read())
+        finally:
+            self.out.close()
+            self.err.close()
+
+
+def run_episode(ros: Any, node: Any, nodes: Any) -> None:
+    """One short episode (its telemetry goes out on episode/ride_state and episode/road)."""
+    from rclpy.action import ActionClient
+
+    from hp_msgs.action import RunEpisode
+
+    client: Any = ActionClient(node, RunEpisode, "/twin/run_episode")
+    alive = all_alive(*nodes)
+    ros.spin_until(lambda: alive() and client.server_is_ready(), WAIT_S, "the run_episode action")
+    goal = RunEpisode.Goal()
+    s = goal.settings
+    s.duration_s, s.warmup_s, s.step_s, s.speed_m_s, s.road_class, s.road_seed = 1.0, 0.2, 1.0e-3, 20.0, "C", 0
+    s.publish_telemetry = True
+    handle = ros.wait_future(client.send_goal_async(goal), WAIT_S, "the episode goal accepted")
+    assert handle.accepted
+    ros.wait_future(handle.get_result_async(), WAIT_S, "the episode result")
+
+
+def test_every_twin_topic_reaches_a_foxglove_client_with_the_values_rclpy_sees(ros: Any, twin: Any, tmp_path: Any) -> None:
+    from hp_msgs.msg import RideState
+    from hp_ros.qos import stream_qos
+
+    node = ros.node("bridge_test")
+    states: list[Any] = []
+    node.create_subscription(RideState, "/twin/ride_state", states.append, stream_qos())
+    client = Client(twin["url"], tmp_path, "--require", *TWIN_TOPICS, "--min-messages", "1", "--timeout-s", "90",
+                          "--dump", "/twin/ride_state", "/twin/run_metrics", "--max-dump", "3000")
+    alive = all_alive(*twin["nodes"])
+    try:
+        ros.spin_until(lambda: alive() and len(states) > 500, WAIT_S, "ride states at the rclpy subscriber")
+        run_episode(ros, node, twin["nodes"])
+        ros.spin_until(client.done, 100.0, "the Foxglove client to see every topic")
+    finally:
+        report = client.report(timeout_s=5.0)
+    assert not report["timed_out"], {t: v["count"] for t, v in report["topics"].items()}
+    channels = {c["topic"]: c for c in report["channels"]}
+    assert set(TWIN_TOPICS) <= set(channels)
+    assert not {"/rosout", "/parameter_events"} & set(channels)  # left out by default
+    for topic, ch in channels.items():
+        assert (ch["encoding"], ch["schemaEncoding"]) == ("cdr", "ros2msg"), topic
+        t = report["topics"][topic]
+        assert t["count"] >= 1 and t["decoded_ok"] == t["count"] and t["first_error"] is None, (topic, t)
+    assert channels["/twin/ride_state"]["schemaName"] == "hp_msgs/msg/RideState"
+    assert channels["/twin/imu"]["schemaName"] == "sensor_msgs/msg/Imu"
+    # the same ride states, field for field, as the rclpy subscriber saw (matched by stamp)
+    seen = {(m.header.stamp.sec, m.header.stamp.nanosec): plain(m) for m in states}
+    dumped = [d["message"] for d in report["topics"]["/twin/ride_state"]["dump"]]
+    matched = [m for m in dumped if (m["header"]["stamp"]["sec"], m["header"]["stamp"]["nanosec"]) in seen]
+    assert len(matched) >= 200, (len(dumped), len(matched))
+    for m in matched:
+        assert m == seen[(m["header"]["stamp"]["sec"], m["header"]["stamp"]["nanosec"])]
+    # a ride state is not all zeros: the road moves the body
+    assert any(abs(v) > 1e-4 for m in matched for v in m["deflection_m"])
+
+
+def test_allow_and_deny_lists_and_sim_time(ros: Any, twin: Any) -> None:
+    bridge, url = start_bridge(twin["procs"], "-p", "allow_topics:=^/twin/|^/clock$", "-p", "deny_topics:=imu$|^/twin/episode/",
+                               "-p", "use_sim_time:=true")
+    report = watch_bridge(url, "--require", "/twin/ride_state", "/clock", "--topics", "^/clock$",
+                          "--min-messages", "200", "--timeout-s", "60")
+    bridge.stop()
+    topics = {c["topic"] for c in report["channels"]}
+    assert {"/twin/ride_state", "/twin/road", "/twin/run_metrics", "/twin/heartbeat", "/clock"} <= topics
+    assert not any(t.endswith("imu") or t.startswith("/twin/episode/") or not (t.startswith("/twin/") or t == "/clock")
+                   for t in topics), topics
+    assert "time" in report["server"]["capabilities"]
+    assert report["time"]["count"] >= 10  # /clock broadcast as the server time (every 10 ms of sim time at most)
+    assert report["time"]["count"] <= report["topics"]["/clock"]["count"] / 5
+
+
+def test_a_topic_that_appears_later_is_advertised_and_one_that_goes_is_unadvertised(ros: Any, twin: Any, tmp_path: Any) -> None:
+    from std_msgs.msg import String
+
+    client = Client(twin["url"], tmp_path, "--require", "/late/news", "--require-gone", "/late/news", "--timeout-s", "60",
+                          "--topics", "^/late/", "--dump", "/late/news")
+    node = ros.node("late_publisher")
+    try:
+        time.sleep(1.0)  # the client is connected and has seen the first advertisements
+        pub = node.create_publisher(String, "/late/news", 10)
+        sent = 0
+
+        def got_it() -> bool:
+            nonlocal sent
+            pub.publish(String(data=f"news {sent}"))
+            sent += 1
+            return "advertising /late/news" in twin["bridge"].output and sent > 40
+
+        ros.spin_until(got_it, WAIT_S, "the late topic to be forwarded")
+        node.destroy_publisher(pub)
+        ros.spin_until(client.done, WAIT_S, "the late topic to be unadvertised")
+    finally:
+        report = client.report(timeout_s=5.0)
+    assert not report["timed_out"], report
+    assert "/late/news" in report["unadvertised"]
+    dump = report["topics"]["/late/news"]["dump"]
+    assert dump and all(d["message"]["data"].startswith("news ") for d in dump)
+
+
+def test_bad_parameters_are_refused_at_start(twin: Any) -> None:
+    bad = twin["procs"].start("hp_live", "foxglove_bridge", "-p", "deny_topics:=(imu", "-p", "port:=0")
+    assert bad.process.wait(timeout=WAIT_S) == 2, bad.output
+    assert "deny_topics = '(imu': not a regular expression" in bad.output
+    busy = twin["url"].rsplit(":", 1)[1]
+    clash = twin["procs"].start("hp_live", "foxglove_bridge", "-p", f"port:={busy}", "-r", "__node:=second_bridge")
+    clash.process.wait(timeout=WAIT_S)
+    assert clash.process.returncode == 2, clash.output
+    assert f"port = {busy}" in clash.output and "cannot listen" in clash.output
