@@ -9,6 +9,7 @@
 #              hp_bag, hp_ros, hp_live, hp_bringup); the hp-* command-line tools linked into ros2_ws/bin
 #   5. npm     npm ci in tests/js: Foxglove's libraries, pinned by tests/js/package-lock.json,
 #              for the tests that open bags the way Foxglove does (needs Node.js >= 20, npm)
+#   5b. apt    Debian's chromium (headless) for the page's browser test, when missing and run as root
 #   6. env     write ros2_ws/env.sh (source it to get the venv + ROS 2 environment)
 #
 # Idempotent: steps 2, 4 and 5 are skipped when the stamp of their inputs is unchanged, so a
@@ -263,6 +264,23 @@ else
     say "[npm] done in $((SECONDS - t0)) s"
 fi
 # <<< npm step
+
+# ---------------------------------------------------------------- 5b. chromium (apt)
+# Headless Chromium for the strut-health page's browser test (tests/process/test_live_page.py):
+# Debian's package, installed when missing and this runs as root with apt-get; otherwise that
+# test skips and says why. Not fatal: nothing else needs it.
+if ! command -v chromium >/dev/null 2>&1; then
+    if [[ "$(id -u)" == 0 ]] && command -v apt-get >/dev/null 2>&1; then
+        did_work=1
+        say "[apt] installing chromium (log: $LOG_DIR/apt-chromium.log)"
+        if (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium) \
+            >"$LOG_DIR/apt-chromium.log" 2>&1; then
+            say "[apt] chromium installed"
+        else
+            say "[apt] could not install chromium (see $LOG_DIR/apt-chromium.log): the browser test will skip"
+        fi
+    fi
+fi
 
 # ---------------------------------------------------------------- 6. env.sh
 env_tmp="$(mktemp "$WS/.env.sh.XXXXXX")"

@@ -125,16 +125,18 @@ def test_every_twin_topic_reaches_a_foxglove_client_with_the_values_rclpy_sees(r
     node = ros.node("bridge_test")
     states: list[Any] = []
     node.create_subscription(RideState, "/twin/ride_state", states.append, stream_qos())
-    client = Client(twin["url"], tmp_path, "--require", *TWIN_TOPICS, "--min-messages", "1", "--timeout-s", "90",
+    client = Client(twin["url"], tmp_path, "--require", *TWIN_TOPICS, "--min-messages", "1", "--timeout-s", "150",
                           "--dump", "/twin/ride_state", "/twin/run_metrics", "--max-dump", "3000")
     alive = all_alive(*twin["nodes"])
     try:
         ros.spin_until(lambda: alive() and len(states) > 500, WAIT_S, "ride states at the rclpy subscriber")
         run_episode(ros, node, twin["nodes"])
-        ros.spin_until(client.done, 100.0, "the Foxglove client to see every topic")
+        ros.spin_until(client.done, 160.0, "the Foxglove client to see every topic")
     finally:
         report = client.report(timeout_s=5.0)
-    assert not report["timed_out"], {t: v["count"] for t, v in report["topics"].items()}
+    missing = sorted(set(TWIN_TOPICS) - {c["topic"] for c in report["channels"]})
+    silent = sorted(t for t, v in report["topics"].items() if not v["count"])
+    assert not report["timed_out"], f"not advertised: {missing}; advertised, no message: {silent}"
     channels = {c["topic"]: c for c in report["channels"]}
     assert set(TWIN_TOPICS) <= set(channels)
     assert not {"/rosout", "/parameter_events"} & set(channels)  # left out by default

@@ -11,7 +11,7 @@ each is run, when running it in full would not fit a test:
   seeds; 6 x 3 generations unless the README gives a budget);
 * ``hp-twin test`` with ``--collect-only -q`` (the suite does not run itself);
 * benchmarks and soak scripts with ``--help`` (they print figures over minutes);
-* nodes, the launcher and the recorder for a few seconds, then SIGINT: they must stop cleanly
+* nodes, the launcher, ``hp-twin live`` and the recorder for a few seconds, then SIGINT: they must stop cleanly
   (with ``--help``, to their end).
 
 A command fails the test on a non-zero exit code, "not found", "No such file" or a traceback.
@@ -70,7 +70,8 @@ def _how(command: str) -> tuple[str, list[str]]:
         return "run", argv if "--help" in argv else argv + ["--help"]
     if "--help" in argv:
         return "run", argv
-    if any(a in ("hp-launch", "hp-record") for a in argv) or (argv[1:3] == ["run", "hp_ros"]):
+    if any(a in ("hp-launch", "hp-record") for a in argv) or argv[1:3] in (["run", "hp_ros"], ["run", "hp_live"]) \
+            or argv[1:2] == ["live"]:
         return "for_a_while", argv
     return "run", argv
 

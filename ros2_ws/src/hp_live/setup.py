@@ -28,6 +28,8 @@ setup(
             "foxglove_bridge = hp_live.bridge_node:main",
             # ros2cli stand-ins (`hp-twin topic / service / param / node ...`)
             "hp-ros2 = hp_live.ros2cli:main",
+            # the strut-health page (HTTP + its data over a Foxglove WebSocket, JSON)
+            "strut_health_page = hp_live.page_node:main",
         ],
     },
 )

@@ -1,0 +1,34 @@
+description: >-
+  The live twin to watch: the class C road (seed 0) looping at real time, the simulator
+  (ride_state, imu and /clock at 1 kHz), the recorder (every twin topic into a bag), the
+  Foxglove WebSocket bridge and the strut-health page. Started by `hp-twin live`, which sets
+  the HP_LIVE_* variables (ports, bind address, bag directory) and prints the URLs to open.
+nodes:
+  - name: recorder
+    package: hp_bag
+    executable: hp-record
+    args: ["-o", "${HP_LIVE_BAG}"]
+  - name: road
+    namespace: /twin
+    package: hp_ros
+    executable: road
+    parameters:
+      - {source: iso8608, road_class: C, road_seed: 0, speed_m_s: 20.0, duration_s: 20.0, rate_factor: 1.0,
+         loop: true, wait_for_subscribers: 2}
+  - name: simulator
+    namespace: /twin
+    package: hp_ros
+    executable: simulator
+    parameters:
+      - {duration_s: 20.0, warmup_s: 2.0, publish_decimation: 1}
+  - name: foxglove_bridge
+    package: hp_live
+    executable: foxglove_bridge
+    nice: 5
+    ros_args: ["-p", "port:=${HP_LIVE_PORT}", "-p", "address:=${HP_LIVE_ADDRESS}"]
+  - name: strut_health_page
+    namespace: /twin
+    package: hp_live
+    executable: strut_health_page
+    nice: 5
+    ros_args: ["-p", "http_port:=${HP_LIVE_PAGE_PORT}", "-p", "ws_port:=${HP_LIVE_PAGE_DATA_PORT}", "-p", "address:=${HP_LIVE_ADDRESS}"]

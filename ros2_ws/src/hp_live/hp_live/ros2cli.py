@@ -1,0 +1,376 @@
+"""``hp-ros2``: stand-ins for the ros2cli commands a ROS user types first (ros2cli has no wheel).
+
+Same syntax and output as ``ros2`` for what they cover (``hp-twin topic ...`` runs
+``hp-ros2 topic ...``)::
+
+    topic list [-t]                          topic names (with -t: [type])
+    topic echo TOPIC [TYPE] [--once | --times N] [--field F] [--no-arr] [--truncate-length N]
+                                             each message as YAML, then ---
+    topic hz TOPIC [--window N]              average rate / min / max / std dev / window, every second
+    topic info TOPIC [-v]                    Type, Publisher count, Subscription count (-v: the endpoints)
+    service list [-t]                        service names (with -t: [type])
+    service call SERVICE TYPE [VALUES]       VALUES: the request as YAML ("{params: {fl: {...}}}")
+    param list NODE                          the node's parameter names
+    param get NODE NAME                      "<Kind> value is: <value>"
+    param set NODE NAME VALUE                "Set parameter successful" or "Setting parameter failed: <reason>"
+    node list                                fully qualified node names
+
+Exit codes: 0, 1 when the service or node does not answer / a parameter is refused, 2 for bad
+arguments. The graph is discovered for ``--spin-time`` seconds (default 2) before listing; a
+node's parameter services are waited for up to 15 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import yaml
+
+from hp_bag.discovery import qos_from_rclpy, rclpy_qos
+from hp_bag.messages import message_class
+from hp_bag.qos import QosProfile, adapt_to_offers
+
+from .yamlmsg import TRUNCATE_LENGTH, load_yaml, message_to_dict, message_to_yaml, set_message_fields
+
+__all__ = ["main"]
+
+#: Parameter types of rcl_interfaces/ParameterType, as ``ros2 param get`` names them.
+KINDS = {1: "Boolean", 2: "Integer", 3: "Double", 4: "String", 5: "Byte array", 6: "Boolean array", 7: "Integer array",
+         8: "Double array", 9: "String array"}
+VALUE_FIELDS = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value", 5: "byte_array_value",
+                6: "bool_array_value", 7: "integer_array_value", 8: "double_array_value", 9: "string_array_value"}
+
+
+class CliError(Exception):
+    """A one-line error; ``code`` is the exit code."""
+
+    def __init__(self, text: str, code: int = 1) -> None:
+        super().__init__(text)
+        self.code = code
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="hp-ros2", description="ros2cli stand-ins: topic, service, param, node.")
+    ap.add_argument("--spin-time", type=float, default=2.0, help="seconds to discover the graph before listing")
+    sub = ap.add_subparsers(dest="command", required=True)
+    topic = sub.add_parser("topic").add_subparsers(dest="verb", required=True)
+    t = topic.add_parser("list")
+    t.add_argument("-t", "--show-types", action="store_true")
+    t = topic.add_parser("echo")
+    t.add_argument("topic_name")
+    t.add_argument("message_type", nargs="?")
+    t.add_argument("--once", action="store_true", help="print the first message and exit")
+    t.add_argument("--times", type=int, default=0, help="print this many messages and exit (0: until Ctrl-C)")
+    t.add_argument("--field", help="print only this field (a.b.c)")
+    t.add_argument("--no-arr", action="store_true", help="do not print array fields")
+    t.add_argument("--truncate-length", type=int, default=TRUNCATE_LENGTH)
+    t.add_argument("--timeout-s", type=float, default=0.0, help="give up after this long without a message (0: never)")
+    t = topic.add_parser("hz")
+    t.add_argument("topic_name")
+    t.add_argument("--window", "-w", type=int, default=10000)
+    t.add_argument("--duration-s", type=float, default=0.0, help="stop after this long (0: until Ctrl-C)")
+    t = topic.add_parser("info")
+    t.add_argument("topic_name")
+    t.add_argument("-v", "--verbose", action="store_true")
+    service = sub.add_parser("service").add_subparsers(dest="verb", required=True)
+    s = service.add_parser("list")
+    s.add_argument("-t", "--show-types", action="store_true")
+    s = service.add_parser("call")
+    s.add_argument("service_name")
+    s.add_argument("service_type")
+    s.add_argument("values", nargs="?", default="{}")
+    s.add_argument("--timeout-s", type=float, default=30.0)
+    param = sub.add_parser("param").add_subparsers(dest="verb", required=True)
+    p = param.add_parser("list")
+    p.add_argument("node_name")
+    p = param.add_parser("get")
+    p.add_argument("node_name")
+    p.add_argument("parameter_name")
+    p = param.add_parser("set")
+    p.add_argument("node_name")
+    p.add_argument("parameter_name")
+    p.add_argument("value")
+    sub.add_parser("node").add_subparsers(dest="verb", required=True).add_parser("list")
+    return ap
+
+
+class Graph:
+    """One rclpy node that looks at the graph and talks to it."""
+
+    def __init__(self, spin_time_s: float) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        rclpy.init(args=[])
+        self.node = rclpy.create_node(f"hp_ros2_{int(time.time() * 1000) % 10**9}", start_parameter_services=False)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.spin_time_s = spin_time_s
+
+    def settle(self) -> None:
+        self.spin(self.spin_time_s)
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
+
+    def wait(self, future: Any, timeout_s: float, what: str) -> Any:
+        end = time.monotonic() + timeout_s
+        while not future.done():
+            if time.monotonic() > end:
+                raise CliError(f"{what}: no answer within {timeout_s:g} s")
+            self.executor.spin_once(timeout_sec=0.05)
+        return future.result()
+
+    def close(self) -> None:
+        import rclpy
+
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def _type_of(g: Graph, topic: str, given: str | None, wait_s: float) -> str:
+    end = time.monotonic() + wait_s
+    warned = False
+    while True:
+        types = dict(g.node.get_topic_names_and_types()).get(topic)
+        if given:
+            return given
+        if types:
+            if len(types) > 1:
+                raise CliError(f"topic {topic} has several types ({', '.join(types)}): give one", 2)
+            return str(types[0])
+        if not warned:
+            print(f"WARNING: topic [{topic}] does not appear to be published yet", file=sys.stderr, flush=True)
+            warned = True
+        if wait_s and time.monotonic() > end:
+            raise CliError(f"topic {topic}: no publisher within {wait_s:g} s")
+        g.spin(0.1)
+
+
+def _subscribe(g: Graph, topic: str, type_name: str, callback: Any, raw: bool = False) -> Any:
+    offers = [qos_from_rclpy(i.qos_profile) for i in g.node.get_publishers_info_by_topic(topic)]
+    adapted = adapt_to_offers(offers, 100)
+    qos = QosProfile(history="keep_last", depth=1000, reliability=adapted.reliability, durability=adapted.durability)
+    return g.node.create_subscription(message_class(type_name), topic, callback, rclpy_qos(qos), raw=raw)
+
+
+def _field(value: Any, path: str | None) -> Any:
+    for part in (path or "").split(".") if path else []:
+        if not isinstance(value, dict) or part not in value:
+            raise CliError(f"--field {path}: no field {part!r} here", 2)
+        value = value[part]
+    return value
+
+
+def topic_echo(g: Graph, a: argparse.Namespace) -> int:
+    type_name = _type_of(g, a.topic_name, a.message_type, a.timeout_s)
+    want = 1 if a.once else a.times
+    got: list[Any] = []
+    _subscribe(g, a.topic_name, type_name, got.append)
+    printed, last = 0, time.monotonic()
+    while want == 0 or printed < want:
+        g.executor.spin_once(timeout_sec=0.05)
+        while got and (want == 0 or printed < want):
+            msg = got.pop(0)
+            truncate = a.truncate_length if a.truncate_length > 0 else None
+            d = _field(message_to_dict(msg, truncate), a.field)
+            if a.no_arr and isinstance(d, dict):
+                d = {k: v for k, v in d.items() if not isinstance(v, list)}
+            text = message_to_yaml(msg, truncate) if a.field is None and not a.no_arr else yaml.dump(
+                d, allow_unicode=True, width=sys.maxsize, default_flow_style=False, sort_keys=False)
+            sys.stdout.write(text + "---\n")
+            sys.stdout.flush()
+            printed, last = printed + 1, time.monotonic()
+        if a.timeout_s and time.monotonic() - last > a.timeout_s:
+            raise CliError(f"topic {a.topic_name}: no message within {a.timeout_s:g} s")
+    return 0
+
+
+def hz_lines(stamps: Sequence[float]) -> str:
+    """``ros2 topic hz``'s report of receive times ``stamps`` [s] (at least two)."""
+    periods = [b - a for a, b in zip(stamps, stamps[1:])]
+    mean = sum(periods) / len(periods)
+    std = statistics.pstdev(periods) if len(periods) > 1 else 0.0
+    rate = 1.0 / mean if mean > 0 else math.inf
+    return (f"average rate: {rate:.3f}\n\tmin: {min(periods):.3f}s max: {max(periods):.3f}s std dev: {std:.5f}s "
+            f"window: {len(stamps)}")
+
+
+def topic_hz(g: Graph, a: argparse.Namespace) -> int:
+    type_name = _type_of(g, a.topic_name, None, 0.0)
+    stamps: list[float] = []
+
+    def on_message(_: bytes) -> None:
+        stamps.append(time.monotonic())
+        if len(stamps) > a.window + 1:
+            del stamps[0]
+
+    _subscribe(g, a.topic_name, type_name, on_message, raw=True)
+    start = next_print = time.monotonic() + 1.0
+    while not a.duration_s or time.monotonic() < start - 1.0 + a.duration_s:
+        g.executor.spin_once(timeout_sec=0.05)
+        if time.monotonic() >= next_print:
+            next_print += 1.0
+            print(hz_lines(stamps) if len(stamps) > 2 else "no new messages", flush=True)
+    return 0
+
+
+def topic_info(g: Graph, a: argparse.Namespace) -> int:
+    types = dict(g.node.get_topic_names_and_types()).get(a.topic_name)
+    if not types:
+        raise CliError(f"Unknown topic '{a.topic_name}'")
+    pubs = g.node.get_publishers_info_by_topic(a.topic_name)
+    subs = g.node.get_subscriptions_info_by_topic(a.topic_name)
+    print(f"Type: {', '.join(types)}")
+    print(f"Publisher count: {len(pubs)}")
+    if a.verbose:
+        for info in pubs:
+            print(_endpoint(info))
+    print(f"Subscription count: {len(subs)}")
+    if a.verbose:
+        for info in subs:
+            print(_endpoint(info))
+    return 0
+
+
+def _endpoint(info: Any) -> str:
+    q = qos_from_rclpy(info.qos_profile)
+    return (f"\nNode name: {info.node_name}\nNode namespace: {info.node_namespace}\nTopic type: {info.topic_type}\n"
+            f"Endpoint type: {info.endpoint_type.name}\nQoS profile:\n  Reliability: {q.reliability.upper()}\n"
+            f"  History (Depth): {q.history.upper()} ({q.depth})\n  Durability: {q.durability.upper()}")
+
+
+def service_call(g: Graph, a: argparse.Namespace) -> int:
+    service_type = a.service_type
+    if service_type.count("/") == 1:
+        service_type = service_type.replace("/", "/srv/")
+    package, _, name = service_type.partition("/srv/")
+    try:
+        import importlib
+
+        srv = getattr(importlib.import_module(f"{package}.srv"), name)
+    except (ImportError, AttributeError, ValueError):
+        raise CliError(f"The passed service type is invalid: {a.service_type}", 2) from None
+    try:
+        values = load_yaml(a.values) or {}
+        request = set_message_fields(srv.Request(), values, message_class)
+    except (yaml.YAMLError, ValueError) as exc:
+        raise CliError(f"Failed to populate field: {exc}", 2) from None
+    client: Any = g.node.create_client(srv, a.service_name)
+    end = time.monotonic() + a.timeout_s
+    if not client.service_is_ready():
+        print("waiting for service to become available...", flush=True)
+    while not client.service_is_ready():
+        if time.monotonic() > end:
+            raise CliError(f"service {a.service_name}: not available within {a.timeout_s:g} s")
+        g.spin(0.1)
+    print(f"requester: making request: {request}\n", flush=True)
+    response = g.wait(client.call_async(request), a.timeout_s, f"service {a.service_name}")
+    print(f"response:\n{response}\n")
+    return 0
+
+
+def _param_client(g: Graph, node_name: str, service: str, srv: Any) -> Any:
+    name = node_name if node_name.startswith("/") else f"/{node_name}"
+    client: Any = g.node.create_client(srv, f"{name}/{service}")
+    end = time.monotonic() + max(15.0, g.spin_time_s)
+    while not client.service_is_ready():
+        if time.monotonic() > end:
+            raise CliError(f"Node not found: {name}")
+        g.spin(0.1)
+    return client
+
+
+def _value(value: Any) -> Any:
+    v = getattr(value, VALUE_FIELDS[value.type])
+    return list(v) if value.type >= 5 else v
+
+
+def param_command(g: Graph, a: argparse.Namespace) -> int:
+    from rcl_interfaces.msg import Parameter, ParameterValue
+    from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
+
+    if a.verb == "list":
+        client = _param_client(g, a.node_name, "list_parameters", ListParameters)
+        result = g.wait(client.call_async(ListParameters.Request()), 10.0, "list_parameters").result
+        for name in sorted(result.names):
+            print(f"  {name}")
+        return 0
+    if a.verb == "get":
+        client = _param_client(g, a.node_name, "get_parameters", GetParameters)
+        values = g.wait(client.call_async(GetParameters.Request(names=[a.parameter_name])), 10.0, "get_parameters").values
+        if not values or values[0].type == 0:
+            print("Parameter not set.")
+            return 1
+        print(f"{KINDS[values[0].type]} value is: {_value(values[0])}")
+        return 0
+    value = load_yaml(a.value)
+    pv = ParameterValue()
+    kinds = {bool: (1, "bool_value"), int: (2, "integer_value"), float: (3, "double_value"), str: (4, "string_value")}
+    if type(value) not in kinds:
+        pv.type, pv.string_value = 4, a.value
+    else:
+        pv.type = kinds[type(value)][0]
+        setattr(pv, kinds[type(value)][1], value)
+    client = _param_client(g, a.node_name, "set_parameters", SetParameters)
+    request = SetParameters.Request(parameters=[Parameter(name=a.parameter_name, value=pv)])
+    result = g.wait(client.call_async(request), 10.0, "set_parameters").results[0]
+    if result.successful:
+        print("Set parameter successful")
+        return 0
+    print(f"Setting parameter failed: {result.reason}" if result.reason else "Setting parameter failed")
+    return 1
+
+
+def run(a: argparse.Namespace) -> int:
+    g = Graph(a.spin_time)
+    try:
+        if a.command == "topic" and a.verb == "echo":
+            return topic_echo(g, a)
+        if a.command == "topic" and a.verb == "hz":
+            return topic_hz(g, a)
+        g.settle()
+        if a.command == "topic" and a.verb == "list":
+            for name, types in sorted(g.node.get_topic_names_and_types()):
+                print(f"{name} [{', '.join(types)}]" if a.show_types else name)
+            return 0
+        if a.command == "topic":
+            return topic_info(g, a)
+        if a.command == "service" and a.verb == "list":
+            for name, types in sorted(g.node.get_service_names_and_types()):
+                print(f"{name} [{', '.join(types)}]" if a.show_types else name)
+            return 0
+        if a.command == "service":
+            return service_call(g, a)
+        if a.command == "param":
+            return param_command(g, a)
+        own = g.node.get_fully_qualified_name()
+        names = {f"{ns.rstrip('/')}/{n}" for n, ns in g.node.get_node_names_and_namespaces()} - {own}
+        for name in sorted(names):
+            print(name)
+        return 0
+    finally:
+        g.close()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    try:
+        return run(args)
+    except CliError as exc:
+        print(f"hp-ros2: {exc}", file=sys.stderr)
+        return exc.code
+    except KeyboardInterrupt:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,151 @@
+// The strut-health page: its data come from the page node's Foxglove WebSocket server
+// (channel /page/state, JSON snapshots). The protocol subset spoken here: the server's
+// "advertise" (JSON text), our "subscribe" (JSON text), and binary message-data frames
+// (opcode 1, uint32 subscription id, uint64 timestamp, then the payload), little-endian.
+"use strict";
+
+const CORNERS = ["FL", "FR", "RL", "RR"];
+const COLOURS = ["#1c7ed6", "#e8590c", "#2f9e44", "#ae3ec9"];
+const HISTORY_S = 10;
+const history = []; // [t, accel, d_fl, d_fr, d_rl, d_rr]
+const $ = (id) => document.getElementById(id);
+
+function fmt(v, digits) {
+  return typeof v === "number" && isFinite(v) ? v.toFixed(digits) : "\u2013";
+}
+
+function setConnection(on, text) {
+  const b = $("connection");
+  b.className = "badge " + (on ? "on" : "off");
+  b.textContent = text;
+}
+
+// The monitor's message, whatever its type: per-corner fields are arrays of four; a field X
+// with X_std / X_sigma (or X_low and X_high) is an estimate with its uncertainty; a string
+// array is the verdict.
+function monitorCorners(monitor) {
+  const out = CORNERS.map(() => ({ verdict: null, rows: [] }));
+  if (!monitor) return out;
+  const keys = Object.keys(monitor);
+  for (const k of keys) {
+    const v = monitor[k];
+    if (!Array.isArray(v) || v.length !== 4) continue;
+    if (/_(std|sigma|low|high)(_|$)/.test(k)) continue;
+    if (typeof v[0] === "string") { v.forEach((x, i) => { out[i].verdict = x; }); continue; }
+    if (typeof v[0] !== "number") continue;
+    const base = k.replace(/(_[a-z0-9]+)$/, "");
+    const unit = k.slice(base.length + 1);
+    const std = keys.find((x) => x === `${base}_std_${unit}` || x === `${k}_std` || x === `${base}_sigma_${unit}`);
+    const lo = keys.find((x) => x === `${base}_low_${unit}`);
+    const hi = keys.find((x) => x === `${base}_high_${unit}`);
+    v.forEach((x, i) => {
+      let unc = "";
+      if (std) unc = ` \u00b1 ${Number(monitor[std][i]).toPrecision(3)}`;
+      else if (lo && hi) unc = ` [${Number(monitor[lo][i]).toPrecision(3)}, ${Number(monitor[hi][i]).toPrecision(3)}]`;
+      out[i].rows.push([k, `${Number(x).toPrecision(4)}${unc}`]);
+    });
+  }
+  return out;
+}
+
+function verdictClass(text) {
+  if (!text) return "";
+  const t = text.toLowerCase();
+  if (/(ok|healthy|good|normal)/.test(t)) return "ok";
+  if (/(low|leak|fail|bad|critical|nitrogen)/.test(t)) return "bad";
+  return "warn";
+}
+
+function renderCorners(snap) {
+  const mon = monitorCorners(snap.monitor);
+  CORNERS.forEach((name, i) => {
+    const el = $(`corner-${name}`);
+    const c = snap.corners[i];
+    const verdict = snap.monitor ? (mon[i].verdict ?? "monitor: no verdict") : "no monitor";
+    let rows = "";
+    if (c) {
+      for (const [key, value] of Object.entries(c)) if (key !== "corner") el.dataset[key.replace(/_([a-z])/g, (_, x) => x.toUpperCase())] = value;
+      rows += `<tr><td>deflection</td><td class="num">${fmt(c.deflection_m * 1000, 2)} mm</td></tr>`;
+      rows += `<tr><td>gas pressure</td><td class="num">${fmt(c.gas_pressure_pa / 1e6, 3)} MPa</td></tr>`;
+      rows += `<tr><td>strut force</td><td class="num">${fmt(c.strut_force_n / 1000, 1)} kN</td></tr>`;
+      rows += `<tr><td>wheel dynamic load</td><td class="num">${fmt(c.wheel_dynamic_load_n / 1000, 1)} kN</td></tr>`;
+      if (c.bump_stop_contact) rows += `<tr><td colspan="2"><b>bump stop contact</b></td></tr>`;
+    }
+    for (const [k, v] of mon[i].rows) rows += `<tr class="estimate"><td>${k}</td><td class="num">${v}</td></tr>`;
+    el.innerHTML = `<h3>${name}<span class="verdict ${verdictClass(snap.monitor ? mon[i].verdict : "")}">${verdict}</span></h3><table>${rows}</table>`;
+    el.dataset.verdict = verdict;
+  });
+}
+
+function drawPlot(canvas, series) {
+  const ctx = canvas.getContext("2d");
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  if (history.length < 2) return;
+  const t1 = history[history.length - 1][0];
+  const t0 = t1 - HISTORY_S;
+  let lo = Infinity;
+  let hi = -Infinity;
+  for (const row of history) for (const [col, scale] of series) { lo = Math.min(lo, row[col] * scale); hi = Math.max(hi, row[col] * scale); }
+  if (hi - lo < 1e-9) { hi += 1; lo -= 1; }
+  const x = (t) => ((t - t0) / HISTORY_S) * canvas.width;
+  const y = (v) => canvas.height - 4 - ((v - lo) / (hi - lo)) * (canvas.height - 8);
+  ctx.fillStyle = "#5c6370";
+  ctx.font = "11px sans-serif";
+  ctx.fillText(hi.toPrecision(3), 2, 11);
+  ctx.fillText(lo.toPrecision(3), 2, canvas.height - 2);
+  series.forEach(([col, scale, colour]) => {
+    ctx.strokeStyle = colour;
+    ctx.beginPath();
+    history.forEach((row, k) => { const px = x(row[0]); const py = y(row[col] * scale); if (k === 0) ctx.moveTo(px, py); else ctx.lineTo(px, py); });
+    ctx.stroke();
+  });
+}
+
+function render(snap) {
+  document.body.dataset.snapshots = String(Number(document.body.dataset.snapshots || 0) + 1);
+  $("monitor-status").textContent = snap.monitor ? "live" : "no monitor";
+  $("monitor-topic").textContent = snap.monitor_topic;
+  // the payload is the monitor's estimate: the ride state carries only the dynamic part of the strut forces
+  const m = snap.monitor;
+  const payload = m && typeof m.payload_kg === "number" ? m.payload_kg / 1000 : null;
+  const payloadStd = m && typeof m.payload_std_kg === "number" ? ` \u00b1 ${fmt(m.payload_std_kg / 1000, 1)}` : "";
+  $("payload").textContent = payload !== null ? `${fmt(payload, 1)}${payloadStd} t` : (m ? "not estimated" : "no monitor");
+  $("road-class").textContent = snap.road ? `class ${snap.road.iso_class} (Gd(n0) ${snap.road.gd_n0_m3.toExponential(2)} m\u00b3)` : "estimating\u2026";
+  if (snap.ride) {
+    $("accel-rms").textContent = `${fmt(snap.ride.rms_body_accel_cg_m_s2, 3)} m/s\u00b2`;
+    const stamp = $("stamp");
+    stamp.textContent = `t = ${fmt(snap.ride.time_s, 3)} s, sample ${snap.ride.sample_index}`;
+    stamp.dataset.stampNs = String(snap.ride.stamp_ns);
+  }
+  renderCorners(snap);
+  if (snap.metrics) $("metrics-text").textContent = `objective ${fmt(snap.metrics.objective, 4)}, body acceleration RMS ${fmt(snap.metrics.rms_body_accel_cg_m_s2, 4)} m/s\u00b2, feasible ${snap.metrics.feasible}`;
+  for (const row of snap.series || []) history.push(row);
+  const tEnd = history.length ? history[history.length - 1][0] : 0;
+  while (history.length && history[0][0] < tEnd - HISTORY_S) history.shift();
+  drawPlot($("plot-accel"), [[1, 1, "#1d2330"]]);
+  drawPlot($("plot-deflection"), CORNERS.map((_, i) => [2 + i, 1000, COLOURS[i]]));
+}
+
+function connect(port) {
+  const ws = new WebSocket(`ws://${location.hostname}:${port}`, ["foxglove.sdk.v1"]);
+  ws.binaryType = "arraybuffer";
+  let subscribed = false;
+  ws.onopen = () => setConnection(true, "live");
+  ws.onclose = () => { setConnection(false, "disconnected: retrying"); setTimeout(() => connect(port), 2000); };
+  ws.onmessage = (event) => {
+    if (typeof event.data === "string") {
+      const msg = JSON.parse(event.data);
+      if (msg.op === "advertise" && !subscribed) {
+        const ch = msg.channels.find((c) => c.topic === "/page/state");
+        if (ch) { ws.send(JSON.stringify({ op: "subscribe", subscriptions: [{ id: 1, channelId: ch.id }] })); subscribed = true; }
+      }
+      return;
+    }
+    const view = new DataView(event.data);
+    if (view.getUint8(0) !== 1 || view.getUint32(1, true) !== 1) return;
+    render(JSON.parse(new TextDecoder().decode(new Uint8Array(event.data, 13))));
+  };
+}
+
+fetch("config.json").then((r) => r.json()).then((cfg) => connect(cfg.ws_port))
+  .catch((e) => setConnection(false, `no data: ${e}`));

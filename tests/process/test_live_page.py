@@ -1,0 +1,103 @@
+"""The strut-health page in headless Chromium (Debian package ``chromium``) against a running
+twin: the four corners with the numbers of the ROS topic, "no monitor" while there is none,
+the road's roughness class; the screenshot is kept as a test artefact
+(``ros2_ws/log/test-artifacts/strut_health_page.png``)."""
+
+from __future__ import annotations
+
+import html
+import json
+import os
+import re
+import shutil
+import socket
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import pytest
+from foxglove_support import JS_DIR
+from nodes_support import REPO, WAIT_S, Processes, all_alive
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
+
+ARTEFACTS = REPO / "ros2_ws" / "log" / "test-artifacts"
+CORNERS = ("FL", "FR", "RL", "RR")
+
+
+def chromium() -> str:
+    path = shutil.which("chromium") or shutil.which("chromium-browser")
+    if path is None:
+        pytest.skip("headless Chromium is not installed (Debian package 'chromium': ros2_ws/bootstrap.sh installs it "
+                    "with apt-get when run as root with apt; else apt-get install chromium)")
+    return path
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_the_page_shows_the_corners_of_the_ride_state_topic(ros: Any, ros_domain_id: int, tmp_path: Path) -> None:
+    browser = chromium()
+    from hp_msgs.msg import RideState, RoadExcitation
+    from hp_ros.qos import stream_qos
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    procs = Processes(env)
+    http_port = free_port()
+    try:
+        sim = procs.start("hp_ros", "simulator", "-r", "__ns:=/twin", "-p", "duration_s:=2.0", "-p", "warmup_s:=0.5")
+        # one 6 s stream (120 m of road): when it has ended, the page keeps showing the last ride state, which this
+        # test has too
+        road = procs.start("hp_ros", "road", "-r", "__ns:=/twin", "-p", "duration_s:=6.0", "-p", "wait_for_subscribers:=3")
+        page = procs.start("hp_live", "strut_health_page", "-r", "__ns:=/twin", "-p", f"http_port:={http_port}",
+                           "-p", "ws_port:=0")
+        node = ros.node("page_test")
+        states: dict[int, Any] = {}
+        node.create_subscription(RideState, "/twin/ride_state",
+                                 lambda m: states.__setitem__(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, m),
+                                 stream_qos())
+        # the road starts once the simulator, the page and this test subscribe to it (so no ride state is missed)
+        node.create_subscription(RoadExcitation, "/twin/road", lambda _: None, stream_qos())
+        alive = all_alive(sim, road, page)
+        ros.spin_until(lambda: alive() and len(states) >= 6000, 2 * WAIT_S, "the stream's ride states")
+        ros.spin_until(lambda: "strut-health page on" in page.output, WAIT_S, "the page node")
+        shot = tmp_path / "strut_health_page.png"
+        # the data in the DOM: snapshots arriving, the four corners filled, the roughness estimated (100 m of road needed)
+        until = ("Number(document.body.dataset.snapshots || 0) >= 10 && document.getElementById('corner-RR').dataset.deflectionM"
+                 " !== undefined && document.getElementById('road-class').textContent.startsWith('class')")
+        last_ns = max(states)
+        proc = subprocess.Popen(["node", str(JS_DIR / "browser.mjs"), browser, f"http://127.0.0.1:{http_port}/", "--until", until,
+                                 "--screenshot", str(shot), "--timeout-s", "90"], cwd=JS_DIR, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        # keep receiving ride states meanwhile, so that the one the page shows is here too
+        ros.spin_until(lambda: proc.poll() is not None, 150.0, "headless Chromium to show live data")
+        out, err = proc.communicate()
+        assert proc.returncode in (0, 1) and out, err
+        result = json.loads(out)
+        match = re.search(r'id="stamp" data-stamp-ns="(\d+)"', result["dom"])
+        stamp_ns = int(match.group(1)) if match else -1
+    finally:
+        procs.close()
+    ARTEFACTS.mkdir(parents=True, exist_ok=True)
+    if shot.exists():
+        shutil.copy(shot, ARTEFACTS / shot.name)
+    assert result["ok"], f"the page showed no live data within 90 s; screenshot: {ARTEFACTS / shot.name}"
+    dom = result["dom"]
+    assert stamp_ns == last_ns == max(states), "the page does not show the stream's last ride state"
+    shown = states[stamp_ns]
+    for i, name in enumerate(CORNERS):
+        tag = re.search(rf'<div class="corner" id="corner-{name}"([^>]*)>(.*?)</table>', dom, re.S)
+        assert tag, name
+        attrs = dict(re.findall(r'data-([a-z-]+)="([^"]*)"', tag.group(1)))
+        assert attrs["verdict"] == "no monitor"
+        assert float(attrs["deflection-m"]) == shown.deflection_m[i]  # the very number of the topic
+        assert float(attrs["gas-pressure-pa"]) == shown.gas_pressure_pa[i]
+        assert float(attrs["wheel-dynamic-load-n"]) == shown.wheel_dynamic_load_n[i]
+        text = html.unescape(tag.group(2))
+        assert f"{shown.deflection_m[i] * 1000:.2f} mm" in text and f"{shown.gas_pressure_pa[i] / 1e6:.3f} MPa" in text
+    assert re.search(r'id="road-class">class C \(Gd\(n0\) [0-9.]+e-4 m³\)', html.unescape(dom))  # the class C road
+    assert 'id="monitor-status">no monitor<' in dom and 'id="connection" class="badge on">live<' in dom
+    assert (ARTEFACTS / shot.name).stat().st_size > 10_000  # a real picture was kept

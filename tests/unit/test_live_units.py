@@ -1,0 +1,160 @@
+"""hp_live's plain parts: the bridge's topic filter and demand, YAML of messages, the layouts."""
+
+from __future__ import annotations
+
+import json
+import re
+import threading
+from pathlib import Path
+
+import pytest
+from nodes_support import REPO
+
+from hp_live.bridge import Demand
+from hp_live.selection import TopicFilter
+from hp_live.yamlmsg import load_yaml
+
+LAYOUTS = REPO / "ros2_ws" / "src" / "hp_live" / "layouts"
+MSG_DIR = REPO / "hp_msgs" / "msg"
+
+
+def test_topic_filter_defaults_allow_and_deny() -> None:
+    every = TopicFilter()
+    assert every.wants("/twin/ride_state") and every.wants("/clock")
+    assert not every.wants("/rosout") and not every.wants("/parameter_events")
+    assert not every.wants("/twin/run_episode/_action/status")  # hidden
+    twin = TopicFilter(allow=r"^/twin/|^/clock$", deny=r"imu$")
+    assert twin.wants("/twin/road") and twin.wants("/clock") and not twin.wants("/twin/imu")
+    assert not twin.wants("/diagnostics")
+    assert TopicFilter(allow="_action").wants("/twin/run_episode/_action/status")  # named: forwarded
+    with pytest.raises(ValueError, match=r"allow_topics = '\[': not a regular expression"):
+        TopicFilter(allow="[")
+    with pytest.raises(ValueError, match=r"deny_topics = '\(imu': not a regular expression"):
+        TopicFilter(deny="(imu")
+
+
+def test_demand_counts_clients_per_channel_across_threads() -> None:
+    demand = Demand()
+    assert not demand.take_changed() and not demand.wanted(1)
+
+    def client(cid: int) -> None:
+        for _ in range(200):
+            demand.subscribe(cid, 1)
+            demand.unsubscribe(cid, 1)
+        demand.subscribe(cid, 1)
+
+    threads = [threading.Thread(target=client, args=(c,)) for c in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert demand.clients(1) == 4 and demand.take_changed() and not demand.take_changed()
+    for c in range(3):
+        demand.unsubscribe(c, 1)
+    assert demand.wanted(1) and demand.clients(1) == 1
+    demand.unsubscribe(3, 1)
+    assert not demand.wanted(1) and demand.take_changed()
+    demand.subscribe(9, 2)
+    demand.forget_channel(2)
+    assert not demand.wanted(2)
+
+
+def test_yaml_reads_numbers_as_yaml_1_2() -> None:
+    data = load_yaml("{a: 6.5e6, b: 1e-3, c: 2, d: .5, e: true, f: C, g: '6e6'}")
+    assert data == {"a": 6.5e6, "b": 1e-3, "c": 2, "d": 0.5, "e": True, "f": "C", "g": "6e6"}
+    assert isinstance(data["c"], int) and isinstance(data["a"], float)
+
+
+def _fields(type_name: str) -> dict[str, str]:
+    """Field name -> type of an hp_msgs message, from its .msg file."""
+    out = {}
+    for line in (MSG_DIR / f"{type_name}.msg").read_text().splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line and "=" not in line:
+            kind, name = line.split()[:2]
+            out[name] = kind
+    return out
+
+
+@pytest.mark.parametrize("name", ["live_twin.json", "health_monitor.json"])
+def test_layouts_name_real_fields_and_every_panel_they_place(name: str) -> None:
+    layout = json.loads((LAYOUTS / name).read_text())
+    configs = layout["configById"]
+    placed: list[str] = []
+
+    def walk(node: object) -> None:
+        if isinstance(node, str):
+            placed.append(node)
+        else:
+            assert isinstance(node, dict) and node["direction"] in ("row", "column")
+            walk(node["first"])
+            walk(node["second"])
+
+    walk(layout["layout"])
+    assert sorted(placed) == sorted(configs)  # every panel placed once, none missing
+    types = {"/twin/ride_state": "RideState", "/twin/road": "RoadExcitation", "/twin/run_metrics": "RunMetrics"}
+    paths = [p["value"] for c in configs.values() for p in c.get("paths", [])]
+    paths += [c["xAxisPath"]["value"] for c in configs.values() if "xAxisPath" in c]
+    checked = 0
+    for path in paths:
+        m = re.fullmatch(r"(/[\w/]+)\.(\w+)(?:\[(\d)\])?", path)
+        assert m, path
+        topic, field, index = m.groups()
+        if topic in types:
+            kind = _fields(types[topic])[field]  # KeyError: a field the message does not have
+            assert (index is not None) == kind.endswith("[4]"), path
+            checked += 1
+    assert checked >= (10 if name == "live_twin.json" else 8)
+    for c in configs.values():
+        if "topicPath" in c:
+            assert c["topicPath"] in (*types, "/twin/strut_health")
+
+
+def test_the_layouts_are_installed_by_setup_py() -> None:
+    assert 'glob("layouts/*.json")' in (REPO / "ros2_ws/src/hp_live/setup.py").read_text()
+    assert sorted(p.name for p in LAYOUTS.glob("*.json")) == ["health_monitor.json", "live_twin.json"]
+    assert Path(LAYOUTS).is_dir()
+
+
+@pytest.mark.parametrize("road_class", list("ABCDE"))
+def test_roughness_estimate_finds_the_iso_8608_class_of_a_generated_road(road_class: str) -> None:
+    from hp_live.page_state import RoughnessEstimator
+    from hp_sim.config import RoadConfig, RunConfig, VehicleParams
+    from hp_sim.road import iso8608_road
+
+    k = "ABCDEFGH".index(road_class)
+    mean_gd_n0 = 16e-6 * 4.0**k  # ISO 8608: the class's geometric mean Gd(n0), n0 = 0.1 cycle/m
+    for seed in (3, 4):
+        profile = iso8608_road(RoadConfig(road_class=road_class, road_seed=seed, speed_m_s=20.0), VehicleParams(),
+                               RunConfig(duration_s=25.0, warmup_s=0.0, step_s=1e-3))
+        estimator = RoughnessEstimator()
+        assert estimator.estimate() is None  # nothing yet
+        for z in profile.elevation_m[::10, 0]:  # every 10th sample, as the page node takes them: 0.2 m apart
+            estimator.add(float(z), 0.2)
+        estimate = estimator.estimate()
+        assert estimate is not None
+        gd, letter = estimate
+        assert letter == road_class and abs(gd / mean_gd_n0 - 1.0) < 0.15, (seed, gd, mean_gd_n0)
+
+
+def test_page_state_snapshot_corners_rms_and_plot_samples() -> None:
+    import math
+
+    from hp_live.page_state import PageState, iso_class, json_safe
+
+    state = PageState()
+    assert state.snapshot()["ride"] is None and state.snapshot()["corners"] == []
+    for k in range(2001):  # 2 s of a 1 Hz sine of amplitude 1 m/s^2 at 1 kHz
+        t = k * 1e-3
+        state.add_ride_state({"header": {"stamp": {"sec": int(t), "nanosec": round((t - int(t)) * 1e9)}}, "sample_index": k,
+                              "body_accel_cg_m_s2": math.sin(2 * math.pi * t), "pitch_rad": 0.0, "roll_rad": 0.0, "heave_m": 0.0,
+                              "deflection_m": [0.01, 0.02, 0.03, 0.04], "gas_pressure_pa": [5e6] * 4, "strut_force_n": [1.0] * 4,
+                              "wheel_dynamic_load_n": [2.0] * 4, "bump_stop_contact": [False, True, False, False]})
+    snap = state.snapshot()
+    assert abs(snap["ride"]["rms_body_accel_cg_m_s2"] - 1 / math.sqrt(2)) < 0.01  # RMS over the last 1 s
+    assert [c["corner"] for c in snap["corners"]] == ["FL", "FR", "RL", "RR"]
+    assert snap["corners"][3]["deflection_m"] == 0.04 and snap["corners"][1]["bump_stop_contact"] is True
+    assert len(snap["series"]) == 2001 and state.snapshot()["series"] == []  # plot samples go out once
+    assert snap["monitor"] is None
+    assert [iso_class(x) for x in (1e-6, 31.9e-6, 32e-6, 300e-6, 1.0)] == ["A", "A", "B", "C", "H"]
+    assert json_safe({"a": [float("nan"), 1.0], "b": float("inf")}) == {"a": [None, 1.0], "b": None}
