@@ -78,7 +78,8 @@ def test_a_client_that_reads_nothing_for_10_s_delays_nothing_and_stays_bounded(r
             return parse_client_report(proc.returncode, out.read(), err)
 
         def wait(seconds: float) -> None:
-            ros.spin_until(lambda t=time.monotonic(): time.monotonic() - t > seconds, seconds + 5.0, f"{seconds} s")
+            end = time.monotonic() + seconds
+            ros.spin_until(lambda: time.monotonic() > end, seconds + 5.0, f"{seconds} s")
 
         # the stream with nobody watching, just before
         before = len(stamps)
