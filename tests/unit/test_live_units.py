@@ -158,3 +158,27 @@ def test_page_state_snapshot_corners_rms_and_plot_samples() -> None:
     assert snap["monitor"] is None
     assert [iso_class(x) for x in (1e-6, 31.9e-6, 32e-6, 300e-6, 1.0)] == ["A", "A", "B", "C", "H"]
     assert json_safe({"a": [float("nan"), 1.0], "b": float("inf")}) == {"a": [None, 1.0], "b": None}
+
+
+@pytest.mark.ros
+def test_message_yaml_round_trip_and_refusals_name_the_field() -> None:
+    from hp_bag.messages import message_class
+    from hp_live.yamlmsg import message_to_dict, message_to_yaml, set_message_fields
+    from hp_msgs.msg import RideState
+    from hp_msgs.srv import SetSuspensionParams
+
+    msg = RideState()
+    msg.header.stamp.sec, msg.header.frame_id, msg.deflection_m = 3, "body", [0.01, -0.02, 0.5e-3, 1e-9]
+    text = message_to_yaml(msg)
+    assert text.startswith("header:\n  stamp:\n    sec: 3\n    nanosec: 0\n  frame_id: body\nsample_index: 0\n")
+    assert "deflection_m:\n- 0.01\n- -0.02\n- 0.0005\n- 1.0e-09\n" in text  # block lists, repr floats
+    assert load_yaml(text) == message_to_dict(msg)
+    request = set_message_fields(SetSuspensionParams.Request(), load_yaml(
+        "{params: {fl: {charge_pressure_pa: 6e6, gas_volume_m3: 3.0e-3, orifice_diameter_m: 4}}}"), message_class)
+    assert (request.params.fl.charge_pressure_pa, request.params.fl.orifice_diameter_m) == (6e6, 4.0)
+    for values, error in (({"params": {"fl": {"charge_pressure_pa": "high"}}}, "params.fl.charge_pressure_pa = 'high': expected a number"),
+                          ({"params": {"middle": {}}}, "params.middle: no such field (fields here: front, rear, fl, fr, rl, rr)"),
+                          ({"params": 5}, "params: expected a mapping of field names, got 5")):
+        with pytest.raises(ValueError) as info:
+            set_message_fields(SetSuspensionParams.Request(), values, message_class)
+        assert str(info.value) == error
