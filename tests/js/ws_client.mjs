@@ -16,7 +16,7 @@
 // --pause-s it stops reading the socket for S seconds right after subscribing (a slow client),
 // then reads again until done.
 // Output: one JSON object on stdout: {server: {name, capabilities}, channels: [...],
-// unadvertised: [topic], topics: {topic: {count, bytes, decoded_ok, first_error, dump: [...]}}, time: {count, last_ns},
+// unadvertised: [topic], topics: {topic: {count, bytes, decoded_ok, first_error, dump: [...]}}, time: {count, first_ns, last_ns},
 // window: {seconds, messages, bytes} (with --count-s), timed_out, elapsed_s}.
 // Exit 0 on a finished run (timed_out tells whether the goal was met), 2 on a connection error.
 
@@ -67,7 +67,7 @@ const t0 = performance.now();
 // Foxglove and Lichtblick (since its PR #819) do.
 const ws = new WebSocket(opts.url, ["foxglove.sdk.v1", FoxgloveClient.SUPPORTED_SUBPROTOCOL]);
 const client = new FoxgloveClient({ ws });
-const report = { server: null, channels: [], unadvertised: [], topics: {}, time: { count: 0, last_ns: null }, window: null,
+const report = { server: null, channels: [], unadvertised: [], topics: {}, time: { count: 0, first_ns: null, last_ns: null }, window: null,
                  timed_out: false };
 const bySub = new Map(); // subscription id -> {topic, reader, error}
 let windowStart = null;
@@ -115,7 +115,11 @@ client.on("error", (e) => {
   }
 });
 client.on("serverInfo", (info) => { report.server = { name: info.name, capabilities: info.capabilities }; });
-client.on("time", (t) => { report.time.count++; report.time.last_ns = toJsonValue(t.timestamp); });
+client.on("time", (t) => {
+  report.time.count++;
+  report.time.last_ns = toJsonValue(t.timestamp);
+  if (report.time.first_ns === null) report.time.first_ns = report.time.last_ns;
+});
 client.on("advertise", (channels) => {
   for (const ch of channels) {
     report.channels.push({ id: ch.id, topic: ch.topic, encoding: ch.encoding, schemaName: ch.schemaName,

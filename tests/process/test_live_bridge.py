@@ -160,16 +160,22 @@ def test_every_twin_topic_reaches_a_foxglove_client_with_the_values_rclpy_sees(r
 def test_allow_and_deny_lists_and_sim_time(ros: Any, twin: Any) -> None:
     bridge, url = start_bridge(twin["procs"], "-p", "allow_topics:=^/twin/|^/clock$", "-p", "deny_topics:=imu$|^/twin/episode/",
                                "-p", "use_sim_time:=true")
-    report = watch_bridge(url, "--require", "/twin/ride_state", "/clock", "--topics", "^/clock$",
-                          "--min-messages", "200", "--timeout-s", "60")
+    expected = ("/twin/ride_state", "/twin/road", "/twin/run_metrics", "/twin/heartbeat", "/clock")
+    report = watch_bridge(url, "--require", *expected, "--topics", "^/clock$",
+                          "--min-messages", "200", "--timeout-s", "60", "--dump", "/clock")
     bridge.stop()
     topics = {c["topic"] for c in report["channels"]}
-    assert {"/twin/ride_state", "/twin/road", "/twin/run_metrics", "/twin/heartbeat", "/clock"} <= topics
+    assert not report["timed_out"] and set(expected) <= topics
     assert not any(t.endswith("imu") or t.startswith("/twin/episode/") or not (t.startswith("/twin/") or t == "/clock")
                    for t in topics), topics
     assert "time" in report["server"]["capabilities"]
-    assert report["time"]["count"] >= 10  # /clock broadcast as the server time (every 10 ms of sim time at most)
-    assert report["time"]["count"] <= report["topics"]["/clock"]["count"] / 5
+    # /clock broadcast as the server time, every 10 ms of sim time at most (time_period_s)
+    time_info = report["time"]
+    assert time_info["count"] >= 10
+    assert time_info["count"] <= (time_info["last_ns"] - time_info["first_ns"]) / 10e6 + 2
+    last_clock = report["topics"]["/clock"]["dump"][-1]["message"]["clock"]
+    last_clock_ns = last_clock["sec"] * 1_000_000_000 + last_clock["nanosec"]
+    assert abs(time_info["last_ns"] - last_clock_ns) <= 0.2e9, (time_info, last_clock)
 
 
 def test_a_topic_that_appears_later_is_advertised_and_one_that_goes_is_unadvertised(ros: Any, twin: Any, tmp_path: Any) -> None:
