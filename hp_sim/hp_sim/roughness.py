@@ -1,5 +1,6 @@
-"""Haul-road roughness from a truck's response: the ISO 8608 G_q(n0) that makes the twin's
-strut strokes as large as the measured ones.
+"""Haul-road roughness: from a truck's response, the ISO 8608 G_q(n0) that makes the twin's
+strut strokes as large as the measured ones (:class:`RoughnessEstimator`); from a measured
+road profile, its displacement spectrum (:class:`ProfileRoughness`).
 
 The twin's road is a random process whose elevation scales with sqrt(G_q) (see
 :mod:`hp_sim.road`), and the strut stroke responds to it through the truck's own dynamics.
@@ -26,7 +27,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -170,3 +172,48 @@ class RoughnessEstimator:
             measured_rms_m=tuple(float(v) for v in np.sqrt(measured)),
             modelled_rms_m=tuple(float(v) for v in np.sqrt(model.mean(axis=0))),
             iterations=iterations, window_s=window_s)
+
+
+@dataclass
+class ProfileRoughness:
+    """G_q(n0) of a road measured directly (a profiled track, or the road a twin is driven
+    on), from elevation samples at a fixed spacing: the displacement PSD over the distance
+    (Hann-windowed half-overlapping segments of ``segment_m``, averaged, over the last
+    ``window_m``), fitted with ISO 8608's waviness 2 as G_q(n0) (n/n0)^-2 over ``band_1_m``
+    (a log-mean, robust to the periodogram's scatter); the class is :func:`iso8608_class`."""
+
+    window_m: float = 400.0
+    segment_m: float = 50.0
+    band_1_m: tuple[float, float] = (0.05, 1.0)
+    reference_frequency_1_m: float = 0.1
+    _z: deque[float] = field(default_factory=deque, init=False, repr=False)
+    _dx: float = field(default=0.0, init=False)
+
+    def add(self, elevation_m: float, spacing_m: float) -> None:
+        """One sample, ``spacing_m`` after the previous one (a non-finite one is skipped; a
+        change of spacing starts again)."""
+        if not (math.isfinite(elevation_m) and math.isfinite(spacing_m) and spacing_m > 0):
+            return
+        if self._dx and abs(spacing_m - self._dx) > 1e-9 * self._dx:
+            self._z.clear()
+        self._dx = spacing_m
+        self._z.append(elevation_m)
+        while len(self._z) * spacing_m > self.window_m:
+            self._z.popleft()
+
+    def estimate(self) -> tuple[float, str] | None:
+        """(G_q(n0) [m^3], class) once two segments of road are in, else None."""
+        n_seg = int(round(self.segment_m / self._dx)) if self._dx else 0
+        if n_seg < 16 or len(self._z) < 2 * n_seg:
+            return None
+        z = np.asarray(self._z)
+        window = np.hanning(n_seg)
+        scale = 2.0 * self._dx / float(np.sum(window**2))  # one-sided PSD [m^2 / (1/m)]
+        psd = np.mean([np.abs(np.fft.rfft((z[i:i + n_seg] - z[i:i + n_seg].mean()) * window)) ** 2 * scale
+                       for i in range(0, len(z) - n_seg + 1, n_seg // 2)], axis=0)
+        n = np.fft.rfftfreq(n_seg, self._dx)
+        inside = (n >= self.band_1_m[0]) & (n <= self.band_1_m[1])
+        if not np.any(inside):
+            return None
+        g = float(np.exp(np.mean(np.log(psd[inside] * (n[inside] / self.reference_frequency_1_m) ** 2))))
+        return g, iso8608_class(g)

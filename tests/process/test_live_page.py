@@ -98,6 +98,6 @@ def test_the_page_shows_the_corners_of_the_ride_state_topic(ros: Any, ros_domain
         assert float(attrs["wheel-dynamic-load-n"]) == shown.wheel_dynamic_load_n[i]
         text = html.unescape(tag.group(2))
         assert f"{shown.deflection_m[i] * 1000:.2f} mm" in text and f"{shown.gas_pressure_pa[i] / 1e6:.3f} MPa" in text
-    assert re.search(r'id="road-class">class C \(Gd\(n0\) [0-9.]+e-4 m³\)', html.unescape(dom))  # the class C road
+    assert re.search(r'id="road-class">class C \(G_q\(n0\) [0-9.]+e-4 m³\)', html.unescape(dom))  # the class C road
     assert 'id="monitor-status">no monitor<' in dom and 'id="connection" class="badge on">live<' in dom
     assert (ARTEFACTS / shot.name).stat().st_size > 10_000  # a real picture was kept

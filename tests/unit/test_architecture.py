@@ -3,7 +3,7 @@
 Layers (lowest first): the physics core ``hp_sim``; the optimiser core ``hp_optimizer`` (on
 hp_sim); the generic logging tools ``hp_bag`` (on nothing of ours); the identification from vehicle logs ``hp_ident`` (on
 those three, without ROS); the ROS adapters ``hp_ros`` (on all four and hp_msgs); the live view ``hp_live`` (bridge, page,
-terminal tools: on hp_bag, hp_msgs and hp_ros's node runtime); the bring-up ``hp_bringup`` (on everything).
+terminal tools: on hp_sim, hp_bag, hp_msgs and hp_ros's node runtime); the bring-up ``hp_bringup`` (on everything).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ ALLOWED = {
     "hp_bag": set(),
     "hp_ident": {"hp_sim", "hp_optimizer", "hp_bag"},
     "hp_ros": {"hp_sim", "hp_optimizer", "hp_bag", "hp_ident", "hp_msgs"},
-    "hp_live": {"hp_bag", "hp_msgs", "hp_ros"},
+    "hp_live": {"hp_sim", "hp_bag", "hp_msgs", "hp_ros"},
     "hp_bringup": {"hp_sim", "hp_optimizer", "hp_bag", "hp_ident", "hp_ros", "hp_live", "hp_msgs"},
 }
 OURS = set(PACKAGES) | {"hp_msgs"}

@@ -118,29 +118,30 @@ def test_the_layouts_are_installed_by_setup_py() -> None:
 
 @pytest.mark.parametrize("road_class", list("ABCDE"))
 def test_roughness_estimate_finds_the_iso_8608_class_of_a_generated_road(road_class: str) -> None:
-    from hp_live.page_state import RoughnessEstimator
     from hp_sim.config import RoadConfig, RunConfig, VehicleParams
     from hp_sim.road import iso8608_road
+    from hp_sim.roughness import ProfileRoughness
 
     k = "ABCDEFGH".index(road_class)
-    mean_gd_n0 = 16e-6 * 4.0**k  # ISO 8608: the class's geometric mean Gd(n0), n0 = 0.1 cycle/m
+    mean_roughness_m3 = 16e-6 * 4.0**k  # ISO 8608: the class's geometric mean Gd(n0), n0 = 0.1 cycle/m
     for seed in (3, 4):
         profile = iso8608_road(RoadConfig(road_class=road_class, road_seed=seed, speed_m_s=20.0), VehicleParams(),
                                RunConfig(duration_s=25.0, warmup_s=0.0, step_s=1e-3))
-        estimator = RoughnessEstimator()
+        estimator = ProfileRoughness()
         assert estimator.estimate() is None  # nothing yet
         for z in profile.elevation_m[::10, 0]:  # every 10th sample, as the page node takes them: 0.2 m apart
             estimator.add(float(z), 0.2)
         estimate = estimator.estimate()
         assert estimate is not None
         gd, letter = estimate
-        assert letter == road_class and abs(gd / mean_gd_n0 - 1.0) < 0.15, (seed, gd, mean_gd_n0)
+        assert letter == road_class and abs(gd / mean_roughness_m3 - 1.0) < 0.15, (seed, gd, mean_roughness_m3)
 
 
 def test_page_state_snapshot_corners_rms_and_plot_samples() -> None:
     import math
 
-    from hp_live.page_state import PageState, iso_class, json_safe
+    from hp_live.page_state import PageState, json_safe
+    from hp_sim.roughness import iso8608_class
 
     state = PageState()
     assert state.snapshot()["ride"] is None and state.snapshot()["corners"] == []
@@ -156,7 +157,7 @@ def test_page_state_snapshot_corners_rms_and_plot_samples() -> None:
     assert snap["corners"][3]["deflection_m"] == 0.04 and snap["corners"][1]["bump_stop_contact"] is True
     assert len(snap["series"]) == 2001 and state.snapshot()["series"] == []  # plot samples go out once
     assert snap["monitor"] is None
-    assert [iso_class(x) for x in (1e-6, 31.9e-6, 32e-6, 300e-6, 1.0)] == ["A", "A", "B", "C", "H"]
+    assert [iso8608_class(x) for x in (1e-6, 31.9e-6, 32e-6, 300e-6, 1.0)] == ["A", "A", "B", "C", "H"]
     assert json_safe({"a": [float("nan"), 1.0], "b": float("inf")}) == {"a": [None, 1.0], "b": None}
 
 

@@ -10,6 +10,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>hp_sim</exec_depend>
   <exec_depend>hp_bag</exec_depend>
   <exec_depend>hp_msgs</exec_depend>
   <exec_depend>hp_ros</exec_depend>

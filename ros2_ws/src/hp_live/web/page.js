@@ -110,7 +110,7 @@ function render(snap) {
   const payload = m && typeof m.payload_kg === "number" ? m.payload_kg / 1000 : null;
   const payloadStd = m && typeof m.payload_std_kg === "number" ? ` \u00b1 ${fmt(m.payload_std_kg / 1000, 1)}` : "";
   $("payload").textContent = payload !== null ? `${fmt(payload, 1)}${payloadStd} t` : (m ? "not estimated" : "no monitor");
-  $("road-class").textContent = snap.road ? `class ${snap.road.iso_class} (Gd(n0) ${snap.road.gd_n0_m3.toExponential(2)} m\u00b3)` : "estimating\u2026";
+  $("road-class").textContent = snap.road ? `class ${snap.road.road_class} (G_q(n0) ${snap.road.roughness_m3.toExponential(2)} m\u00b3)` : "estimating\u2026";
   if (snap.ride) {
     $("accel-rms").textContent = `${fmt(snap.ride.rms_body_accel_cg_m_s2, 3)} m/s\u00b2`;
     const stamp = $("stamp");
