@@ -35,6 +35,9 @@ def test_the_fleet_description_expands_into_namespaced_trucks_and_their_recorder
         assert dict(node.remappings)["/clock"] == f"/{truck}/clock"
     seeds = [next(p for p in by_fqn[f"/{t}/road"].parameters if isinstance(p, dict))["road_seed"] for t in TRUCKS]
     assert seeds == [1, 2, 3]  # "{index}" became the number
+    waits = {next(p for p in n.parameters if isinstance(p, dict))["wait_for_subscribers"] for n in spec.nodes
+             if n.name == "road"}
+    assert waits == {2}  # the simulator and the recorder
     assert by_fqn["/truck_03/recorder"].args == ("-o", f"{tmp_path}/truck_03/bag", "--all", "--regex", "^/truck_03/")
     assert {n.stop_order for n in spec.nodes if n.name == "recorder"} == {1}  # they hold what the trucks sent
     assert {n.stop_order for n in spec.nodes if n.name != "recorder"} == {0}
@@ -46,7 +49,10 @@ def test_the_fleet_description_expands_into_namespaced_trucks_and_their_recorder
     recorders = [n for n in one_bag.nodes if n.executable == "hp-record"]
     assert len(one_bag.nodes) == 11 and [r.fully_qualified_name for r in recorders] == ["/fleet_recorder"]
     assert recorders[0].args[-1] == r"^/truck_\d{2}/"
-    assert not any(n.executable == "hp-record" for n in load_launch("fleet", FleetOptions(recording="none")).nodes)
+    unrecorded = load_launch("fleet", FleetOptions(recording="none")).nodes
+    assert not any(n.executable == "hp-record" for n in unrecorded)
+    assert {next(p for p in n.parameters if isinstance(p, dict))["wait_for_subscribers"] for n in unrecorded
+            if n.name == "road"} == {1}
 
 
 @pytest.mark.parametrize("options, field", [

@@ -13,7 +13,8 @@ fleet:
       package: hp_ros
       executable: road
       parameters:
-        - {source: iso8608, road_class: C, road_seed: "{index}", duration_s: 20.0, rate_factor: 1.0, loop: true}
+        - {source: iso8608, road_class: C, road_seed: "{index}", duration_s: 20.0, rate_factor: 1.0, loop: true,
+           wait_for_subscribers: "{listeners}"}  # its simulator, and its recorder when there is one
     - name: simulator
       package: hp_ros
       executable: simulator
