@@ -43,7 +43,16 @@ GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
 
 
 class SimulationError(RuntimeError):
-    """The integration produced a non-finite state (never returned silently)."""
+    """The integration produced a non-finite state (never returned silently).
+
+    ``rows``: the diverged design rows of the batch; ``samples``: the chunk of samples
+    (first, last) in which they diverged."""
+
+    def __init__(self, rows: tuple[int, ...], samples: tuple[int, int]) -> None:
+        self.rows = tuple(int(r) for r in rows)
+        self.samples = (int(samples[0]), int(samples[1]))
+        super().__init__(f"non-finite state for design rows {list(self.rows[:10])} "
+                         f"between samples {self.samples[0]} and {self.samples[1]}")
 
 
 @njit(cache=True, error_model="numpy")
@@ -250,10 +259,10 @@ class BatchStepper:
         _advance_batch(self.params, states, road, self.step_s, out)
         bad = ~np.isfinite(states).all(axis=1)
         if bad.any():
-            raise SimulationError(
-                f"non-finite state for design rows {np.flatnonzero(bad)[:10].tolist()} "
-                f"between samples {self.sample} and {self.sample + m}"
-            )
+            rows = np.flatnonzero(bad)
+            finite = np.isfinite(out[rows[0]]).all(axis=1)  # sample j records state j: the first bad state
+            first = int(np.argmin(finite)) if not finite.all() else m  # (m: the state after the chunk)
+            raise SimulationError(tuple(rows.tolist()), (self.sample + max(first - 1, 0), self.sample + first))
         self.state = states
         self.sample += m
         return out

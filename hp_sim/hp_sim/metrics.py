@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import RunConfig, StrutGeometry, VehicleParams
-from .integrator import simulate
+from .integrator import SimulationError, simulate
 from .model import validate_designs
 from .signals import N_METRIC, RideSignals, group_start
 
@@ -182,6 +182,9 @@ def evaluate_designs(
     parts = []
     for i in range(0, x.shape[0], group):
         rows = x[i : i + group]
-        sig = simulate(rows, road_m, vehicle, strut, run, out=buffer[: rows.shape[0]])
+        try:
+            sig = simulate(rows, road_m, vehicle, strut, run, out=buffer[: rows.shape[0]])
+        except SimulationError as err:  # rows of this group -> rows of ``designs``
+            raise SimulationError(tuple(i + r for r in err.rows), err.samples) from None
         parts.append(ride_metrics(sig, vehicle, strut, run))
     return RideMetrics.concatenate(parts)

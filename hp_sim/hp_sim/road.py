@@ -22,7 +22,7 @@ import numpy as np
 from scipy.special import k1
 
 from .config import ConfigError, RoadConfig, RunConfig, VehicleParams
-from .csvtable import read_csv_table
+from .csvtable import check_readable_file, read_csv_table
 
 
 @dataclass(frozen=True)
@@ -141,6 +141,19 @@ def load_road_csv(path: str | Path, run: RunConfig, field_name: str = "road_csv"
     if t[0] > 1e-12 or t[-1] < grid[-1] - 1e-9:
         raise ConfigError(f"{table.path}: time_s span", (float(t[0]), float(t[-1])), f"covering [0, {grid[-1]:g}] s")
     return RoadProfile(grid, np.stack([np.interp(grid, t, z[:, i]) for i in range(4)], axis=1))
+
+
+def check_road_csv(path: str | Path, field_name: str = "road_csv") -> None:
+    """Nothing when ``path`` is '' (no CSV road) or a readable road CSV (header and rows as
+    :func:`load_road_csv` wants them; whether it covers a run is checked per run), else
+    ConfigError naming ``field_name``, the file line or the reason."""
+    if not str(path):
+        return
+    try:
+        check_readable_file(field_name, path, "road CSV file")
+        read_csv_table(path, ROAD_CSV_COLUMNS, field_name)
+    except OSError as err:  # unreadable: permissions, I/O
+        raise ConfigError(field_name, str(path), f"a readable road CSV file ({err.strerror})") from None
 
 
 def save_road_csv(profile: RoadProfile, path: str | Path) -> None:

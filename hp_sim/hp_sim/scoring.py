@@ -13,7 +13,10 @@ one (:func:`hp_sim.constraints.topped_out_fitness`).
   :class:`Assessment` (fitness of every row, objective, which rows were simulated);
 * :func:`evaluate_batch`: simulate the rows that can be simulated, then :func:`assess`;
 * :class:`Scorer`: the roads and baseline metrics of repeated settings (bounded caches)
-  around :func:`evaluate_batch` -- what the simulator's batch service and episodes use.
+  around :func:`evaluate_batch` -- what the simulator's batch service and episodes use;
+* :class:`CostLimits`: the largest run and batch one request may ask for, checked before
+  anything is allocated;
+* :func:`divergence_reason`: what a caller is told when a design's integration diverged.
 
 Designs come in either form, mixed or not: the axle form (SuspensionDesign, (N, 6) SI
 arrays, the paper's six variables) or per corner (CornerDesign, (N, 12) SI arrays); an
@@ -26,6 +29,7 @@ these; nothing else turns metrics into fitness.
 
 from __future__ import annotations
 
+import os
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,10 +37,11 @@ from typing import Any
 
 import numpy as np
 
-from .config import SuspensionDesign, TwinConfig
+from .config import ConfigError, CornerDesign, RunConfig, StrutDesign, SuspensionDesign, TwinConfig, design_bounds, field_quantity
 from .constraints import INFEASIBLE_OFFSET, ranked_fitness, topped_out_fitness
+from .integrator import SimulationError
 from .metrics import RideMetrics, evaluate_designs, objective
-from .model import topped_out, validate_designs
+from .model import design_matrix, topped_out, validate_designs
 from .road import RoadProfile, iso8608_road, load_road_csv
 
 #: Baseline design of the objective (paper Table 2 level 2: 5 MPa, 4.5 L, 5 mm).
@@ -98,8 +103,70 @@ def evaluate_batch(designs: Any, road: RoadProfile, config: TwinConfig, baseline
     simulated = ~topped_out(x, config.vehicle, config.strut).any(axis=1)
     metrics = None
     if simulated.any():
-        metrics = evaluate_designs(x[simulated], road.elevation_m, config.vehicle, config.strut, config.run)
+        try:
+            metrics = evaluate_designs(x[simulated], road.elevation_m, config.vehicle, config.strut, config.run)
+        except SimulationError as err:  # rows of the simulated designs -> rows of the batch
+            raise SimulationError(tuple(int(np.flatnonzero(simulated)[r]) for r in err.rows), err.samples) from None
     return assess(x, metrics, baseline, config)
+
+
+def divergence_reason(err: SimulationError, designs: Any, run: RunConfig, names: list[str] | None = None) -> str:
+    """One line for a caller whose run diverged: which design (``names[row]``, default
+    ``designs[row]``), its values, where, and what to change (the Table 2 box, which the
+    integrator is verified on, or a smaller step)."""
+    x = design_matrix(designs)
+    row = err.rows[0] if err.rows else 0
+    name = names[row] if names else f"designs[{row}]"
+    values = ", ".join(f"{n} = {v:.4g}" for n, v in zip(CornerDesign.VECTOR_NAMES, x[row]))
+    box = ", ".join(f"{n} in [{lo:.4g}, {hi:.4g}] {field_quantity(StrutDesign, n).unit}"
+                    for n, (lo, hi) in design_bounds(True).items())
+    more = f" (and {len(err.rows) - 1} more design(s))" if len(err.rows) > 1 else ""
+    return (f"{name} diverged{more}: the integration gave a non-finite state between samples {err.samples[0]} and "
+            f"{err.samples[1]} of {run.n_steps} ({values}); change it towards the paper's Table 2 box ({box}), "
+            f"or give a smaller step_s than {run.step_s:g} s or a smoother road")
+
+
+def failure_reason(err: BaseException, designs: Any = None, run: RunConfig | None = None,
+                   names: list[str] | None = None) -> str:
+    """The one-line reason a request that raised ``err`` is answered with: a refusal's own
+    message (ConfigError names the field, the value and the allowed range), a divergence
+    with :func:`divergence_reason` (given the request's ``designs`` and ``run``), anything
+    else as its type and message (its type alone when the message is empty)."""
+    if isinstance(err, SimulationError) and designs is not None and run is not None:
+        return divergence_reason(err, designs, run, names)
+    text = str(err).strip()
+    if isinstance(err, MemoryError):
+        return (f"MemoryError{': ' + text if text else ''}: the request does not fit in this computer's memory "
+                "(a shorter duration_s, fewer designs, or smaller max_run_samples / max_batch_samples)")
+    if isinstance(err, ValueError):
+        return text or type(err).__name__
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__
+
+
+@dataclass(frozen=True)
+class CostLimits:
+    """The largest request a simulator serves: ``max_run_samples`` integrator steps in one
+    run (its road and telemetry take about 0.2 kB per sample, so 2 000 000 is about 0.4 GB),
+    ``max_batch_samples`` steps x designs in one batch (about 1 us of CPU each)."""
+
+    max_run_samples: int = 2_000_000
+    max_batch_samples: int = 200_000_000
+
+    def check(self, run: RunConfig, n_designs: int = 1, prefix: str = "settings.") -> None:
+        """ConfigError naming ``prefix`` + ``duration_s``, the value and the limit when a
+        run of ``run`` (``n_designs`` designs) is larger than these limits."""
+        n = run.n_steps
+        if n > self.max_run_samples:
+            raise ConfigError(f"{prefix}duration_s", run.duration_s,
+                              f"<= {self.max_run_samples * run.step_s:g} s at step_s = {run.step_s:g} s: "
+                              f"{n} samples > max_run_samples = {self.max_run_samples} (a shorter duration_s, "
+                              f"a longer step_s, or a larger max_run_samples)")
+        if n * n_designs > self.max_batch_samples:
+            raise ConfigError(f"{prefix}duration_s", run.duration_s,
+                              f"<= {self.max_batch_samples // n_designs * run.step_s:g} s for {n_designs} designs: "
+                              f"{n_designs} designs x {n} samples = {n * n_designs} > max_batch_samples = "
+                              f"{self.max_batch_samples} (fewer designs per request, a shorter duration_s, "
+                              f"or a larger max_batch_samples)")
 
 
 def baseline_metrics(road: RoadProfile, config: TwinConfig) -> RideMetrics:
@@ -131,10 +198,17 @@ class Scorer:
         return value
 
     def road(self, config: TwinConfig) -> RoadProfile:
-        """The road a run of ``config`` drives (the CSV road, else its ISO 8608 road)."""
+        """The road a run of ``config`` drives (the CSV road, else its ISO 8608 road). The
+        CSV file is looked at on every call: one that disappeared is refused (ConfigError
+        naming ``road_csv``), one that changed is read again."""
         csv = str(self.road_csv) if self.road_csv else ""
-        key = (config.road, config.vehicle, config.run, csv)
+        key: tuple[Any, ...] = (config.road, config.vehicle, config.run, csv)
         if csv:
+            try:
+                stat = os.stat(csv)
+            except OSError as err:
+                raise ConfigError("road_csv", csv, f"an existing road CSV file ({err.strerror})") from None
+            key += (stat.st_mtime_ns, stat.st_size)
             return self._cached(self._roads, key, lambda: load_road_csv(csv, config.run))
         return self._cached(self._roads, key, lambda: iso8608_road(config.road, config.vehicle, config.run))
 

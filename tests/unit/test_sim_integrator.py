@@ -69,8 +69,15 @@ def test_divergence_is_reported_not_returned():
     road = np.zeros((400, 4))
     road[1::2, :] = 0.5
     before = stepper.state.copy()
-    with pytest.raises(SimulationError, match="non-finite state for design rows \\[0\\] between samples 0 and 399"):
+    with pytest.raises(SimulationError, match="non-finite state for design rows \\[0\\] between samples") as caught:
         stepper.advance(road)
+    first, last = caught.value.samples  # the step in which the state stopped being finite
+    assert last == first + 1 and 0 <= first < 399 and caught.value.rows == (0,)
+    finite = BatchStepper(design, vehicle, StrutGeometry(stop_stiffness_n_m=1e9), 5e-3)
+    finite.advance(road[: last])  # up to the state before it: every recorded sample finite
+    assert np.isfinite(finite.state).all() and finite.sample == first
+    with pytest.raises(SimulationError):
+        finite.advance(road[first : last + 1])  # and the next step is the one that diverges
     np.testing.assert_array_equal(stepper.state, before)  # the state stays at the last finite one
     assert stepper.sample == 0
 

@@ -67,3 +67,73 @@ def test_the_infeasible_offset_separates_feasible_from_infeasible() -> None:
     a = SuspensionProblem(CFG).assess(X)
     assert a.fitness[1] >= 2 * INFEASIBLE_OFFSET and a.fitness[0] < INFEASIBLE_OFFSET
     assert SuspensionDesign.from_vector(X[2]) == BASELINE
+
+
+# ---------------------------------------------------------------- every request answered (issue 11, part 2)
+
+def test_the_cost_limits_refuse_a_long_run_and_a_large_batch_naming_field_value_and_limit() -> None:
+    from hp_sim.config import ConfigError
+
+    limits = scoring.CostLimits()
+    limits.check(RunConfig(duration_s=2000.0), 100)  # 2 000 000 samples x 100 designs: at both limits
+    with pytest.raises(ConfigError, match=r"settings\.duration_s = 100000\.0 is invalid; allowed: <= 2000 s at "
+                                          r"step_s = 0\.001 s: 100000000 samples > max_run_samples = 2000000"):
+        limits.check(RunConfig(duration_s=1.0e5))
+    with pytest.raises(ConfigError, match=r"101 designs x 2000000 samples = 202000000 > max_batch_samples = 200000000"):
+        limits.check(RunConfig(duration_s=2000.0), 101)
+    small = scoring.CostLimits(max_run_samples=10, max_batch_samples=25)
+    with pytest.raises(ConfigError, match=r"^duration_s = 0\.02 .*20 samples > max_run_samples = 10"):
+        small.check(RunConfig(duration_s=0.02, warmup_s=0.0), prefix="")
+    small.check(RunConfig(duration_s=0.01, warmup_s=0.0), 2)
+    with pytest.raises(ConfigError, match=r"3 designs x 10 samples = 30 > max_batch_samples = 25"):
+        small.check(RunConfig(duration_s=0.01, warmup_s=0.0), 3)
+
+
+def test_a_diverged_design_is_named_with_its_values_and_what_to_change() -> None:
+    from hp_sim.integrator import SimulationError
+
+    cfg = TwinConfig(run=RunConfig(duration_s=1.0, warmup_s=0.2))
+    road = iso8608_road(cfg.road, cfg.vehicle, cfg.run)
+    base = scoring.baseline_metrics(road, cfg)
+    # row 1 is topped out (never simulated), row 2 has a 0.1 mm orifice: its rebound damping
+    # coefficient is 10^7 times the baseline's, and the integration diverges at 1 ms
+    x = np.array([X[0], X[1], [5e6, 4.5e-3, 1e-4, 5e6, 4.5e-3, 5e-3]])
+    with pytest.raises(SimulationError) as caught:
+        evaluate_batch(x, road, cfg, base)
+    assert caught.value.rows == (2,)  # the row of the batch, not of the simulated designs
+    first, last = caught.value.samples
+    assert last == first + 1 and 0 <= first < cfg.run.n_steps
+    reason = scoring.failure_reason(caught.value, x, cfg.run)
+    assert reason.startswith(f"designs[2] diverged: the integration gave a non-finite state between samples {first} "
+                             f"and {last} of 1000 (fl.charge_pressure_pa = 5e+06, ")
+    assert "fl.orifice_diameter_m = 0.0001" in reason and "orifice_diameter_m in [0.0025, 0.0075] m" in reason
+    assert "a smaller step_s than 0.001 s" in reason
+    assert scoring.failure_reason(caught.value, x, cfg.run, ["a", "b", "params"]).startswith("params diverged")
+
+
+def test_every_failure_has_a_reason_even_without_a_message() -> None:
+    from hp_sim.config import ConfigError
+
+    assert scoring.failure_reason(ConfigError("road_csv", "/x.csv", "an existing road CSV file")) == \
+        "road_csv = '/x.csv' is invalid; allowed: an existing road CSV file"
+    assert scoring.failure_reason(MemoryError()).startswith("MemoryError: the request does not fit in this computer's memory")
+    assert scoring.failure_reason(FileNotFoundError(2, "No such file or directory")) == \
+        "FileNotFoundError: [Errno 2] No such file or directory"
+    assert scoring.failure_reason(RuntimeError()) == "RuntimeError"
+    assert scoring.failure_reason(ValueError("")) == "ValueError"
+
+
+def test_a_road_csv_that_vanishes_is_refused_and_one_that_changes_is_read_again(tmp_path) -> None:
+    from hp_sim.config import ConfigError
+    from hp_sim.road import RoadProfile
+
+    path = tmp_path / "road.csv"
+    road = iso8608_road(CFG.road, CFG.vehicle, CFG.run)
+    save_road_csv(road, path)
+    scorer = Scorer(path)
+    np.testing.assert_array_equal(scorer.road(CFG).elevation_m, road.elevation_m)
+    save_road_csv(RoadProfile(road.time_s, 2.0 * road.elevation_m), path)  # rewritten: read again
+    np.testing.assert_array_equal(scorer.road(CFG).elevation_m, 2.0 * road.elevation_m)
+    path.unlink()
+    with pytest.raises(ConfigError, match=r"road_csv = '.*road\.csv' is invalid; allowed: an existing road CSV file"):
+        scorer.evaluate([SuspensionDesign()], CFG)

@@ -8,7 +8,8 @@
   published into a dead context);
 * the node spins on rclpy's EventsExecutor (one thread, the lowest overhead per callback,
   for kHz streams); a node with a ``worker`` node gets a MultiThreadedExecutor for it in a
-  second thread (``workers`` threads), for callbacks that run long;
+  second thread (``workers`` threads), for callbacks that run long; a callback that raises
+  is logged and that thread goes on serving (:func:`serve`), it never dies silently;
 * shutdown, on every exit path: ``node.stopping()`` (if it has one), then up to
   ``STOP_GRACE_S`` while ``node.busy()`` says work is still finishing, then
   ``node.final_report()`` (its last count of what it published, and a bounded wait until its
@@ -48,7 +49,7 @@ from hp_bag.process import split_ros_args
 
 from .params import ParameterSpec
 
-__all__ = ["STOP_GRACE_S", "spin_once", "run_node"]
+__all__ = ["STOP_GRACE_S", "spin_once", "serve", "run_node"]
 
 #: Longest wait for a node's work in progress to wind down after a signal [s].
 STOP_GRACE_S = 5.0
@@ -62,6 +63,19 @@ def spin_once(executor: Any, timeout_s: float) -> None:
     except RuntimeError:
         if rclpy.ok():
             raise
+
+
+def serve(executor: Any, node: Node) -> None:
+    """Spin ``executor`` until it or the context shuts down; an exception a callback let out
+    (each should answer its request itself) is logged as an error of ``node`` and spinning
+    goes on, so one bad request cannot leave the node's services unanswered for good."""
+    while rclpy.ok(context=node.context) and not getattr(executor, "_is_shutdown", False):
+        try:
+            executor.spin_once(timeout_sec=0.1)
+        except Exception as err:  # the callback's request is lost; the next ones are served
+            if not rclpy.ok(context=node.context):
+                return
+            node.get_logger().error(f"a callback raised {type(err).__name__}: {err}; still serving")
 
 
 def help_text(make_node: Callable[[], Node], name: str, parameters: Sequence[ParameterSpec]) -> str:
@@ -187,7 +201,7 @@ def _spin(node: Any, stop: threading.Event, workers: int) -> int:
     if isinstance(worker, Node):
         pool = MultiThreadedExecutor(num_threads=workers)
         pool.add_node(worker)
-        thread = threading.Thread(target=pool.spin, name=f"{node.get_name()}-worker", daemon=True)
+        thread = threading.Thread(target=serve, args=(pool, worker), name=f"{node.get_name()}-worker", daemon=True)
         thread.start()
     try:
         while not stop.is_set() and rclpy.ok() and not getattr(node, "finished", False):

@@ -55,7 +55,8 @@ from hp_msgs.srv import GetSuspensionParams, SetSuspensionParams
 from hp_sim.config import VEHICLE_PRESETS, AnyDesign, RoadConfig, RunConfig, StrutDesign, SuspensionDesign, TwinConfig, design_bounds
 from hp_sim.live import LiveStep, LiveTwin
 from hp_sim.model import check_design
-from hp_sim.scoring import Scorer
+from hp_sim.road import check_road_csv
+from hp_sim.scoring import CostLimits, Scorer
 from hp_sim.status import ERROR
 
 from ..access import WriteGuard
@@ -88,6 +89,10 @@ COMMON = (
     ParameterSpec.of(RoadConfig, "road_class"),
     ParameterSpec.of(RoadConfig, "speed_m_s", aliases=("vehicle_speed_m_s",)),
     ParameterSpec.local("road_csv", "", "Road CSV of episodes and batches instead of the ISO 8608 road ('' = none)"),
+    ParameterSpec.local("max_run_samples", CostLimits.max_run_samples, "Longest run (duration_s / step_s) of an episode, "
+                        "a batch or the defaults; about 0.2 kB of memory per sample", "", 2, 100_000_000),
+    ParameterSpec.local("max_batch_samples", CostLimits.max_batch_samples, "Largest batch: designs x duration_s / step_s "
+                        "(about 1 us of CPU each)", "", 2, 10**12),
     ParameterSpec.local("publish_decimation", 1, "Publish ride_state, imu and /clock every N-th live sample", "", 1, 100000),
     ParameterSpec.local("publish_clock", True, "Publish the live simulation time on /clock"),
     ParameterSpec.local("frame_id", "base_link", "Body frame of ride_state and imu"),
@@ -127,6 +132,8 @@ class SimulatorNode(Node):
         refuse_unknown(self)
         self.vehicle = self.truck.vehicle
         self.base = self._run_defaults(self.p)
+        self.limits = self._limits(self.p)
+        check_road_csv(self.p["road_csv"])
         self.design = self.checked(design)
         self.scorer = Scorer(self.p["road_csv"] or None)
         self.live = LiveTwin(self.base, self.design, self.scorer, self.p["publish_decimation"])
@@ -153,10 +160,16 @@ class SimulatorNode(Node):
     # ------------------------------------------------------------------ parameters
 
     def _run_defaults(self, p: dict[str, Any]) -> TwinConfig:
-        """Vehicle, run and road defaults of parameter values ``p`` (ConfigError if they clash)."""
+        """Vehicle, run and road defaults of parameter values ``p`` (ConfigError if they clash,
+        or exceed the cost limits)."""
         run = RunConfig(step_s=p["step_s"], duration_s=p["duration_s"], warmup_s=p["warmup_s"])
         road = RoadConfig(road_class=p["road_class"], speed_m_s=p["speed_m_s"])
+        self._limits(p).check(run, prefix="")
         return dataclasses.replace(self.truck, run=run, road=road)
+
+    @staticmethod
+    def _limits(p: dict[str, Any]) -> CostLimits:
+        return CostLimits(p["max_run_samples"], p["max_batch_samples"])
 
     def checked(self, design: AnyDesign, prefix: str = "", topped_out_ok: bool = False) -> AnyDesign:
         """``design`` if this simulator accepts it, else ConfigError naming field, value and range."""
@@ -182,6 +195,8 @@ class SimulatorNode(Node):
                 p, design = self._proposed(parameters)
                 self.checked(design)
                 self._run_defaults(p)
+                if "road_csv" in (q.name for q in parameters):
+                    check_road_csv(p["road_csv"])
             except ValueError as err:
                 return SetParametersResult(successful=False, reason=clash_reason(err, parameters))
         return result
@@ -191,7 +206,7 @@ class SimulatorNode(Node):
         if design != self.design:
             self.get_logger().info(f"design for the next run: {design.to_vector()}")
         self.p, self.design = {k: p[k] for k in self.p}, design
-        self.base = self._run_defaults(self.p)
+        self.base, self.limits = self._run_defaults(self.p), self._limits(self.p)
         self.live.design, self.live.base, self.live.decimation = design, self.base, self.p["publish_decimation"]
         self.scorer.road_csv = self.p["road_csv"] or None
         self._diag_timer.timer_period_ns = int(self.p["diagnostics_period_s"] * 1e9)

@@ -2,9 +2,13 @@
 ``evaluate_batch``), spun by their own executor thread so a long run never blocks the
 simulator's live path or its parameter services (see :mod:`.simulator_node`).
 
-It reads the simulator's design, run defaults and scorer; it owns the episode publishers
-(``episode/road``, ``episode/ride_state``) and counts the work in progress, so that a
-shutdown can let a running episode abort with "simulator shutting down" and answer first.
+It reads the simulator's design, run defaults, cost limits and scorer; it owns the episode
+publishers (``episode/road``, ``episode/ride_state``) and counts the work in progress, so that
+a shutdown can let a running episode abort with "simulator shutting down" and answer first.
+
+Every request is answered: whatever a run raises (a refused setting, a request above the cost
+limits, a diverged design, a vanished road CSV, a MemoryError) becomes success false with a
+reason (:func:`hp_sim.scoring.failure_reason`), and the worker goes on serving.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from hp_msgs.msg import RideState, RoadExcitation
 from hp_msgs.srv import EvaluateBatch
 from hp_sim.config import TwinConfig, as_corner_design
 from hp_sim.episode import Episode
+from hp_sim.scoring import failure_reason
 
 from ..convert import design_from_msg, metrics_to_msg, params_unset, settings_to_config, unsimulated_metrics_msg
 from ..qos import stream_qos
@@ -72,17 +77,28 @@ class SimulatorWorker(Node):
             self._work(-1)
 
     def _run_episode(self, goal_handle: Any) -> RunEpisode.Result:
-        goal, result = goal_handle.request, RunEpisode.Result()
+        config = None
         try:
-            config = self._episode_config(goal.params, goal.settings)
-            road = self._sim.scorer.road(config)
-            publish = bool(goal.settings.publish_telemetry)
-            episode = Episode(config.design, config, road, max(1, round(self._sim.p["episode_chunk_s"] / config.run.step_s)),
-                              full=publish)
-        except ValueError as err:
-            goal_handle.abort()
-            result.success, result.reason = False, str(err)
+            config = self._episode_config(goal_handle.request.params, goal_handle.request.settings)
+            self._sim.limits.check(config.run)
+            return self._episode(goal_handle, config)
+        except Exception as err:  # every goal is answered, the worker lives on
+            result = RunEpisode.Result()
+            result.success = False
+            result.reason = failure_reason(err, None if config is None else config.design,
+                                           None if config is None else config.run, ["params"])
+            if not isinstance(err, ValueError):
+                self.get_logger().warning(f"run_episode refused: {result.reason}")
+            if goal_handle.is_active:
+                goal_handle.abort()
             return result
+
+    def _episode(self, goal_handle: Any, config: TwinConfig) -> RunEpisode.Result:
+        goal, result = goal_handle.request, RunEpisode.Result()
+        road = self._sim.scorer.road(config)
+        publish = bool(goal.settings.publish_telemetry)
+        episode = Episode(config.design, config, road, max(1, round(self._sim.p["episode_chunk_s"] / config.run.step_s)),
+                          full=publish)
         self._set_threads()
         feedback, msgs, rates = RunEpisode.Feedback(), (RoadExcitation(), RideState()), road.elevation_rate_m_s
         for chunk in episode:
@@ -137,6 +153,7 @@ class SimulatorWorker(Node):
             self._work(-1)
 
     def _evaluate_batch(self, request: EvaluateBatch.Request, response: EvaluateBatch.Response):
+        designs, config = None, None
         try:
             if len(request.designs) == 0:
                 raise ValueError("designs = [] is invalid; allowed: at least one design")
@@ -144,11 +161,20 @@ class SimulatorWorker(Node):
                 design_from_msg(d, f"designs[{i}]."), f"designs[{i}].", topped_out_ok=True)
                 for i, d in enumerate(request.designs)]
             config = settings_to_config(request.settings, self._sim.base)
-            self._set_threads()
-            assessed = self._sim.scorer.evaluate(designs, config)
-        except ValueError as err:
-            response.success, response.reason = False, str(err)
+            self._sim.limits.check(config.run, len(designs))
+            return self._batch_response(request, response, designs, config)
+        except Exception as err:  # every request is answered, the worker lives on
+            response.success = False
+            response.reason = failure_reason(err, designs, None if config is None else config.run)
+            response.metrics, response.fitness = [], []
+            if not isinstance(err, ValueError):
+                self.get_logger().warning(f"evaluate_batch refused: {response.reason}")
             return response
+
+    def _batch_response(self, request: EvaluateBatch.Request, response: EvaluateBatch.Response, designs: list[Any],
+                        config: TwinConfig) -> EvaluateBatch.Response:
+        self._set_threads()
+        assessed = self._sim.scorer.evaluate(designs, config)
         stamp = self.get_clock().now().to_msg()
         for i, design in enumerate(designs):
             row = assessed.metrics_row(i)
