@@ -4,7 +4,8 @@ The random road is the Ornstein-Uhlenbeck process of eq. 18, sampled *exactly* (
 transition over any interval is Gaussian with known mean and variance), so the
 spectrum is right for any step and the rear wheels see the front track delayed by
 exactly wheelbase / speed, whatever the step: the track is sampled on the union of the
-front and the delayed rear time grids.
+front and the delayed rear time grids, built directly (no sort) and walked in blocks, so a
+road takes about 60 bytes per sample at its peak (a whole-step delay), 110 otherwise.
 
 Scaling (hp_sim/MODEL.md, "The road"): with q' = -2 pi n1 u q + 2 pi n0 sqrt(Gq u) w and w of two-sided
 PSD 1/2, the one-sided spatial PSD is Gq n0^2 / (n^2 + n1^2), i.e. ISO 8608's
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 from scipy.special import k1
 
 from .config import ConfigError, RoadConfig, RunConfig, VehicleParams
@@ -51,40 +53,76 @@ class RoadProfile:
         return np.gradient(self.elevation_m, self.time_s, axis=0)
 
 
+#: Samples per block of the OU transition coefficients (bounds their memory, not the result's).
+OU_BLOCK = 1 << 16
+
+
 def ou_path(times_s: np.ndarray, rate_1_s: float, std: float, rng: np.random.Generator) -> np.ndarray:
-    """Exact samples of a stationary OU process (mean 0, std ``std``) at sorted times."""
-    dt = np.diff(times_s)
-    if (dt <= 0).any():
-        raise ValueError("ou_path needs strictly increasing times")
-    phi = np.exp(-rate_1_s * dt)
-    noise = std * np.sqrt(-np.expm1(-2.0 * rate_1_s * dt)) * rng.standard_normal(dt.size)
-    x = np.empty(times_s.size)
+    """Exact samples of a stationary OU process (mean 0, std ``std``) at sorted times.
+
+    Memory: the path and a block of :data:`OU_BLOCK` samples (the transition noise is
+    kept in the path's own array until the recursion overwrites it; the normal draws come
+    in the order of one draw of the whole path, so the path is the same bit for bit)."""
+    m = times_s.size
+    x = np.empty(m)
+    for a in range(0, m - 1, OU_BLOCK):
+        b = min(a + OU_BLOCK, m - 1)
+        dt = times_s[a + 1 : b + 1] - times_s[a:b]
+        if (dt <= 0).any():
+            raise ValueError("ou_path needs strictly increasing times")
+        x[a + 1 : b + 1] = std * np.sqrt(-np.expm1(-2.0 * rate_1_s * dt)) * rng.standard_normal(b - a)
     x[0] = std * rng.standard_normal()
-    # x_{k+1} = phi_k x_k + noise_k: a first-order recursion with varying coefficient
-    for k in range(dt.size):
-        x[k + 1] = phi[k] * x[k] + noise[k]
+    for a in range(0, m - 1, OU_BLOCK):
+        b = min(a + OU_BLOCK, m - 1)
+        _ou_recursion(x, np.exp(-rate_1_s * (times_s[a + 1 : b + 1] - times_s[a:b])), a)
     return x
+
+
+@njit(cache=True, error_model="numpy")
+def _ou_recursion(x, phi, a):
+    """x_{k+1} = phi_k x_k + noise_k for k = a .. a + len(phi) - 1, in place (x[k + 1] holds
+    noise_k until then): a first-order recursion with varying coefficient."""
+    for j in range(phi.size):
+        x[a + j + 1] = phi[j] * x[a + j] + x[a + j + 1]
+
+
+def _track_grid(n: int, delay: float) -> tuple[np.ndarray, slice | np.ndarray, slice | np.ndarray]:
+    """The sorted union of the front times k = 0..n and the rear times k - delay (in steps),
+    and where the front and the rear times sit in it (slices or index arrays): the values
+    ``np.union1d`` gives, without its copies and sort. A whole-step delay d shares every
+    time but the first d: n + 1 + d times, the front ones from d on, the rear ones from 0."""
+    if delay == round(delay):
+        d = int(delay)
+        return np.arange(-d, n + 1, dtype=float), slice(d, n + 1 + d), slice(0, n + 1)
+    k = np.arange(n + 1, dtype=float)
+    rear_t = k - delay
+    # front time k comes after every rear time below it, rear time k - delay after every front time below it
+    front = np.arange(n + 1) + np.searchsorted(rear_t, k, side="left")
+    rear = np.arange(n + 1) + np.searchsorted(k, rear_t, side="left")
+    grid = np.empty(2 * (n + 1))
+    grid[front] = k
+    grid[rear] = rear_t
+    return grid, front, rear
 
 
 def iso8608_road(road: RoadConfig, vehicle: VehicleParams, run: RunConfig) -> RoadProfile:
     """The random road of ``road`` on the grid of ``run`` (n_steps + 1 samples)."""
     n = run.n_steps
-    k = np.arange(n + 1, dtype=float)
     # work in units of the step; a delay within 1e-9 step of a whole number is whole
     delay = vehicle.wheelbase_m / road.speed_m_s / run.step_s
     if abs(delay - round(delay)) < 1e-9:
         delay = float(round(delay))
-    grid = np.union1d(k, k - delay)
+    grid, front, rear = _track_grid(n, delay)
     alpha = 2.0 * math.pi * road.lowest_frequency_1_m * road.speed_m_s * run.step_s
     rng = np.random.default_rng(road.road_seed)
-    left, right = (ou_path(grid, alpha, road.std_m, rng) for _ in range(2))
+    left = ou_path(grid, alpha, road.std_m, rng)
+    right = ou_path(grid, alpha, road.std_m, rng)
     if road.correlated_tracks:
         right = _correlate(left, right, grid * run.step_s, road, vehicle)
-    front = np.searchsorted(grid, k)
-    rear = np.searchsorted(grid, k - delay)
-    z = np.stack([left[front], right[front], left[rear], right[rear]], axis=1)
-    t = k * run.step_s
-    return RoadProfile(t, z)
+    del grid
+    z = np.empty((n + 1, 4))
+    z[:, 0], z[:, 1], z[:, 2], z[:, 3] = left[front], right[front], left[rear], right[rear]
+    return RoadProfile(np.arange(n + 1, dtype=float) * run.step_s, z)
 
 
 def coherence(n_1_m: np.ndarray, track_width_m: float) -> np.ndarray:

@@ -186,3 +186,57 @@ def test_csv_elevation_in_millimetres_is_refused(tmp_path):
 def test_csv_missing_file_or_directory_is_a_config_error(tmp_path, make, allowed):
     with pytest.raises(ConfigError, match=allowed):
         load_road_csv(make(tmp_path), RunConfig(duration_s=2.0, warmup_s=0.0))
+
+
+def _union_road(road, vehicle, run):
+    """The generator as it was before issue 11 (np.union1d of the front and rear grids, one
+    draw of all the noise, a Python recursion): the reference the road must equal bit for bit."""
+    n = run.n_steps
+    k = np.arange(n + 1, dtype=float)
+    delay = vehicle.wheelbase_m / road.speed_m_s / run.step_s
+    if abs(delay - round(delay)) < 1e-9:
+        delay = float(round(delay))
+    grid = np.union1d(k, k - delay)
+    alpha = 2.0 * math.pi * road.lowest_frequency_1_m * road.speed_m_s * run.step_s
+    rng = np.random.default_rng(road.road_seed)
+    tracks = []
+    for _ in range(2):
+        dt = np.diff(grid)
+        phi = np.exp(-alpha * dt)
+        noise = road.std_m * np.sqrt(-np.expm1(-2.0 * alpha * dt)) * rng.standard_normal(dt.size)
+        x = np.empty(grid.size)
+        x[0] = road.std_m * rng.standard_normal()
+        for j in range(dt.size):
+            x[j + 1] = phi[j] * x[j] + noise[j]
+        tracks.append(x)
+    front, rear = np.searchsorted(grid, k), np.searchsorted(grid, k - delay)
+    left, right = tracks
+    return np.stack([left[front], right[front], left[rear], right[rear]], axis=1)
+
+
+@pytest.mark.parametrize("road, run", [
+    (RoadConfig(), RunConfig()),  # the paper's road: a whole-step delay (270 steps)
+    (RoadConfig(road_class="H", speed_m_s=100.0, road_seed=4), RunConfig(duration_s=3.0)),  # 54.000000000000007
+    (RoadConfig(speed_m_s=17.3, road_seed=5), RunConfig(duration_s=7.0, step_s=7e-4, warmup_s=0.5)),  # 445.91
+])
+def test_the_road_is_the_union1d_road_bit_for_bit(road, run):
+    np.testing.assert_array_equal(iso8608_road(road, PAPER, run).elevation_m, _union_road(road, PAPER, run))
+
+
+@pytest.mark.parametrize("speed_m_s, bound", [(20.0, 64.0), (17.3, 120.0)])
+def test_a_long_road_is_generated_within_a_memory_bound(speed_m_s, bound):
+    """2 000 000 samples (max_run_samples): the road itself holds 40 B per sample (time and four
+    wheels); the two tracks add 2 x 8 B per grid time (n + d times for a whole-step delay d, 2 n
+    otherwise), their grid 8 B, index arrays 16 B when the delay is fractional. The generator
+    with np.union1d peaked at 112 and 136 B per sample."""
+    import tracemalloc
+
+    run = RunConfig(duration_s=2000.0, warmup_s=0.0)
+    tracemalloc.start()
+    try:
+        road = iso8608_road(RoadConfig(speed_m_s=speed_m_s), PAPER, run)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert road.elevation_m.shape == (run.n_steps + 1, 4)
+    assert peak / (run.n_steps + 1) < bound
