@@ -165,9 +165,92 @@ def telemetry_at(states, road, p, n_out):
     return out
 
 
+#: A step whose embedded error estimate exceeds these (per step) is redone in sub-steps:
+#: positions [m, rad], rates [m/s, rad/s] (see :func:`_advance_one`).
+STEP_POSITION_TOL = 1.0e-3
+STEP_RATE_TOL = 1.0
+_POSITION_SCALE = 1.0 / STEP_POSITION_TOL
+_RATE_SCALE = 1.0 / STEP_RATE_TOL
+#: Most sub-steps one step is split into (powers of two up to this).
+MAX_SUBSTEPS = 64
+
+
+@njit(cache=True, error_model="numpy")
+def _finish_step(u, road, k, p, h, lev, acc, kk, cc, w, unew):
+    """The ROS2 step from (u, road[k]) to road[k + 1] whose stage-1 right-hand side is already
+    in acc, kk, cc; writes u_{k+1} into unew and returns the embedded error estimate
+    h/2 |k1 + k2| (the step against its first-order solution u + h k1) relative to the
+    tolerances, NaN when the step is not finite."""
+    gh = GAMMA * h
+    e, k1q, k1w, k2q, k2w, u1, rq, rw, dummy, bu, dinv, sinv, y, v, f, fg, ct = w
+    for i in range(4):
+        e[i] = gh * cc[i] + gh * gh * kk[i]
+    _wfactor(p, e, gh, lev, dinv, sinv)
+    for j in range(7):
+        rq[j] = u[7 + j]
+        rw[j] = acc[j]
+    _wsolve(rq, rw, p, e, kk, gh, lev, dinv, sinv, bu, k1q, k1w)
+    for j in range(7):
+        u1[j] = u[j] + h * k1q[j]
+        u1[7 + j] = u[7 + j] + h * k1w[j]
+    # stage 2 at (u_k + h k1, z_{k+1})
+    evaluate(u1, road, k + 1, p, acc, y, v, f, dummy, dummy, fg, ct)
+    for j in range(7):
+        rq[j] = u1[7 + j] - 2.0 * k1q[j]
+        rw[j] = acc[j] - 2.0 * k1w[j]
+    _wsolve(rq, rw, p, e, kk, gh, lev, dinv, sinv, bu, k2q, k2w)
+    err = 0.0  # (times h/2 below)
+    for j in range(7):
+        unew[j] = u[j] + h * (1.5 * k1q[j] + 0.5 * k2q[j])
+        unew[7 + j] = u[7 + j] + h * (1.5 * k1w[j] + 0.5 * k2w[j])
+        err = max(err, abs(k1q[j] + k2q[j]) * _POSITION_SCALE, abs(k1w[j] + k2w[j]) * _RATE_SCALE)
+    err *= 0.5 * h
+    if not math.isfinite(err) or not math.isfinite(unew[0] + unew[7]):
+        return math.nan
+    return err
+
+
+@njit(cache=True, error_model="numpy")
+def _substeps(u, road, k, p, h, lev, acc, kk, cc, w, unew, ut, rz):
+    """Advance u from road[k] to road[k + 1] in 2, 4, ... MAX_SUBSTEPS sub-steps (the road
+    linear in between), the first split whose every sub-step meets the tolerances (else the
+    finest); u is left as it was when even that is not finite."""
+    y, v, f, fg, ct = w[12], w[13], w[14], w[15], w[16]
+    s = 2
+    while s <= MAX_SUBSTEPS:
+        for j in range(N_STATE):
+            ut[j] = u[j]
+        ok = True
+        for i in range(s):
+            for c in range(4):
+                dz = road[k + 1, c] - road[k, c]
+                rz[0, c] = road[k, c] + dz * (i / s)
+                rz[1, c] = road[k, c] + dz * ((i + 1) / s)
+            evaluate(ut, rz, 0, p, acc, y, v, f, kk, cc, fg, ct)
+            err = _finish_step(ut, rz, 0, p, h / s, lev, acc, kk, cc, w, unew)
+            if not err <= 1.0 and (s < MAX_SUBSTEPS or not math.isfinite(err)):
+                ok = False
+                break
+            for j in range(N_STATE):
+                ut[j] = unew[j]
+        if ok:
+            for j in range(N_STATE):
+                u[j] = ut[j]
+            return s
+        s *= 2
+    for j in range(N_STATE):
+        u[j] = math.nan  # not even the finest split stays finite: reported by the caller
+    return s
+
+
 @njit(cache=True, error_model="numpy")
 def _advance_one(u, p, road, h, out, n_out):
-    """Advance one design len(road)-1 steps from state u (in place); record outputs."""
+    """Advance one design len(road)-1 steps from state u (in place); record outputs.
+
+    Each step is one ROS2 step; one whose embedded error estimate exceeds the tolerances
+    (:data:`STEP_POSITION_TOL`, :data:`STEP_RATE_TOL`: far above any step of a run on the
+    Table 2 box, so those runs are unchanged bit for bit) -- a hard stop impact, a violent
+    road -- is redone in sub-steps (:func:`_substeps`). Returns the number of redone steps."""
     gh = GAMMA * h
     lev = np.empty((4, 3))
     for i in range(4):
@@ -187,6 +270,12 @@ def _advance_one(u, p, road, h, out, n_out):
     bu = np.empty(4)
     dinv = np.empty(4)
     sinv = np.empty(6)
+    w = (e, k1q, k1w, k2q, k2w, u1, rq, rw, dummy, bu, dinv, sinv, y, v, f, fg, ct)
+    unew = np.empty(N_STATE)
+    ut = np.empty(N_STATE)
+    rz = np.empty((2, 4))
+    half_h = 0.5 * h
+    redone = 0
     for k in range(road.shape[0] - 1):
         # stage 1 at (u_k, z_k): also the recorded sample k
         evaluate(u, road, k, p, acc, y, v, f, kk, cc, fg, ct)
@@ -207,16 +296,25 @@ def _advance_one(u, p, road, h, out, n_out):
             rq[j] = u1[7 + j] - 2.0 * k1q[j]
             rw[j] = acc[j] - 2.0 * k1w[j]
         _wsolve(rq, rw, p, e, kk, gh, lev, dinv, sinv, bu, k2q, k2w)
+        # the embedded estimate h/2 |k1 + k2| (the step against its first-order solution u + h k1)
+        err = 0.0
         for j in range(7):
-            u[j] += h * (1.5 * k1q[j] + 0.5 * k2q[j])
-            u[7 + j] += h * (1.5 * k1w[j] + 0.5 * k2w[j])
+            err = max(err, abs(k1q[j] + k2q[j]) * _POSITION_SCALE, abs(k1w[j] + k2w[j]) * _RATE_SCALE)
+        if err * half_h <= 1.0:
+            for j in range(7):
+                u[j] += h * (1.5 * k1q[j] + 0.5 * k2q[j])
+                u[7 + j] += h * (1.5 * k1w[j] + 0.5 * k2w[j])
+        else:  # (also a non-finite step: NaN compares false)
+            _substeps(u, road, k, p, h, lev, acc, kk, cc, w, unew, ut, rz)
+            redone += 1
+    return redone
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def _advance_batch(params, states, road, h, out):
+def _advance_batch(params, states, road, h, out, redone):
     n_out = out.shape[2]
     for d in prange(params.shape[0]):
-        _advance_one(states[d], params[d], road, h, out[d], n_out)
+        redone[d] += _advance_one(states[d], params[d], road, h, out[d], n_out)
 
 
 class BatchStepper:
@@ -232,6 +330,7 @@ class BatchStepper:
         self.full = bool(full)
         self.state = np.zeros((self.params.shape[0], N_STATE))
         self.sample = 0
+        self.substepped = np.zeros(self.params.shape[0], dtype=np.int64)  # steps redone in sub-steps, per design
 
     @property
     def n_designs(self) -> int:
@@ -256,7 +355,8 @@ class BatchStepper:
         elif out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
             raise ValueError(f"out buffer {out.shape} {out.dtype}: expected C-contiguous float64 {shape}")
         states = self.state.copy()
-        _advance_batch(self.params, states, road, self.step_s, out)
+        redone = np.zeros(self.n_designs, dtype=np.int64)
+        _advance_batch(self.params, states, road, self.step_s, out, redone)
         bad = ~np.isfinite(states).all(axis=1)
         if bad.any():
             rows = np.flatnonzero(bad)
@@ -265,6 +365,7 @@ class BatchStepper:
             raise SimulationError(tuple(rows.tolist()), (self.sample + max(first - 1, 0), self.sample + first))
         self.state = states
         self.sample += m
+        self.substepped += redone
         return out
 
 

@@ -121,9 +121,19 @@ def _still_equals_the_library(ros: Any, c: dict[str, Any]) -> None:
 
 
 def test_class_h_at_100_m_s_is_answered_and_the_worker_lives(ros: Any, sims: Any) -> None:
-    """road_class H at 100 m/s (enforce_table2 true) raised SimulationError and killed the worker."""
+    """road_class H at 100 m/s (enforce_table2 true) raised SimulationError and killed the worker.
+    The integrator now survives the stop impacts (5 s); over 20 s the paper preset's body, rolled
+    over since its first second, still diverges at 6.8 s: refused, with the design named."""
+    from hp_sim.constraints import INFEASIBLE_OFFSET
+
     c = _clients(ros, sims, "/answer")
     settings = _settings(road_class="H", speed_m_s=100.0, duration_s=5.0, road_seed=0)
+    reply = _batch(ros, c, [_design(5e6, 4.5e-3, 5e-3)], settings)
+    assert reply.success, reply.reason
+    assert reply.fitness[0] >= INFEASIBLE_OFFSET and not reply.metrics[0].feasible  # never ranked as a result
+    result = _episode(ros, c, _design(5e6, 4.5e-3, 5e-3), settings)
+    assert result.success and result.metrics.objective == reply.metrics[0].objective
+    settings.duration_s = 20.0
     for _ in range(2):  # the second request used to be the last one ever answered
         reply = _batch(ros, c, [_design(5e6, 4.5e-3, 5e-3)], settings)
         assert not reply.success and reply.metrics == [] and list(reply.fitness) == []
@@ -190,16 +200,23 @@ def test_duration_1e5_is_refused_by_the_cost_limits_before_anything_is_allocated
 
 
 def test_a_diverging_design_the_wide_bounds_allow_is_named_with_what_to_change(ros: Any, sims: Any) -> None:
-    """With enforce_table2:=false a 0.1 mm orifice (or 10 mL of gas at 1 bar) made the integration
-    diverge: SimulationError, the worker died."""
+    """With enforce_table2:=false a 0.1 mm orifice (a rebound damping coefficient 6 x 10^6 times the
+    baseline's) or 10 mL of gas at 1 bar made the integration diverge: SimulationError, the worker
+    died. The orifice still diverges at 1 ms: refused, the design named; the gas spring is now
+    integrated through its stop impacts (sub-steps) and scored, ranked infeasible."""
+    from hp_sim.constraints import INFEASIBLE_OFFSET
+
     c = _clients(ros, sims, "/wide")
-    for bad in ((5e6, 4.5e-3, 1e-4), (1e5, 1e-5, 5e-3)):
-        reply = _batch(ros, c, [_design(5e6, 4.5e-3, 5e-3), _design(*bad)], _settings())
-        assert not reply.success, f"{bad} no longer diverges: pick another design for this test"
-        assert reply.reason.startswith("designs[1] diverged: the integration gave a non-finite state between samples")
-        assert f"fl.charge_pressure_pa = {bad[0]:.4g}, fl.gas_volume_m3 = {bad[1]:.4g}, fl.orifice_diameter_m = " \
-               f"{bad[2]:.4g}" in reply.reason, reply.reason
-        assert "change it towards the paper's Table 2 box (charge_pressure_pa in [2.5e+06, 7.5e+06] Pa" in reply.reason
-        result = _episode(ros, c, _design(*bad), _settings())
-        assert not result.success and result.reason.startswith("params diverged"), result.reason
+    bad = (5e6, 4.5e-3, 1e-4)
+    reply = _batch(ros, c, [_design(5e6, 4.5e-3, 5e-3), _design(*bad)], _settings())
+    assert not reply.success, f"{bad} no longer diverges: pick another design for this test"
+    assert reply.reason.startswith("designs[1] diverged: the integration gave a non-finite state between samples")
+    assert f"fl.charge_pressure_pa = {bad[0]:.4g}, fl.gas_volume_m3 = {bad[1]:.4g}, fl.orifice_diameter_m = " \
+           f"{bad[2]:.4g}" in reply.reason, reply.reason
+    assert "change it towards the paper's Table 2 box (charge_pressure_pa in [2.5e+06, 7.5e+06] Pa" in reply.reason
+    result = _episode(ros, c, _design(*bad), _settings())
+    assert not result.success and result.reason.startswith("params diverged"), result.reason
+    reply = _batch(ros, c, [_design(5e6, 4.5e-3, 5e-3), _design(1e5, 1e-5, 5e-3)], _settings())
+    assert reply.success, reply.reason
+    assert reply.fitness[0] == 1.0 and reply.fitness[1] >= INFEASIBLE_OFFSET
     _still_equals_the_library(ros, c)

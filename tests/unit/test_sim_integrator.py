@@ -7,8 +7,9 @@ import pytest
 
 from hp_sim.config import RoadConfig, RunConfig, StrutGeometry, SuspensionDesign, VehicleParams
 from hp_sim.integrator import BatchStepper, SimulationError, simulate
-from hp_sim.metrics import evaluate_designs
+from hp_sim.metrics import evaluate_designs, ride_metrics
 from hp_sim.road import iso8608_road
+from hp_sim.signals import RideSignals
 
 GEOM = StrutGeometry()
 LO = np.array([2.5e6, 2.29e-3, 2.5e-3] * 2)
@@ -113,3 +114,68 @@ def test_finite_everywhere_in_the_box(preset, road_class):
     assert np.isfinite(sig.data).all()
     if road_class == "E":  # a rough road drives the stiff corners onto their stops
         assert sig.group("contact").max() == 1.0
+
+
+# ---------------------------------------------------------------- hard stop impacts (issue 11, part 2)
+
+def _same_road(vehicle, road, run, step_s):
+    """The road of ``run`` (1 ms) piecewise linear on a grid of ``step_s``: one input, two steps."""
+    coarse = iso8608_road(road, vehicle, run)
+    fine = RunConfig(duration_s=run.duration_s, warmup_s=run.warmup_s, step_s=step_s)
+    t = np.arange(fine.n_steps + 1) * step_s
+    return fine, np.stack([np.interp(t, coarse.time_s, coarse.elevation_m[:, i]) for i in range(4)], axis=1)
+
+
+@pytest.mark.parametrize("preset", ["paper", "realistic"])
+@pytest.mark.parametrize("road_class", ["C", "E"])
+def test_runs_on_the_table2_box_never_need_sub_steps(preset, road_class):
+    """No step of a Table 2 design on class C or E meets the sub-step criterion, so these runs
+    are the plain ROS2 scheme's bit for bit (the paper's results are unchanged)."""
+    vehicle = VehicleParams.preset(preset)
+    run = RunConfig(duration_s=6.0, warmup_s=1.0)
+    rng = np.random.default_rng(0)
+    x = np.vstack([box_corners_and_centre(), LO + (HI - LO) * rng.random((60, 6))])
+    road = iso8608_road(RoadConfig(road_class=road_class, road_seed=2), vehicle, run).elevation_m
+    stepper = BatchStepper(x, vehicle, GEOM, run.step_s)
+    out = stepper.advance(road)
+    assert stepper.substepped.tolist() == [0] * len(x)
+    if road_class == "E":
+        assert out[:, :, 13:17].max() == 1.0  # stop contacts happen: they alone do not trigger sub-steps
+
+
+def test_hard_stop_impacts_on_class_h_at_100_m_s_survive_the_default_step():
+    """The paper preset on class H at 100 m/s (elevation rates up to 280 m/s between samples)
+    made the state non-finite within 5 s; the steps of the impacts are now redone in sub-steps."""
+    vehicle = VehicleParams.preset("paper")
+    run = RunConfig(duration_s=5.0, warmup_s=1.0)
+    road = iso8608_road(RoadConfig(road_class="H", speed_m_s=100.0), vehicle, run).elevation_m
+    stepper = BatchStepper(SuspensionDesign(), vehicle, GEOM, run.step_s, full=True)
+    out = stepper.advance(road)
+    assert np.isfinite(out).all() and np.isfinite(stepper.state).all()
+    assert 0 < stepper.substepped[0] < run.n_steps  # sub-steps where needed, not everywhere
+    assert out[0, :, 13:17].mean() > 0.1  # on the stops more than a tenth of the time
+
+
+def test_halving_the_step_through_hard_stop_impacts_changes_the_metrics_by_under_half_a_percent():
+    """Class H at 100 m/s (realistic preset, 5 s): at 1 ms about a quarter of the steps are redone
+    in sub-steps; at 0.5 and 0.25 ms none. Every RMS metric and maximum agrees with the
+    0.25 ms run within 0.5 %, the bound the default step meets on the Table 2 box against
+    1/8 ms (measured here: at most 0.19 %, the front acceleration). The body rolls over in
+    this run (the model is far outside its validity, which the metrics flag): what is tested
+    is the integration of the equations through the impacts, not the truck."""
+    vehicle = VehicleParams.preset("realistic")
+    road, base = RoadConfig(road_class="H", speed_m_s=100.0), RunConfig(duration_s=5.0, warmup_s=1.0)
+    metrics, redone = {}, {}
+    for step_s in (1e-3, 5e-4, 2.5e-4):
+        run, z = _same_road(vehicle, road, base, step_s)
+        stepper = BatchStepper(SuspensionDesign(), vehicle, GEOM, step_s)
+        out = stepper.advance(z)
+        metrics[step_s] = ride_metrics(RideSignals(np.arange(run.n_steps) * step_s, out), vehicle, GEOM, run)
+        redone[step_s] = int(stepper.substepped[0])
+    assert redone[1e-3] > 0.1 * base.n_steps  # the sub-steps are what is being tested
+    for name in ("accel_cg_rms_m_s2", "accel_front_rms_m_s2", "accel_rear_rms_m_s2", "deflection_rms_m",
+                 "wheel_load_rms_n", "deflection_rms_pooled_m", "wheel_load_rms_pooled_n", "roll_max_abs_rad",
+                 "pitch_max_abs_rad"):
+        for step_s in (1e-3, 5e-4):
+            np.testing.assert_allclose(getattr(metrics[step_s], name), getattr(metrics[2.5e-4], name), rtol=5e-3,
+                                       err_msg=f"{name} at {step_s} s")

@@ -96,7 +96,7 @@ def test_a_diverged_design_is_named_with_its_values_and_what_to_change() -> None
     road = iso8608_road(cfg.road, cfg.vehicle, cfg.run)
     base = scoring.baseline_metrics(road, cfg)
     # row 1 is topped out (never simulated), row 2 has a 0.1 mm orifice: its rebound damping
-    # coefficient is 10^7 times the baseline's, and the integration diverges at 1 ms
+    # coefficient is 6 x 10^6 times the baseline's, and the integration diverges at 1 ms
     x = np.array([X[0], X[1], [5e6, 4.5e-3, 1e-4, 5e6, 4.5e-3, 5e-3]])
     with pytest.raises(SimulationError) as caught:
         evaluate_batch(x, road, cfg, base)
