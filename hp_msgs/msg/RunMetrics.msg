@@ -47,3 +47,19 @@ bool feasible
 # dimensionless, lower is better, 1.0 for the baseline design on the same road
 # (rms(f), rms(F) pooled over the corners).
 float64 objective
+
+# Where the model holds (hp_sim/MODEL.md, "Where the model holds"): |pitch| and |roll| at most
+# 0.3 rad, every total wheel load at most 4 x its static load, every tyre in tension (total
+# load < 0, lifted off: the model's tyre pulls) at most 1 % of the scored samples, every strut
+# at most 5 cm into its stops. A run beyond any of them is reported with these fields; its
+# numbers are not a truck's, and it never ranks as feasible (its fitness is infeasible).
+# Largest total (static + dynamic) wheel load per wheel over the scored part [N].
+float64[4] max_wheel_load_n
+# Largest |suspension deflection| per corner over the scored part [m].
+float64[4] max_abs_deflection_m
+# Fraction of the scored samples with the wheel's total load below zero, per wheel, in [0, 1].
+float64[4] tyre_lift_off_fraction
+# true when the run stayed within every limit above.
+bool model_valid
+# One line per limit exceeded (value, limit, why it matters); empty when model_valid.
+string[] validity_violations

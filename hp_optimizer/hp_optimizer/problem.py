@@ -129,7 +129,7 @@ def paper_comparison(problem: SuspensionProblem, summary: dict) -> tuple[dict, s
         "paper_koa_design": describe_design(x_paper),
         "paper_design_on_our_model": {
             "fitness": float(a.fitness[0]),
-            "feasible": bool(a.metrics is not None and a.metrics.feasible[0]),
+            "feasible": bool(a.metrics is not None and a.metrics.feasible[0] and a.metrics.model_valid[0]),
         },
         "eq19_from_paper_table3": float(table3_j),
         "our_best_fitness": ours,

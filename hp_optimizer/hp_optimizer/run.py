@@ -180,12 +180,13 @@ class OptimisationRun:
             a = assess(x, metrics, metrics, self.config)
             self.phase = "generations"
             self._next_batch()
-            return BatchOutcome(-1, a.fitness, np.asarray(metrics.feasible), False, x[0], float(a.fitness[0]))
+            return BatchOutcome(-1, a.fitness, np.asarray(metrics.feasible) & np.asarray(metrics.model_valid), False, x[0],
+                                float(a.fitness[0]))
         assert self.baseline is not None
         a = assess(x, metrics, self.baseline, self.config)
         feasible = np.zeros(x.shape[0], dtype=bool)
         if metrics is not None:
-            feasible[a.simulated] = np.asarray(metrics.feasible, dtype=bool)
+            feasible[a.simulated] = np.asarray(metrics.feasible, dtype=bool) & np.asarray(metrics.model_valid, dtype=bool)
         o = self.optimizer
         before = o.f_best
         o.tell(a.fitness)

@@ -40,7 +40,7 @@ from .config import (
     strut_design,
 )
 from .integrator import SimulationError
-from .metrics import comfort_reading, evaluate_designs, objective
+from .metrics import comfort_reading, evaluate_designs, objective, validity_violations
 from .road import RoadProfile, iso8608_road, load_road_csv
 
 
@@ -58,6 +58,7 @@ def run_design(config: TwinConfig, road: RoadProfile, baseline: AnyDesign | None
     m = evaluate_designs([config.design, base], road.elevation_m, config.vehicle, config.strut, config.run)
     j = objective(m.select([0]), m.select([1]))[0]
     row = m.row(0)
+    row["validity_violations"] = validity_violations(m, 0, config.vehicle, config.strut)
     return {
         "design": config.design.to_dict(),
         "baseline": as_corner_design(base).to_dict(),
@@ -161,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         print("wheel dynamic load RMS FL FR RL RR " + " ".join(f"{v / 1e3:.2f}" for v in m["wheel_load_rms_n"]) + " kN")
         print(f"max |pitch| / |roll|               {m['pitch_max_abs_rad']:.5f} / {m['roll_max_abs_rad']:.5f} rad")
         print(f"feasible (eq. 20)                  {m['feasible']}")
+        print(f"model valid                        {m['model_valid']}"
+              + "".join(f"\n  outside the model: {text}" for text in m["validity_violations"]))
     return 0
 
 

@@ -125,15 +125,16 @@ def constraint_violation(metrics: RideMetrics) -> np.ndarray:
 
 def ranked_fitness(objective: np.ndarray, metrics: RideMetrics) -> np.ndarray:
     """Feasibility-first fitness of simulated runs: the objective J where every
-    constraint holds, else ``INFEASIBLE_OFFSET * (1 + violation)`` (so an infeasible
-    design never ranks above a feasible one, and a smaller violation ranks higher).
+    constraint holds and the run stayed where the model holds (``metrics.model_valid``), else
+    ``INFEASIBLE_OFFSET * (1 + violation)`` (so an infeasible or invalid design never ranks
+    above a feasible one, and a smaller violation ranks higher).
 
     :func:`hp_optimizer.problem.fitness` (the entry point everything scores through) uses
     it; it lives here so that the simulator can report it in EvaluateBatch responses
     without depending on the optimiser package.
     """
     j = np.asarray(objective, dtype=float)
-    feasible = np.asarray(metrics.feasible, dtype=bool) & np.isfinite(j)
+    feasible = np.asarray(metrics.feasible, dtype=bool) & np.asarray(metrics.model_valid, dtype=bool) & np.isfinite(j)
     return np.where(feasible, j, INFEASIBLE_OFFSET * (1.0 + constraint_violation(metrics)))
 
 

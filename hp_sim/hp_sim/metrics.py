@@ -22,6 +22,18 @@ OBJECTIVE_WEIGHTS = (0.5, 0.3, 0.2)
 ROLL_LIMIT_RAD = math.radians(6.0)
 PITCH_LIMIT_RAD = math.radians(3.0)
 
+# Where the model holds (hp_sim/MODEL.md, "Where the model holds"); a run beyond any of these
+# is flagged (RideMetrics.model_valid, validity_violations) and never ranks as feasible.
+#: Largest |pitch| and |roll| [rad]: the struts act vertically and the levers are constant.
+VALID_ANGLE_RAD = 0.3
+#: Largest total wheel load as a multiple of the static one: the tyre's linear range.
+VALID_WHEEL_LOAD_FACTOR = 4.0
+#: Largest fraction of the scored samples with a tyre in tension (total load < 0): the
+#: model's tyre pulls the wheel down where a real one leaves the ground.
+VALID_LIFT_OFF_FRACTION = 0.01
+#: Deepest a strut may go into its bump or rebound stop [m] (10 MN/m: 0.5 MN at 5 cm).
+VALID_STOP_PENETRATION_M = 0.05
+
 
 @dataclass(frozen=True)
 class RideMetrics:
@@ -29,7 +41,10 @@ class RideMetrics:
 
     RMS values are over the samples after the warm-up.  Constraint margins are
     1 - value/limit (>= 0 means satisfied); the deflection and load constraints of
-    eq. 20 are applied to every corner (the worst corner sets the margin).
+    eq. 20 are applied to every corner (the worst corner sets the margin).  The last four
+    say whether the run stayed where the model holds (:func:`validity_violations`): the
+    largest total (static + dynamic) wheel load, the largest |deflection|, the fraction of
+    samples with a tyre in tension, per corner, and ``model_valid``.
     """
 
     accel_cg_rms_m_s2: np.ndarray
@@ -48,6 +63,10 @@ class RideMetrics:
     roll_margin: np.ndarray
     pitch_margin: np.ndarray
     feasible: np.ndarray
+    wheel_load_max_n: np.ndarray
+    deflection_max_abs_m: np.ndarray
+    lift_off_fraction: np.ndarray
+    model_valid: np.ndarray
 
     def __len__(self) -> int:
         return int(self.accel_cg_rms_m_s2.shape[0])
@@ -136,6 +155,15 @@ def ride_metrics(signals: RideSignals, vehicle: VehicleParams, strut: StrutGeome
     roll_margin = 1.0 - roll / ROLL_LIMIT_RAD
     pitch_margin = 1.0 - pitch / PITCH_LIMIT_RAD
     feasible = (defl_margin >= 0) & (load_margin >= 0) & (roll_margin >= 0) & (pitch_margin >= 0)
+    loads = d[:, :, kl : kl + 4]
+    load_max = loads.max(axis=1) + static_load
+    lift_off = np.count_nonzero(loads < -static_load, axis=1) / n
+    defl_max = np.abs(d[:, :, kd : kd + 4]).max(axis=1)
+    valid = ((pitch <= VALID_ANGLE_RAD) & (roll <= VALID_ANGLE_RAD)
+             & (load_max <= VALID_WHEEL_LOAD_FACTOR * static_load).all(axis=1)
+             & (lift_off <= VALID_LIFT_OFF_FRACTION).all(axis=1)
+             & (defl_max <= strut.limit_travel_m + VALID_STOP_PENETRATION_M).all(axis=1)
+             & np.isfinite(ms).all(axis=1))
     return RideMetrics(
         accel_cg_rms_m_s2=rms[:, 0],
         accel_front_rms_m_s2=rms[:, 1],
@@ -153,7 +181,42 @@ def ride_metrics(signals: RideSignals, vehicle: VehicleParams, strut: StrutGeome
         roll_margin=roll_margin,
         pitch_margin=pitch_margin,
         feasible=feasible,
+        wheel_load_max_n=load_max,
+        deflection_max_abs_m=defl_max,
+        lift_off_fraction=lift_off,
+        model_valid=valid,
     )
+
+
+def validity_violations(metrics: RideMetrics, i: int, vehicle: VehicleParams, strut: StrutGeometry) -> list[str]:
+    """One line per limit of the model's validity that run ``i`` exceeds (empty when
+    ``metrics.model_valid[i]``), worst corner first in each."""
+    corners = ("FL", "FR", "RL", "RR")
+    static = np.asarray(vehicle.static_wheel_load_n())
+    out = []
+    for name, value in (("pitch", float(metrics.pitch_max_abs_rad[i])), ("roll", float(metrics.roll_max_abs_rad[i]))):
+        if not value <= VALID_ANGLE_RAD:
+            out.append(f"max |{name}| = {value:.3g} rad > {VALID_ANGLE_RAD:g} rad (the model's strut geometry is "
+                       "small-angle)")
+    ratio = np.asarray(metrics.wheel_load_max_n)[i] / static
+    if not (ratio <= VALID_WHEEL_LOAD_FACTOR).all():
+        c = int(np.nanargmax(np.where(np.isfinite(ratio), ratio, np.inf)))
+        out.append(f"wheel load {corners[c]} = {np.asarray(metrics.wheel_load_max_n)[i][c] / 1e3:.4g} kN > "
+                   f"{VALID_WHEEL_LOAD_FACTOR:g} x its static {static[c] / 1e3:.4g} kN (beyond a tyre's linear range)")
+    lift = np.asarray(metrics.lift_off_fraction)[i]
+    if not (lift <= VALID_LIFT_OFF_FRACTION).all():
+        c = int(np.argmax(lift))
+        out.append(f"tyre {corners[c]} in tension (lifted off) {100 * lift[c]:.3g} % of the time > "
+                   f"{100 * VALID_LIFT_OFF_FRACTION:g} % (the model's tyre pulls where a real one leaves the ground)")
+    defl = np.asarray(metrics.deflection_max_abs_m)[i]
+    limit = strut.limit_travel_m + VALID_STOP_PENETRATION_M
+    if not (defl <= limit).all():
+        c = int(np.nanargmax(np.where(np.isfinite(defl), defl, np.inf)))
+        out.append(f"strut {corners[c]} deflection {defl[c]:.3g} m > {limit:g} m ({100 * VALID_STOP_PENETRATION_M:g} cm "
+                   "into its stop)")
+    if not out and not bool(metrics.model_valid[i]):
+        out.append("non-finite metrics")
+    return out
 
 
 def objective(metrics: RideMetrics, baseline: RideMetrics) -> np.ndarray:

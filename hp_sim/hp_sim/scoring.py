@@ -1,7 +1,8 @@
 """The one place where ride metrics become a fitness, for a batch of designs.
 
 Fitness of a design = the eq. 19 objective J (0.5/0.3/0.2 against the baseline design on
-the same road) when it meets every eq. 20 constraint; otherwise ``INFEASIBLE_OFFSET * (1 +
+the same road) when it meets every eq. 20 constraint and its run stayed where the model holds
+(:attr:`hp_sim.metrics.RideMetrics.model_valid`); otherwise ``INFEASIBLE_OFFSET * (1 +
 violation)``, far above any feasible J, so an infeasible design never ranks above a
 feasible one and, among infeasible designs, the smaller violation ranks higher.  A design
 with a topped-out strut (p_a >= p_b) is never simulated and ranks above every simulated
@@ -51,7 +52,7 @@ BASELINE = SuspensionDesign()
 def fitness(metrics: RideMetrics, baseline: RideMetrics) -> np.ndarray:
     """Ranked fitness of simulated runs: J when feasible, the infeasible encoding otherwise."""
     j = objective(metrics, baseline)
-    feasible = np.asarray(metrics.feasible, dtype=bool) & np.isfinite(j)
+    feasible = np.asarray(metrics.feasible, dtype=bool) & np.asarray(metrics.model_valid, dtype=bool) & np.isfinite(j)
     if np.any(j[feasible] >= INFEASIBLE_OFFSET):
         raise ValueError(f"objective J >= {INFEASIBLE_OFFSET:g} for a feasible design: "
                          "the infeasible encoding no longer separates them")

@@ -131,6 +131,10 @@ def test_class_h_at_100_m_s_is_answered_and_the_worker_lives(ros: Any, sims: Any
     reply = _batch(ros, c, [_design(5e6, 4.5e-3, 5e-3)], settings)
     assert reply.success, reply.reason
     assert reply.fitness[0] >= INFEASIBLE_OFFSET and not reply.metrics[0].feasible  # never ranked as a result
+    m = reply.metrics[0]  # and said to be outside the model, with the limits it broke
+    assert not m.model_valid and m.max_abs_roll_rad > 1.0 and max(m.max_wheel_load_n) > 4e5
+    assert any(v.startswith("max |roll| = ") and v.endswith("> 0.3 rad (the model's strut geometry is small-angle)")
+               for v in m.validity_violations), m.validity_violations
     result = _episode(ros, c, _design(5e6, 4.5e-3, 5e-3), settings)
     assert result.success and result.metrics.objective == reply.metrics[0].objective
     settings.duration_s = 20.0
@@ -219,4 +223,6 @@ def test_a_diverging_design_the_wide_bounds_allow_is_named_with_what_to_change(r
     reply = _batch(ros, c, [_design(5e6, 4.5e-3, 5e-3), _design(1e5, 1e-5, 5e-3)], _settings())
     assert reply.success, reply.reason
     assert reply.fitness[0] == 1.0 and reply.fitness[1] >= INFEASIBLE_OFFSET
+    assert reply.metrics[0].model_valid and list(reply.metrics[0].validity_violations) == []
+    assert not reply.metrics[1].model_valid and reply.metrics[1].validity_violations, reply.metrics[1]
     _still_equals_the_library(ros, c)

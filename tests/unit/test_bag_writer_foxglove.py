@@ -43,7 +43,7 @@ def test_every_recorded_type_decodes_in_foxglove(tmp_path: Path) -> None:
             for m in msgs:
                 t_ns += 1_000_000
                 w.write(tid, serialize_message(m), t_ns)
-    files = sorted((tmp_path / "bag").glob("*.mcap"))
+    files = sorted((tmp_path / "bag").glob("*.mcap"), key=lambda f: int(f.stem.rsplit("_", 1)[1]))  # bag_2 before bag_10
     assert len(files) >= 2
 
     report = decode_with_foxglove(tmp_path / "bag", dump_topics=sent)

@@ -24,7 +24,7 @@ UNIT_SUFFIXES = ("_pa", "_m3", "_m", "_m_s", "_m_s2", "_rad", "_rad_s", "_n", "_
 
 #: Float fields that are dimensionless by design, or whose unit another field names.
 DIMENSIONLESS = {
-    "objective", "fitness", "best_fitness", "progress_fraction",
+    "objective", "fitness", "best_fitness", "progress_fraction", "tyre_lift_off_fraction",
     "population_fitness_min", "population_fitness_mean",
     "population_fitness_max", "population_fitness_std",
     "value", "limit", "margin",  # ConstraintResult: the unit is in its 'unit' field

@@ -113,3 +113,87 @@ def test_cli_corner_flags_set_one_strut_after_the_axle_flags(tmp_path):
     assert cli_main(["--duration-s", "4", "--front-pa-mpa", "7", "--fl-pa-mpa", "6", "--rl-va-l", "3", "--json", str(out)]) == 0
     design = CornerDesign.from_dict(json.loads(out.read_text())["design"])
     assert design == CornerDesign(StrutDesign(6e6), StrutDesign(7e6), StrutDesign(gas_volume_m3=3e-3), StrutDesign())
+
+
+# ---------------------------------------------------------------- where the model holds (issue 11, part 2)
+
+def _flat_run(n: int = 1000) -> tuple[RunConfig, np.ndarray]:
+    """A 1 s run without warm-up and telemetry of one design at rest (every channel 0)."""
+    return RunConfig(duration_s=n * 1e-3, warmup_s=0.0), np.zeros((1, n, N_METRIC))
+
+
+def test_each_validity_limit_is_flagged_with_its_value_and_limit():
+    from hp_sim.metrics import validity_violations
+
+    run, rest = _flat_run()
+    assert ride_metrics(RideSignals(np.arange(1000) * 1e-3, rest), PAPER, GEOM, run).model_valid.tolist() == [True]
+    static = np.asarray(PAPER.static_wheel_load_n())
+    kl, kd = group_start("wheel_load"), group_start("deflection")
+    cases = {
+        "roll": (4, 0, 0.31, "max |roll| = 0.31 rad > 0.3 rad"),
+        "pitch": (3, 0, -0.4, "max |pitch| = 0.4 rad > 0.3 rad"),
+        "load": (kl + 2, 0, 3.5 * static[2], f"wheel load RL = {4.5 * static[2] / 1e3:.4g} kN > 4 x its static"),
+        "stop": (kd + 1, 0, -0.16, "strut FR deflection 0.16 m > 0.15 m (5 cm into its stop)"),
+    }
+    for name, (channel, _, value, text) in cases.items():
+        data = rest.copy()
+        data[0, 500, channel] = value  # one sample beyond the limit is enough
+        m = ride_metrics(RideSignals(np.arange(1000) * 1e-3, data), PAPER, GEOM, run)
+        assert m.model_valid.tolist() == [False], name
+        assert [v for v in validity_violations(m, 0, PAPER, GEOM) if v.startswith(text)], (name, validity_violations(m, 0, PAPER, GEOM))
+    # the tyre in tension: 10 samples of 1000 (1 %) are allowed, 11 are not
+    for k, valid in ((10, True), (11, False)):
+        data = rest.copy()
+        data[0, :k, kl] = -1.01 * static[0]
+        m = ride_metrics(RideSignals(np.arange(1000) * 1e-3, data), PAPER, GEOM, run)
+        assert m.lift_off_fraction[0, 0] == pytest.approx(k / 1000) and bool(m.model_valid[0]) is valid
+    assert validity_violations(m, 0, PAPER, GEOM) == [
+        "tyre FL in tension (lifted off) 1.1 % of the time > 1 % (the model's tyre pulls where a real one leaves the ground)"]
+    np.testing.assert_allclose(m.wheel_load_max_n[0], static)  # the largest total load: the static one
+
+
+def test_the_paper_road_over_the_table2_box_stays_inside_the_model():
+    """The study's road (class C, seed 0, 20 s) on every corner of the box: all valid, so no
+    result of the study changes."""
+    import itertools
+
+    lo, hi = np.array([2.5e6, 2.29e-3, 2.5e-3] * 2), np.array([7.5e6, 6.87e-3, 7.5e-3] * 2)
+    x = lo + (hi - lo) * np.array(list(itertools.product([0.0, 1.0], repeat=6)))
+    for preset in ("paper", "realistic"):
+        vehicle = VehicleParams.preset(preset)
+        road = iso8608_road(RoadConfig(), vehicle, RunConfig())
+        m = evaluate_designs(x, road.elevation_m, vehicle, GEOM, RunConfig())
+        assert m.model_valid.all(), preset
+
+
+def test_class_h_at_100_m_s_is_reported_outside_the_model_and_never_ranked_feasible():
+    """Class H at 100 m/s: roll beyond 1 rad, wheel loads of several MN. The run is scored, and
+    flagged; an eq. 20-feasible run outside the model ranks as infeasible."""
+    import dataclasses
+
+    from hp_sim.config import TwinConfig
+    from hp_sim.constraints import INFEASIBLE_OFFSET
+    from hp_sim.metrics import validity_violations
+    from hp_sim.scoring import Scorer, fitness
+
+    config = TwinConfig(road=RoadConfig(road_class="H", speed_m_s=100.0), run=RunConfig(duration_s=5.0, warmup_s=1.0))
+    a = Scorer().evaluate([SuspensionDesign()], config)
+    m = a.metrics
+    assert m is not None and not m.model_valid[0] and m.roll_max_abs_rad[0] > 1.0
+    texts = validity_violations(m, 0, config.vehicle, config.strut)
+    assert texts[0].startswith("max |pitch|") or texts[0].startswith("max |roll|")
+    assert any(t.startswith("wheel load") for t in texts) and any(t.startswith("tyre") for t in texts), texts
+    assert a.fitness[0] >= INFEASIBLE_OFFSET
+    # a run that meets eq. 20 but left the model: infeasible, not its objective J
+    c = TwinConfig(run=RunConfig(duration_s=2.0, warmup_s=0.5))
+    good = Scorer().evaluate([SuspensionDesign()], c).metrics
+    assert good is not None and good.feasible[0] and good.model_valid[0]
+    outside = dataclasses.replace(good, model_valid=np.array([False]))
+    assert fitness(good, good)[0] == pytest.approx(1.0)
+    assert fitness(outside, good)[0] == INFEASIBLE_OFFSET
+
+
+def test_hp_sim_run_says_when_a_run_leaves_the_model(capsys):
+    assert cli_main(["--road-class", "H", "--speed-m-s", "100", "--duration-s", "5", "--warmup-s", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "model valid                        False" in out and "  outside the model: max |" in out

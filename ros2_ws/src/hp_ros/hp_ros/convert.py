@@ -49,7 +49,7 @@ from hp_sim.config import (
     strut_design,
 )
 from hp_sim.constraints import ConstraintRow, constraint_rows, margins_from_rows, precharge_rows
-from hp_sim.metrics import RideMetrics
+from hp_sim.metrics import RideMetrics, validity_violations
 from hp_sim.signals import ALL_CHANNELS
 
 #: The simulator's design parameters: one strut set per corner, in CornerDesign.VECTOR_NAMES
@@ -212,6 +212,9 @@ METRIC_FIELDS = {
     "max_abs_pitch_rad": "pitch_max_abs_rad",
     "max_abs_roll_rad": "roll_max_abs_rad",
     "bump_stop_contact_time_s": "stop_contact_time_s",
+    "max_wheel_load_n": "wheel_load_max_n",
+    "max_abs_deflection_m": "deflection_max_abs_m",
+    "tyre_lift_off_fraction": "lift_off_fraction",
 }
 
 
@@ -252,6 +255,8 @@ def metrics_to_msg(
     msg.constraints = [_constraint_msg(row) for row in rows]
     msg.feasible = bool(all(row.satisfied for row in rows))
     msg.objective = float(objective)
+    msg.model_valid = bool(np.asarray(metrics.model_valid)[i])
+    msg.validity_violations = validity_violations(metrics, i, config.vehicle, config.strut)
     return msg
 
 
@@ -269,6 +274,8 @@ def unsimulated_metrics_msg(design: AnyDesign, config: TwinConfig, settings: Run
     msg.constraints = [_constraint_msg(row) for row in precharge_rows(design, config.vehicle, config.strut)]
     msg.feasible = False
     msg.objective = nan
+    msg.model_valid = False
+    msg.validity_violations = ["not simulated: a strut is topped out (p_a >= p_b)"]
     return msg
 
 
@@ -293,7 +300,9 @@ def metrics_from_msgs(msgs: Sequence[RunMetrics]) -> RideMetrics:
             columns[name].append(value)
         columns["feasible"].append(all(c.satisfied for c in msg.constraints if c.name in (
             "rms_deflection", "rms_wheel_dynamic_load", "max_abs_roll", "max_abs_pitch")))
-    arrays = {name: np.array(values, dtype=bool if name == "feasible" else float) for name, values in columns.items()}
+        columns["model_valid"].append(bool(msg.model_valid))
+    arrays = {name: np.array(values, dtype=bool if name in ("feasible", "model_valid") else float)
+              for name, values in columns.items()}
     return RideMetrics(**arrays)
 
 
@@ -309,6 +318,8 @@ def metrics_to_dict(msg: RunMetrics) -> dict[str, Any]:
     ]
     out["feasible"] = bool(msg.feasible)
     out["objective"] = float(msg.objective)
+    out["model_valid"] = bool(msg.model_valid)
+    out["validity_violations"] = list(msg.validity_violations)
     return out
 
 
