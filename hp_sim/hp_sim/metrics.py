@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .config import RunConfig, StrutGeometry, VehicleParams
 from .integrator import SimulationError, simulate
@@ -134,6 +135,25 @@ def comfort_reading(wk_rms_m_s2: float) -> str:
     return "extremely uncomfortable"
 
 
+@njit(cache=True)
+def _extremes(d):
+    """Largest and smallest value of every channel of d (N, n, C) over its samples, in one pass."""
+    hi = np.empty((d.shape[0], d.shape[2]))
+    lo = np.empty((d.shape[0], d.shape[2]))
+    for i in range(d.shape[0]):
+        for c in range(d.shape[2]):
+            hi[i, c] = d[i, 0, c]
+            lo[i, c] = d[i, 0, c]
+        for k in range(1, d.shape[1]):
+            for c in range(d.shape[2]):
+                x = d[i, k, c]
+                if x > hi[i, c] or x != x:  # (NaN propagates, as in numpy's max)
+                    hi[i, c] = x
+                if x < lo[i, c] or x != x:
+                    lo[i, c] = x
+    return hi, lo
+
+
 def ride_metrics(signals: RideSignals, vehicle: VehicleParams, strut: StrutGeometry, run: RunConfig) -> RideMetrics:
     """Score telemetry: RMS after ``run.warmup_s``, maxima, contact time, eq. 20 constraints."""
     k0 = int(np.searchsorted(signals.time_s, run.warmup_s - 1e-9 * run.step_s))
@@ -147,7 +167,8 @@ def ride_metrics(signals: RideSignals, vehicle: VehicleParams, strut: StrutGeome
     kd, kl, kc = group_start("deflection"), group_start("wheel_load"), group_start("contact")
     defl_rms = rms[:, kd : kd + 4]
     load_rms = rms[:, kl : kl + 4]
-    angles = np.abs(d[:, :, 3:5]).max(axis=1)
+    hi, lo = _extremes(d)
+    angles = np.maximum(hi[:, 3:5], -lo[:, 3:5])  # max |angle|
     pitch, roll = angles[:, 0], angles[:, 1]
     static_load = np.asarray(vehicle.static_wheel_load_n())
     defl_margin = 1.0 - np.max(defl_rms, axis=1) / (strut.limit_travel_m / 3.0)
@@ -155,10 +176,11 @@ def ride_metrics(signals: RideSignals, vehicle: VehicleParams, strut: StrutGeome
     roll_margin = 1.0 - roll / ROLL_LIMIT_RAD
     pitch_margin = 1.0 - pitch / PITCH_LIMIT_RAD
     feasible = (defl_margin >= 0) & (load_margin >= 0) & (roll_margin >= 0) & (pitch_margin >= 0)
-    loads = d[:, :, kl : kl + 4]
-    load_max = loads.max(axis=1) + static_load
-    lift_off = np.count_nonzero(loads < -static_load, axis=1) / n
-    defl_max = np.abs(d[:, :, kd : kd + 4]).max(axis=1)
+    load_max = hi[:, kl : kl + 4] + static_load
+    lift_off = np.zeros(load_max.shape)
+    for i, c in zip(*np.nonzero(lo[:, kl : kl + 4] < -static_load)):  # count only where a tyre was in tension
+        lift_off[i, c] = np.count_nonzero(d[i, :, kl + c] < -static_load[c]) / n
+    defl_max = np.maximum(hi[:, kd : kd + 4], -lo[:, kd : kd + 4])
     valid = ((pitch <= VALID_ANGLE_RAD) & (roll <= VALID_ANGLE_RAD)
              & (load_max <= VALID_WHEEL_LOAD_FACTOR * static_load).all(axis=1)
              & (lift_off <= VALID_LIFT_OFF_FRACTION).all(axis=1)
