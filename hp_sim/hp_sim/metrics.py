@@ -11,9 +11,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .config import RunConfig, StrutGeometry, VehicleParams
-from .integrator import simulate
+from .integrator import SimulationError, simulate
 from .model import validate_designs
 from .signals import N_METRIC, RideSignals, group_start
 
@@ -22,6 +23,18 @@ OBJECTIVE_WEIGHTS = (0.5, 0.3, 0.2)
 ROLL_LIMIT_RAD = math.radians(6.0)
 PITCH_LIMIT_RAD = math.radians(3.0)
 
+# Where the model holds (hp_sim/MODEL.md, "Where the model holds"); a run beyond any of these
+# is flagged (RideMetrics.model_valid, validity_violations) and never ranks as feasible.
+#: Largest |pitch| and |roll| [rad]: the struts act vertically and the levers are constant.
+VALID_ANGLE_RAD = 0.3
+#: Largest total wheel load as a multiple of the static one: the tyre's linear range.
+VALID_WHEEL_LOAD_FACTOR = 4.0
+#: Largest fraction of the scored samples with a tyre in tension (total load < 0): the
+#: model's tyre pulls the wheel down where a real one leaves the ground.
+VALID_LIFT_OFF_FRACTION = 0.01
+#: Deepest a strut may go into its bump or rebound stop [m] (10 MN/m: 0.5 MN at 5 cm).
+VALID_STOP_PENETRATION_M = 0.05
+
 
 @dataclass(frozen=True)
 class RideMetrics:
@@ -29,7 +42,10 @@ class RideMetrics:
 
     RMS values are over the samples after the warm-up.  Constraint margins are
     1 - value/limit (>= 0 means satisfied); the deflection and load constraints of
-    eq. 20 are applied to every corner (the worst corner sets the margin).
+    eq. 20 are applied to every corner (the worst corner sets the margin).  The last four
+    say whether the run stayed where the model holds (:func:`validity_violations`): the
+    largest total (static + dynamic) wheel load, the largest |deflection|, the fraction of
+    samples with a tyre in tension, per corner, and ``model_valid``.
     """
 
     accel_cg_rms_m_s2: np.ndarray
@@ -48,6 +64,10 @@ class RideMetrics:
     roll_margin: np.ndarray
     pitch_margin: np.ndarray
     feasible: np.ndarray
+    wheel_load_max_n: np.ndarray
+    deflection_max_abs_m: np.ndarray
+    lift_off_fraction: np.ndarray
+    model_valid: np.ndarray
 
     def __len__(self) -> int:
         return int(self.accel_cg_rms_m_s2.shape[0])
@@ -115,6 +135,25 @@ def comfort_reading(wk_rms_m_s2: float) -> str:
     return "extremely uncomfortable"
 
 
+@njit(cache=True)
+def _extremes(d):
+    """Largest and smallest value of every channel of d (N, n, C) over its samples, in one pass."""
+    hi = np.empty((d.shape[0], d.shape[2]))
+    lo = np.empty((d.shape[0], d.shape[2]))
+    for i in range(d.shape[0]):
+        for c in range(d.shape[2]):
+            hi[i, c] = d[i, 0, c]
+            lo[i, c] = d[i, 0, c]
+        for k in range(1, d.shape[1]):
+            for c in range(d.shape[2]):
+                x = d[i, k, c]
+                if x > hi[i, c] or x != x:  # (NaN propagates, as in numpy's max)
+                    hi[i, c] = x
+                if x < lo[i, c] or x != x:
+                    lo[i, c] = x
+    return hi, lo
+
+
 def ride_metrics(signals: RideSignals, vehicle: VehicleParams, strut: StrutGeometry, run: RunConfig) -> RideMetrics:
     """Score telemetry: RMS after ``run.warmup_s``, maxima, contact time, eq. 20 constraints."""
     k0 = int(np.searchsorted(signals.time_s, run.warmup_s - 1e-9 * run.step_s))
@@ -128,7 +167,8 @@ def ride_metrics(signals: RideSignals, vehicle: VehicleParams, strut: StrutGeome
     kd, kl, kc = group_start("deflection"), group_start("wheel_load"), group_start("contact")
     defl_rms = rms[:, kd : kd + 4]
     load_rms = rms[:, kl : kl + 4]
-    angles = np.abs(d[:, :, 3:5]).max(axis=1)
+    hi, lo = _extremes(d)
+    angles = np.maximum(hi[:, 3:5], -lo[:, 3:5])  # max |angle|
     pitch, roll = angles[:, 0], angles[:, 1]
     static_load = np.asarray(vehicle.static_wheel_load_n())
     defl_margin = 1.0 - np.max(defl_rms, axis=1) / (strut.limit_travel_m / 3.0)
@@ -136,6 +176,16 @@ def ride_metrics(signals: RideSignals, vehicle: VehicleParams, strut: StrutGeome
     roll_margin = 1.0 - roll / ROLL_LIMIT_RAD
     pitch_margin = 1.0 - pitch / PITCH_LIMIT_RAD
     feasible = (defl_margin >= 0) & (load_margin >= 0) & (roll_margin >= 0) & (pitch_margin >= 0)
+    load_max = hi[:, kl : kl + 4] + static_load
+    lift_off = np.zeros(load_max.shape)
+    for i, c in zip(*np.nonzero(lo[:, kl : kl + 4] < -static_load)):  # count only where a tyre was in tension
+        lift_off[i, c] = np.count_nonzero(d[i, :, kl + c] < -static_load[c]) / n
+    defl_max = np.maximum(hi[:, kd : kd + 4], -lo[:, kd : kd + 4])
+    valid = ((pitch <= VALID_ANGLE_RAD) & (roll <= VALID_ANGLE_RAD)
+             & (load_max <= VALID_WHEEL_LOAD_FACTOR * static_load).all(axis=1)
+             & (lift_off <= VALID_LIFT_OFF_FRACTION).all(axis=1)
+             & (defl_max <= strut.limit_travel_m + VALID_STOP_PENETRATION_M).all(axis=1)
+             & np.isfinite(ms).all(axis=1))
     return RideMetrics(
         accel_cg_rms_m_s2=rms[:, 0],
         accel_front_rms_m_s2=rms[:, 1],
@@ -153,7 +203,42 @@ def ride_metrics(signals: RideSignals, vehicle: VehicleParams, strut: StrutGeome
         roll_margin=roll_margin,
         pitch_margin=pitch_margin,
         feasible=feasible,
+        wheel_load_max_n=load_max,
+        deflection_max_abs_m=defl_max,
+        lift_off_fraction=lift_off,
+        model_valid=valid,
     )
+
+
+def validity_violations(metrics: RideMetrics, i: int, vehicle: VehicleParams, strut: StrutGeometry) -> list[str]:
+    """One line per limit of the model's validity that run ``i`` exceeds (empty when
+    ``metrics.model_valid[i]``), worst corner first in each."""
+    corners = ("FL", "FR", "RL", "RR")
+    static = np.asarray(vehicle.static_wheel_load_n())
+    out = []
+    for name, value in (("pitch", float(metrics.pitch_max_abs_rad[i])), ("roll", float(metrics.roll_max_abs_rad[i]))):
+        if not value <= VALID_ANGLE_RAD:
+            out.append(f"max |{name}| = {value:.3g} rad > {VALID_ANGLE_RAD:g} rad (the model's strut geometry is "
+                       "small-angle)")
+    ratio = np.asarray(metrics.wheel_load_max_n)[i] / static
+    if not (ratio <= VALID_WHEEL_LOAD_FACTOR).all():
+        c = int(np.nanargmax(np.where(np.isfinite(ratio), ratio, np.inf)))
+        out.append(f"wheel load {corners[c]} = {np.asarray(metrics.wheel_load_max_n)[i][c] / 1e3:.4g} kN > "
+                   f"{VALID_WHEEL_LOAD_FACTOR:g} x its static {static[c] / 1e3:.4g} kN (beyond a tyre's linear range)")
+    lift = np.asarray(metrics.lift_off_fraction)[i]
+    if not (lift <= VALID_LIFT_OFF_FRACTION).all():
+        c = int(np.argmax(lift))
+        out.append(f"tyre {corners[c]} in tension (lifted off) {100 * lift[c]:.3g} % of the time > "
+                   f"{100 * VALID_LIFT_OFF_FRACTION:g} % (the model's tyre pulls where a real one leaves the ground)")
+    defl = np.asarray(metrics.deflection_max_abs_m)[i]
+    limit = strut.limit_travel_m + VALID_STOP_PENETRATION_M
+    if not (defl <= limit).all():
+        c = int(np.nanargmax(np.where(np.isfinite(defl), defl, np.inf)))
+        out.append(f"strut {corners[c]} deflection {defl[c]:.3g} m > {limit:g} m ({100 * VALID_STOP_PENETRATION_M:g} cm "
+                   "into its stop)")
+    if not out and not bool(metrics.model_valid[i]):
+        out.append("non-finite metrics")
+    return out
 
 
 def objective(metrics: RideMetrics, baseline: RideMetrics) -> np.ndarray:
@@ -182,6 +267,9 @@ def evaluate_designs(
     parts = []
     for i in range(0, x.shape[0], group):
         rows = x[i : i + group]
-        sig = simulate(rows, road_m, vehicle, strut, run, out=buffer[: rows.shape[0]])
+        try:
+            sig = simulate(rows, road_m, vehicle, strut, run, out=buffer[: rows.shape[0]])
+        except SimulationError as err:  # rows of this group -> rows of ``designs``
+            raise SimulationError(tuple(i + r for r in err.rows), err.samples) from None
         parts.append(ride_metrics(sig, vehicle, strut, run))
     return RideMetrics.concatenate(parts)
