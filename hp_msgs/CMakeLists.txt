@@ -17,6 +17,7 @@ set(hp_msgs_interfaces
   "msg/ConstraintResult.msg"
   "msg/RunMetrics.msg"
   "msg/OptimizerProgress.msg"
+  "msg/StrutHealth.msg"
   "srv/SetSuspensionParams.srv"
   "srv/GetSuspensionParams.srv"
   "srv/EvaluateBatch.srv"

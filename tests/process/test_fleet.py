@@ -81,16 +81,18 @@ def test_fleet_options_on_a_description_without_a_fleet_are_refused() -> None:
 # ------------------------------------------------------------------------------ three live trucks
 
 
-def _run_fleet(ros: Any, tmp_path: Path, recording: str) -> tuple[Path, dict[str, list[tuple[str, str]]], str]:
-    """Start three trucks, wait until every simulator streams, take the graph, stop (SIGINT)."""
-    from hp_msgs.msg import RideState
-    from hp_ros.qos import stream_qos
+def _run_fleet(ros: Any, tmp_path: Path, recording: str,
+               shadow: bool = False) -> tuple[Path, dict[str, list[tuple[str, str]]], str]:
+    """Start three trucks, wait until every simulator streams (``shadow``: every monitor has
+    fresh estimates), take the graph, stop (SIGINT)."""
+    from hp_msgs.msg import RideState, StrutHealth
+    from hp_ros.qos import latched_qos, stream_qos
 
     marker = uuid.uuid4().hex
     bags = tmp_path / "fleet"
     # the shipped fleet, its roads at a quarter of real time: nine 1 kHz streams and three
     # recorders would not fit the two cores of the test machine beside the rest of the suite
-    data = yaml.safe_load(find_description("fleet").read_text())
+    data = yaml.safe_load(find_description("shadow_fleet" if shadow else "fleet").read_text())
     for node in data["fleet"]["truck"]:
         if node["name"] == "road":
             node["parameters"][0]["rate_factor"] = 0.25
@@ -110,11 +112,14 @@ def _run_fleet(ros: Any, tmp_path: Path, recording: str) -> tuple[Path, dict[str
         node = ros.node(f"fleet_watch_{recording}")
         seen: dict[str, int] = dict.fromkeys(TRUCKS, 0)
         for truck in TRUCKS:
-            def count(_msg: Any, t: str = truck) -> None:
-                seen[t] += 1
-            node.create_subscription(RideState, f"/{truck}/ride_state", count, stream_qos(100))
-        ros.spin_until(lambda: process.poll() is None and min(seen.values()) >= 200, WAIT_S,
-                       "every truck's simulator streaming ride_state")
+            def count(msg: Any, t: str = truck) -> None:
+                seen[t] += 1 if not shadow or msg.fresh else 0
+            if shadow:
+                node.create_subscription(StrutHealth, f"/{truck}/strut_health", count, latched_qos())
+            else:
+                node.create_subscription(RideState, f"/{truck}/ride_state", count, stream_qos(100))
+        ros.spin_until(lambda: process.poll() is None and min(seen.values()) >= (3 if shadow else 200), WAIT_S,
+                       "every truck's monitor estimating" if shadow else "every truck's simulator streaming ride_state")
         for name, _types in node.get_topic_names_and_types():
             ends = [("pub", f"{i.node_namespace.rstrip('/')}/{i.node_name}")
                     for i in node.get_publishers_info_by_topic(name)]
@@ -146,9 +151,14 @@ def _assert_no_topic_crosses(graph: dict[str, list[tuple[str, str]]], watcher_pr
                 continue
             assert _truck_of(node + "/") == truck, f"{node} ({kind}) on {topic}"
     for truck in TRUCKS:  # and each truck is wired within itself
-        assert ("pub", f"/{truck}/road") in graph[f"/{truck}/road"]
-        assert ("sub", f"/{truck}/simulator") in graph[f"/{truck}/road"]
-        assert ("pub", f"/{truck}/simulator") in graph[f"/{truck}/diagnostics"]
+        if f"/{truck}/road" in graph:
+            assert ("pub", f"/{truck}/road") in graph[f"/{truck}/road"]
+            assert ("sub", f"/{truck}/simulator") in graph[f"/{truck}/road"]
+            assert ("pub", f"/{truck}/simulator") in graph[f"/{truck}/diagnostics"]
+        else:  # a shadow twin: the truck's telemetry into its monitor
+            assert ("pub", f"/{truck}/virtual_truck") in graph[f"/{truck}/truck/imu"]
+            assert ("sub", f"/{truck}/strut_monitor") in graph[f"/{truck}/truck/imu"]
+            assert ("pub", f"/{truck}/strut_monitor") in graph[f"/{truck}/diagnostics"]
 
 
 def _bag_topics(bag: Path, lost_fraction: float = 0.0) -> dict[str, int]:
@@ -189,3 +199,26 @@ def test_one_bag_for_the_fleet_holds_every_truck_apart(ros: Any, tmp_path: Path)
     assert {_truck_of(t) for t in counts} == set(TRUCKS), sorted(counts)
     for truck in TRUCKS:
         assert counts[f"/{truck}/ride_state"] > 0 and counts[f"/{truck}/road"] > 0
+
+
+def test_the_shadow_fleet_expands_into_telemetry_monitor_and_recorder_per_truck(tmp_path: Path) -> None:
+    spec = load_launch("shadow_fleet", FleetOptions(bag_dir=str(tmp_path)))
+    by_fqn = {n.fully_qualified_name: n for n in spec.nodes}
+    assert sorted(by_fqn) == sorted(f"/{t}/{n}" for t in TRUCKS for n in ("virtual_truck", "strut_monitor", "recorder"))
+    truck = {k: v for p in by_fqn["/truck_02/virtual_truck"].parameters if isinstance(p, dict) for k, v in p.items()}
+    monitor = {k: v for p in by_fqn["/truck_02/strut_monitor"].parameters if isinstance(p, dict) for k, v in p.items()}
+    assert truck["road_seed"] == 2 and truck["wait_for_subscribers"] == 2  # its monitor and its recorder
+    assert monitor["speed_m_s"] == truck["speed_m_s"]  # the road estimate needs the truck's speed
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(300)
+def test_a_shadow_fleet_monitors_each_truck_in_its_namespace_and_records_it_whole(ros: Any, tmp_path: Path) -> None:
+    bags, graph, _text = _run_fleet(ros, tmp_path, "per_truck", shadow=True)
+    _assert_no_topic_crosses(graph, "/fleet_watch")
+    for truck in TRUCKS:
+        counts = _bag_topics(bags / truck / "bag")  # nothing lost
+        assert all(_truck_of(t) == truck for t in counts), (truck, sorted(counts))
+        for topic in ("truck/imu", "truck/suspension/joint_states", "truck/suspension/rl/pressure", "strut_health",
+                      "diagnostics"):
+            assert counts.get(f"/{truck}/{topic}", 0) > 0, (truck, topic, counts)

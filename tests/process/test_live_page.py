@@ -101,3 +101,64 @@ def test_the_page_shows_the_corners_of_the_ride_state_topic(ros: Any, ros_domain
     assert re.search(r'id="road-class">class C \(G_q\(n0\) [0-9.]+e-4 m³\)', html.unescape(dom))  # the class C road
     assert 'id="monitor-status">no monitor<' in dom and 'id="connection" class="badge on">live<' in dom
     assert (ARTEFACTS / shot.name).stat().st_size > 10_000  # a real picture was kept
+
+
+def test_the_page_shows_the_monitors_verdicts(ros: Any, ros_domain_id: int, tmp_path: Path) -> None:
+    """A virtual truck whose RL strut has lost 40 % of its charge, the strut monitor on its
+    telemetry and the page in its namespace: RL shows the monitor's ERROR, the other corners
+    OK, with the very numbers of one StrutHealth message; payload and road class come from
+    the monitor."""
+    browser = chromium()
+    from hp_msgs.msg import StrutHealth
+    from hp_ros.qos import latched_qos
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    procs = Processes(env)
+    http_port = free_port()
+    ns = "/truck_01"
+    try:
+        truck = procs.start("hp_ros", "virtual_truck", "-r", f"__ns:={ns}", "-p", "duration_s:=120.0", "-p", "rate_hz:=250.0",
+                            "-p", "fault_corner:=rl", "-p", "fault_rate_per_s:=1.0", "-p", "fault_floor:=0.6")
+        monitor = procs.start("hp_ros", "strut_monitor", "-r", f"__ns:={ns}", "-p", "speed_m_s:=20.0",
+                              "-p", "roughness_period_s:=3.0", "-p", "roughness_window_s:=8.0")
+        page = procs.start("hp_live", "strut_health_page", "-r", f"__ns:={ns}", "-p", f"http_port:={http_port}",
+                           "-p", "ws_port:=0")
+        node = ros.node("page_monitor_test")
+        seen: list[Any] = []
+        node.create_subscription(StrutHealth, f"{ns}/strut_health", seen.append, latched_qos(10))
+        alive = all_alive(truck, monitor, page)
+        ros.spin_until(lambda: alive() and any(m.fresh and m.level[2] == 2 and m.road_class for m in seen), 2 * WAIT_S,
+                       "the monitor's ERROR on RL and a road estimate")
+        shot = tmp_path / "strut_health_page_monitor.png"
+        until = ("document.getElementById('corner-RL').dataset.verdict.startsWith('ERROR') && "
+                 "document.getElementById('road-class').textContent.startsWith('class')")
+        proc = subprocess.Popen(["node", str(JS_DIR / "browser.mjs"), browser, f"http://127.0.0.1:{http_port}/", "--until", until,
+                                 "--screenshot", str(shot), "--timeout-s", "90"], cwd=JS_DIR, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        ros.spin_until(lambda: proc.poll() is not None, 150.0, "headless Chromium to show the monitor")
+        out, err = proc.communicate()
+        assert proc.returncode in (0, 1) and out, err
+        result = json.loads(out)
+    finally:
+        procs.close()
+    ARTEFACTS.mkdir(parents=True, exist_ok=True)
+    if shot.exists():
+        shutil.copy(shot, ARTEFACTS / shot.name)
+    assert result["ok"], f"the page did not show the monitor's verdicts within 90 s; screenshot: {ARTEFACTS / shot.name}"
+    dom = html.unescape(result["dom"])
+    shown = {}
+    for name in CORNERS:
+        tag = re.search(rf'<div class="corner" id="corner-{name}"([^>]*)>', dom, re.S)
+        assert tag, name
+        shown[name] = dict(re.findall(r'data-([a-z0-9-]+)="([^"]*)"', tag.group(1)))
+    # the page shows one message of the topic, number for number
+    pv = [float(shown[n]["monitor-charge-pv-j"]) for n in CORNERS]
+    match = [m for m in seen if list(m.charge_pv_j) == pv]
+    assert match, f"no StrutHealth message had p_a V_a {pv}"
+    msg = match[-1]
+    assert [shown[n]["verdict"] for n in CORNERS] == list(msg.verdict)
+    assert msg.verdict[2].startswith("ERROR: low gas charge") and list(msg.verdict[:2]) + [msg.verdict[3]] == ["OK"] * 3
+    assert [float(shown[n]["monitor-orifice-diameter-m"]) for n in CORNERS] == list(msg.orifice_diameter_m)
+    assert re.search(r'id="payload">-?[0-9.]+ ± [0-9.]+ t<', dom), "the monitor's payload"
+    assert re.search(r'id="road-class">class [A-H] \(G_q\(n0\) [0-9.]+e-[0-9] m³\)', dom)
+    assert 'id="monitor-status">live<' in dom

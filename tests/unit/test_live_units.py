@@ -92,7 +92,8 @@ def test_layouts_name_real_fields_and_every_panel_they_place(name: str) -> None:
 
     walk(layout["layout"])
     assert sorted(placed) == sorted(configs)  # every panel placed once, none missing
-    types = {"/twin/ride_state": "RideState", "/twin/road": "RoadExcitation", "/twin/run_metrics": "RunMetrics"}
+    types = {"/twin/ride_state": "RideState", "/twin/road": "RoadExcitation", "/twin/run_metrics": "RunMetrics",
+             "/twin/strut_health": "StrutHealth"}
     paths = [p["value"] for c in configs.values() for p in c.get("paths", [])]
     paths += [c["xAxisPath"]["value"] for c in configs.values() if "xAxisPath" in c]
     checked = 0
@@ -107,7 +108,7 @@ def test_layouts_name_real_fields_and_every_panel_they_place(name: str) -> None:
     assert checked >= (10 if name == "live_twin.json" else 8)
     for c in configs.values():
         if "topicPath" in c:
-            assert c["topicPath"] in (*types, "/twin/strut_health")
+            assert c["topicPath"] in types
 
 
 def test_the_layouts_are_installed_by_setup_py() -> None:

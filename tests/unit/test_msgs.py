@@ -17,10 +17,10 @@ pytestmark = pytest.mark.ros
 HP_MSGS_SRC = Path(__file__).resolve().parents[2] / "hp_msgs"
 
 #: Messages published on topics (they carry a std_msgs/Header first).
-STAMPED = {"RoadExcitation", "RideState", "RunMetrics", "OptimizerProgress"}
+STAMPED = {"RoadExcitation", "RideState", "RunMetrics", "OptimizerProgress", "StrutHealth"}
 
 #: Suffixes that name a field's SI unit.
-UNIT_SUFFIXES = ("_pa", "_m3", "_m", "_m_s", "_m_s2", "_rad", "_rad_s", "_n", "_s", "_hz")
+UNIT_SUFFIXES = ("_pa", "_m3", "_m", "_m_s", "_m_s2", "_rad", "_rad_s", "_n", "_s", "_hz", "_j", "_kg")
 
 #: Float fields that are dimensionless by design, or whose unit another field names.
 DIMENSIONLESS = {
@@ -121,7 +121,7 @@ def test_corner_order_is_documented_where_corner_arrays_are() -> None:
         if re.search(r"^\s*\w+\[4\]\s", text, re.MULTILINE):
             with_corners.append(path.name)
             assert "FL, FR, RL, RR" in text, f"{path.name} has [4] corner arrays but no corner order comment"
-    assert set(with_corners) == {"RoadExcitation.msg", "RideState.msg", "RunMetrics.msg"}
+    assert set(with_corners) == {"RoadExcitation.msg", "RideState.msg", "RunMetrics.msg", "StrutHealth.msg"}
 
 
 def test_every_field_has_a_comment() -> None:

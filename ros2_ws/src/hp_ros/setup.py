@@ -25,6 +25,7 @@ setup(
             "simulator = hp_ros.nodes.simulator_node:main",
             "optimizer = hp_ros.nodes.optimizer_node:main",
             "virtual_truck = hp_ros.nodes.virtual_truck_node:main",
+            "strut_monitor = hp_ros.nodes.strut_monitor_node:main",
             # offline scoring of a recorded run (no ROS needed)
             "hp-score = hp_ros.telemetry.score:main",
         ],

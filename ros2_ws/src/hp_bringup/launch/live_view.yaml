@@ -1,7 +1,9 @@
 description: >-
   The live twin to watch: the class C road (seed 0) looping at real time, the simulator
-  (ride_state, imu and /clock at 1 kHz), the recorder (every twin topic into a bag), the
-  Foxglove WebSocket bridge and the strut-health page. Started by `hp-twin live`, which sets
+  (ride_state, imu and /clock at 1 kHz), the same truck on the same road as a truck's
+  telemetry stack would publish it (virtual_truck, 100 Hz, /twin/truck/...) with the strut
+  monitor on it (/twin/strut_health: verdicts, estimates, payload, road roughness), the
+  recorder (every topic into a bag), the Foxglove WebSocket bridge and the strut-health page. Started by `hp-twin live`, which sets
   the HP_LIVE_* variables (ports, bind address, bag directory) and prints the URLs to open.
 nodes:
   - name: recorder
@@ -21,6 +23,21 @@ nodes:
     executable: simulator
     parameters:
       - {duration_s: 20.0, warmup_s: 2.0, publish_decimation: 1}
+  - name: strut_monitor
+    namespace: /twin
+    package: hp_ros
+    executable: strut_monitor
+    nice: 5
+    parameters:
+      - {speed_m_s: 20.0}
+  - name: virtual_truck
+    namespace: /twin
+    package: hp_ros
+    executable: virtual_truck
+    nice: 5
+    parameters:
+      - {rate_hz: 100.0, road_class: C, road_seed: 0, speed_m_s: 20.0, duration_s: 7200.0,
+         wait_for_subscribers: 2}  # the monitor and the recorder
   - name: foxglove_bridge
     package: hp_live
     executable: foxglove_bridge

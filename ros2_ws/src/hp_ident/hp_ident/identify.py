@@ -33,7 +33,8 @@ from .logs import LogError, read_log
 from .output_error import CHANNELS, OutputErrorFit, fit_output_error
 from .telemetry_map import TelemetryMap
 
-__all__ = ["IdentifyOptions", "Identification", "identify", "load_road", "IDENTIFIABILITY"]
+__all__ = ["IdentifyOptions", "Identification", "identify", "strut_level", "body_level", "load_road",
+           "IDENTIFIABILITY", "lag_samples", "roughness_of", "identified_truck"]
 
 IDENTIFIABILITY = ("The gas spring depends on p_a and V_a only through their product p_a V_a (the static state is "
                    "p_b, V_b = p_a V_a / p_b): ride data identify p_a V_a, never p_a and V_a apart. identified.yaml keeps "
@@ -90,20 +91,27 @@ class Identification:
 
     def identified_config(self) -> TwinConfig:
         """The nominal truck with the identified sprung mass, CG, index and design."""
-        cfg = self.config
-        wheelbase = cfg.vehicle.wheelbase_m
-        vehicle = replace(cfg.vehicle, sprung_mass_kg=self.sprung_mass.value, cg_to_front_axle_m=self.cg_to_front.value,
-                          cg_to_rear_axle_m=wheelbase - self.cg_to_front.value)
-        strut = cfg.strut
-        if self.options.fit_index:
-            strut = replace(strut, polytropic_index=float(np.mean([s.polytropic_index.value for s in self.struts])))
         pv, _ = self.charge_pv
         d, _ = self.orifice
-        struts = []
-        for i, s in enumerate(cfg.design.struts):
-            struts.append(replace(s, charge_pressure_pa=pv[i].value / s.gas_volume_m3,
-                                  orifice_diameter_m=d[i].value if d is not None else s.orifice_diameter_m))
-        return replace(cfg, vehicle=vehicle, strut=strut, design=type(cfg.design)(*struts))
+        index = float(np.mean([s.polytropic_index.value for s in self.struts])) if self.options.fit_index else None
+        return identified_truck(self.config, self.sprung_mass.value, self.cg_to_front.value, [e.value for e in pv],
+                                None if d is None else [e.value for e in d], index)
+
+
+def identified_truck(config: TwinConfig, sprung_mass_kg: float, cg_to_front_axle_m: float, charge_pv_j: list[float],
+                     orifice_diameter_m: list[float] | None = None, polytropic_index: float | None = None) -> TwinConfig:
+    """``config`` with an identified sprung mass, CG and struts (p_a = p_a V_a / the configured
+    V_a; orifices and index kept where not identified)."""
+    wheelbase = config.vehicle.wheelbase_m
+    vehicle = replace(config.vehicle, sprung_mass_kg=sprung_mass_kg, cg_to_front_axle_m=cg_to_front_axle_m,
+                      cg_to_rear_axle_m=wheelbase - cg_to_front_axle_m)
+    strut = config.strut if polytropic_index is None else replace(config.strut, polytropic_index=polytropic_index)
+    struts = []
+    for i, s in enumerate(config.design.struts):
+        struts.append(replace(s, charge_pressure_pa=charge_pv_j[i] / s.gas_volume_m3,
+                              orifice_diameter_m=s.orifice_diameter_m if orifice_diameter_m is None
+                              else orifice_diameter_m[i]))
+    return replace(config, vehicle=vehicle, strut=strut, design=type(config.design)(*struts))
 
 
 def load_road(path: str | Path, end_s: float, step_s: float = 1.0e-3) -> np.ndarray:
@@ -136,6 +144,45 @@ def _mass_and_cg(struts: list[StrutFit], config: TwinConfig) -> tuple[Estimate, 
     return mass, Estimate(float(a), float(np.sqrt(np.sum(grad**2 * var))))
 
 
+def lag_samples(rate_hz: float) -> int:
+    """The fits' residual-correlation lag: 0.1 s of samples, at least 10."""
+    return max(10, int(round(0.1 * rate_hz)))
+
+
+def strut_level(al: AlignedLog, config: TwinConfig, *, fit_index: bool = False,
+                lag: int = 50) -> tuple[list[StrutFit], Estimate, Estimate]:
+    """Method 1 on an aligned log: each corner's gas spring, then sprung mass and CG (LogError
+    when a corner's samples cannot be fitted)."""
+    struts = []
+    for c in CORNER_KEYS:
+        ok = al.valid[f"pressure_{c}"] & al.valid[f"stroke_{c}"]
+        try:
+            struts.append(fit_strut(c, al.values[f"stroke_{c}"][ok], al.values[f"pressure_{c}"][ok], config.strut,
+                                    fit_index=fit_index, lag=lag))
+        except ValueError as exc:
+            raise LogError(f"strut-level fit: {exc}") from None
+    mass, cg = _mass_and_cg(struts, config)
+    return struts, mass, cg
+
+
+def _geometry(config: TwinConfig, struts: list[StrutFit], fit_index: bool) -> StrutGeometry:
+    if not fit_index:
+        return config.strut
+    return replace(config.strut, polytropic_index=float(np.mean([s.polytropic_index.value for s in struts])))
+
+
+def body_level(al: AlignedLog, config: TwinConfig, struts: list[StrutFit], mass: Estimate, *, fit_index: bool = False,
+               lag: int = 50) -> DampingFit:
+    """Method 2 on an aligned log: the four orifice diameters from the heave equation
+    (ValueError when too few samples are usable)."""
+    P, okp = al.stack([f"pressure_{c}" for c in CORNER_KEYS])
+    Y, oky = al.stack([f"stroke_{c}" for c in CORNER_KEYS])
+    ok = okp & oky & al.valid["accel_z"]
+    d_nominal = np.array([s.orifice_diameter_m for s in config.design.struts])
+    return fit_damping(P, Y, al.values["accel_z"], ok, al.rate_hz, mass.value, _geometry(config, struts, fit_index),
+                       d_nominal, lag=lag)
+
+
 def identify(log_path: str | Path, *, road: str | Path | None = None, telemetry: TelemetryMap | None = None,
              config: TwinConfig | None = None, options: IdentifyOptions | None = None) -> Identification:
     options = options or IdentifyOptions()
@@ -146,33 +193,18 @@ def identify(log_path: str | Path, *, road: str | Path | None = None, telemetry:
     raw = read_log(log_path, telemetry)
     al = align(raw, options.align)
     timings["read_and_align"] = time.perf_counter() - t0
-    lag = max(10, int(round(0.1 * al.rate_hz)))
+    lag = lag_samples(al.rate_hz)
     notes = [IDENTIFIABILITY]
     # 1. strut level
     t1 = time.perf_counter()
-    struts = []
-    for c in CORNER_KEYS:
-        ok = al.valid[f"pressure_{c}"] & al.valid[f"stroke_{c}"]
-        try:
-            struts.append(fit_strut(c, al.values[f"stroke_{c}"][ok], al.values[f"pressure_{c}"][ok], config.strut,
-                                    fit_index=options.fit_index, lag=lag))
-        except ValueError as exc:
-            raise LogError(f"strut-level fit: {exc}") from None
-    mass, cg = _mass_and_cg(struts, config)
+    struts, mass, cg = strut_level(al, config, fit_index=options.fit_index, lag=lag)
     timings["strut_level"] = time.perf_counter() - t1
     # 2. body level
     t2 = time.perf_counter()
-    ids_p, ids_y = [f"pressure_{c}" for c in CORNER_KEYS], [f"stroke_{c}" for c in CORNER_KEYS]
-    P, okp = al.stack(ids_p)
-    Y, oky = al.stack(ids_y)
-    ok = okp & oky & al.valid["accel_z"]
-    geometry: StrutGeometry = config.strut
-    if options.fit_index:
-        geometry = replace(geometry, polytropic_index=float(np.mean([s.polytropic_index.value for s in struts])))
+    geometry = _geometry(config, struts, options.fit_index)
     d_nominal = np.array([s.orifice_diameter_m for s in config.design.struts])
     try:
-        damping: DampingFit | None = fit_damping(P, Y, al.values["accel_z"], ok, al.rate_hz, mass.value, geometry,
-                                                 d_nominal, lag=lag)
+        damping: DampingFit | None = body_level(al, config, struts, mass, fit_index=options.fit_index, lag=lag)
     except ValueError as exc:
         damping = None
         notes.append(f"body-level fit not possible: {exc}")
@@ -208,17 +240,21 @@ def identify(log_path: str | Path, *, road: str | Path | None = None, telemetry:
 
 
 def _roughness(ident: Identification, speed_m_s: float) -> RoughnessEstimate:
-    """The road's G_q(n0) from the strokes, with the identified truck (invalid samples filled
-    linearly: a handful of dropped samples does not move a band power)."""
-    al = ident.aligned
+    try:
+        return roughness_of(ident.aligned, ident.identified_config(), speed_m_s)
+    except ValueError as exc:
+        raise LogError(f"road roughness: {exc}") from None
+
+
+def roughness_of(al: AlignedLog, truck: TwinConfig, speed_m_s: float, stroke_noise_m: float = 0.0) -> RoughnessEstimate:
+    """The road's G_q(n0) from an aligned log's strokes, with the identified truck ``truck``
+    (invalid samples filled linearly: a handful of dropped samples does not move a band
+    power); ValueError when the strokes cannot give it."""
     strokes = np.empty((al.time_s.size, 4))
     for i, c in enumerate(CORNER_KEYS):
         ok = al.valid[f"stroke_{c}"]
         strokes[:, i] = np.interp(al.time_s, al.time_s[ok], al.values[f"stroke_{c}"][ok])
-    try:
-        return RoughnessEstimator(ident.identified_config()).estimate(strokes, 1.0 / al.rate_hz, speed_m_s)
-    except ValueError as exc:
-        raise LogError(f"road roughness: {exc}") from None
+    return RoughnessEstimator(truck).estimate(strokes, 1.0 / al.rate_hz, speed_m_s, stroke_noise_m)
 
 
 def summary_dict(ident: Identification) -> dict[str, Any]:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,7 @@ from hp_sim.csvtable import read_csv_table
 from .sensor_cdr import FAST_TYPES, CdrError, decode_columns
 from .telemetry_map import SignalSpec, TelemetryMap
 
-__all__ = ["LogError", "RawSeries", "read_log", "CSV_COLUMNS", "csv_column"]
+__all__ = ["LogError", "RawSeries", "read_log", "CSV_COLUMNS", "csv_column", "field_value", "signal_columns"]
 
 
 class LogError(ValueError):
@@ -103,6 +104,53 @@ def _get_path(obj: Any, path: str) -> Any:
     return obj
 
 
+def field_value(obj: Any, spec: SignalSpec) -> float:
+    """The raw value of ``spec``'s field in a decoded message (NaN when a keyed array lacks the
+    key); AttributeError, IndexError, TypeError or ValueError when the message has no such field."""
+    if spec.key is None:
+        return float(_get_path(obj, spec.field))
+    keys = list(_get_path(obj, spec.key_field))
+    arr = _get_path(obj, spec.field)
+    return float(arr[keys.index(spec.key)]) if spec.key in keys and keys.index(spec.key) < len(arr) else float("nan")
+
+
+def signal_columns(type_name: str, datas: Sequence[bytes], specs: Sequence[SignalSpec],
+                   deserialize: Callable[[bytes], Any]) -> tuple[np.ndarray, dict[str, np.ndarray], int]:
+    """Live messages of one topic: (header stamps [s], SI values per signal id of ``specs``,
+    messages that did not decode or lack a field: dropped). Sensor types use the fast
+    decoders, others ``deserialize`` (bytes -> message object)."""
+    if type_name in FAST_TYPES:
+        try:
+            cols = decode_columns(type_name, datas)
+        except CdrError:  # one bad message: decode them one by one, dropping the bad
+            good = []
+            for d in datas:
+                try:
+                    decode_columns(type_name, [d])
+                    good.append(d)
+                except CdrError:
+                    pass
+            return (*signal_columns(type_name, good, specs, deserialize)[:2], len(datas) - len(good))
+        n = cols["header.stamp_ns"].size
+        values = {s.id: cols[s.column] * s.factor + s.offset if s.column in cols else np.full(n, np.nan) for s in specs}
+        return cols["header.stamp_ns"] * 1e-9, values, 0
+    stamps: list[float] = []
+    rows: dict[str, list[float]] = {s.id: [] for s in specs}
+    bad = 0
+    for d in datas:
+        try:
+            obj = deserialize(d)
+            stamp = obj.header.stamp
+            vals = [field_value(obj, s) * s.factor + s.offset for s in specs]
+        except Exception:  # noqa: BLE001 (untrusted bytes: whatever fails to decode is dropped and counted)
+            bad += 1
+            continue
+        stamps.append(int(stamp.sec) + int(stamp.nanosec) * 1e-9)
+        for s, v in zip(specs, vals):
+            rows[s.id].append(v)
+    return np.asarray(stamps, float), {k: np.asarray(v, float) for k, v in rows.items()}, bad
+
+
 def _generic_columns(bag: BagReader, topic: str, specs: list[SignalSpec]) -> dict[str, np.ndarray]:
     stamps: list[int] = []
     cols: dict[str, list[float]] = {s.column: [] for s in specs}
@@ -114,13 +162,7 @@ def _generic_columns(bag: BagReader, topic: str, specs: list[SignalSpec]) -> dic
             raise LogError(f"{topic}: type {msg.type_name} has no header.stamp (the convention times samples by it)") from None
         for s in specs:
             try:
-                if s.key is None:
-                    v = _get_path(obj, s.field)
-                else:
-                    keys = list(_get_path(obj, s.key_field))
-                    arr = _get_path(obj, s.field)
-                    v = arr[keys.index(s.key)] if s.key in keys and keys.index(s.key) < len(arr) else float("nan")
-                cols[s.column].append(float(v))
+                cols[s.column].append(field_value(obj, s))
             except (AttributeError, IndexError, TypeError, ValueError):
                 raise LogError(f"{topic}: field {s.column!r} not in {msg.type_name} (message at log time "
                                f"{msg.log_time_ns * 1e-9:.6f} s)") from None

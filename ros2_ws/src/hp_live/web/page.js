@@ -24,12 +24,12 @@ function setConnection(on, text) {
 // with X_std / X_sigma (or X_low and X_high) is an estimate with its uncertainty; a string
 // array is the verdict.
 function monitorCorners(monitor) {
-  const out = CORNERS.map(() => ({ verdict: null, rows: [] }));
+  const out = CORNERS.map(() => ({ verdict: null, rows: [], raw: {} }));
   if (!monitor) return out;
   const keys = Object.keys(monitor);
   for (const k of keys) {
     const v = monitor[k];
-    if (!Array.isArray(v) || v.length !== 4) continue;
+    if (!Array.isArray(v) || v.length !== 4 || k === "corner" || k === "level") continue;
     if (/_(std|sigma|low|high)(_|$)/.test(k)) continue;
     if (typeof v[0] === "string") { v.forEach((x, i) => { out[i].verdict = x; }); continue; }
     if (typeof v[0] !== "number") continue;
@@ -39,6 +39,7 @@ function monitorCorners(monitor) {
     const lo = keys.find((x) => x === `${base}_low_${unit}`);
     const hi = keys.find((x) => x === `${base}_high_${unit}`);
     v.forEach((x, i) => {
+      out[i].raw[k] = x;
       let unc = "";
       if (std) unc = ` \u00b1 ${Number(monitor[std][i]).toPrecision(3)}`;
       else if (lo && hi) unc = ` [${Number(monitor[lo][i]).toPrecision(3)}, ${Number(monitor[hi][i]).toPrecision(3)}]`;
@@ -72,6 +73,7 @@ function renderCorners(snap) {
       if (c.bump_stop_contact) rows += `<tr><td colspan="2"><b>bump stop contact</b></td></tr>`;
     }
     for (const [k, v] of mon[i].rows) rows += `<tr class="estimate"><td>${k}</td><td class="num">${v}</td></tr>`;
+    for (const [k, x] of Object.entries(mon[i].raw)) el.dataset[("monitor_" + k).replace(/_([a-z])/g, (_, y) => y.toUpperCase())] = String(x);
     el.innerHTML = `<h3>${name}<span class="verdict ${verdictClass(snap.monitor ? mon[i].verdict : "")}">${verdict}</span></h3><table>${rows}</table>`;
     el.dataset.verdict = verdict;
   });
@@ -110,7 +112,9 @@ function render(snap) {
   const payload = m && typeof m.payload_kg === "number" ? m.payload_kg / 1000 : null;
   const payloadStd = m && typeof m.payload_std_kg === "number" ? ` \u00b1 ${fmt(m.payload_std_kg / 1000, 1)}` : "";
   $("payload").textContent = payload !== null ? `${fmt(payload, 1)}${payloadStd} t` : (m ? "not estimated" : "no monitor");
-  $("road-class").textContent = snap.road ? `class ${snap.road.road_class} (G_q(n0) ${snap.road.roughness_m3.toExponential(2)} m\u00b3)` : "estimating\u2026";
+  // the road: the monitor's estimate from the truck's response when it has one, else the road profile's
+  const road = m && typeof m.road_class === "string" && m.road_class ? m : snap.road;
+  $("road-class").textContent = road ? `class ${road.road_class} (G_q(n0) ${road.roughness_m3.toExponential(2)} m\u00b3)` : "estimating\u2026";
   if (snap.ride) {
     $("accel-rms").textContent = `${fmt(snap.ride.rms_body_accel_cg_m_s2, 3)} m/s\u00b2`;
     const stamp = $("stamp");

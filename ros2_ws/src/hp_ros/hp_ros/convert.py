@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from hp_msgs.msg import ConstraintResult, RunMetrics, RunSettings, StrutParams, SuspensionParams
+from hp_msgs.msg import ConstraintResult, RunMetrics, RunSettings, StrutHealth, StrutParams, SuspensionParams
 from hp_sim.config import (
     AXLE_CORNERS,
     AXLES,
@@ -368,3 +368,46 @@ def fill_imu(imu: Any, row: np.ndarray, header: Any, gravity_m_s2: float) -> Any
     a = imu.linear_acceleration
     a.x, a.y, a.z = body_specific_force(roll, pitch, row[_HEAVE_ACC], gravity_m_s2)
     return imu
+
+
+def strut_health_msg(est: Any, corner_names: Sequence[str], road: Any, road_age_s: float, stamp: Any) -> StrutHealth:
+    """``StrutHealth`` of a :class:`hp_ident.monitor.MonitorEstimate` and the last road estimate
+    (:class:`hp_sim.roughness.RoughnessEstimate` or None): NaN where nothing is estimated."""
+    nan = math.nan
+    msg = StrutHealth()
+    msg.header.stamp = stamp
+    msg.corner = list(corner_names)
+    corners = est.corners
+    if corners is None:
+        msg.verdict = ["STALE"] * 4
+        msg.level = [3] * 4
+        for name in ("static_pressure_pa", "static_pressure_std_pa", "corner_load_n", "corner_load_std_n", "charge_pv_j",
+                     "charge_pv_std_j", "charge_pv_low_j", "charge_pv_high_j", "charge_pv_nominal_j", "orifice_diameter_m",
+                     "orifice_diameter_std_m"):
+            setattr(msg, name, [nan] * 4)
+    else:
+        msg.verdict = [c.verdict if est.fresh else f"STALE (last: {c.verdict})" for c in corners]
+        msg.level = [c.level if est.fresh else 3 for c in corners]
+        msg.static_pressure_pa = [c.static_pressure_pa.value for c in corners]
+        msg.static_pressure_std_pa = [c.static_pressure_pa.std for c in corners]
+        msg.corner_load_n = [c.corner_load_n.value for c in corners]
+        msg.corner_load_std_n = [c.corner_load_n.std for c in corners]
+        msg.charge_pv_j = [c.charge_pv_j.value for c in corners]
+        msg.charge_pv_std_j = [c.charge_pv_j.std for c in corners]
+        msg.charge_pv_low_j = [c.charge_pv_j.ci95[0] for c in corners]
+        msg.charge_pv_high_j = [c.charge_pv_j.ci95[1] for c in corners]
+        msg.charge_pv_nominal_j = [c.charge_pv_nominal_j for c in corners]
+        msg.orifice_diameter_m = [nan if c.orifice_diameter_m is None else c.orifice_diameter_m.value for c in corners]
+        msg.orifice_diameter_std_m = [nan if c.orifice_diameter_m is None else c.orifice_diameter_m.std for c in corners]
+    mass, payload = est.sprung_mass_kg, est.payload_kg
+    msg.sprung_mass_kg, msg.sprung_mass_std_kg = (mass.value, mass.std) if mass is not None else (nan, nan)
+    msg.payload_kg, msg.payload_std_kg = (payload.value, payload.std) if payload is not None else (nan, nan)
+    if road is not None:
+        msg.roughness_m3, (msg.roughness_low_m3, msg.roughness_high_m3) = road.roughness_m3, road.interval_m3
+        msg.road_class, msg.roughness_age_s = road.road_class, float(road_age_s)
+    else:
+        msg.roughness_m3 = msg.roughness_low_m3 = msg.roughness_high_m3 = nan
+        msg.road_class, msg.roughness_age_s = "", math.inf
+    msg.window_start_s, msg.window_end_s = float(est.window_start_s), float(est.window_end_s)
+    msg.data_age_s, msg.fresh, msg.reason = float(est.data_age_s), bool(est.fresh), est.reason
+    return msg

@@ -85,6 +85,19 @@ class PublishCounter:
         report = self.status(name, {diagnostics.topic: 1})
         diagnostics.publish(diagnostic_array([*statuses, report], stamp))
 
+    def report(self, node: Any, diagnostics: CountedPublisher, statuses: Sequence[Status], stamp: Any = None) -> None:
+        """:meth:`publish_diagnostics` as ``node`` (its name; ``stamp``, default its clock's
+        now), from a callback: a context that went down meanwhile (SIGINT/SIGTERM) ends it
+        quietly, anything else is raised."""
+        import rclpy
+
+        try:
+            self.publish_diagnostics(diagnostics, node.get_fully_qualified_name(), statuses,
+                                     stamp if stamp is not None else node.get_clock().now().to_msg())
+        except RuntimeError:
+            if rclpy.ok(context=node.context):
+                raise
+
     def final_report(self, node: Any, diagnostics: CountedPublisher, timeout_s: float = 5.0) -> None:
         """At shutdown: the last count report, then wait (bounded) until every reliable
         subscriber acknowledged everything this node sent, so a recorder holds all of it."""

@@ -193,12 +193,7 @@ class RoadNode(Node):
             self._set_state(WAITING if self._p["loop"] else IDLE)
 
     def _on_diagnostics_timer(self) -> None:
-        try:
-            self.counter.publish_diagnostics(self._diag_pub, self.get_fully_qualified_name(), [],
-                                             self.get_clock().now().to_msg())
-        except RuntimeError:  # the context went down (SIGINT/SIGTERM) during this callback
-            if rclpy.ok(context=self.context):
-                raise
+        self.counter.report(self, self._diag_pub, [])
 
     def final_report(self) -> None:
         self.counter.final_report(self, self._diag_pub)

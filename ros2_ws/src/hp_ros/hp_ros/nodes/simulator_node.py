@@ -277,12 +277,7 @@ class SimulatorNode(Node):
         statuses = [*self.live.statuses(self.get_fully_qualified_name(), now - self._last_diag),
                     self.writes.status(self.get_fully_qualified_name())]
         self._last_diag = now
-        try:
-            self.counter.publish_diagnostics(self._diag_pub, self.get_fully_qualified_name(), statuses,
-                                             self.get_clock().now().to_msg())
-        except RuntimeError:  # the context went down (SIGINT/SIGTERM) during this callback
-            if rclpy.ok(context=self.context):
-                raise
+        self.counter.report(self, self._diag_pub, statuses)
 
     # ------------------------------------------------------------------ shutdown
 

@@ -26,7 +26,6 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, Imu, JointState
@@ -66,6 +65,8 @@ PARAMETERS = (
                         "('static') or the nominal truck's ride height ('nominal': a leaking strut shows its sag)",
                         choices=STROKE_REFERENCES, read_only=True),
     ParameterSpec.local("noise_seed", 0, "Seed of the sensor noise", "", 0, 2**31 - 1, read_only=True),
+    ParameterSpec.local("wait_for_subscribers", 0, "Start driving once every telemetry topic has this many "
+                        "subscriptions (0 = at once)", "", 0, 100, read_only=True),
     ParameterSpec.local("fault_corner", "", "Corner of the fault ('' = a healthy truck)", choices=("", *CORNER_KEYS),
                         read_only=True),
     ParameterSpec.local("fault_kind", "leak", "leak: the precharge falls; clog: the orifice narrows",
@@ -104,8 +105,8 @@ class VirtualTruckNode(Node):
         self._diag_pub = c.create(self, DiagnosticArray, "/diagnostics", 10)
         self._names = [str(spec[f"stroke_{k}"].key) for k in CORNER_KEYS]
         self._ended = False
-        self._t0_mono = time.monotonic()
-        self._t0_ns = self.get_clock().now().nanoseconds
+        self._t0_mono: float | None = None  # the drive starts at the first tick with its subscribers matched
+        self._t0_ns = 0
         self.create_timer(PERIOD_S, self._tick)
         self.create_timer(1.0, self._on_diagnostics_timer)
         self.get_logger().info(f"virtual truck: {p['duration_s']:g} s of class {p['road_class']} road at "
@@ -115,6 +116,11 @@ class VirtualTruckNode(Node):
                                   if faults else ""))
 
     def _tick(self) -> None:
+        if self._t0_mono is None:
+            wanted = self._p["wait_for_subscribers"]
+            if wanted and min(pub.get_subscription_count() for pub in (*self._pressure, self._joints, self._imu)) < wanted:
+                return
+            self._t0_mono, self._t0_ns = time.monotonic(), self.get_clock().now().nanoseconds
         due = int((time.monotonic() - self._t0_mono) / self.stream.config.run.step_s)
         limit = self.stream.sample + MAX_BURST * self.stream.decimation
         index, values = self.stream.advance_to(min(due, limit))
@@ -155,14 +161,10 @@ class VirtualTruckNode(Node):
         values = {f"{k}.charge_pressure_pa": f"{d.charge_pressure_pa:.6g}" for k, d in zip(CORNER_KEYS, design.struts)}
         values |= {f"{k}.orifice_diameter_m": f"{d.orifice_diameter_m:.6g}" for k, d in zip(CORNER_KEYS, design.struts)}
         drive_s = s.sample * s.config.run.step_s
-        state = "road ended" if s.sample >= s.samples else "driving"
+        state = ("road ended" if s.sample >= s.samples else "driving") if self._t0_mono is not None else \
+            "waiting for subscribers"
         status = Status(f"{self.get_fully_qualified_name()}: truck", OK, f"{state} at {drive_s:.1f} s", values)
-        try:
-            self.counter.publish_diagnostics(self._diag_pub, self.get_fully_qualified_name(), [status],
-                                             self.get_clock().now().to_msg())
-        except RuntimeError:  # the context went down (SIGINT/SIGTERM) during this callback
-            if rclpy.ok(context=self.context):
-                raise
+        self.counter.report(self, self._diag_pub, [status])
 
     def final_report(self) -> None:
         self.counter.final_report(self, self._diag_pub)
