@@ -16,7 +16,7 @@ def test_only_the_maintenance_enclave_may_request_writes() -> None:
     assert root.tag == "policy" and root.get("version") == "0.2.0"
     enclaves = {e.get("path"): e for e in root.iter("enclave")}
     assert {"/hp_twin/simulator", "/hp_twin/road", "/hp_twin/optimizer", "/hp_twin/recorder",
-            "/hp_twin/maintenance"} <= set(enclaves)
+            "/hp_twin/strut_monitor", "/hp_twin/virtual_truck", "/hp_twin/maintenance"} <= set(enclaves)
     for path, enclave in enclaves.items():
         requested = [s.text or "" for group in enclave.iter("services") if group.get("request") == "ALLOW"
                      for s in group.iter("service")]

@@ -54,6 +54,23 @@
         </profile>
       </profiles>
     </enclave>
+    <enclave path="/hp_twin/strut_monitor">
+      <profiles>
+        <profile ns="/twin" node="strut_monitor">
+          <topics subscribe="ALLOW"><topic>truck/suspension/*</topic><topic>truck/imu</topic></topics>
+          <topics publish="ALLOW"><topic>strut_health</topic><topic>/diagnostics</topic><topic>/rosout</topic></topics>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/hp_twin/virtual_truck">
+      <profiles>
+        <profile ns="/twin" node="virtual_truck">
+          <topics publish="ALLOW">
+            <topic>truck/suspension/*</topic><topic>truck/imu</topic><topic>/diagnostics</topic><topic>/rosout</topic>
+          </topics>
+        </profile>
+      </profiles>
+    </enclave>
     <enclave path="/hp_twin/recorder">
       <profiles>
         <profile ns="/" node="recorder">
