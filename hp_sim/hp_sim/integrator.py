@@ -276,6 +276,8 @@ def _advance_one(u, p, road, h, out, n_out):
     rz = np.empty((2, 4))
     half_h = 0.5 * h
     redone = 0
+    # The step below is _finish_step written out: calling it here (even inlined by numba) made
+    # the whole kernel 30-40 % slower (bench_sim.py side by side), so the sub-step path alone calls it.
     for k in range(road.shape[0] - 1):
         # stage 1 at (u_k, z_k): also the recorded sample k
         evaluate(u, road, k, p, acc, y, v, f, kk, cc, fg, ct)
