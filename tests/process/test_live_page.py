@@ -39,6 +39,18 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def open_page(ros: Any, browser: str, http_port: int, until: str, shot: Path, what: str) -> dict[str, Any]:
+    """Open the page in headless Chromium until the JavaScript condition ``until`` holds (at most
+    90 s), spinning ``ros`` meanwhile; the browser script's report (ok, dom), the screenshot in ``shot``."""
+    proc = subprocess.Popen(["node", str(JS_DIR / "browser.mjs"), browser, f"http://127.0.0.1:{http_port}/", "--until", until,
+                             "--screenshot", str(shot), "--timeout-s", "90"], cwd=JS_DIR, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    ros.spin_until(lambda: proc.poll() is not None, 150.0, what)
+    out, err = proc.communicate()
+    assert proc.returncode in (0, 1) and out, err
+    return dict(json.loads(out))
+
+
 def test_the_page_shows_the_corners_of_the_ride_state_topic(ros: Any, ros_domain_id: int, tmp_path: Path) -> None:
     browser = chromium()
     from hp_msgs.msg import RideState, RoadExcitation
@@ -69,14 +81,8 @@ def test_the_page_shows_the_corners_of_the_ride_state_topic(ros: Any, ros_domain
         until = ("Number(document.body.dataset.snapshots || 0) >= 10 && document.getElementById('corner-RR').dataset.deflectionM"
                  " !== undefined && document.getElementById('road-class').textContent.startsWith('class')")
         last_ns = max(states)
-        proc = subprocess.Popen(["node", str(JS_DIR / "browser.mjs"), browser, f"http://127.0.0.1:{http_port}/", "--until", until,
-                                 "--screenshot", str(shot), "--timeout-s", "90"], cwd=JS_DIR, stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
-        # keep receiving ride states meanwhile, so that the one the page shows is here too
-        ros.spin_until(lambda: proc.poll() is not None, 150.0, "headless Chromium to show live data")
-        out, err = proc.communicate()
-        assert proc.returncode in (0, 1) and out, err
-        result = json.loads(out)
+        # (spinning meanwhile: the ride state the page shows is received here too)
+        result = open_page(ros, browser, http_port, until, shot, "headless Chromium to show live data")
         match = re.search(r'id="stamp" data-stamp-ns="(\d+)"', result["dom"])
         stamp_ns = int(match.group(1)) if match else -1
     finally:
@@ -132,13 +138,7 @@ def test_the_page_shows_the_monitors_verdicts(ros: Any, ros_domain_id: int, tmp_
         shot = tmp_path / "strut_health_page_monitor.png"
         until = ("document.getElementById('corner-RL').dataset.verdict.startsWith('ERROR') && "
                  "document.getElementById('road-class').textContent.startsWith('class')")
-        proc = subprocess.Popen(["node", str(JS_DIR / "browser.mjs"), browser, f"http://127.0.0.1:{http_port}/", "--until", until,
-                                 "--screenshot", str(shot), "--timeout-s", "90"], cwd=JS_DIR, stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
-        ros.spin_until(lambda: proc.poll() is not None, 150.0, "headless Chromium to show the monitor")
-        out, err = proc.communicate()
-        assert proc.returncode in (0, 1) and out, err
-        result = json.loads(out)
+        result = open_page(ros, browser, http_port, until, shot, "headless Chromium to show the monitor")
     finally:
         procs.close()
     ARTEFACTS.mkdir(parents=True, exist_ok=True)
