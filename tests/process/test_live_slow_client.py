@@ -81,14 +81,16 @@ def test_a_client_that_reads_nothing_for_10_s_delays_nothing_and_stays_bounded(r
             end = time.monotonic() + seconds
             ros.spin_until(lambda: time.monotonic() > end, seconds + 5.0, f"{seconds} s")
 
-        # the stream with nobody watching, just before
+        # the baseline: the stream with a reading client (the bridge's work for it loads the
+        # 2-core machine too), so that the comparison below isolates the slow client
+        fast, fast_out = client("fast", "--count-s", str(2 * PAUSE_S), "--require", "/twin/ride_state")
+        wait(3.0)
         before = len(stamps)
-        wait(PAUSE_S)
+        wait(PAUSE_S - 1.5)
         alone = stamps[before:]
-        # a slow client (reads nothing for PAUSE_S after subscribing) and a reading one, side by side
+        # then a slow client beside it (reads nothing for PAUSE_S after subscribing)
         slow, slow_out = client("slow", "--pause-s", str(PAUSE_S), "--count-s", "3")
         wait(1.5)
-        fast, fast_out = client("fast", "--count-s", str(PAUSE_S - 3.0), "--require", "/twin/ride_state")
         rss = [rss_bytes(bridge.pid)]
         before = len(stamps)
         start = time.monotonic()
@@ -107,7 +109,8 @@ def test_a_client_that_reads_nothing_for_10_s_delays_nothing_and_stays_bounded(r
     window = fast_report["window"]
     fast_rate = fast_report["topics"]["/twin/ride_state"]["count"] / fast_report["elapsed_s"]
     rate_bytes_s = window["bytes"] / window["seconds"]  # what the slow client would have piled up per second
-    print(f"publish period p99 |dev|: {p99_alone:.3f} ms alone, {p99_slow:.3f} ms with a client reading nothing; "
+    print(f"publish period p99 |dev|: {p99_alone:.3f} ms with a reading client, {p99_slow:.3f} ms with a client reading "
+          f"nothing beside it; "
           f"rates {rate_alone:.1f} / {rate_slow:.1f} Hz (over {span_s:.1f} s); the reading client meanwhile: "
           f"{window['messages'] / window['seconds']:.0f} msg/s, {rate_bytes_s / 2**20:.2f} MB/s; bridge RSS "
           f"{min(rss) / 2**20:.1f} .. {max(rss) / 2**20:.1f} MB")

@@ -105,11 +105,13 @@ class Graph:
 
     def __init__(self, spin_time_s: float) -> None:
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.experimental import EventsExecutor
 
         rclpy.init(args=[])
         self.node = rclpy.create_node(f"hp_ros2_{int(time.time() * 1000) % 10**9}", start_parameter_services=False)
-        self.executor = SingleThreadedExecutor()
+        # (the executor of the twin's nodes: a SingleThreadedExecutor handles one message per
+        # spin_once, a few ms each on a loaded machine, too few for `topic hz` of a 1 kHz topic)
+        self.executor = EventsExecutor()
         self.executor.add_node(self.node)
         self.spin_time_s = spin_time_s
 

@@ -140,6 +140,7 @@ class StrutMonitorNode(Node):
         self._road_reason = "no road estimate yet" if p["speed_m_s"] > 0 else "off (speed_m_s = 0)"
         self._road_due = time.monotonic() + p["roughness_period_s"]
         self._skipped = 0
+        self._stopped = False
         self.create_timer(p["update_period_s"], self._on_update_timer)
         self.get_logger().info(f"strut monitor on {len(by_topic)} telemetry topics ({telemetry.source}), "
                                f"{options.window_s:g} s window every {p['update_period_s']:g} s"
@@ -156,6 +157,8 @@ class StrutMonitorNode(Node):
         return on_message
 
     def _on_update_timer(self) -> None:
+        if self._stopped:
+            return
         if self._update_job is not None and not self._update_job.done():
             self._skipped += 1  # the last update is still running: this one is skipped (counted)
             return
@@ -240,6 +243,7 @@ class StrutMonitorNode(Node):
         self.counter.report(self, self._diag_pub, statuses, stamp)
 
     def stopping(self) -> None:
+        self._stopped = True
         self._updates.shutdown(wait=True, cancel_futures=True)
         self._road_pool.shutdown(wait=False, cancel_futures=True)
 
