@@ -114,8 +114,12 @@ def test_a_client_that_reads_nothing_for_10_s_delays_nothing_and_stays_bounded(r
           f"rates {rate_alone:.1f} / {rate_slow:.1f} Hz (over {span_s:.1f} s); the reading client meanwhile: "
           f"{window['messages'] / window['seconds']:.0f} msg/s, {rate_bytes_s / 2**20:.2f} MB/s; bridge RSS "
           f"{min(rss) / 2**20:.1f} .. {max(rss) / 2**20:.1f} MB")
-    # the twin's stream is not held up (a loaded 2-core machine: rates and p99 within its noise)
-    assert rate_slow > 0.7 * rate_alone, (rate_alone, rate_slow)
+    # the twin's stream is not held up: a publisher blocked by the slow client would stop for its
+    # 10 s pause; on a loaded 2-core machine the bridge's CPU for the clients slows it (measured
+    # 929 -> 647 Hz and 365 -> 131 Hz under the suite's load), which is not a stall
+    gaps_s = np.diff(np.array(with_slow, dtype=np.int64)) * 1e-9
+    assert gaps_s.max() < 2.0, f"the stream stopped for {gaps_s.max():.2f} s while the slow client read nothing"
+    assert rate_slow > 0.25 * rate_alone, (rate_alone, rate_slow)
     # a stalled publisher would show a p99 of the 10 s pause; on this shared 2-core machine the
     # bridge's own work for the other client moves the p99 by a few ms (measured 1.6 -> 5.7 ms)
     assert p99_slow <= 3.0 * p99_alone + 5.0, (p99_alone, p99_slow)
