@@ -51,6 +51,13 @@ def open_page(ros: Any, browser: str, http_port: int, until: str, shot: Path, wh
     return dict(json.loads(out))
 
 
+def keep_screenshot(shot: Path) -> None:
+    """The screenshot as a test artefact (ARTEFACTS), whatever the test's outcome."""
+    ARTEFACTS.mkdir(parents=True, exist_ok=True)
+    if shot.exists():
+        shutil.copy(shot, ARTEFACTS / shot.name)
+
+
 def test_the_page_shows_the_corners_of_the_ride_state_topic(ros: Any, ros_domain_id: int, tmp_path: Path) -> None:
     browser = chromium()
     from hp_msgs.msg import RideState, RoadExcitation
@@ -87,9 +94,7 @@ def test_the_page_shows_the_corners_of_the_ride_state_topic(ros: Any, ros_domain
         stamp_ns = int(match.group(1)) if match else -1
     finally:
         procs.close()
-    ARTEFACTS.mkdir(parents=True, exist_ok=True)
-    if shot.exists():
-        shutil.copy(shot, ARTEFACTS / shot.name)
+    keep_screenshot(shot)
     assert result["ok"], f"the page showed no live data within 90 s; screenshot: {ARTEFACTS / shot.name}"
     dom = result["dom"]
     assert stamp_ns == last_ns == max(states), "the page does not show the stream's last ride state"
@@ -141,9 +146,7 @@ def test_the_page_shows_the_monitors_verdicts(ros: Any, ros_domain_id: int, tmp_
         result = open_page(ros, browser, http_port, until, shot, "headless Chromium to show the monitor")
     finally:
         procs.close()
-    ARTEFACTS.mkdir(parents=True, exist_ok=True)
-    if shot.exists():
-        shutil.copy(shot, ARTEFACTS / shot.name)
+    keep_screenshot(shot)
     assert result["ok"], f"the page did not show the monitor's verdicts within 90 s; screenshot: {ARTEFACTS / shot.name}"
     dom = html.unescape(result["dom"])
     shown = {}

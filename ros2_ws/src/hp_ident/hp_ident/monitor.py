@@ -36,6 +36,7 @@ beyond its threshold and lowered only after as many updates back inside it by
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -362,9 +363,9 @@ class StrutMonitor:
             pv_nom = nominal.charge_pressure_pa * nominal.gas_volume_m3
             s = struts[i]
             d = damping.orifice_m[i] if damping is not None else None
-            levels = [self._charge[i].update(s.charge_pv_j.value / pv_nom - 1.0)]
+            self._charge[i].update(s.charge_pv_j.value / pv_nom - 1.0)
             if d is not None:
-                levels.append(self._orifice[i].update(d.value / nominal.orifice_diameter_m - 1.0))
+                self._orifice[i].update(d.value / nominal.orifice_diameter_m - 1.0)
             corner = CornerHealth(c, OK, "", s.static_pressure_pa,
                                   Estimate(s.static_pressure_pa.value * area, s.static_pressure_pa.std * area),
                                   s.charge_pv_j, pv_nom, d, nominal.orifice_diameter_m)
@@ -440,7 +441,4 @@ def _with_verdict(corner: CornerHealth, charge_level: int, orifice_level: int) -
         parts.append(f"{LEVEL_NAMES[charge_level]}: low gas charge ({100 * corner.charge_deviation:+.0f} %)")
     if orifice_level > OK and corner.orifice_deviation is not None:
         parts.append(f"{LEVEL_NAMES[orifice_level]}: orifice out of spec ({100 * corner.orifice_deviation:+.0f} %)")
-    level = max(charge_level, orifice_level)
-    return CornerHealth(corner.corner, level, "; ".join(parts) if parts else "OK", corner.static_pressure_pa,
-                        corner.corner_load_n, corner.charge_pv_j, corner.charge_pv_nominal_j, corner.orifice_diameter_m,
-                        corner.orifice_diameter_nominal_m)
+    return dataclasses.replace(corner, level=max(charge_level, orifice_level), verdict="; ".join(parts) or "OK")

@@ -218,7 +218,7 @@ def topic_hz(g: Graph, a: argparse.Namespace) -> int:
     _subscribe(g, a.topic_name, type_name, on_message, raw=True)
     from rclpy.task import Future
 
-    never = Future()  # spin for a second at a time inside the executor (one message per spin_once
+    never: Any = Future()  # spin for a second at a time inside the executor (one message per spin_once
     start = next_print = time.monotonic() + 1.0  # waits a scheduler tick on a busy machine)
     while not a.duration_s or time.monotonic() < start - 1.0 + a.duration_s:
         g.executor.spin_until_future_complete(never, timeout_sec=max(0.0, next_print - time.monotonic()))
