@@ -14,6 +14,7 @@ import os
 import socket
 import subprocess
 import time
+from functools import partial
 from typing import Any
 
 import pytest
@@ -26,6 +27,8 @@ DURATION_S, WARMUP_S = 2.0, 0.5
 #: The twin's topics the bridge must advertise (the episode ones carry data only during an episode).
 TWIN_TOPICS = ("/twin/ride_state", "/twin/imu", "/twin/road", "/clock", "/twin/run_metrics", "/diagnostics",
                "/twin/heartbeat", "/twin/episode/ride_state", "/twin/episode/road")
+#: The state topics among them (a regular expression): latched, or slow.
+STATE_TOPICS = "(/diagnostics|/twin/heartbeat|/twin/run_metrics)"
 
 
 def free_port() -> int:
@@ -119,24 +122,44 @@ def run_episode(ros: Any, node: Any, nodes: Any) -> None:
 
 
 def test_every_twin_topic_reaches_a_foxglove_client_with_the_values_rclpy_sees(ros: Any, twin: Any, tmp_path: Any) -> None:
+    """Two clients: one reads the streams (kHz), one the state topics (latched, diagnostics).
+    A client that falls behind loses its oldest queued messages by design (the slow-client
+    test); a latched message sent once must not be among them, so the state topics have a
+    client the streams do not flood."""
     from hp_msgs.msg import RideState
     from hp_ros.qos import stream_qos
 
     node = ros.node("bridge_test")
     states: list[Any] = []
-    node.create_subscription(RideState, "/twin/ride_state", states.append, stream_qos())
-    client = Client(twin["url"], tmp_path, "--require", *TWIN_TOPICS, "--min-messages", "1", "--timeout-s", "150",
-                          "--dump", "/twin/ride_state", "/twin/run_metrics", "--max-dump", "3000")
+    received: set[tuple[int, int]] = set()
+
+    def on_state(m: Any) -> None:
+        states.append(m)
+        received.add((m.header.stamp.sec, m.header.stamp.nanosec))
+
+    node.create_subscription(RideState, "/twin/ride_state", on_state, stream_qos())
     alive = all_alive(*twin["nodes"])
+    # the clients start once the rclpy subscriber receives, so the ride states dumped are ones that one saw too
+    ros.spin_until(lambda: alive() and len(states) > 500, WAIT_S, "ride states at the rclpy subscriber")
+    common = ("--require", *TWIN_TOPICS, "--min-messages", "1", "--timeout-s", "150", "--max-dump", "3000")
+    streams = Client(twin["url"], tmp_path, *common, "--topics", f"^(?!{STATE_TOPICS}$)", "--dump", "/twin/ride_state",
+                     "--count-s", "3")  # 3 s more of ride states to compare
+    state = Client(twin["url"], tmp_path, *common, "--topics", f"^{STATE_TOPICS}$")
     try:
-        ros.spin_until(lambda: alive() and len(states) > 500, WAIT_S, "ride states at the rclpy subscriber")
+        # the episode runs once the bridge reads its topics (a client asked for them)
+        ros.spin_until(lambda: alive() and all(node.count_subscribers(f"/twin/episode/{t}") for t in ("ride_state", "road")),
+                       WAIT_S, "the bridge to subscribe to the episode topics")
         run_episode(ros, node, twin["nodes"])
-        ros.spin_until(client.done, 160.0, "the Foxglove client to see every topic")
+        ros.spin_until(lambda: streams.done() and state.done(), 160.0, "the Foxglove clients to see every topic")
     finally:
-        report = client.report(timeout_s=5.0)
+        reports = [streams.report(timeout_s=5.0), state.report(timeout_s=5.0)]
+    report = {"channels": reports[0]["channels"], "topics": {**reports[0]["topics"], **reports[1]["topics"]}}
     missing = sorted(set(TWIN_TOPICS) - {c["topic"] for c in report["channels"]})
     silent = sorted(t for t, v in report["topics"].items() if not v["count"])
-    assert not report["timed_out"], f"not advertised: {missing}; advertised, no message: {silent}"
+    assert not any(r["timed_out"] for r in reports), (
+        f"not advertised: {missing}; advertised, no message: {silent}; unadvertised: "
+        f"{[r['unadvertised'] for r in reports]}; bridge:\n{twin['bridge'].output[-3000:]}")
+    assert {c["topic"] for c in reports[1]["channels"]} == {c["topic"] for c in report["channels"]}
     channels = {c["topic"]: c for c in report["channels"]}
     assert set(TWIN_TOPICS) <= set(channels)
     assert not {"/rosout", "/parameter_events"} & set(channels)  # left out by default
@@ -147,14 +170,41 @@ def test_every_twin_topic_reaches_a_foxglove_client_with_the_values_rclpy_sees(r
     assert channels["/twin/ride_state"]["schemaName"] == "hp_msgs/msg/RideState"
     assert channels["/twin/imu"]["schemaName"] == "sensor_msgs/msg/Imu"
     # the same ride states, field for field, as the rclpy subscriber saw (matched by stamp)
-    seen = {(m.header.stamp.sec, m.header.stamp.nanosec): plain(m) for m in states}
     dumped = [d["message"] for d in report["topics"]["/twin/ride_state"]["dump"]]
+    stamps = {(m["header"]["stamp"]["sec"], m["header"]["stamp"]["nanosec"]) for m in dumped}
+    # on a busy machine the rclpy subscriber works through a backlog: let it reach what the client got
+    ros.spin_until(lambda: stamps <= received, WAIT_S, "the rclpy subscriber to receive the ride states the client dumped")
+    seen = {(m.header.stamp.sec, m.header.stamp.nanosec): plain(m) for m in states}
     matched = [m for m in dumped if (m["header"]["stamp"]["sec"], m["header"]["stamp"]["nanosec"]) in seen]
     assert len(matched) >= 200, (len(dumped), len(matched))
     for m in matched:
         assert m == seen[(m["header"]["stamp"]["sec"], m["header"]["stamp"]["nanosec"])]
     # a ride state is not all zeros: the road moves the body
     assert any(abs(v) > 1e-4 for m in matched for v in m["deflection_m"])
+
+
+def test_a_client_that_comes_later_still_gets_the_latched_messages(ros: Any, twin: Any, tmp_path: Any) -> None:
+    """The heartbeat is published once, latched. A second client subscribing while the bridge
+    already reads the topic for a first one gets it too (the bridge subscribes anew, so the
+    publisher sends its history again: the first client sees it a second time)."""
+    node = ros.node("latched_test")
+    readers = partial(node.count_subscribers, "/twin/heartbeat")
+    # the simulator's own subscription only: the bridge reads it for no earlier client
+    ros.spin_until(lambda: readers() == 1, WAIT_S, "the bridge to drop its earlier clients' subscriptions")
+    first = Client(twin["url"], tmp_path, "--require", "/twin/heartbeat", "--topics", "^/twin/heartbeat$",
+                   "--timeout-s", "60", "--count-s", "20")
+    try:
+        ros.spin_until(lambda: readers() >= 2 and not first.done(), WAIT_S,
+                       "the bridge to subscribe to /twin/heartbeat for the first client")
+        second = watch_bridge(twin["url"], "--require", "/twin/heartbeat", "--topics", "^/twin/heartbeat$",
+                              "--timeout-s", "30", "--dump", "/twin/heartbeat")
+        assert not first.done(), "the first client left before the second came"
+    finally:
+        report = first.report(timeout_s=30.0)
+    assert not second["timed_out"], f"the late client got no heartbeat; bridge:\n{twin['bridge'].output[-2000:]}"
+    beat = second["topics"]["/twin/heartbeat"]["dump"][0]["message"]
+    assert beat["frame_id"].startswith("/twin/simulator pid "), beat
+    assert not report["timed_out"] and report["topics"]["/twin/heartbeat"]["count"] == 2, report["topics"]
 
 
 def test_allow_and_deny_lists_and_sim_time(ros: Any, twin: Any) -> None:

@@ -75,12 +75,14 @@ def test_the_page_shows_the_corners_of_the_ride_state_topic(ros: Any, ros_domain
                            "-p", "ws_port:=0")
         node = ros.node("page_test")
         states: dict[int, Any] = {}
-        node.create_subscription(RideState, "/twin/ride_state",
-                                 lambda m: states.__setitem__(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, m),
-                                 stream_qos())
-        # the road starts once the simulator, the page and this test subscribe to it (so no ride state is missed)
-        node.create_subscription(RoadExcitation, "/twin/road", lambda _: None, stream_qos())
+        ride = node.create_subscription(RideState, "/twin/ride_state",
+                                        lambda m: states.__setitem__(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, m),
+                                        stream_qos())
         alive = all_alive(sim, road, page)
+        # the road starts once the simulator, the page and this test subscribe to it; this test subscribes to the road
+        # only once its ride-state subscription has matched the simulator's publisher, so no ride state is missed
+        ros.spin_until(lambda: alive() and ride.get_publisher_count() >= 1, WAIT_S, "the simulator's ride_state publisher")
+        node.create_subscription(RoadExcitation, "/twin/road", lambda _: None, stream_qos())
         ros.spin_until(lambda: alive() and len(states) >= 6000, 2 * WAIT_S, "the stream's ride states")
         ros.spin_until(lambda: "strut-health page on" in page.output, WAIT_S, "the page node")
         shot = tmp_path / "strut_health_page.png"

@@ -48,10 +48,10 @@ def test_demand_counts_clients_per_channel_across_threads() -> None:
         t.start()
     for t in threads:
         t.join()
-    assert demand.clients(1) == 4 and demand.take_changed() and not demand.take_changed()
+    assert demand.clients(1) == {0, 1, 2, 3} and demand.take_changed() and not demand.take_changed()
     for c in range(3):
         demand.unsubscribe(c, 1)
-    assert demand.wanted(1) and demand.clients(1) == 1
+    assert demand.wanted(1) and demand.clients(1) == {3}
     demand.unsubscribe(3, 1)
     assert not demand.wanted(1) and demand.take_changed()
     demand.subscribe(9, 2)

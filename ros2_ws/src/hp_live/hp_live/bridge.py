@@ -47,9 +47,10 @@ class Demand:
         with self._lock:
             return bool(self._clients.get(channel_id))
 
-    def clients(self, channel_id: int) -> int:
+    def clients(self, channel_id: int) -> frozenset[int]:
+        """The ids of the clients subscribed to the channel now."""
         with self._lock:
-            return len(self._clients.get(channel_id, ()))
+            return frozenset(self._clients.get(channel_id, ()))
 
     def take_changed(self) -> bool:
         """True once after any (un)subscription."""

@@ -16,6 +16,10 @@ package's WebSocket server:
   the publishers (reliable only if all are, transient-local only if all are: a late client
   still gets the latched run metrics), but always KEEP_LAST ``ros_queue_depth``, so a bridge
   that falls behind never holds a publisher back;
+* a client that subscribes to a transient-local channel the bridge already reads gets its
+  latched messages too: the ROS subscription is made anew, and the publishers send their
+  history again (``foxglove_bridge`` gives every client a subscription of its own; the SDK's
+  Python API cannot send to one client, so the clients already there see those messages again);
 * each client has its own bounded queue of ``max_queue_messages`` messages in the SDK
   (``message_backlog_size``): when a slow client's queue is full the oldest message is
   dropped, so a slow client never stalls the bridge, the twin or the recorder;
@@ -81,6 +85,7 @@ class Forwarded:
     offers: tuple[QosProfile, ...]
     channel: Any
     subscription: Any = None
+    clients: frozenset[int] = frozenset()  # the clients the subscription was made for
     count: int = 0
 
 
@@ -158,16 +163,18 @@ class BridgeNode(Node):
         if not self.demand.take_changed():
             return
         for fwd in self._forwarded.values():
-            wanted = self.demand.wanted(fwd.channel.id())
-            if wanted and fwd.subscription is None:
-                adapted = adapt_to_offers(list(fwd.offers), self._p["ros_queue_depth"])
+            clients = self.demand.clients(fwd.channel.id())
+            adapted = adapt_to_offers(list(fwd.offers), self._p["ros_queue_depth"])
+            latched = adapted.durability == "transient_local"
+            if fwd.subscription is not None and (not clients or (latched and not clients <= fwd.clients)):
+                self.destroy_subscription(fwd.subscription)  # nobody watches, or a newcomer needs the history
+                fwd.subscription = None
+            if clients and fwd.subscription is None:
                 qos = QosProfile(history="keep_last", depth=self._p["ros_queue_depth"],
                                  reliability=adapted.reliability, durability=adapted.durability)
                 fwd.subscription = self.create_subscription(message_class(fwd.type_name), fwd.topic,
                                                             self._forwarder(fwd), rclpy_qos(qos), raw=True)
-            elif not wanted and fwd.subscription is not None:
-                self.destroy_subscription(fwd.subscription)
-                fwd.subscription = None
+            fwd.clients = clients
 
     def _forwarder(self, fwd: Forwarded) -> Callable[[bytes], None]:
         log = fwd.channel.base.log  # the SDK's native call: bytes, log time [ns], sink (None: all)
