@@ -95,6 +95,12 @@ def soak_tests(runs: int) -> int:
         failed_runs += proc.returncode != 0
         print(f"run {k:2d}: exit {proc.returncode}, {time.monotonic() - t0:.0f} s: {summary}"
               + (f"; failed: {', '.join(failures)}" if failures else ""), flush=True)
+        if proc.returncode != 0:  # what failed and why, kept
+            kept = Path(tempfile.mkdtemp(prefix=f"soak-run{k:02d}-")) / "pytest.log"
+            kept.write_text(proc.stdout + proc.stderr)
+            for line in re.findall(r"^E .*$", proc.stdout, re.M)[:20]:
+                print(f"  {line}", flush=True)
+            print(f"  (the run's whole output: {kept})", flush=True)
     print(f"{runs - failed_runs} of {runs} runs of tests/process passed")
     return 0 if failed_runs == 0 else 1
 

@@ -93,19 +93,26 @@ def test_topic_list_info_hz_and_node_and_service_list(ros: Any, twin: Any) -> No
     services = hp_ros2(twin, "service", "list", "-t").stdout.splitlines()
     assert "/twin/set_suspension_params [hp_msgs/srv/SetSuspensionParams]" in services
     assert hp_ros2(twin, "topic", "info", "/no/such/topic").returncode == 1
-    # hz: against the rate this test's own subscriber counts over the same seconds
+    # hz: against the rate at which the simulator published while hz ran (the messages' source
+    # timestamps, as this test's own subscriber receives them: on a busy machine it may work
+    # through a backlog, so its receipt times would not tell the topic's rate)
     node = ros.node("hz_test")
-    stamps: list[float] = []
-    node.create_subscription(RideState, "/twin/ride_state", lambda _: stamps.append(time.monotonic()), stream_qos())
+    stamps: list[int] = []
+    node.create_subscription(RideState, "/twin/ride_state", lambda _d, info: stamps.append(info["source_timestamp"]),
+                             stream_qos(), raw=True)
+    ros.spin_until(lambda: len(stamps) > 10, WAIT_S, "ride states at the test's subscriber")
+    start_ns = time.time_ns()
     proc = subprocess.Popen([executable("hp_live", "hp-ros2"), "topic", "hz", "/twin/ride_state", "--duration-s", "4"],
                             env=twin["env"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     ros.spin_until(lambda: proc.poll() is not None, 90.0, "hp-ros2 topic hz to finish")
+    end_ns = time.time_ns()
     out, _ = proc.communicate()
     rates = [float(r) for r in re.findall(r"^average rate: ([0-9.]+)$", out, re.M)]
     assert rates and re.search(r"^\tmin: [0-9.]+s max: [0-9.]+s std dev: [0-9.]+s window: \d+$", out, re.M), out
-    recent = [t for t in stamps if t > stamps[-1] - 2.0]
-    ours = (len(recent) - 1) / (recent[-1] - recent[0])
-    assert 0.65 * ours < rates[-1] < 1.35 * ours, (rates, ours)
+    ros.spin_until(lambda: stamps[-1] >= end_ns, WAIT_S, "the test's subscriber to catch up")
+    during = [t for t in stamps if start_ns <= t <= end_ns]
+    published = (len(during) - 1) / ((during[-1] - during[0]) * 1e-9)
+    assert 0.65 * published < rates[-1] < 1.35 * published, (rates, published)
 
 
 def test_service_call_sets_the_design(ros: Any, twin: Any) -> None:
