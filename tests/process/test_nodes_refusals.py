@@ -91,11 +91,14 @@ def test_a_nan_road_elevation_is_refused_on_diagnostics_and_the_simulator_lives(
     node = ros.node("nan_road")
     diagnostics: list[Any] = []
     metrics: list[Any] = []
-    node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 100)
+    diag = node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 100)
     node.create_subscription(RunMetrics, f"{NS}/run_metrics", metrics.append, latched_qos(10))
     pub = node.create_publisher(RoadExcitation, f"{NS}/road", stream_qos())
     alive = all_alive(nodes["sim"])
-    ros.spin_until(lambda: alive() and pub.get_subscription_count() >= 1, WAIT_S, "the simulator's road subscription")
+    # the statuses below go out once (volatile): the road starts only when /diagnostics is matched too
+    ros.spin_until(lambda: alive() and pub.get_subscription_count() >= 1
+                   and diag.get_publisher_count() >= max(1, node.count_publishers("/diagnostics")), WAIT_S,
+                   "the simulator's road subscription and its /diagnostics publisher")
 
     def errors(text: str) -> list[Any]:
         return [st for a in diagnostics for st in a.status
