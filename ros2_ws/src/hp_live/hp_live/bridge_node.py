@@ -82,7 +82,7 @@ class Forwarded:
 
     topic: str
     type_name: str
-    offers: tuple[QosProfile, ...]
+    qos: QosProfile  # of its ROS subscription, adapted to the publishers' offers
     channel: Any
     subscription: Any = None
     clients: frozenset[int] = frozenset()  # the clients the subscription was made for
@@ -144,7 +144,10 @@ class BridgeNode(Node):
             fox = self._foxglove
             channel = fox.Channel(found.topic, message_encoding="cdr", context=self._fox_context, schema=fox.Schema(
                 name=found.type_name, encoding="ros2msg", data=schema.encode()))
-            self._forwarded[found.topic] = Forwarded(found.topic, found.type_name, found.offers, channel)
+            adapted = adapt_to_offers(list(found.offers), self._p["ros_queue_depth"])
+            qos = QosProfile(history="keep_last", depth=self._p["ros_queue_depth"], reliability=adapted.reliability,
+                             durability=adapted.durability)
+            self._forwarded[found.topic] = Forwarded(found.topic, found.type_name, qos, channel)
             self.get_logger().info(f"advertising {found.topic} [{found.type_name}]")
         for topic in [t for t in self._forwarded if not self._discovery.publishers(t)]:
             self._drop(topic)
@@ -164,16 +167,13 @@ class BridgeNode(Node):
             return
         for fwd in self._forwarded.values():
             clients = self.demand.clients(fwd.channel.id())
-            adapted = adapt_to_offers(list(fwd.offers), self._p["ros_queue_depth"])
-            latched = adapted.durability == "transient_local"
+            latched = fwd.qos.durability == "transient_local"
             if fwd.subscription is not None and (not clients or (latched and not clients <= fwd.clients)):
                 self.destroy_subscription(fwd.subscription)  # nobody watches, or a newcomer needs the history
                 fwd.subscription = None
             if clients and fwd.subscription is None:
-                qos = QosProfile(history="keep_last", depth=self._p["ros_queue_depth"],
-                                 reliability=adapted.reliability, durability=adapted.durability)
                 fwd.subscription = self.create_subscription(message_class(fwd.type_name), fwd.topic,
-                                                            self._forwarder(fwd), rclpy_qos(qos), raw=True)
+                                                            self._forwarder(fwd), rclpy_qos(fwd.qos), raw=True)
             fwd.clients = clients
 
     def _forwarder(self, fwd: Forwarded) -> Callable[[bytes], None]:
