@@ -4,9 +4,9 @@ Each test publishes from this process (the ``ros`` fixture's private context and
 and runs the recorder / player as separate processes, as a user would. Messages are
 published as pre-serialised CDR bytes, so "what was published" is known to the byte.
 
-Stated tolerances: replay at rate 1 reproduces each message's time since the start of the
-log within 5 ms (median) and 30 ms (95 % of messages; a DDS resend can delay a few receive
-times by a few hundred ms) on this shared 2-core machine; per-topic order is
+Stated tolerances: replay at rate 1 sends each message at its time since the start of the
+log within 5 ms (median) and 30 ms (95 % of messages), measured by the publish times
+(DDS source timestamps) of a second recording, on this shared 2-core machine; per-topic order is
 exact at any rate (order across different topics is not defined by DDS and not claimed).
 """
 
@@ -374,17 +374,19 @@ def test_record_replay_record_again(ros: Any, tmp_path: Path) -> None:
             t: (i.type_name, i.message_count) for t, i in rb.topics.items()}
         assert [q.reliability for q in rb.topics["/road"].offered_qos] == ["reliable"]  # the player's offer
     start_a = min(v[0][0] for v in a.values())
-    start_b = min(v[0][0] for v in b.values())
+    start_b = min(v[0][1] for v in b.values())
     errors: list[float] = []
     for topic in sent:
         assert [p for _, _, p in b[topic]] == sent[topic]  # same bytes, same per-topic order
         assert all(pb > pa for (_, pa, _), (_, pb, _) in zip(a[topic], b[topic]))  # sent again, later
-        errors.extend(abs((tb - start_b) - (ta - start_a)) for (ta, _, _), (tb, _, _) in zip(a[topic], b[topic]))
+        # The player's schedule is the first log's times; when it sent each message is the
+        # second log's publish time (the DDS source timestamp). The second log's receive
+        # times would add the transport: a sample DDS has to resend arrives, with the few
+        # behind it, a few hundred ms late (seen in CI: 95th percentile 254 ms).
+        errors.extend(abs((pb - start_b) - (ta - start_a)) for (ta, _, _), (_, pb, _) in zip(a[topic], b[topic]))
     errors_ms = np.array(errors) / 1e6
-    # Log times are receive times: a sample that DDS has to resend arrives (with the few
-    # behind it) up to a few hundred ms late in either recording, which is the transport,
-    # not the player. So the tolerance is on the median (5 ms) and on 95 % of the messages
-    # (30 ms); a player whose timing drifts or is scaled fails both.
+    # The player's own lateness on a shared 2-core machine: median 5 ms, 95 % within 30 ms;
+    # a player whose timing drifts or is scaled fails both.
     assert np.median(errors_ms) <= 5.0 and np.percentile(errors_ms, 95) <= 30.0, (
         np.median(errors_ms), np.percentile(errors_ms, 95), np.max(errors_ms))
 
