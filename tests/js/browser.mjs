@@ -4,7 +4,7 @@
 //
 //   node browser.mjs CHROMIUM URL --until JS_EXPRESSION --screenshot FILE.png [--timeout-s S] [--width W --height H]
 //
-// Starts CHROMIUM --headless with a throw-away profile, navigates to URL, evaluates the
+// Starts CHROMIUM --headless with a throw-away profile (removed at exit), navigates to URL, evaluates the
 // expression every 200 ms until it is true (the page has live data), then prints one JSON
 // object: {ok, waited_s, dom (document.documentElement.outerHTML), screenshot}. Exit 0 when
 // the condition came true, 1 on timeout (the DOM and screenshot are still taken), 2 on errors.
@@ -26,13 +26,32 @@ for (let i = 0; i < rest.length; i++) {
   else { process.stderr.write(`browser.mjs: unknown argument ${rest[i]}\n`); process.exit(2); }
 }
 
+// The profile, and (TMPDIR) the shared-memory files that --disable-dev-shm-usage puts in the
+// temporary directory, live in one throw-away directory, removed once Chromium has exited.
 const profile = mkdtempSync(path.join(tmpdir(), "hp-chromium-"));
 const browser = spawn(chromium, ["--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
   "--no-first-run", "--remote-debugging-port=0", `--user-data-dir=${profile}`,
-  `--window-size=${opt.width},${opt.height}`, "about:blank"], { stdio: ["ignore", "ignore", "pipe"] });
+  `--window-size=${opt.width},${opt.height}`, "about:blank"],
+  { stdio: ["ignore", "ignore", "pipe"], env: { ...process.env, TMPDIR: profile } });
 let stderr = "";
-const cleanup = () => { browser.kill("SIGKILL"); try { rmSync(profile, { recursive: true, force: true }); } catch {} };
-const fail = (text) => { process.stderr.write(`browser.mjs: ${text}\n${stderr.slice(-2000)}\n`); cleanup(); process.exit(2); };
+let closing = false;
+const exited = new Promise((resolve) => browser.once("exit", resolve));
+const within = (ms) => new Promise((resolve) => setTimeout(resolve, ms).unref());
+// SIGTERM lets Chromium stop its helper processes and remove its files; SIGKILL if it hangs.
+const cleanup = async () => {
+  closing = true;
+  if (browser.exitCode === null && browser.signalCode === null) {
+    browser.kill("SIGTERM");
+    if ((await Promise.race([exited.then(() => true), within(10000).then(() => false)])) === false) {
+      browser.kill("SIGKILL");
+      await Promise.race([exited, within(5000)]);
+    }
+  }
+  rmSync(profile, { recursive: true, force: true });
+};
+const finish = (code) => cleanup().catch((err) => process.stderr.write(`browser.mjs: cleanup: ${err}\n`))
+  .finally(() => process.exit(code));
+const fail = (text) => { process.stderr.write(`browser.mjs: ${text}\n${stderr.slice(-2000)}\n`); finish(2); };
 setTimeout(() => fail(`no result within ${opt.timeoutS + 60} s`), (opt.timeoutS + 60) * 1000).unref();
 
 const devtools = await new Promise((resolve) => {
@@ -41,7 +60,7 @@ const devtools = await new Promise((resolve) => {
     const m = stderr.match(/DevTools listening on (ws:\/\/\S+)/);
     if (m) resolve(m[1]);
   });
-  browser.on("exit", (code) => fail(`chromium exited with ${code} before it listened`));
+  browser.on("exit", (code) => { if (!closing) fail(`chromium exited with ${code} before it listened`); });
 });
 const port = new URL(devtools).port;
 const targets = await (await fetch(`http://127.0.0.1:${port}/json/list`)).json();
@@ -76,4 +95,4 @@ if (opt.screenshot) {
   writeFileSync(opt.screenshot, Buffer.from(shot.result.data, "base64"));
 }
 process.stdout.write(JSON.stringify({ ok, waited_s: (performance.now() - t0) / 1000, dom, screenshot: opt.screenshot }) + "\n",
-  () => { cleanup(); process.exit(ok ? 0 : 1); });
+  () => finish(ok ? 0 : 1));

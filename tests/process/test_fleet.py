@@ -108,6 +108,7 @@ def _run_fleet(ros: Any, tmp_path: Path, recording: str,
     reader = threading.Thread(target=lambda: lines.extend(stdout), daemon=True)
     reader.start()
     graph: dict[str, list[tuple[str, str]]] = {}
+    waited = ""
     try:
         node = ros.node(f"fleet_watch_{recording}")
         seen: dict[str, int] = dict.fromkeys(TRUCKS, 0)
@@ -118,9 +119,18 @@ def _run_fleet(ros: Any, tmp_path: Path, recording: str,
                 node.create_subscription(StrutHealth, f"/{truck}/strut_health", count, latched_qos())
             else:
                 node.create_subscription(RideState, f"/{truck}/ride_state", count, stream_qos(100))
-        ros.spin_until(lambda: process.poll() is None and min(seen.values()) >= (3 if shadow else 200), WAIT_S,
-                       "every truck's monitor estimating" if shadow else "every truck's simulator streaming ride_state")
-        for name, _types in node.get_topic_names_and_types():
+
+        def running() -> bool:
+            if process.poll() is not None:
+                pytest.fail(f"hp-launch exited {process.returncode} before every truck ran; seen {seen}")
+            return min(seen.values()) >= (3 if shadow else 200)
+
+        try:
+            ros.spin_until(running, WAIT_S,
+                           "every truck's monitor estimating" if shadow else "every truck's simulator streaming ride_state")
+        except pytest.fail.Exception as err:
+            waited = f"{err}; seen {seen}"
+        for name, _types in node.get_topic_names_and_types() if not waited else ():
             ends = [("pub", f"{i.node_namespace.rstrip('/')}/{i.node_name}")
                     for i in node.get_publishers_info_by_topic(name)]
             ends += [("sub", f"{i.node_namespace.rstrip('/')}/{i.node_name}")
@@ -131,6 +141,9 @@ def _run_fleet(ros: Any, tmp_path: Path, recording: str,
         code = process.wait(timeout=WAIT_S)
         reader.join(timeout=10)
     text = "".join(lines)
+    if waited:  # what the nodes said, to tell which one held the fleet up
+        logs = "".join(f"--- {f.name}\n{f.read_text()[-1500:]}" for f in sorted((tmp_path / "logs").glob("*.log")))
+        pytest.fail(f"{waited}\nhp-launch (exit {code}):\n{text[-2000:]}\n{logs}")
     assert code == 0, text[-4000:]
     assert marked_processes("HP_LAUNCH_TEST", marker) == []
     return bags, graph, text

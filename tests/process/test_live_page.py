@@ -12,6 +12,7 @@ import re
 import shutil
 import socket
 import subprocess
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -41,13 +42,19 @@ def free_port() -> int:
 
 def open_page(ros: Any, browser: str, http_port: int, until: str, shot: Path, what: str) -> dict[str, Any]:
     """Open the page in headless Chromium until the JavaScript condition ``until`` holds (at most
-    90 s), spinning ``ros`` meanwhile; the browser script's report (ok, dom), the screenshot in ``shot``."""
+    90 s), spinning ``ros`` meanwhile; the browser script's report (ok, dom), the screenshot in ``shot``.
+    The browser's temporary files go to a directory of its own, empty again once it exited
+    (short, in /tmp: Chromium's socket path there must fit a Unix socket address)."""
+    scratch = Path(tempfile.mkdtemp(prefix="hp-page-"))
     proc = subprocess.Popen(["node", str(JS_DIR / "browser.mjs"), browser, f"http://127.0.0.1:{http_port}/", "--until", until,
                              "--screenshot", str(shot), "--timeout-s", "90"], cwd=JS_DIR, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, env=dict(os.environ, TMPDIR=str(scratch)))
     ros.spin_until(lambda: proc.poll() is not None, 150.0, what)
     out, err = proc.communicate()
     assert proc.returncode in (0, 1) and out, err
+    left = sorted(p.name for p in scratch.iterdir())
+    shutil.rmtree(scratch)
+    assert left == [], f"the browser left temporary files behind: {left}"
     return dict(json.loads(out))
 
 

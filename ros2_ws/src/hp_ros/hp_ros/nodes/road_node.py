@@ -168,8 +168,10 @@ class RoadNode(Node):
         if self._next == IDLE:
             return
         if self._next == WAITING:
-            if self._publisher.get_subscription_count() < self._p["wait_for_subscribers"]:
+            matched = self._publisher.get_subscription_count()
+            if matched < self._p["wait_for_subscribers"]:
                 return
+            self.get_logger().info(f"stream {self.streams_done + 1} starts: {matched} subscription(s) matched")
             # the stream's road is fixed when it starts; parameter changes apply to the next one
             self._z, self._rates = self._profile.elevation_m, self._profile.elevation_rate_m_s
             self._step, self._speed = float(self._p["step_s"]), float(self._p["speed_m_s"])
