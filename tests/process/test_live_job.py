@@ -49,6 +49,16 @@ def test_hp_twin_live_prints_the_url_streams_to_foxglove_and_records(tmp_path: P
                 time.sleep(1.0)
         assert not report["timed_out"]
         assert report["topics"]["/twin/ride_state"]["decoded_ok"] >= 100
+        # The recorder finds topics as they appear, like the bridge, and may take a moment
+        # longer (seen under load: 1.8 s after the stream began): stop only once it has
+        # subscribed to both topics and another 2 s of ride states went out.
+        wanted = ("recording /twin/ride_state ", "recording /twin/road ")
+        while not all(w in Path(log.name).read_text() for w in wanted):
+            assert proc.poll() is None and time.monotonic() < deadline + 60, Path(log.name).read_text()
+            time.sleep(0.2)
+        more = watch_bridge(url, "--require", "/twin/ride_state", "--topics", "^/twin/ride_state$",
+                            "--min-messages", "2000", "--timeout-s", "60")
+        assert not more["timed_out"]
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGINT)
