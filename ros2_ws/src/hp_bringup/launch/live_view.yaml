@@ -16,7 +16,7 @@ nodes:
     executable: road
     parameters:
       - {source: iso8608, road_class: C, road_seed: 0, speed_m_s: 20.0, duration_s: 20.0, rate_factor: 1.0,
-         loop: true, wait_for_subscribers: 2}
+         loop: true, wait_for_subscribers: 3}  # the simulator, the page and the recorder (a bridge client may count too)
   - name: simulator
     namespace: /twin
     package: hp_ros
