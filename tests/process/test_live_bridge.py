@@ -229,6 +229,7 @@ def test_allow_and_deny_lists_and_sim_time(ros: Any, twin: Any) -> None:
 
 
 def test_a_topic_that_appears_later_is_advertised_and_one_that_goes_is_unadvertised(ros: Any, twin: Any, tmp_path: Any) -> None:
+    from rclpy.duration import Duration
     from std_msgs.msg import String
 
     client = Client(twin["url"], tmp_path, "--require", "/late/news", "--require-gone", "/late/news", "--timeout-s", "60",
@@ -237,15 +238,18 @@ def test_a_topic_that_appears_later_is_advertised_and_one_that_goes_is_unadverti
     try:
         time.sleep(1.0)  # the client is connected and has seen the first advertisements
         pub = node.create_publisher(String, "/late/news", 10)
-        sent = 0
+        sent, matched_at = 0, -1
 
-        def got_it() -> bool:
-            nonlocal sent
+        def got_it() -> bool:  # the bridge subscribes once the client asks: 20 more after that
+            nonlocal sent, matched_at
             pub.publish(String(data=f"news {sent}"))
             sent += 1
-            return "advertising /late/news" in twin["bridge"].output and sent > 40
+            if matched_at < 0 and pub.get_subscription_count() >= 1:
+                matched_at = sent
+            return "advertising /late/news" in twin["bridge"].output and matched_at >= 0 and sent > matched_at + 20
 
         ros.spin_until(got_it, WAIT_S, "the late topic to be forwarded")
+        assert pub.wait_for_all_acked(Duration(seconds=10)), "the bridge did not take the late topic's messages"
         node.destroy_publisher(pub)
         ros.spin_until(client.done, WAIT_S, "the late topic to be unadvertised")
     finally:

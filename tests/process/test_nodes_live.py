@@ -118,20 +118,28 @@ def _vector(msg: Any) -> tuple[float, ...]:
 
 
 def _run_stream(ros: Any, listener: Listener, clients: dict[str, Any], twin: Any) -> Any:
-    """Start a road stream and return the RunMetrics of the live run it drives."""
+    """Start a road stream and return the RunMetrics of the live run it drives: the first one
+    stamped after the restart (the topic is latched, so a new subscription may still be
+    receiving an earlier run's metrics, late on a busy machine)."""
     from std_srvs.srv import Trigger
 
-    before = len(listener.metrics)
+    started_ns = time.time_ns()  # the simulator stamps its metrics with the same (system) clock
     reply = call(ros, clients["restart"], Trigger.Request(), "road restart")
     assert reply.success, reply.message
     alive = all_alive(*twin.values())
     deadline = time.monotonic() + WAIT_S
-    while alive() and len(listener.metrics) <= before:
+
+    def fresh() -> list[Any]:
+        return [m for m in listener.metrics if m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec > started_ns]
+
+    while alive() and not fresh():
         if time.monotonic() > deadline:
             pytest.fail("no RunMetrics of the live run within the bound; simulator:\n" + twin["sim"].output[-3000:]
                         + "\nroad:\n" + twin["road"].output[-2000:])
         ros.executor.spin_once(timeout_sec=0.05)
-    return listener.metrics[-1]
+    got = fresh()
+    assert got, "a twin process stopped during the live run; simulator:\n" + twin["sim"].output[-3000:]
+    return got[0]
 
 
 def _episode(ros: Any, client: Any, params: Any, settings: Any, cancel_after_feedback: bool = False) -> tuple[Any, list, Any]:
