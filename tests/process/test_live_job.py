@@ -19,6 +19,13 @@ from hp_bag.reader import BagReader
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
 
 
+def _wait_in_log(proc: subprocess.Popen, log: Path, texts: tuple[str, ...], deadline: float) -> None:
+    """Poll the launch's log until it holds every text; fail if hp-twin live exits or time runs out."""
+    while not all(t in log.read_text() for t in texts):
+        assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
+        time.sleep(0.2)
+
+
 def test_hp_twin_live_prints_the_url_streams_to_foxglove_and_records(tmp_path: Path, ros_env: dict[str, Any]) -> None:
     ports = []
     for _ in range(3):
@@ -34,9 +41,7 @@ def test_hp_twin_live_prints_the_url_streams_to_foxglove_and_records(tmp_path: P
     try:
         url = f"ws://127.0.0.1:{port}"
         deadline = time.monotonic() + WAIT_S
-        while url not in Path(log.name).read_text():
-            assert proc.poll() is None and time.monotonic() < deadline, Path(log.name).read_text()
-            time.sleep(0.2)
+        _wait_in_log(proc, Path(log.name), (url,), deadline)
         # the bridge may still be starting when the URL is printed: retry the connection a few times
         for attempt in range(30):
             try:
@@ -52,10 +57,7 @@ def test_hp_twin_live_prints_the_url_streams_to_foxglove_and_records(tmp_path: P
         # The recorder finds topics as they appear, like the bridge, and may take a moment
         # longer (seen under load: 1.8 s after the stream began): stop only once it has
         # subscribed to both topics and another 2 s of ride states went out.
-        wanted = ("recording /twin/ride_state ", "recording /twin/road ")
-        while not all(w in Path(log.name).read_text() for w in wanted):
-            assert proc.poll() is None and time.monotonic() < deadline + 60, Path(log.name).read_text()
-            time.sleep(0.2)
+        _wait_in_log(proc, Path(log.name), ("recording /twin/ride_state ", "recording /twin/road "), deadline + 60)
         more = watch_bridge(url, "--require", "/twin/ride_state", "--topics", "^/twin/ride_state$",
                             "--min-messages", "2000", "--timeout-s", "60")
         assert not more["timed_out"]
