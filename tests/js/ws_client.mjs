@@ -16,7 +16,7 @@
 // --pause-s it stops reading the socket for S seconds right after subscribing (a slow client),
 // then reads again until done.
 // Output: one JSON object on stdout: {server: {name, capabilities}, channels: [...],
-// unadvertised: [topic], topics: {topic: {count, bytes, decoded_ok, first_error, dump: [...]}}, time: {count, first_ns, last_ns},
+// unadvertised: [topic], resubscribed: [topic], topics: {topic: {count, bytes, decoded_ok, first_error, dump: [...]}}, time: {count, first_ns, last_ns},
 // window: {seconds, messages, bytes} (with --count-s), timed_out, elapsed_s}.
 // Exit 0 on a finished run (timed_out tells whether the goal was met), 2 on a connection error.
 
@@ -67,7 +67,7 @@ const t0 = performance.now();
 // Foxglove and Lichtblick (since its PR #819) do.
 const ws = new WebSocket(opts.url, ["foxglove.sdk.v1", FoxgloveClient.SUPPORTED_SUBPROTOCOL]);
 const client = new FoxgloveClient({ ws });
-const report = { server: null, channels: [], unadvertised: [], topics: {}, time: { count: 0, first_ns: null, last_ns: null }, window: null,
+const report = { server: null, channels: [], unadvertised: [], resubscribed: [], topics: {}, time: { count: 0, first_ns: null, last_ns: null }, window: null,
                  timed_out: false };
 const bySub = new Map(); // subscription id -> {topic, reader, error}
 let windowStart = null;
@@ -140,6 +140,21 @@ client.on("advertise", (channels) => {
     opts.pauseS = 0;
     ws._socket.pause(); // read nothing: the kernel buffers fill, then the server's queue for us
     setTimeout(() => ws._socket.resume(), pauseS * 1000);
+  }
+});
+// foxglove-sdk (0.30) can refuse a subscription sent at once on an advertisement ("Unknown
+// channel ID: N": the channel is advertised before the server registers it for its clients);
+// a client then subscribes to that channel again, a little later.
+client.on("status", (status) => {
+  const m = /Unknown channel ID: (\d+)/.exec(status.message ?? "");
+  if (!m) return;
+  const id = Number(m[1]);
+  const ch = report.channels.find((c) => c.id === id);
+  if (!ch || report.unadvertised.includes(ch.topic)) return;
+  for (const [sub, s] of bySub) {
+    if (s.topic !== ch.topic) continue;
+    report.resubscribed.push(ch.topic);
+    setTimeout(() => { bySub.delete(sub); bySub.set(client.subscribe(id), s); }, 100);
   }
 });
 client.on("unadvertise", (ids) => {

@@ -12,6 +12,8 @@ exact at any rate (order across different topics is not defined by DDS and not c
 
 from __future__ import annotations
 
+import json
+import os
 import signal
 import subprocess
 import sys
@@ -58,8 +60,11 @@ class Proc:
 
     started: list[subprocess.Popen] = []
 
-    def __init__(self, ros: Any, tmp: Path, name: str, args: Sequence[str], script: bool = False) -> None:
+    def __init__(self, ros: Any, tmp: Path, name: str, args: Sequence[str], script: bool = False,
+                 python_path: Path | None = None) -> None:
         env = source_env(ros.env)
+        if python_path is not None:  # first on the path (a sitecustomize there runs at start-up)
+            env["PYTHONPATH"] = os.pathsep.join([str(python_path), *filter(None, [env.get("PYTHONPATH")])])
         self.out, self.err = tmp / f"{name}.out", tmp / f"{name}.err"
         cmd = [_script(name)] if script else [sys.executable, "-m", f"hp_bag.{name.split('.')[0]}"]
         with self.out.open("w") as o, self.err.open("w") as e:
@@ -315,6 +320,49 @@ def test_sigkill_leaves_a_file_that_recover_repairs(ros: Any, tmp_path: Path) ->
             assert [bytes(raw) for _, _, raw in r.messages()] == saved
     with BagReader(tmp_path / "bag") as r:
         assert read_run_config(r).raw["seed"] == "4"
+
+
+def test_a_hung_ros_shutdown_still_finishes_the_bag(ros: Any, tmp_path: Path) -> None:
+    """CI once saw hp-record print nothing for 15 s after SIGINT (and SIGTERM), until it was
+    killed with its bag unfinished. Here its ROS shutdown hangs for good (``destroy_node``
+    never returns, injected by a sitecustomize): the watchdog prints where it hangs, finishes
+    the bag with every message and the accounting, and exits 3."""
+    from hp_bag.accounting import CUSTOM_DATA_KEY
+    from hp_bag.process import STUCK_EXIT_CODE
+    from hp_msgs.msg import RideState
+
+    hang = tmp_path / "hang"
+    hang.mkdir()
+    (hang / "sitecustomize.py").write_text(
+        "import threading\n"
+        "import rclpy.node\n"
+        "def hang_in_destroy_node(self, *args, **kwargs):\n"
+        "    threading.Event().wait()\n"
+        "rclpy.node.Node.destroy_node = hang_in_destroy_node\n")
+    node = ros.node("bag_test_hang")
+    pub = node.create_publisher(RideState, "/ride_state", reliable())
+    rec = Proc(ros, tmp_path, "hp-record", ["-o", "bag", "--topics", "/ride_state", "--drain-timeout-s", "1",
+                                            "--stuck-after-s", "2"], script=True, python_path=hang)
+    wait_matched(ros, [pub], "the recorder to subscribe")
+    payloads = ride_payloads(300, seed=5)
+    publish_all(ros, pub, payloads)
+    start = time.monotonic()
+    rec.signal(signal.SIGINT)
+    code = rec.wait(timeout_s=30.0)
+    took = time.monotonic() - start
+    err = rec.stderr
+    assert code == STUCK_EXIT_CODE, err
+    assert 2.5 <= took <= 15.0, took  # 1 s drain + 2 s, and the watchdog acted (not a kill)
+    assert "not stopped 3 s after the stop signal (ROS shutdown hangs)" in err, err
+    assert "in hang_in_destroy_node" in err and "in ros_process" in err, err  # where it hung
+    assert "(stopped by SIGINT; the ROS shutdown hung, the bag was finished without it); nothing lost" in err, err
+    with BagReader(tmp_path / "bag") as r:  # finished: summary, footer, metadata.yaml
+        assert [m.data for m in r.messages()] == payloads
+    with AnyReader([tmp_path / "bag"]) as r:
+        assert r.message_count == 300
+    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    accounting = json.loads(info["custom_data"][CUSTOM_DATA_KEY])
+    assert accounting["/ride_state"]["recorded"] == 300 and accounting["/ride_state"]["lost"] == 0
 
 
 def _record_live(ros: Any, tmp: Path, name: str, seconds: float) -> tuple[Path, dict]:

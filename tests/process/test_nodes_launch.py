@@ -118,9 +118,11 @@ def _stop_when_ready(launcher: Launcher, out: io.StringIO, nodes: int) -> None:
     threading.Thread(target=stop, daemon=True).start()
 
 
-def test_stop_escalates_from_sigint_to_sigterm_to_sigkill_and_leaves_no_orphans(monkeypatch: Any, tmp_path: Path) -> None:
-    """Nodes that ignore SIGINT (and SIGTERM) are stopped by the next signal; a child they
-    started in their process group does not survive them."""
+def test_stop_escalates_from_sigint_to_sigterm_to_sigabrt_to_sigkill_and_leaves_no_orphans(monkeypatch: Any,
+                                                                                           tmp_path: Path) -> None:
+    """Nodes that ignore SIGINT (and SIGTERM, and SIGABRT) are stopped by the next signal; the
+    one stopped by SIGABRT printed where it hung first; a child they started in their process
+    group does not survive them."""
     marker = uuid.uuid4().hex
     script = tmp_path / "stubborn.py"
     script.write_text(textwrap.dedent("""
@@ -128,22 +130,31 @@ def test_stop_escalates_from_sigint_to_sigterm_to_sigkill_and_leaves_no_orphans(
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         if "--ignore-term" in sys.argv:
             signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if "--ignore-abort" in sys.argv:
+            signal.signal(signal.SIGABRT, signal.SIG_IGN)
         subprocess.Popen([sys.executable, "-c", "import time; time.sleep(300)"])  # a grandchild
         print("ready", flush=True)
         time.sleep(300)
     """))
     _every_executable_runs(monkeypatch, script)
     monkeypatch.setenv("HP_LAUNCH_TEST", marker)
-    spec = LaunchSpec(nodes=(NodeSpec("soft", "x", "stubborn"), NodeSpec("hard", "x", "stubborn", args=("--ignore-term",))))
+    spec = LaunchSpec(nodes=(NodeSpec("soft", "x", "stubborn"), NodeSpec("hard", "x", "stubborn", args=("--ignore-term",)),
+                             NodeSpec("harder", "x", "stubborn", args=("--ignore-term", "--ignore-abort"))))
     out = io.StringIO()
     launcher = Launcher(spec, out=out, sigint_timeout_s=0.5, sigterm_timeout_s=0.5)
-    _stop_when_ready(launcher, out, 2)
+    _stop_when_ready(launcher, out, 3)
     start = time.monotonic()
     code = launcher.run()
     log = out.getvalue()
-    assert code == 1, log  # neither stopped cleanly
-    assert "still running after SIGINT" in log and "still running after SIGTERM" in log
-    assert re.search(r"failed: soft \(exit -15 when stopped\), hard \(exit -9 when stopped\)", log), log
+    assert code == 1, log  # none stopped cleanly
+    assert "still running after SIGINT + 0.5 s: soft, hard, harder; sending SIGTERM" in log, log
+    assert "still running after SIGTERM + 0.5 s: hard, harder; sending SIGABRT" in log, log
+    assert "still running after SIGABRT + 2 s: harder; sending SIGKILL" in log, log
+    assert re.search(r"failed: soft \(exit -15 when stopped\), hard \(exit -6 when stopped\), "
+                     r"harder \(exit -9 when stopped\)", log), log
+    # the aborted node's stack, where it hung (faulthandler), is in its output
+    assert re.search(r"\[hard\] Current thread .*most recent call first", log), log
+    assert re.search(r"\[hard\]   File .*stubborn.py\", line \d+ in <module>", log), log
     assert time.monotonic() - start < WAIT_S
     assert _marked_processes(marker) == []  # grandchildren included
 

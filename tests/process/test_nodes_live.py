@@ -482,6 +482,56 @@ def test_a_road_from_csv_drives_the_simulator(ros: Any, ros_domain_id: int, tmp_
         procs.close()
 
 
+def test_a_road_waits_for_the_nodes_named_not_for_whoever_subscribes_first(ros: Any, ros_domain_id: int) -> None:
+    """wait_for_nodes: a stream does not start for a quicker subscriber (here: the test's
+    "early" node, as a recorder or a bridge would be) while the named node is missing; it
+    starts once that node subscribes, which then gets the stream from sample 0. A bad name is
+    refused with the parameter's name, and the setting stays."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParameters
+
+    from hp_msgs.msg import RoadExcitation
+    from hp_ros.qos import stream_qos
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    procs = Processes(env)
+    try:
+        road = procs.start("hp_ros", "road", "-r", "__ns:=/named", "-p", "duration_s:=0.5", "-p", "wait_for_subscribers:=1",
+                           "-p", "wait_for_nodes:=simulator")
+        early = ros.node("early")
+        early_got: list[Any] = []
+        early.create_subscription(RoadExcitation, "/named/road", early_got.append, stream_qos())
+        alive = all_alive(road)
+        set_params = early.create_client(SetParameters, "/named/road/set_parameters")
+        get_params = early.create_client(GetParameters, "/named/road/get_parameters")
+        wait_service(ros, set_params, [road], "the road's set_parameters")
+        wait_service(ros, get_params, [road], "the road's get_parameters")
+        ros.spin_until(lambda: alive() and early.count_publishers("/named/road") >= 1, WAIT_S, "the road's publisher")
+        # matched at once; with a count alone the stream would start within one 20 ms tick
+        waited_since = time.monotonic()
+        ros.spin_until(lambda: not alive() or time.monotonic() - waited_since > 2.0, WAIT_S, "2 s")
+        assert alive() and early_got == [], "the stream started without the named node"
+        assert "stream 1 starts" not in road.output
+
+        bad = SetParameters.Request(parameters=[Parameter(name="wait_for_nodes", value=ParameterValue(
+            type=ParameterType.PARAMETER_STRING, string_value="simulator,9lives"))])
+        result = call(ros, set_params, bad, "set_parameters").results[0]
+        assert not result.successful and "wait_for_nodes" in result.reason and "'9lives'" in result.reason, result.reason
+        value = call(ros, get_params, GetParameters.Request(names=["wait_for_nodes"]), "get_parameters").values[0]
+        assert value.string_value == "simulator"
+
+        named = ros.node("simulator", namespace="/named")  # the node the road waits for
+        named_got: list[Any] = []
+        named.create_subscription(RoadExcitation, "/named/road", named_got.append, stream_qos())
+        ros.spin_until(lambda: alive() and len(named_got) >= 501 and len(early_got) >= 501, WAIT_S,
+                       "the stream, for the named node and the early one")
+        assert [m.sample_index for m in named_got] == list(range(501))
+        assert [m.sample_index for m in early_got] == list(range(501))
+        assert "stream 1 starts: 2 subscription(s) matched (with /named/simulator)" in road.output, road.output
+    finally:
+        procs.close()
+
+
 def test_a_lost_road_sample_stops_the_live_run_and_is_reported(ros: Any, twin: Any) -> None:
     from diagnostic_msgs.msg import DiagnosticArray
 

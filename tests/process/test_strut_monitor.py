@@ -308,3 +308,43 @@ def test_a_replayed_log_gives_the_estimates_of_hp_identify(ros: Any, ros_env: di
             theirs, theirs_std = ref[key]["value"], ref[key]["std"]
             assert abs(mine - theirs) <= 2.0 * math.hypot(mine_std, theirs_std), (c, field, mine, theirs)
     assert list(last.level) == [0, 1, 0, 0], list(last.verdict)
+
+
+def test_a_silent_topic_with_a_publisher_is_reported_with_the_graph_and_subscribed_anew(ros: Any,
+                                                                                        ros_env: dict[str, str]) -> None:
+    """A publisher the monitor's subscription can never match (best effort, against the
+    monitor's reliable subscription) stands in for a DDS match that delivers nothing: the
+    telemetry status shows the graph's publisher and no match, and the monitor subscribes anew
+    every resubscribe_after_s; a topic without any publisher is only reported silent."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import FluidPressure
+
+    procs = Processes(ros_env)
+    watch = Watch(ros, ["/deaf"])
+    node = ros.node("deaf_truck")
+    pub = node.create_publisher(FluidPressure, "/deaf/truck/suspension/fl/pressure",
+                                QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+    fl, rl = "/truck/suspension/fl/pressure", "/truck/suspension/rl/pressure"
+    key = f"{fl}: subscribed anew (silent with a publisher)"
+
+    def latest() -> dict[str, str]:
+        found = watch.statuses("/deaf/strut_monitor: telemetry")
+        return {kv.key: kv.value for kv in found[-1][1].values} if found else {}
+
+    try:
+        monitor = procs.start("hp_ros", "strut_monitor", "-r", "__ns:=/deaf", "-p", "resubscribe_after_s:=3.0")
+        ros.spin_until(lambda: monitor.check_alive() and node.count_subscribers("/deaf/truck/suspension/fl/pressure") > 0,
+                       WAIT_S, "the monitor's subscriptions")
+
+        def publish_and_check() -> bool:
+            pub.publish(FluidPressure(fluid_pressure=3.0e6))
+            return monitor.check_alive() and int(latest().get(key, "0")) >= 2
+
+        ros.spin_until(publish_and_check, WAIT_S, "two new subscriptions to the silent fl topic")
+        values = latest()
+        assert values[f"{fl} publishers"] == "1" and values[f"{fl} matched"] == "0", values
+        assert values[f"{rl} publishers"] == "0" and f"{rl}: subscribed anew (silent with a publisher)" not in values, values
+        assert "/deaf/truck/suspension/fl/pressure: nothing for" in monitor.output
+        assert "subscribing anew" in monitor.output and monitor.output.count("subscribing anew") == int(values[key])
+    finally:
+        procs.close()

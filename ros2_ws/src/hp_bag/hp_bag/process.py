@@ -8,17 +8,31 @@
 SIGINT and SIGTERM set ``stop`` (and ``stop.reason``, the signal's name) instead of
 interrupting the process, so the caller finishes its file (or its pass) and exits 0.
 rclpy is imported when the frame is entered, so the modules that use it import without ROS.
+
+With ``on_stuck``, a watchdog thread learns of the first stop signal at once (through
+``signal.set_wakeup_fd``: also when the main thread is held inside rclpy or DDS and Python's
+handler cannot run) and, if the frame has not been left ``stuck_after_s`` later, prints the
+stack of every thread, calls ``on_stuck`` (the recorder finishes its bag there) and ends the
+process with :data:`STUCK_EXIT_CODE`.
 """
 
 from __future__ import annotations
 
+import faulthandler
+import os
+import select
 import signal
+import socket
+import sys
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
-__all__ = ["Stop", "split_ros_args", "ros_process"]
+__all__ = ["Stop", "split_ros_args", "ros_process", "STUCK_EXIT_CODE"]
+
+#: Exit code of a process whose ROS shutdown hung and whose watchdog ended it.
+STUCK_EXIT_CODE = 3
 
 
 def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
@@ -54,9 +68,51 @@ class Stop(threading.Event):
         self.set()
 
 
+class _StopWatchdog:
+    """Ends a process that has not left its frame ``after_s`` after the first stop signal
+    (see the module docstring). Create and close it in the main thread."""
+
+    def __init__(self, on_stuck: Callable[[], None], after_s: float, name: str) -> None:
+        self._on_stuck, self._after_s, self._name = on_stuck, after_s, name
+        self._done = threading.Event()
+        self._read, self._write = socket.socketpair()
+        self._read.setblocking(False)
+        self._write.setblocking(False)
+        self._previous_fd = signal.set_wakeup_fd(self._write.fileno(), warn_on_full_buffer=False)
+        self._thread = threading.Thread(target=self._watch, name="stop-watchdog", daemon=True)
+        self._thread.start()
+
+    def _watch(self) -> None:
+        while not self._done.is_set():
+            if select.select([self._read], [], [], 0.2)[0]:
+                break
+        else:
+            return
+        if self._done.wait(self._after_s):
+            return
+        sys.stderr.write(f"{self._name}: not stopped {self._after_s:g} s after the stop signal (ROS shutdown hangs); "
+                         f"the stacks of its threads:\n")
+        sys.stderr.flush()
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        try:
+            self._on_stuck()
+        finally:
+            sys.stderr.flush()
+            os._exit(STUCK_EXIT_CODE)
+
+    def close(self) -> None:
+        self._done.set()
+        signal.set_wakeup_fd(self._previous_fd)
+        self._thread.join()
+        self._read.close()
+        self._write.close()
+
+
 @contextmanager
-def ros_process(argv: Sequence[str], node_name: str) -> Iterator[tuple[Any, Stop]]:
-    """rclpy initialised with the ``--ros-args`` of ``argv``, one node, signal handling."""
+def ros_process(argv: Sequence[str], node_name: str, on_stuck: Callable[[], None] | None = None,
+                stuck_after_s: float = 8.0) -> Iterator[tuple[Any, Stop]]:
+    """rclpy initialised with the ``--ros-args`` of ``argv``, one node, signal handling;
+    ``on_stuck``: see the module docstring."""
     import rclpy
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
@@ -68,14 +124,20 @@ def ros_process(argv: Sequence[str], node_name: str) -> Iterator[tuple[Any, Stop
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     ours, ros = split_ros_args(argv)
-    rclpy.init(args=[*ours[:1], *ros], signal_handler_options=SignalHandlerOptions.NO)
+    program = os.path.basename(ours[0]) if ours else node_name
+    watchdog = _StopWatchdog(on_stuck, stuck_after_s, program) if on_stuck is not None else None
     node = None
     try:
-        node = Node(node_name)
-        yield node, stop
+        rclpy.init(args=[*ours[:1], *ros], signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            node = Node(node_name)
+            yield node, stop
+        finally:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        if watchdog is not None:
+            watchdog.close()
         for s, handler in previous.items():
             signal.signal(s, handler)

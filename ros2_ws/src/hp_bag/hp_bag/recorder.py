@@ -21,7 +21,10 @@
   (:data:`hp_bag.accounting.CUSTOM_DATA_KEY`) and in its last line: "nothing lost" or the
   topics and counts.
 * The bag is finished on every exit path: SIGINT, SIGTERM, ``--duration-s`` elapsed, or an
-  exception (which is then re-raised).
+  exception (which is then re-raised); and when the ROS shutdown after a stop signal hangs
+  (``--stuck-after-s``, seen once in CI: no output for 15 s after SIGINT), a watchdog thread
+  prints every thread's stack, finishes the bag without ROS and exits 3
+  (:data:`hp_bag.process.STUCK_EXIT_CODE`).
 
 Usage::
 
@@ -35,8 +38,10 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -131,6 +136,7 @@ class Recorder:
     node's executor must spin. ``queue_depth``: history depth of best-effort subscriptions
     (reliable ones keep all, so a slow recorder slows the publisher instead of losing
     messages). ``close()`` removes the subscriptions (it does not finish the writer).
+    Every use of ``writer`` holds ``writer_lock``, so another thread may finish the bag.
     """
 
     node: Any
@@ -140,6 +146,7 @@ class Recorder:
     queue_depth: int = 10000
     log: Callable[[str], None] | None = None
     status_period_s: float = 1.0
+    writer_lock: threading.Lock = field(default_factory=threading.Lock)
 
     def __post_init__(self) -> None:
         if not 0.01 <= self.discovery_period_s <= 60.0:
@@ -179,7 +186,8 @@ class Recorder:
 
     def _tick(self) -> None:
         self.discover()
-        self.writer.flush_if_due()
+        with self.writer_lock:
+            self.writer.flush_if_due()
 
     def discover(self) -> None:
         """Subscribe to every matching topic that has a publisher and is not recorded yet."""
@@ -196,7 +204,8 @@ class Recorder:
         except (ImportError, AttributeError, ValueError, SchemaError) as exc:
             self._discovery.skip(topic, f"type {type_name} is not available here ({exc})")
             return
-        tid = self.writer.add_topic(topic, type_name, offers, schema_text=schema)
+        with self.writer_lock:
+            tid = self.writer.add_topic(topic, type_name, offers, schema_text=schema)
         rec = _Recorded(topic, type_name, tid)
         qos = adapt_to_offers(offers, self.queue_depth)
         rec.subscription = self.node.create_subscription(
@@ -207,6 +216,7 @@ class Recorder:
 
     def _callback(self, rec: _Recorded) -> Callable[[bytes, Any], None]:
         write = self.writer.write
+        lock = self.writer_lock
         clock = self._clock
         tid = rec.topic_id
         topic = rec.topic
@@ -226,7 +236,8 @@ class Recorder:
                 log_ns = last[0]
             last[0] = log_ns
             sent_ns = info.get("source_timestamp") or 0
-            write(tid, data, log_ns, log_ns if sim or not sent_ns else sent_ns)
+            with lock:
+                write(tid, data, log_ns, log_ns if sim or not sent_ns else sent_ns)
             seq, gid = info.get("publication_sequence_number"), info.get("publisher_gid")
             if seq is not None and gid:
                 see(topic, bytes(gid["data"]), int(seq))
@@ -323,13 +334,17 @@ class Recorder:
     def finish(self, executor: Any, limit_s: float = 5.0) -> str:
         """The last status on /diagnostics, a drain (see :meth:`drain`), the accounting into
         the bag's custom_data; returns the accounting line. The writer is not finished here."""
-        import json
-
         self.publish_status()
         self.drain(executor, limit_s=limit_s)
         outstanding = self.outstanding()
         if outstanding:
             self.node.get_logger().warning(f"still outstanding after {limit_s:g} s: {outstanding}")
+        with self.writer_lock:
+            return self.store_accounting()
+
+    def store_accounting(self) -> str:
+        """The accounting so far into the bag's custom_data (the caller holds writer_lock);
+        returns its line."""
         summary = self.summary()
         self.writer.set_custom_data(CUSTOM_DATA_KEY, json.dumps({t: a.to_dict() for t, a in summary.items()},
                                                                  sort_keys=True))
@@ -366,6 +381,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--duration-s", type=float, default=0.0, help="stop after this wall time (0: until SIGINT/SIGTERM)")
     ap.add_argument("--drain-timeout-s", type=float, default=5.0,
                     help="when stopping, wait this long at most for messages still in flight")
+    ap.add_argument("--stuck-after-s", type=float, default=4.0,
+                    help="when the ROS shutdown hangs this long after the drain, finish the bag without it and exit 3")
     return ap
 
 
@@ -373,8 +390,6 @@ def metadata_records(files: Sequence[str], entries: Sequence[str]) -> dict[str, 
     """The metadata records of ``--metadata NAME=FILE`` and ``--meta NAME:KEY=VALUE`` options.
 
     Raises ValueError naming the option and what is wrong with it."""
-    import json
-
     import yaml
 
     records: dict[str, dict[str, str]] = {}
@@ -415,12 +430,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         print(f"hp-record: error: {exc}", file=sys.stderr)
         return 2
-    stop_reason, accounting = "an error", "accounting not finished"
+    state = {"stop_reason": "an error", "accounting": "accounting not finished"}
+    recorder: Recorder | None = None
+    stop_signal: Any = None  # the frame's Stop, once entered
+    lock = threading.Lock()
+
+    def final_line(summary: Any) -> None:
+        print(f"hp-record: {summary.message_count} messages on {len(summary.topics)} topics in {len(summary.files)} "
+              f"file(s) -> {output} (stopped by {state['stop_reason']}); {state['accounting']}", file=sys.stderr, flush=True)
+
+    def finish_without_ros() -> None:
+        # the watchdog's thread, while the main thread hangs in the ROS shutdown
+        if not lock.acquire(timeout=5.0):
+            print(f"hp-record: the writer stays busy: {output} is unfinished (hp-recover saves its complete chunks)",
+                  file=sys.stderr, flush=True)
+            return
+        if recorder is not None and state["accounting"] == "accounting not finished":
+            state["accounting"] = recorder.store_accounting()
+        reason = stop_signal.reason if stop_signal is not None and stop_signal.reason else "a stop signal"
+        state["stop_reason"] = f"{reason}; the ROS shutdown hung, the bag was finished without it"
+        final_line(writer.finish())
+
     try:
-        with ros_process(args_in, "hp_recorder") as (node, stop):
+        with ros_process(args_in, "hp_recorder", on_stuck=finish_without_ros,
+                         stuck_after_s=args.drain_timeout_s + args.stuck_after_s) as (node, stop):
+            stop_signal = stop
             executor = SingleThreadedExecutor()
             executor.add_node(node)
-            recorder = Recorder(node, writer, selection, args.discovery_period_s, args.queue_depth)
+            recorder = Recorder(node, writer, selection, args.discovery_period_s, args.queue_depth, writer_lock=lock)
             try:
                 node.get_logger().info(f"recording into {output}")
                 deadline = time.monotonic() + args.duration_s if args.duration_s > 0 else None
@@ -428,15 +465,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                     executor.spin_once(timeout_sec=0.05)
                     if deadline is not None and time.monotonic() >= deadline:
                         stop.set_because("duration")
-                accounting = recorder.finish(executor, limit_s=args.drain_timeout_s)
-                stop_reason = stop.reason
+                state["accounting"] = recorder.finish(executor, limit_s=args.drain_timeout_s)
+                state["stop_reason"] = stop.reason
             finally:
                 recorder.close()
         return 0
     finally:
-        summary = writer.finish()
-        print(f"hp-record: {summary.message_count} messages on {len(summary.topics)} topics in {len(summary.files)} "
-              f"file(s) -> {output} (stopped by {stop_reason}); {accounting}", file=sys.stderr, flush=True)
+        with lock:
+            final_line(writer.finish())
 
 
 if __name__ == "__main__":

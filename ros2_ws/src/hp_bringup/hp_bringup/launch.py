@@ -30,8 +30,10 @@ Description (YAML)::
 Strings may use ``${VAR}`` environment variables. Every node runs in its own process
 group, its output lines are prefixed ``[namespace/name]`` and collected on the launcher's stdout
 (and in ``<log-dir>/<namespace>_<name>.log``). Ctrl-C (SIGINT) or SIGTERM stops every node, lowest ``stop_order`` first: SIGINT to
-each process group, then SIGTERM after ``--sigint-timeout``, then SIGKILL after
-``--sigterm-timeout``; the launcher returns once every group is empty (no orphans).
+each process group, then SIGTERM after ``--sigint-timeout``, then SIGABRT after
+``--sigterm-timeout`` to the node's process only (every node runs with ``PYTHONFAULTHANDLER=1``, so a Python node that hangs
+prints the stack of each of its threads into its log first; no core file), then SIGKILL (to the group) after
+2 s more; the launcher returns once every group is empty (no orphans).
 Exit code: 0 when every node ended cleanly, 1 when one failed, 2 for a bad description.
 """
 
@@ -39,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import signal
 import subprocess
 import sys
@@ -355,10 +358,16 @@ class Launcher:
         return 0
 
     def _start(self, spec: NodeSpec, cmd: list[str]) -> None:
-        env = dict(os.environ, **spec.env, PYTHONUNBUFFERED="1")
+        env = dict(os.environ, **spec.env, PYTHONUNBUFFERED="1", PYTHONFAULTHANDLER="1")
         nice = spec.nice
+
+        def in_child() -> None:
+            resource.setrlimit(resource.RLIMIT_CORE, (0, 0))  # a node aborted when stopping leaves no core file
+            if nice:
+                os.nice(nice)
+
         process = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                   preexec_fn=(lambda: os.nice(nice)) if nice else None,
+                                   preexec_fn=in_child,
                                    text=True, bufsize=1, env=env, start_new_session=True)
         log_path = self.log_dir / f"{spec.label.replace('/', '_')}.log" if self.log_dir is not None else None
         log = log_path.open("w") if log_path is not None else None
@@ -399,18 +408,26 @@ class Launcher:
     def _stop_group(self, group: list[_Running]) -> None:
         live = [r for r in group if r.returncode is None]
         for sig, timeout in ((signal.SIGINT, self.sigint_timeout_s), (signal.SIGTERM, self.sigterm_timeout_s),
-                             (signal.SIGKILL, 5.0)):
+                             (signal.SIGABRT, 2.0), (signal.SIGKILL, 5.0)):
             live = [r for r in live if r.process.poll() is None]
             if not live:
                 break
             for r in live:
-                _signal_group(r.process.pid, sig)
+                if sig == signal.SIGABRT:  # the node only: its stack, not those of its children
+                    try:
+                        os.kill(r.process.pid, sig)
+                    except ProcessLookupError:
+                        pass
+                else:
+                    _signal_group(r.process.pid, sig)
             deadline = time.monotonic() + timeout
             while time.monotonic() < deadline and any(r.process.poll() is None for r in live):
                 time.sleep(0.05)
             if sig != signal.SIGKILL and any(r.process.poll() is None for r in live):
+                then = {signal.SIGINT: "SIGTERM", signal.SIGTERM: "SIGABRT (its threads' stacks follow in its log)",
+                        signal.SIGABRT: "SIGKILL"}[sig]
                 self.say(f"still running after {signal.Signals(sig).name} + {timeout:g} s: "
-                         + ", ".join(r.spec.label for r in live if r.process.poll() is None))
+                         + ", ".join(r.spec.label for r in live if r.process.poll() is None) + f"; sending {then}")
         for r in group:
             code = r.process.wait()
             if r.returncode is None:

@@ -15,6 +15,7 @@ nodes:
         duration_s: 20.0
         rate_factor: 1.0
         loop: true
+        wait_for_nodes: simulator  # a stream starts once this twin's simulator listens
   - name: simulator
     package: hp_ros
     executable: simulator

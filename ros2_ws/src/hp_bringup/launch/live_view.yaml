@@ -10,13 +10,14 @@ nodes:
     package: hp_bag
     executable: hp-record
     args: ["-o", "${HP_LIVE_BAG}"]
+    stop_order: 1  # stopped after the others: it holds what they sent
   - name: road
     namespace: /twin
     package: hp_ros
     executable: road
     parameters:
       - {source: iso8608, road_class: C, road_seed: 0, speed_m_s: 20.0, duration_s: 20.0, rate_factor: 1.0,
-         loop: true, wait_for_subscribers: 3}  # the simulator, the page and the recorder (a bridge client may count too)
+         loop: true, wait_for_subscribers: 2, wait_for_nodes: "simulator,/recorder"}  # a count alone: a bridge or page may count
   - name: simulator
     namespace: /twin
     package: hp_ros

@@ -20,13 +20,19 @@ counting from 0 in every stream, ``header.stamp`` = stream time (continuing acro
 restarts, so it never runs backwards). Paced at real time x ``rate_factor``: a timer
 publishes every sample that is due, so the average rate is exact and a late tick catches
 up. Reliable, deep KEEP_LAST QoS (:func:`hp_ros.qos.stream_qos`). The stream
-starts once ``wait_for_subscribers`` subscriptions are matched (with ``autostart``, else
-on ``~/restart``); at its end it starts again if ``loop`` is true. Service ``~/restart`` (std_srvs/Trigger) starts a new stream
-at once, with the road parameters then in effect.
+starts once ``wait_for_subscribers`` subscriptions are matched and every node named in
+``wait_for_nodes`` subscribes to it (with ``autostart``, else on ``~/restart``): a count alone
+lets a quicker subscriber (a recorder, a bridge) start the stream before the simulator it is
+for has matched, and that simulator then waits for the next stream; a named node counts once
+the graph lists its subscription and every listed subscription is matched (or 1 s after, for
+one that never matches, e.g. of an incompatible QoS). At its end a stream starts again if
+``loop`` is true. Service ``~/restart`` (std_srvs/Trigger) starts a new stream at once, with
+the road parameters then in effect.
 """
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -57,6 +63,21 @@ MAX_BURST = 2000
 WAITING, IDLE = -1, -2
 #: Timer period while no stream runs [s].
 IDLE_PERIOD_S = 0.02
+#: After the nodes of wait_for_nodes subscribed, start even if not every subscription matched [s].
+MATCH_GRACE_S = 1.0
+_NODE_NAME = re.compile(r"^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
+
+
+def subscriber_nodes(text: str, namespace: str) -> frozenset[str]:
+    """The fully qualified node names of a ``wait_for_nodes`` value (comma-separated; a
+    relative name is in ``namespace``), or ConfigError naming the parameter."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    bad = [n for n in names if not _NODE_NAME.match(n)]
+    if bad:
+        raise ConfigError("wait_for_nodes", text, f"comma-separated node names (e.g. 'simulator,/recorder'); "
+                                                  f"{bad[0]!r} is not one")
+    ns = namespace.rstrip("/")
+    return frozenset(n if n.startswith("/") else f"{ns}/{n}" for n in names)
 
 PARAMETERS = (
     ParameterSpec.local("source", "iso8608", "Where the road comes from", choices=SOURCES, read_only=True),
@@ -75,6 +96,8 @@ PARAMETERS = (
     ParameterSpec.local("loop", False, "Start a new stream when one ends"),
     ParameterSpec.local("autostart", True, "Start the first stream by itself (else on ~/restart)", read_only=True),
     ParameterSpec.local("wait_for_subscribers", 1, "Start a stream once this many subscriptions are matched", "", 0, 100),
+    ParameterSpec.local("wait_for_nodes", "", "Start a stream only once these nodes subscribe to road (comma-separated "
+                        "node names, relative ones in this node's namespace; '' = none)"),
     ParameterSpec.local("frame_id", "road", "header.frame_id of the samples"),
     ParameterSpec.local("max_run_samples", 2_000_000, "Longest stream (duration_s / step_s) this node generates "
                         "or loads", "", 2, 100_000_000),
@@ -94,6 +117,8 @@ class RoadNode(Node):
         super().__init__("road")
         self._p = declare(self, PARAMETERS)
         refuse_unknown(self)
+        self._wait_for = subscriber_nodes(self._p["wait_for_nodes"], self.get_namespace())
+        self._named_since: float | None = None  # when the nodes of wait_for_nodes were all seen
         self._truck = truck_config(self, self._p)  # the wheelbase: of the config file, else of the preset
         # (a relay has no road of its own; an empty profile stands in)
         self._profile = self._make_profile(self._p) if self._p["source"] != "topic" else _NO_ROAD
@@ -169,9 +194,11 @@ class RoadNode(Node):
             return
         if self._next == WAITING:
             matched = self._publisher.get_subscription_count()
-            if matched < self._p["wait_for_subscribers"]:
+            if matched < self._p["wait_for_subscribers"] or not self._named_nodes_ready(matched):
                 return
-            self.get_logger().info(f"stream {self.streams_done + 1} starts: {matched} subscription(s) matched")
+            self._named_since = None
+            named = f" (with {', '.join(sorted(self._wait_for))})" if self._wait_for else ""
+            self.get_logger().info(f"stream {self.streams_done + 1} starts: {matched} subscription(s) matched{named}")
             # the stream's road is fixed when it starts; parameter changes apply to the next one
             self._z, self._rates = self._profile.elevation_m, self._profile.elevation_rate_m_s
             self._step, self._speed = float(self._p["step_s"]), float(self._p["speed_m_s"])
@@ -193,6 +220,20 @@ class RoadNode(Node):
             self.streams_done += 1
             self.get_logger().info(f"stream {self.streams_done} complete: {n} samples")
             self._set_state(WAITING if self._p["loop"] else IDLE)
+
+    def _named_nodes_ready(self, matched: int) -> bool:
+        """Every node of wait_for_nodes subscribes to road, and every subscription the graph
+        lists is matched (or MATCH_GRACE_S passed since they all subscribed)."""
+        if not self._wait_for:
+            return True
+        subscriptions = self.get_subscriptions_info_by_topic(self._publisher.topic)
+        present = {f"{s.node_namespace.rstrip('/')}/{s.node_name}" for s in subscriptions}
+        if not self._wait_for <= present:
+            self._named_since = None
+            return False
+        now = time.monotonic()
+        self._named_since = self._named_since or now
+        return matched >= len(subscriptions) or now - self._named_since >= MATCH_GRACE_S
 
     def _on_diagnostics_timer(self) -> None:
         self.counter.report(self, self._diag_pub, [])
@@ -223,6 +264,10 @@ class RoadNode(Node):
         if not result.successful:
             return result
         proposed = {**self._p, **values_of(PARAMETERS, parameters)}
+        try:
+            subscriber_nodes(proposed["wait_for_nodes"], self.get_namespace())
+        except ValueError as err:
+            return SetParametersResult(successful=False, reason=str(err))
         if self._p["config"] and any(p.name == "vehicle_preset" for p in parameters):
             return SetParametersResult(successful=False, reason=f"vehicle_preset: the vehicle is {self._p['config']}'s")
         if self._p["source"] != "topic" and any(p.name in ROAD_PARAMETERS for p in parameters):
@@ -238,6 +283,7 @@ class RoadNode(Node):
 
     def _on_parameters_set(self, parameters: list[Parameter]) -> None:
         self._p.update(values_of(PARAMETERS, parameters))
+        self._wait_for = subscriber_nodes(self._p["wait_for_nodes"], self.get_namespace())
         if any(p.name in ROAD_PARAMETERS for p in parameters) and self._proposed_profile is not None:
             self._profile = self._proposed_profile  # used from the next stream on
             self._proposed_profile = None

@@ -15,8 +15,12 @@ every ``roughness_period_s`` in a second one.
 Publishes ``strut_health`` (hp_msgs/StrutHealth, latched) and ``/diagnostics``: one status per
 strut (OK / WARN / ERROR with the estimates as evidence, STALE while no fresh estimate
 exists), ``telemetry`` (WARN naming each silent topic and its age; the counts of dropped,
-non-finite, out-of-range samples and clock jumps) and ``road``. Every parameter is
-read-only: a monitor is restarted to be changed.
+non-finite, out-of-range samples and clock jumps; for a silent topic also how many publishers
+the graph lists and how many this monitor's subscription matched) and ``road``. A topic that
+the graph gives a publisher but that sent nothing for ``resubscribe_after_s`` is subscribed
+anew (counted, logged): seen once in a fleet test, one subscription of one monitor received
+nothing for 80 s while its truck's recorder got every message of the same publisher. Every
+parameter is read-only: a monitor is restarted to be changed.
 """
 
 from __future__ import annotations
@@ -89,6 +93,8 @@ PARAMETERS = (
                         600.0, read_only=True),
     ParameterSpec.local("stroke_noise_m", 0.0, "Known stroke sensor noise (1 sigma), taken off the road estimate", "m",
                         0.0, 0.1, read_only=True),
+    ParameterSpec.local("resubscribe_after_s", 15.0, "A topic with a publisher in the graph that sent nothing for "
+                        "this long is subscribed anew (0 = never)", "s", 0.0, 3600.0, read_only=True),
     ParameterSpec.local("empty_sprung_mass_kg", 0.0, "Sprung mass of the empty truck (0 = the configured sprung mass: "
                         "the payload is then the change from it)", "kg", 0.0, 1.0e7, read_only=True),
 )
@@ -125,9 +131,12 @@ class StrutMonitorNode(Node):
         self._pending: dict[str, list[tuple[bytes, float]]] = {t: [] for t in by_topic}
         self._lock = threading.Lock()
         self._classes = {t: message_class(specs[0].type_name) for t, specs in by_topic.items()}
-        for topic in by_topic:
-            name = topic.lstrip("/") if self._relative else topic
-            self.create_subscription(self._classes[topic], name, self._receiver(topic), stream_qos(), raw=True)
+        started = time.monotonic()
+        self._heard = dict.fromkeys(by_topic, started)  # when each topic last delivered (or the start)
+        self._subscribed_at = dict.fromkeys(by_topic, started)
+        self._resubscribed: dict[str, int] = {}
+        self._graph: dict[str, tuple[int, int]] = {}  # silent topic -> (publishers in the graph, matched)
+        self._telemetry_subs = {topic: self._subscribe(topic) for topic in by_topic}
         c = self.counter = PublishCounter()
         self._health_pub = c.create(self, StrutHealth, "strut_health", latched_qos())
         self._diag_pub = c.create(self, DiagnosticArray, "/diagnostics", 10)
@@ -146,19 +155,48 @@ class StrutMonitorNode(Node):
                                f"{options.window_s:g} s window every {p['update_period_s']:g} s"
                                + (f", road at {p['speed_m_s']:g} m/s" if p["speed_m_s"] > 0 else ""))
 
+    def _subscribe(self, topic: str) -> Any:
+        name = topic.lstrip("/") if self._relative else topic
+        return self.create_subscription(self._classes[topic], name, self._receiver(topic), stream_qos(), raw=True)
+
     def _receiver(self, topic: str) -> Any:
         pending = self._pending[topic]
         lock = self._lock
+        heard = self._heard
 
         def on_message(data: bytes) -> None:
+            now = time.monotonic()
             with lock:
-                pending.append((data, time.monotonic()))
+                pending.append((data, now))
+                heard[topic] = now
 
         return on_message
+
+    def _check_silent_topics(self, now: float) -> None:
+        """Note what the graph says of each silent topic; subscribe anew to one that has a
+        publisher but delivered nothing for resubscribe_after_s (executor thread)."""
+        after = self._p["resubscribe_after_s"]
+        for topic, sub in list(self._telemetry_subs.items()):
+            with self._lock:
+                heard = self._heard[topic]
+            if now - heard < self._p["stale_after_s"]:
+                self._graph.pop(topic, None)
+                continue
+            publishers, matched = self.count_publishers(sub.topic_name), sub.get_publisher_count()
+            self._graph[topic] = (publishers, matched)
+            if after <= 0 or publishers == 0 or now - max(heard, self._subscribed_at[topic]) < after:
+                continue
+            self.get_logger().warning(f"{sub.topic_name}: nothing for {now - heard:.0f} s though the graph lists "
+                                      f"{publishers} publisher(s) ({matched} matched): subscribing anew")
+            self.destroy_subscription(sub)
+            self._telemetry_subs[topic] = self._subscribe(topic)
+            self._subscribed_at[topic] = now
+            self._resubscribed[topic] = self._resubscribed.get(topic, 0) + 1
 
     def _on_update_timer(self) -> None:
         if self._stopped:
             return
+        self._check_silent_topics(time.monotonic())
         if self._update_job is not None and not self._update_job.done():
             self._skipped += 1  # the last update is still running: this one is skipped (counted)
             return
@@ -229,7 +267,12 @@ class StrutMonitorNode(Node):
             else:
                 statuses.append(Status(f"{name}: strut {c}", corner.level, corner.verdict, corner.evidence()))
         stale_values = {f"{t} age_s": f"{now - self.monitor.last_received(t):.1f}" for t in est.stale}
+        graph = dict(self._graph)  # (updated by the executor's thread)
+        for t in est.stale:
+            if t in graph:
+                stale_values[f"{t} publishers"], stale_values[f"{t} matched"] = map(str, graph[t])
         events = dict(est.events) | ({"updates skipped (last still running)": self._skipped} if self._skipped else {})
+        events |= {f"{t}: subscribed anew (silent with a publisher)": n for t, n in dict(self._resubscribed).items()}
         statuses.append(Status(f"{name}: telemetry", WARN if est.stale else OK,
                                ("silent: " + ", ".join(est.stale)) if est.stale else
                                (est.reason or f"window {est.window_end_s - est.window_start_s:.1f} s"),
