@@ -15,6 +15,10 @@ simulator node publishes:
 * a lost or reordered sample (k not the next one) stops the run until a new stream
   starts, and is counted.
 
+Every event (a refused stream or sample, a stopped run) is counted and the newest one kept,
+so the diagnostics report it even when a new stream replaced the status it set before the
+next report.
+
 :meth:`LiveTwin.statuses` gives the live run's diagnostics (run state, stop contact, the
 struts' precharge against their static pressure, the last scored run's constraints).
 """
@@ -95,6 +99,8 @@ class LiveCounters:
 
     samples: int = 0
     lost: int = 0
+    errors: int = 0
+    warnings: int = 0
     bump: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=int))
     rebound: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=int))
 
@@ -117,6 +123,9 @@ class LiveTwin:
         self.level = OK  # of ``status``: ERROR from a refused or stopped stream until the next one starts
         self.counters = LiveCounters()
         self.total_lost = 0
+        self.total_errors = 0
+        self.total_warnings = 0
+        self.last_event = ""  # "<LEVEL>: <text>" of the newest event
         self.last_score: LiveScore | None = None
         self.running_max = np.zeros(2)  # |pitch|, |roll| of the current stream
         self.stream_contact = np.zeros((2, 4), dtype=int)  # bump / rebound stop samples of the current stream
@@ -172,7 +181,7 @@ class LiveTwin:
     def _start(self, period_s: float, z: np.ndarray) -> LiveStep:
         event = None
         if self._run is not None and not self._run.scored:
-            event = (WARN, f"new road stream: the unfinished run stops after {self._run.expected - 1} samples")
+            event = self.record_event(WARN, f"new road stream: the unfinished run stops after {self._run.expected - 1} samples")
         self._end(None, None)
         try:
             if not np.isfinite(z).all():
@@ -200,7 +209,19 @@ class LiveTwin:
         if status is None or level is None:
             return LiveStep()
         self.status, self.level = status, level
-        return LiveStep(event=(level, status))
+        return LiveStep(event=self.record_event(level, status))
+
+    def record_event(self, level: int, text: str) -> tuple[int, str]:
+        """Count an event (a refusal or a stop, also one the caller found, such as a
+        malformed message) for the diagnostics; returns ``(level, text)``."""
+        if level == ERROR:
+            self.counters.errors += 1
+            self.total_errors += 1
+        else:
+            self.counters.warnings += 1
+            self.total_warnings += 1
+        self.last_event = f"{'ERROR' if level == ERROR else 'WARN'}: {text}"
+        return level, text
 
     def _count(self, row: np.ndarray) -> None:
         c = self.counters
@@ -232,11 +253,17 @@ class LiveTwin:
         """The live diagnostics of the last ``wall_s`` seconds (resets the period counters)."""
         c, self.counters = self.counters, LiveCounters()
         step = self.step_s
-        live_level = ERROR if c.lost else self.level
+        # an event of this period raises the level even if a new stream has reset the status since
+        live_level = max(self.level, ERROR if c.lost or c.errors else WARN if c.warnings else OK)
         out = [Status(f"{name}: live run", live_level, self.status, {
             "samples_in_period": c.samples,
             "lost_or_reordered_in_period": c.lost,
             "lost_or_reordered_total": self.total_lost,
+            "errors_in_period": c.errors,
+            "errors_total": self.total_errors,
+            "warnings_in_period": c.warnings,
+            "warnings_total": self.total_warnings,
+            "last_event": self.last_event,
             "real_time_factor": c.samples * step / max(wall_s, 1e-9),
             "step_s": step,
         })]

@@ -53,10 +53,20 @@ def _get(ros: Any, client: Any, name: str) -> Any:
     return call(ros, client, GetParameters.Request(names=[name]), f"get {name}").values[0]
 
 
+def _after(metrics: list[Any], since_ns: int) -> list[Any]:
+    """The RunMetrics stamped after ``since_ns`` (wall time of the scoring)."""
+    from rclpy.time import Time
+
+    return [m for m in metrics if Time.from_msg(m.header.stamp).nanoseconds > since_ns]
+
+
 def test_road_csv_typo_at_run_time_is_refused_and_the_road_node_lives(ros: Any, nodes: Any, tmp_path: Any) -> None:
     """A missing file or a directory set through set_parameters used to kill the road node."""
     from rcl_interfaces.srv import GetParameters, SetParameters
     from std_srvs.srv import Trigger
+
+    from hp_msgs.msg import RunMetrics
+    from hp_ros.qos import latched_qos
 
     node = ros.node("csv_typo")
     set_params = node.create_client(SetParameters, f"{NS}/road/set_parameters")
@@ -77,8 +87,13 @@ def test_road_csv_typo_at_run_time_is_refused_and_the_road_node_lives(ros: Any, 
     result = _set(ros, set_params, "duration_s", 1.0e5)  # 1e8 samples: refused before allocating anything
     assert not result.successful and "max_run_samples = 2000000" in result.reason, result.reason
     assert _get(ros, get_params, "duration_s").double_value == DURATION_S
-    assert call(ros, restart, Trigger.Request(), "restart").success  # still serving
-    assert all_alive(nodes["road"])()
+    # still serving: the restarted stream drives a whole scored run (so it has ended before the next test)
+    metrics: list[Any] = []
+    node.create_subscription(RunMetrics, f"{NS}/run_metrics", metrics.append, latched_qos(10))
+    since_ns = node.get_clock().now().nanoseconds
+    assert call(ros, restart, Trigger.Request(), "restart").success
+    ros.spin_until(lambda: all_alive(nodes["road"], nodes["sim"])() and _after(metrics, since_ns) != [], WAIT_S,
+                   "the RunMetrics of the restarted CSV stream")
 
 
 def test_a_nan_road_elevation_is_refused_on_diagnostics_and_the_simulator_lives(ros: Any, nodes: Any) -> None:
@@ -101,8 +116,11 @@ def test_a_nan_road_elevation_is_refused_on_diagnostics_and_the_simulator_lives(
                    "the simulator's road subscription and its /diagnostics publisher")
 
     def errors(text: str) -> list[Any]:
+        """ERROR reports of the live run whose newest event holds ``text`` (an event is
+        reported, and counted, even when a new stream reset the status before the report)."""
         return [st for a in diagnostics for st in a.status
-                if st.name == f"{NS}/simulator: live run" and st.level == b"\x02" and text in st.message]
+                if st.name == f"{NS}/simulator: live run" and st.level == b"\x02"
+                and any(kv.key == "last_event" and text in kv.value for kv in st.values)]
 
     first = road_samples(1)[0]
     first.elevation_m[0] = math.nan  # the first sample of a stream
@@ -116,12 +134,13 @@ def test_a_nan_road_elevation_is_refused_on_diagnostics_and_the_simulator_lives(
     ros.spin_until(lambda: alive() and errors("sample 20 has a non-finite elevation") != [], WAIT_S,
                    "an ERROR status naming sample 20")
     # still alive and serving: a whole clean stream is run and scored
-    before = len(metrics)
+    since_ns = node.get_clock().now().nanoseconds  # (a latched earlier run's metrics may still arrive)
     for msg in road_samples(int(round(DURATION_S / STEP_S)) + 1):
         pub.publish(msg)
-    ros.spin_until(lambda: alive() and len(metrics) > before, WAIT_S, "the clean stream's RunMetrics")
-    assert metrics[-1].samples_scored == int(round((DURATION_S - WARMUP_S) / STEP_S))
-    assert math.isfinite(metrics[-1].objective)
+    ros.spin_until(lambda: alive() and _after(metrics, since_ns) != [], WAIT_S, "the clean stream's RunMetrics")
+    scored = _after(metrics, since_ns)[0]
+    assert scored.samples_scored == int(round((DURATION_S - WARMUP_S) / STEP_S))
+    assert math.isfinite(scored.objective)
 
 
 def test_a_read_only_twin_refuses_every_write_and_counts_them(ros: Any, ros_domain_id: int) -> None:

@@ -86,6 +86,25 @@ def test_bad_streams_are_refused_with_the_reason_and_the_twin_keeps_going(road) 
     assert live.statuses("/sim", 1.0)[0].level == OK
 
 
+def test_an_event_overtaken_by_a_new_stream_before_the_next_report_is_still_reported(road) -> None:
+    """A refused stream start followed at once by a good stream: the status says "running"
+    again by the next report, yet that report is an ERROR naming the refusal, and counts it."""
+    live = _live()
+    assert live.statuses("/sim", 1.0)[0].values["errors_total"] == 0
+    live.feed(0, CFG.run.step_s, np.array([np.nan, 0, 0, 0]))
+    live.feed(0, CFG.run.step_s, road.elevation_m[0])  # a new stream within the same period
+    report = live.statuses("/sim", 1.0)[0]
+    assert report.message.startswith("running")
+    assert report.level == ERROR and report.values["errors_in_period"] == 1 and report.values["errors_total"] == 1
+    assert report.values["last_event"].startswith("ERROR: cannot run this stream") and "finite elevations" in report.values["last_event"]
+    quiet = live.statuses("/sim", 1.0)[0]  # the next period had no event: OK, the total and the last event kept
+    assert quiet.level == OK and quiet.values["errors_in_period"] == 0 and quiet.values["errors_total"] == 1
+    assert quiet.values["last_event"] == report.values["last_event"]
+    live.feed(0, CFG.run.step_s, road.elevation_m[0])  # a stream replaced before it was scored: a warning
+    warned = live.statuses("/sim", 1.0)[0]
+    assert warned.level == WARN and warned.values["warnings_total"] == 1 and "unfinished run" in warned.values["last_event"]
+
+
 def test_diagnostics_name_stop_contact_topped_out_struts_and_constraints(road) -> None:
     soft = dataclasses.replace(CFG, strut=StrutGeometry(limit_travel_m=0.005))  # 5 mm: the stops are hit
     live = LiveTwin(soft, DESIGN, Scorer())

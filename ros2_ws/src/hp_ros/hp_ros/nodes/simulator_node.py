@@ -238,7 +238,7 @@ class SimulatorNode(Node):
             k, period_s, z = road_sample(msg)
             step = self.live.feed(k, period_s, z)
         except ValueError as err:  # a malformed sample: refused like a bad stream, the node lives
-            step = LiveStep(event=(ERROR, f"road sample refused: {err}"))
+            step = LiveStep(event=self.live.record_event(ERROR, f"road sample refused: {err}"))
         try:
             self._publish_live(step)
         except RuntimeError:  # RCLError: SIGINT/SIGTERM shut the context down while publishing
