@@ -39,7 +39,7 @@ from .model import corner_designs, static_gas_pressure_pa, topped_out
 from .road import RoadProfile
 from .scoring import Scorer
 from .signals import ALL_CHANNELS, N_METRIC, RideSignals, group_start
-from .status import ERROR, OK, WARN, Status
+from .status import ERROR, LEVEL_NAMES, OK, WARN, Status
 
 _DEFL = group_start("deflection")
 _CONTACT = group_start("contact")
@@ -220,7 +220,7 @@ class LiveTwin:
         else:
             self.counters.warnings += 1
             self.total_warnings += 1
-        self.last_event = f"{'ERROR' if level == ERROR else 'WARN'}: {text}"
+        self.last_event = f"{LEVEL_NAMES[level]}: {text}"
         return level, text
 
     def _count(self, row: np.ndarray) -> None:

@@ -414,6 +414,16 @@ def metadata_records(files: Sequence[str], entries: Sequence[str]) -> dict[str, 
     return records
 
 
+@dataclass
+class _Run:
+    """What hp-record's final line says, shared with the watchdog's thread."""
+
+    stop_reason: str = "an error"
+    accounting: str | None = None  # the accounting line, once stored in the bag
+    recorder: Recorder | None = None
+    stop: Any = None  # the frame's Stop, once entered
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from rclpy.executors import SingleThreadedExecutor
     args_in = list(sys.argv if argv is None else ["hp-record", *argv])
@@ -430,14 +440,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         print(f"hp-record: error: {exc}", file=sys.stderr)
         return 2
-    state = {"stop_reason": "an error", "accounting": "accounting not finished"}
-    recorder: Recorder | None = None
-    stop_signal: Any = None  # the frame's Stop, once entered
+    run = _Run()
     lock = threading.Lock()
 
     def final_line(summary: Any) -> None:
+        accounting = run.accounting if run.accounting is not None else "accounting not finished"
         print(f"hp-record: {summary.message_count} messages on {len(summary.topics)} topics in {len(summary.files)} "
-              f"file(s) -> {output} (stopped by {state['stop_reason']}); {state['accounting']}", file=sys.stderr, flush=True)
+              f"file(s) -> {output} (stopped by {run.stop_reason}); {accounting}", file=sys.stderr, flush=True)
 
     def finish_without_ros() -> None:
         # the watchdog's thread, while the main thread hangs in the ROS shutdown
@@ -445,19 +454,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"hp-record: the writer stays busy: {output} is unfinished (hp-recover saves its complete chunks)",
                   file=sys.stderr, flush=True)
             return
-        if recorder is not None and state["accounting"] == "accounting not finished":
-            state["accounting"] = recorder.store_accounting()
-        reason = stop_signal.reason if stop_signal is not None and stop_signal.reason else "a stop signal"
-        state["stop_reason"] = f"{reason}; the ROS shutdown hung, the bag was finished without it"
+        if run.recorder is not None and run.accounting is None:
+            run.accounting = run.recorder.store_accounting()
+        reason = run.stop.reason if run.stop is not None and run.stop.reason else "a stop signal"
+        run.stop_reason = f"{reason}; the ROS shutdown hung, the bag was finished without it"
         final_line(writer.finish())
 
     try:
         with ros_process(args_in, "hp_recorder", on_stuck=finish_without_ros,
                          stuck_after_s=args.drain_timeout_s + args.stuck_after_s) as (node, stop):
-            stop_signal = stop
+            run.stop = stop
             executor = SingleThreadedExecutor()
             executor.add_node(node)
-            recorder = Recorder(node, writer, selection, args.discovery_period_s, args.queue_depth, writer_lock=lock)
+            run.recorder = recorder = Recorder(node, writer, selection, args.discovery_period_s, args.queue_depth,
+                                               writer_lock=lock)
             try:
                 node.get_logger().info(f"recording into {output}")
                 deadline = time.monotonic() + args.duration_s if args.duration_s > 0 else None
@@ -465,8 +475,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     executor.spin_once(timeout_sec=0.05)
                     if deadline is not None and time.monotonic() >= deadline:
                         stop.set_because("duration")
-                state["accounting"] = recorder.finish(executor, limit_s=args.drain_timeout_s)
-                state["stop_reason"] = stop.reason
+                run.accounting = recorder.finish(executor, limit_s=args.drain_timeout_s)
+                run.stop_reason = stop.reason
             finally:
                 recorder.close()
         return 0
