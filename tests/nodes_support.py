@@ -2,7 +2,8 @@
 
 A :class:`NodeProcess` is one console script of the workspace (what ``ros2 run`` starts),
 in its own process group, with its output collected; :class:`Processes` stops every one
-it started (SIGINT, then SIGKILL after a bound) however the test ends.
+it started (SIGINT, then after a bound SIGABRT, which makes a Python node print the stacks
+of its threads into its output (``PYTHONFAULTHANDLER=1``), then SIGKILL) however the test ends.
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ class NodeProcess:
         cmd = [executable(package, name), *args]
         if ros_args:
             cmd += ["--ros-args", *ros_args]
+        env = dict(env, PYTHONFAULTHANDLER="1")  # SIGABRT prints the stacks (see kill_hung)
         self.process = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                         stderr=subprocess.STDOUT, text=True, start_new_session=True)
         self._lines: list[str] = []
@@ -88,11 +90,20 @@ class NodeProcess:
         try:
             code = self.process.wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
-            os.killpg(self.process.pid, signal.SIGKILL)
-            code = self.process.wait(timeout=10)
+            self.kill_hung()
             pytest.fail(f"{self.label} did not stop within {timeout_s} s of signal {sig}:\n{self.output}")
         self._reader.join(timeout=5)
         return code
+
+    def kill_hung(self) -> None:
+        """A node that did not stop: SIGABRT (its stacks go to its output), then SIGKILL its group."""
+        try:
+            os.kill(self.process.pid, signal.SIGABRT)
+            self.process.wait(timeout=3)
+        except (ProcessLookupError, subprocess.TimeoutExpired):
+            pass
+        self.kill()
+        self._reader.join(timeout=5)
 
     def kill(self) -> None:
         """SIGKILL the whole process group (a crash) and reap it."""
@@ -124,7 +135,7 @@ class Processes:
             try:
                 node.process.wait(timeout=max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                node.kill()
+                node.kill_hung()
             try:
                 os.killpg(node.process.pid, signal.SIGKILL)  # anything left in its group
             except ProcessLookupError:

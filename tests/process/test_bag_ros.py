@@ -322,23 +322,26 @@ def test_sigkill_leaves_a_file_that_recover_repairs(ros: Any, tmp_path: Path) ->
         assert read_run_config(r).raw["seed"] == "4"
 
 
-def test_a_hung_ros_shutdown_still_finishes_the_bag(ros: Any, tmp_path: Path) -> None:
+@pytest.mark.parametrize("where", ["destroy_node", "drain"])
+def test_a_hung_ros_shutdown_still_finishes_the_bag(ros: Any, tmp_path: Path, where: str) -> None:
     """CI once saw hp-record print nothing for 15 s after SIGINT (and SIGTERM), until it was
-    killed with its bag unfinished. Here its ROS shutdown hangs for good (``destroy_node``
-    never returns, injected by a sitecustomize): the watchdog prints where it hangs, finishes
-    the bag with every message and the accounting, and exits 3."""
+    killed with its bag unfinished. Here its stop hangs for good (injected by a sitecustomize):
+    the watchdog prints where it hangs and finishes the bag; when only the ROS teardown hung
+    (``destroy_node``, after the drain) with every message and the accounting, exit 0; when the
+    drain itself never ended (``Recorder.finish``), exit 3."""
     from hp_bag.accounting import CUSTOM_DATA_KEY
     from hp_bag.process import STUCK_EXIT_CODE
     from hp_msgs.msg import RideState
 
+    target = {"destroy_node": ("import rclpy.node\n", "rclpy.node.Node.destroy_node"),
+              "drain": ("import hp_bag.recorder\n", "hp_bag.recorder.Recorder.finish")}[where]
     hang = tmp_path / "hang"
     hang.mkdir()
     (hang / "sitecustomize.py").write_text(
-        "import threading\n"
-        "import rclpy.node\n"
-        "def hang_in_destroy_node(self, *args, **kwargs):\n"
+        f"import threading\n{target[0]}"
+        "def hang_for_good(*args, **kwargs):\n"
         "    threading.Event().wait()\n"
-        "rclpy.node.Node.destroy_node = hang_in_destroy_node\n")
+        f"{target[1]} = hang_for_good\n")
     node = ros.node("bag_test_hang")
     pub = node.create_publisher(RideState, "/ride_state", reliable())
     rec = Proc(ros, tmp_path, "hp-record", ["-o", "bag", "--topics", "/ride_state", "--drain-timeout-s", "1",
@@ -351,11 +354,17 @@ def test_a_hung_ros_shutdown_still_finishes_the_bag(ros: Any, tmp_path: Path) ->
     code = rec.wait(timeout_s=30.0)
     took = time.monotonic() - start
     err = rec.stderr
-    assert code == STUCK_EXIT_CODE, err
     assert 2.5 <= took <= 15.0, took  # 1 s drain + 2 s, and the watchdog acted (not a kill)
     assert "not stopped 3 s after the stop signal (ROS shutdown hangs)" in err, err
-    assert "in hang_in_destroy_node" in err and "in ros_process" in err, err  # where it hung
-    assert "(stopped by SIGINT; the ROS shutdown hung, the bag was finished without it); nothing lost" in err, err
+    assert "in hang_for_good" in err, err  # where it hung
+    assert "(stopped by SIGINT; the ROS shutdown hung, the bag was finished without it);" in err, err
+    if where == "drain":
+        assert code == STUCK_EXIT_CODE, err
+        with AnyReader([tmp_path / "bag"]) as r:  # finished, with what had arrived
+            assert 0 < r.message_count <= 300
+        return
+    assert code == 0, err
+    assert "in ros_process" in err and "); nothing lost" in err, err
     with BagReader(tmp_path / "bag") as r:  # finished: summary, footer, metadata.yaml
         assert [m.data for m in r.messages()] == payloads
     with AnyReader([tmp_path / "bag"]) as r:

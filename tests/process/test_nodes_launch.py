@@ -293,3 +293,54 @@ def test_nodes_exit_cleanly_on_sigterm(ros: Any) -> None:
         assert codes == [0, 0, 0], [n.output for n in nodes]
     finally:
         procs.close()
+
+
+HANGS = {  # where a sitecustomize makes the node process hang for good after SIGINT
+    "ros_teardown": ("import rclpy.node\n", "rclpy.node.Node.destroy_node"),
+    "final_report": ("import hp_ros.diagnostics\n", "hp_ros.diagnostics.PublishCounter.final_report"),
+}
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("where", sorted(HANGS))
+def test_a_node_that_hangs_after_a_stop_signal_is_ended_by_its_watchdog_with_its_stacks(ros: Any, tmp_path: Path,
+                                                                                       where: str) -> None:
+    """CI saw a virtual truck (and a recorder) stay alive 20 s after SIGINT, until killed, with
+    no word of where. Every node process ends itself STOP_WATCHDOG_S after the signal and prints
+    its threads' stacks: with its own exit code 0 when only the ROS teardown hung (its work was
+    done), with STUCK_EXIT_CODE when its work did not finish (here its final report hangs)."""
+    from nodes_support import Processes, all_alive
+
+    from hp_bag.process import STUCK_EXIT_CODE
+    from hp_ros.runtime import STOP_WATCHDOG_S
+
+    imports, target = HANGS[where]
+    (tmp_path / "sitecustomize.py").write_text(
+        f"import threading\n{imports}"
+        "def hang_for_good(*args, **kwargs):\n"
+        "    threading.Event().wait()\n"
+        f"{target} = hang_for_good\n")
+    env = dict(ros.env, PYTHONPATH=os.pathsep.join([str(tmp_path), ros.env.get("PYTHONPATH", "")]))
+    procs = Processes(env)
+    try:
+        road = procs.start("hp_ros", "road", "-r", "__ns:=/hang", "-p", "loop:=true", "-p", "duration_s:=1.0")
+        node = ros.node("hang_watch")
+        ros.spin_until(lambda: all_alive(road)() and node.count_publishers("/hang/road") >= 1, WAIT_S, "the road node")
+        start = time.monotonic()
+        road.process.send_signal(signal.SIGINT)
+        code = road.process.wait(timeout=STOP_WATCHDOG_S + 15.0)
+        took = time.monotonic() - start
+        road._reader.join(timeout=5)
+    finally:
+        procs.close()
+    out = road.output
+    assert STOP_WATCHDOG_S <= took <= STOP_WATCHDOG_S + 5.0, (took, out)
+    assert f"road: not stopped {STOP_WATCHDOG_S:g} s after the stop signal (ROS shutdown hangs)" in out, out
+    assert "in hang_for_good" in out and "in run_node" in out, out  # the stacks say where
+    if where == "ros_teardown":
+        assert code == 0, out
+        assert "road: its work was done; only the ROS teardown hung: exiting with 0" in out, out
+    else:
+        assert code == STUCK_EXIT_CODE, out
+        assert "only the ROS teardown hung" not in out, out

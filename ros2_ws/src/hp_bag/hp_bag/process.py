@@ -9,11 +9,14 @@ SIGINT and SIGTERM set ``stop`` (and ``stop.reason``, the signal's name) instead
 interrupting the process, so the caller finishes its file (or its pass) and exits 0.
 rclpy is imported when the frame is entered, so the modules that use it import without ROS.
 
-With ``on_stuck``, a watchdog thread learns of the first stop signal at once (through
+A :class:`StopWatchdog` thread learns of the first stop signal at once (through
 ``signal.set_wakeup_fd``: also when the main thread is held inside rclpy or DDS and Python's
-handler cannot run) and, if the frame has not been left ``stuck_after_s`` later, prints the
-stack of every thread, calls ``on_stuck`` (the recorder finishes its bag there) and ends the
-process with :data:`STUCK_EXIT_CODE`.
+handler cannot run) and, if the process is still alive ``stuck_after_s`` later, prints the
+stack of every thread, calls ``on_stuck`` if given (the recorder finishes its bag there) and
+ends the process: with the code ``on_stuck`` returns, or 0 when the frame's body had finished
+and only the ROS teardown hung, else :data:`STUCK_EXIT_CODE`. Every node process has one
+(:func:`hp_ros.runtime.run_node` too): a ROS shutdown that hangs, seen in CI in the recorder
+and in a virtual truck, never hangs the process, and the stacks say where it hung.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
-__all__ = ["Stop", "split_ros_args", "ros_process", "STUCK_EXIT_CODE"]
+__all__ = ["Stop", "StopWatchdog", "split_ros_args", "ros_process", "STUCK_EXIT_CODE"]
 
 #: Exit code of a process whose ROS shutdown hung and whose watchdog ended it.
 STUCK_EXIT_CODE = 3
@@ -68,12 +71,18 @@ class Stop(threading.Event):
         self.set()
 
 
-class _StopWatchdog:
-    """Ends a process that has not left its frame ``after_s`` after the first stop signal
-    (see the module docstring). Create and close it in the main thread."""
+class StopWatchdog:
+    """Ends a process still alive ``after_s`` after the first SIGINT or SIGTERM (see the
+    module docstring). Create and close it in the main thread, while a Python handler of
+    those signals is installed (``set_wakeup_fd`` needs one).
 
-    def __init__(self, on_stuck: Callable[[], None], after_s: float, name: str) -> None:
+    The exit code: what ``on_stuck`` returns; if it returns None (or there is none), the code
+    given to :meth:`work_done` when that was called (the hang was in the ROS teardown alone),
+    else :data:`STUCK_EXIT_CODE`."""
+
+    def __init__(self, after_s: float, name: str, on_stuck: Callable[[], int | None] | None = None) -> None:
         self._on_stuck, self._after_s, self._name = on_stuck, after_s, name
+        self._work_done_code: int | None = None
         self._done = threading.Event()
         self._read, self._write = socket.socketpair()
         self._read.setblocking(False)
@@ -81,6 +90,10 @@ class _StopWatchdog:
         self._previous_fd = signal.set_wakeup_fd(self._write.fileno(), warn_on_full_buffer=False)
         self._thread = threading.Thread(target=self._watch, name="stop-watchdog", daemon=True)
         self._thread.start()
+
+    def work_done(self, code: int) -> None:
+        """The process's work is done (exit code ``code``); only its ROS teardown is left."""
+        self._work_done_code = code
 
     def _watch(self) -> None:
         while not self._done.is_set():
@@ -94,11 +107,16 @@ class _StopWatchdog:
                          f"the stacks of its threads:\n")
         sys.stderr.flush()
         faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        code = STUCK_EXIT_CODE
         try:
-            self._on_stuck()
+            chosen = self._on_stuck() if self._on_stuck is not None else None
+            if chosen is None and self._work_done_code is not None:
+                chosen = self._work_done_code
+                sys.stderr.write(f"{self._name}: its work was done; only the ROS teardown hung: exiting with {chosen}\n")
+            code = STUCK_EXIT_CODE if chosen is None else chosen
         finally:
             sys.stderr.flush()
-            os._exit(STUCK_EXIT_CODE)
+            os._exit(code)
 
     def close(self) -> None:
         self._done.set()
@@ -109,7 +127,7 @@ class _StopWatchdog:
 
 
 @contextmanager
-def ros_process(argv: Sequence[str], node_name: str, on_stuck: Callable[[], None] | None = None,
+def ros_process(argv: Sequence[str], node_name: str, on_stuck: Callable[[], int | None] | None = None,
                 stuck_after_s: float = 8.0) -> Iterator[tuple[Any, Stop]]:
     """rclpy initialised with the ``--ros-args`` of ``argv``, one node, signal handling;
     ``on_stuck``: see the module docstring."""
@@ -125,19 +143,19 @@ def ros_process(argv: Sequence[str], node_name: str, on_stuck: Callable[[], None
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     ours, ros = split_ros_args(argv)
     program = os.path.basename(ours[0]) if ours else node_name
-    watchdog = _StopWatchdog(on_stuck, stuck_after_s, program) if on_stuck is not None else None
+    watchdog = StopWatchdog(stuck_after_s, program, on_stuck)
     node = None
     try:
         rclpy.init(args=[*ours[:1], *ros], signal_handler_options=SignalHandlerOptions.NO)
         try:
             node = Node(node_name)
             yield node, stop
+            watchdog.work_done(0)
         finally:
             if node is not None:
                 node.destroy_node()
             rclpy.try_shutdown()
     finally:
-        if watchdog is not None:
-            watchdog.close()
+        watchdog.close()
         for s, handler in previous.items():
             signal.signal(s, handler)

@@ -23,7 +23,8 @@
 * The bag is finished on every exit path: SIGINT, SIGTERM, ``--duration-s`` elapsed, or an
   exception (which is then re-raised); and when the ROS shutdown after a stop signal hangs
   (``--stuck-after-s``, seen once in CI: no output for 15 s after SIGINT), a watchdog thread
-  prints every thread's stack, finishes the bag without ROS and exits 3
+  prints every thread's stack, finishes the bag without ROS and exits: 0 if the recording had
+  finished (drained and accounted; only the ROS teardown hung), else 3
   (:data:`hp_bag.process.STUCK_EXIT_CODE`).
 
 Usage::
@@ -448,17 +449,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"hp-record: {summary.message_count} messages on {len(summary.topics)} topics in {len(summary.files)} "
               f"file(s) -> {output} (stopped by {run.stop_reason}); {accounting}", file=sys.stderr, flush=True)
 
-    def finish_without_ros() -> None:
-        # the watchdog's thread, while the main thread hangs in the ROS shutdown
+    def finish_without_ros() -> int | None:
+        # the watchdog's thread, while the main thread hangs in the ROS shutdown: the exit code
+        # is 0 if the recording itself had finished (drained, accounted), else STUCK_EXIT_CODE
         if not lock.acquire(timeout=5.0):
             print(f"hp-record: the writer stays busy: {output} is unfinished (hp-recover saves its complete chunks)",
                   file=sys.stderr, flush=True)
-            return
+            return None
+        drained = run.accounting is not None
         if run.recorder is not None and run.accounting is None:
             run.accounting = run.recorder.store_accounting()
         reason = run.stop.reason if run.stop is not None and run.stop.reason else "a stop signal"
         run.stop_reason = f"{reason}; the ROS shutdown hung, the bag was finished without it"
         final_line(writer.finish())
+        return 0 if drained else None
 
     try:
         with ros_process(args_in, "hp_recorder", on_stuck=finish_without_ros,

@@ -16,6 +16,12 @@
   subscribers acknowledged everything, so a recorder holds all of it), then the executors
   stop and their threads are joined, then ``node.close()``, the node is destroyed and rclpy
   shut down;
+* a stop watchdog (:class:`hp_bag.process.StopWatchdog`) ends a process still alive
+  ``STOP_WATCHDOG_S`` after the first signal, with the stacks of its threads in its log (CI
+  saw a virtual truck and a recorder hang in their ROS shutdown): with the node's own exit
+  code if only the ROS teardown (destroying the node, shutting rclpy down) was left, its work,
+  final report and ``close()`` done (the log says so), else with
+  :data:`hp_bag.process.STUCK_EXIT_CODE`;
 * ``--help`` (before any ``--ros-args``) prints the node's description and its parameter
   table (name, default, unit, allowed values, read-only) and exits 0 without starting ROS;
 * exit code: 0 after a signal or a clean finish (the node sets ``finished``), 2 when the node
@@ -45,14 +51,18 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from hp_bag.process import split_ros_args
+from hp_bag.process import StopWatchdog, split_ros_args
 
 from .params import ParameterSpec
 
-__all__ = ["STOP_GRACE_S", "spin_once", "serve", "run_node"]
+__all__ = ["STOP_GRACE_S", "STOP_WATCHDOG_S", "spin_once", "serve", "run_node"]
 
 #: Longest wait for a node's work in progress to wind down after a signal [s].
 STOP_GRACE_S = 5.0
+#: A node process still alive this long after its first stop signal is ended by its watchdog
+#: [s]: past the grace and the final report's acknowledgement wait (5 s each), before
+#: hp-launch's SIGABRT (15 s) and the tests' bound (20 s).
+STOP_WATCHDOG_S = 14.0
 
 
 def spin_once(executor: Any, timeout_s: float) -> None:
@@ -166,28 +176,37 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None, name: st
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     node: Any = None
     code = 0
+    watchdog = StopWatchdog(STOP_WATCHDOG_S, name)
+    finished = False
     try:
         try:
             node = make_node()
         except ValueError as err:  # a parameter or configuration the node refuses (ConfigError included)
             rclpy.logging.get_logger(name).error(f"cannot start: {err}")
-            return 2
+            code, finished = 2, True
+            return code
         except Exception as err:  # rclpy refused a start-up value (e.g. of a type its descriptor does not allow)
             if type(err).__module__.split(".")[0] != "rclpy":
                 raise
             rclpy.logging.get_logger(name).error(f"cannot start: {err}")
-            return 2
+            code, finished = 2, True
+            return code
         code = _spin(node, stop, workers)
+        finished = True
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        finished = True
     finally:
         if node is not None:
             close = getattr(node, "close", None)
             if close is not None:
                 close()
             code = code or int(getattr(node, "exit_code", 0))
+        if finished:
+            watchdog.work_done(code)
+        if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        watchdog.close()
         for s, handler in previous.items():
             signal.signal(s, handler)
     return code
