@@ -96,13 +96,19 @@ class RosHarness:
         Returns the time waited [s]. ``what`` describes the awaited condition in the failure.
         """
         start = time.monotonic()
-        deadline = start + timeout_s
+        if not self.spin_for(predicate, timeout_s):
+            pytest.fail(f"timed out after {timeout_s:.1f} s waiting for {what}")
+        return time.monotonic() - start
+
+    def spin_for(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
+        """Spin the executor until ``predicate()`` is true or ``timeout_s`` passed; returns ``predicate()``."""
+        deadline = time.monotonic() + timeout_s
         while not predicate():
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                pytest.fail(f"timed out after {timeout_s:.1f} s waiting for {what}")
+                return False
             self.executor.spin_once(timeout_sec=min(0.05, remaining))
-        return time.monotonic() - start
+        return True
 
     def wait_future(self, future: Any, timeout_s: float, what: str) -> Any:
         """Spin until an rclpy future is done and return its result (bounded)."""

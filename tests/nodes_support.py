@@ -173,6 +173,18 @@ def call(ros: Any, client: Any, request: Any, what: str, timeout_s: float = WAIT
     return ros.wait_future(client.call_async(request), timeout_s, what)
 
 
+def send_goal(ros: Any, client: Any, goal: Any, name: str, feedback_callback: Callable[[Any], None] | None = None) -> Any:
+    """The goal handle of ``goal`` sent on the ActionClient ``client`` (sent again while
+    unanswered: :func:`hp_ros.actions.send_goal`); fails the test if no attempt is answered."""
+    from hp_ros.actions import send_goal as send
+
+    try:
+        return send(client, goal, name, lambda future, t: ros.spin_for(future.done, t),
+                    feedback_callback=feedback_callback, log=print)
+    except TimeoutError as err:
+        pytest.fail(str(err))
+
+
 def road_samples(n: int, period_s: float = 1.0e-3) -> list[Any]:
     """``n`` RoadExcitation samples of a smooth, distinct road per wheel (1 cm amplitude), from sample 0."""
     import numpy as np

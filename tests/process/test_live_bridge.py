@@ -19,7 +19,7 @@ from typing import Any
 
 import pytest
 from foxglove_support import JS_DIR, bridge_client_command, parse_client_report, watch_bridge
-from nodes_support import WAIT_S, Processes, all_alive
+from nodes_support import WAIT_S, Processes, all_alive, send_goal
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(400)]
 
@@ -116,7 +116,7 @@ def run_episode(ros: Any, node: Any, nodes: Any) -> None:
     s = goal.settings
     s.duration_s, s.warmup_s, s.step_s, s.speed_m_s, s.road_class, s.road_seed = 1.0, 0.2, 1.0e-3, 20.0, "C", 0
     s.publish_telemetry = True
-    handle = ros.wait_future(client.send_goal_async(goal), WAIT_S, "the episode goal accepted")
+    handle = send_goal(ros, client, goal, "run_episode")
     assert handle.accepted
     ros.wait_future(handle.get_result_async(), WAIT_S, "the episode result")
 

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from nodes_support import WAIT_S, Processes, all_alive, call, road_samples, wait_service
+from nodes_support import WAIT_S, Processes, all_alive, call, road_samples, send_goal, wait_service
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
 
@@ -148,8 +148,7 @@ def _episode(ros: Any, client: Any, params: Any, settings: Any, cancel_after_fee
     goal = RunEpisode.Goal()
     goal.params, goal.settings = params, settings
     feedback: list[Any] = []
-    handle = ros.wait_future(client.send_goal_async(goal, feedback_callback=lambda m: feedback.append(m.feedback)),
-                             WAIT_S, "goal acceptance")
+    handle = send_goal(ros, client, goal, "run_episode", feedback_callback=lambda m: feedback.append(m.feedback))
     assert handle.accepted
     if cancel_after_feedback:
         ros.spin_until(lambda: len(feedback) > 0, WAIT_S, "episode feedback")
@@ -608,8 +607,7 @@ def test_sigint_during_an_episode_aborts_it_and_the_client_gets_the_reason(ros: 
         goal = RunEpisode.Goal()
         goal.params, goal.settings = SuspensionParams(), _settings(duration_s=600.0)  # ten minutes: far from done
         feedback: list[Any] = []
-        handle = ros.wait_future(clients["episode"].send_goal_async(goal, feedback_callback=feedback.append),
-                                 WAIT_S, "goal acceptance")
+        handle = send_goal(ros, clients["episode"], goal, "/stop/run_episode", feedback_callback=feedback.append)
         assert handle.accepted
         ros.spin_until(lambda: len(feedback) >= 2, WAIT_S, "episode feedback")
         result_future = handle.get_result_async()

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from nodes_support import WAIT_S, Processes, all_alive, call, wait_service
+from nodes_support import WAIT_S, Processes, all_alive, call, send_goal, wait_service
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(400)]
 
@@ -84,8 +84,7 @@ def _batch(ros: Any, c: dict[str, Any], designs: list[Any], settings: Any) -> An
 def _episode(ros: Any, c: dict[str, Any], params: Any, settings: Any) -> Any:
     from hp_msgs.action import RunEpisode
 
-    handle = ros.wait_future(c["episode"].send_goal_async(RunEpisode.Goal(params=params, settings=settings)),
-                             WAIT_S, "goal acceptance")
+    handle = send_goal(ros, c["episode"], RunEpisode.Goal(params=params, settings=settings), "run_episode")
     assert handle.accepted
     return ros.wait_future(handle.get_result_async(), 120.0, "episode result").result
 

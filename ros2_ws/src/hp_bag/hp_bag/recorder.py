@@ -383,7 +383,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--drain-timeout-s", type=float, default=5.0,
                     help="when stopping, wait this long at most for messages still in flight")
     ap.add_argument("--stuck-after-s", type=float, default=4.0,
-                    help="when the ROS shutdown hangs this long after the drain, finish the bag without it and exit 3")
+                    help="when the ROS shutdown hangs this long after the drain, finish the bag without it and exit "
+                         "(0 if the drain and the accounting were done, else 3)")
     return ap
 
 

@@ -63,6 +63,12 @@ class JobNode:
 
     def spin_until(self, done: Callable[[], bool], timeout_s: float, what: str) -> None:
         """Spin until ``done()``; RuntimeError naming ``what`` after ``timeout_s``; Interrupted on stop."""
+        if not self.spin_for(done, timeout_s, what):
+            raise RuntimeError(f"timed out after {timeout_s:g} s waiting for {what}")
+
+    def spin_for(self, done: Callable[[], bool], timeout_s: float, what: str) -> bool:
+        """Spin until ``done()`` or ``timeout_s`` passed; returns ``done()``. Interrupted on stop,
+        RuntimeError naming ``what`` when a node of the job died."""
         deadline = time.monotonic() + timeout_s
         while not done():
             if self.stop.is_set():
@@ -71,8 +77,9 @@ class JobNode:
             if dead:
                 raise RuntimeError(f"{dead}, while waiting for {what}")
             if time.monotonic() > deadline:
-                raise RuntimeError(f"timed out after {timeout_s:g} s waiting for {what}")
+                return False
             self.executor.spin_once(timeout_sec=0.05)
+        return True
 
     def spin_while(self, alive: Callable[[], bool]) -> None:
         while alive():
@@ -164,15 +171,19 @@ class JobNode:
     # ------------------------------------------------------------------ episodes
 
     def run_episode(self, design: SuspensionDesign, cfg: TwinConfig, preset: str, timeout_s: float = 300.0) -> Any:
+        from hp_ros.actions import send_goal
         from hp_ros.convert import config_to_settings, design_to_msg
 
         self.spin_until(lambda: self._episodes.server_is_ready(), 30.0, f"the RunEpisode server /{self.ns}/run_episode")
         goal = self._goal_type()
         goal.params = design_to_msg(design)
         goal.settings = config_to_settings(cfg, preset, publish_telemetry=True)
-        sent = self._episodes.send_goal_async(goal)
-        self.spin_until(sent.done, 30.0, "the episode goal to be accepted")
-        handle = sent.result()
+        try:
+            handle = send_goal(self._episodes, goal, f"/{self.ns}/run_episode",
+                               lambda f, t: self.spin_for(f.done, t, "the episode goal's answer"),
+                               log=self.node.get_logger().warning)
+        except TimeoutError as err:
+            raise RuntimeError(str(err)) from None
         if handle is None or not handle.accepted:
             raise RuntimeError("the simulator rejected the episode goal")
         result = handle.get_result_async()
