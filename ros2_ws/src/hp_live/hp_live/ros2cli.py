@@ -7,6 +7,7 @@ Same syntax and output as ``ros2`` for what they cover (``hp-twin topic ...`` ru
     topic echo TOPIC [TYPE] [--once | --times N] [--field F] [--no-arr] [--truncate-length N]
                                              each message as YAML, then ---
     topic hz TOPIC [--window N]              average rate / min / max / std dev / window, every second
+                                             (of the receive times, from 1 s after subscribing)
     topic info TOPIC [-v]                    Type, Publisher count, Subscription count (-v: the endpoints)
     service list [-t]                        service names (with -t: [type])
     service call SERVICE TYPE [VALUES]       VALUES: the request as YAML ("{params: {fl: {...}}}")
@@ -196,6 +197,12 @@ def topic_echo(g: Graph, a: argparse.Namespace) -> int:
     return 0
 
 
+#: ``topic hz`` counts the messages taken from this long after it subscribed [s]: the first
+#: spin takes the messages that queued up while the process got going in one burst, and their
+#: receive times would tell a rate the topic never had (CI: 344 Hz for a 250 Hz topic).
+HZ_WARMUP_S = 1.0
+
+
 def hz_lines(stamps: Sequence[float]) -> str:
     """``ros2 topic hz``'s report of receive times ``stamps`` [s] (at least two)."""
     periods = [b - a for a, b in zip(stamps, stamps[1:])]
@@ -209,9 +216,13 @@ def hz_lines(stamps: Sequence[float]) -> str:
 def topic_hz(g: Graph, a: argparse.Namespace) -> int:
     type_name = _type_of(g, a.topic_name, None, 0.0)
     stamps: list[float] = []
+    counted_from = time.monotonic() + HZ_WARMUP_S
 
     def on_message(_: bytes) -> None:
-        stamps.append(time.monotonic())
+        now = time.monotonic()
+        if now < counted_from:
+            return
+        stamps.append(now)
         if len(stamps) > a.window + 1:
             del stamps[0]
 
@@ -219,8 +230,9 @@ def topic_hz(g: Graph, a: argparse.Namespace) -> int:
     from rclpy.task import Future
 
     never: Any = Future()  # spin for a second at a time inside the executor (one message per spin_once
-    start = next_print = time.monotonic() + 1.0  # waits a scheduler tick on a busy machine)
-    while not a.duration_s or time.monotonic() < start - 1.0 + a.duration_s:
+    begin = time.monotonic()  # waits a scheduler tick on a busy machine)
+    next_print = counted_from + 1.0
+    while not a.duration_s or time.monotonic() < begin + a.duration_s:
         g.executor.spin_until_future_complete(never, timeout_sec=max(0.0, next_print - time.monotonic()))
         if time.monotonic() >= next_print:
             next_print += 1.0
