@@ -142,6 +142,21 @@ class Processes:
                 pass
 
 
+def hang_forever_in(directory: Path, function: str) -> Path:
+    """Write ``directory``/sitecustomize.py, which replaces ``function`` (a dotted name such as
+    ``rclpy.node.Node.destroy_node``) by one that never returns (``hang_for_good`` in a stack);
+    put ``directory`` first on a process's PYTHONPATH to make that process hang there."""
+    module, _, _ = function.rpartition(".")
+    while module and module[module.rfind(".") + 1:][:1].isupper():  # a class: import its module
+        module = module.rpartition(".")[0]
+    (directory / "sitecustomize.py").write_text(
+        f"import threading\nimport {module}\n"
+        "def hang_for_good(*args, **kwargs):\n"
+        "    threading.Event().wait()\n"
+        f"{function} = hang_for_good\n")
+    return directory
+
+
 def marked_processes(variable: str, marker: str) -> list[int]:
     """PIDs of every process on the machine whose environment holds ``variable=marker``
     (children and grandchildren inherit it, whatever process group they run in)."""

@@ -28,7 +28,7 @@ import yaml
 from bag_support import complete_chunk_messages
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from nodes_support import source_env
+from nodes_support import hang_forever_in, source_env
 from rosbags.highlevel import AnyReader
 
 from hp_bag.qos import parse_offered_qos
@@ -333,15 +333,9 @@ def test_a_hung_ros_shutdown_still_finishes_the_bag(ros: Any, tmp_path: Path, wh
     from hp_bag.process import STUCK_EXIT_CODE
     from hp_msgs.msg import RideState
 
-    target = {"destroy_node": ("import rclpy.node\n", "rclpy.node.Node.destroy_node"),
-              "drain": ("import hp_bag.recorder\n", "hp_bag.recorder.Recorder.finish")}[where]
     hang = tmp_path / "hang"
     hang.mkdir()
-    (hang / "sitecustomize.py").write_text(
-        f"import threading\n{target[0]}"
-        "def hang_for_good(*args, **kwargs):\n"
-        "    threading.Event().wait()\n"
-        f"{target[1]} = hang_for_good\n")
+    hang_forever_in(hang, {"destroy_node": "rclpy.node.Node.destroy_node", "drain": "hp_bag.recorder.Recorder.finish"}[where])
     node = ros.node("bag_test_hang")
     pub = node.create_publisher(RideState, "/ride_state", reliable())
     rec = Proc(ros, tmp_path, "hp-record", ["-o", "bag", "--topics", "/ride_state", "--drain-timeout-s", "1",

@@ -296,8 +296,8 @@ def test_nodes_exit_cleanly_on_sigterm(ros: Any) -> None:
 
 
 HANGS = {  # where a sitecustomize makes the node process hang for good after SIGINT
-    "ros_teardown": ("import rclpy.node\n", "rclpy.node.Node.destroy_node"),
-    "final_report": ("import hp_ros.diagnostics\n", "hp_ros.diagnostics.PublishCounter.final_report"),
+    "ros_teardown": "rclpy.node.Node.destroy_node",
+    "final_report": "hp_ros.diagnostics.PublishCounter.final_report",
 }
 
 
@@ -310,17 +310,12 @@ def test_a_node_that_hangs_after_a_stop_signal_is_ended_by_its_watchdog_with_its
     no word of where. Every node process ends itself STOP_WATCHDOG_S after the signal and prints
     its threads' stacks: with its own exit code 0 when only the ROS teardown hung (its work was
     done), with STUCK_EXIT_CODE when its work did not finish (here its final report hangs)."""
-    from nodes_support import Processes, all_alive
+    from nodes_support import Processes, all_alive, hang_forever_in
 
     from hp_bag.process import STUCK_EXIT_CODE
     from hp_ros.runtime import STOP_WATCHDOG_S
 
-    imports, target = HANGS[where]
-    (tmp_path / "sitecustomize.py").write_text(
-        f"import threading\n{imports}"
-        "def hang_for_good(*args, **kwargs):\n"
-        "    threading.Event().wait()\n"
-        f"{target} = hang_for_good\n")
+    hang_forever_in(tmp_path, HANGS[where])
     env = dict(ros.env, PYTHONPATH=os.pathsep.join([str(tmp_path), ros.env.get("PYTHONPATH", "")]))
     procs = Processes(env)
     try:
