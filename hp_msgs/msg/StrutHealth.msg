@@ -10,10 +10,30 @@ std_msgs/Header header
 # Corner names "fl", "fr", "rl", "rr".
 string[4] corner
 # Health per corner: "OK", or "<LEVEL>: <finding> (<change> %)" joined by "; ", e.g.
-# "WARN: low gas charge (-18 %)"; "STALE" while no fresh estimate exists.
+# "WARN: low gas charge (-18 %)"; "CANNOT TELL: <why>" when the corner's inputs are
+# inconsistent; "...; orifice not assessed: <why>" when a check could not run;
+# "STALE (last: ...)" while the corner has no fresh estimate.
 string[4] verdict
-# The same as diagnostic levels: 0 OK, 1 WARN, 2 ERROR, 3 STALE.
+# The same as diagnostic levels: 0 OK, 1 WARN, 2 ERROR, 3 STALE. A corner with a check that
+# cannot tell or was not assessed is at least WARN: it is not vouched for.
 uint8[4] level
+# What each check found, per corner: "ok", "warn", "error", "cannot tell" (its inputs are
+# inconsistent or fit badly), "not assessed" (an input it needs is missing), "stale" (no
+# fresh estimate: the numbers are the corner's last ones), "none" (no estimate yet).
+string[4] charge_state
+string[4] orifice_state
+# Why a check cannot tell or was not assessed, and what else the estimate rests on ("" if nothing).
+string[4] corner_reason
+# What each corner's estimate rests on: the samples of its window, the strut-level pressure
+# fit's RMS residual, the pressure sensor noise it is compared with (the residual's white
+# part), and the largest residual that still counts as a good fit [Pa].
+uint32[4] samples
+float64[4] pressure_fit_rms_pa
+float64[4] pressure_noise_pa
+float64[4] pressure_fit_limit_pa
+# Age of the newest sample each corner's estimate used [s] (it grows while the corner is
+# stale; infinite before its first estimate).
+float64[4] corner_data_age_s
 
 # Static gas pressure p_b (absolute) at the static ride height [Pa].
 float64[4] static_pressure_pa
@@ -32,6 +52,8 @@ float64[4] charge_pv_nominal_j
 # Damping orifice diameter D_d from the body's heave equation (needs the IMU) [m].
 float64[4] orifice_diameter_m
 float64[4] orifice_diameter_std_m
+# The nominal design's orifice diameter the verdict compares with [m].
+float64[4] orifice_diameter_nominal_m
 
 # Sprung mass (sum of the static corner loads / g) [kg].
 float64 sprung_mass_kg
@@ -54,9 +76,10 @@ float64 roughness_age_s
 # Stamps (the telemetry's header time) of the window the corner estimates come from [s].
 float64 window_start_s
 float64 window_end_s
-# Time since the newest telemetry sample the estimate used arrived [s].
+# Age of the oldest corner's newest sample [s] (see corner_data_age_s).
 float64 data_age_s
-# True when every telemetry topic is live and the estimate is from this update.
+# True when every corner's estimate is from this update's window (every pressure and stroke
+# topic live).
 bool fresh
 # Why the estimate is not fresh ("" when it is): a silent topic, too little data, ...
 string reason

@@ -36,9 +36,9 @@ def test_the_fleet_description_expands_into_namespaced_trucks_and_their_recorder
         assert dict(node.remappings)["/clock"] == f"/{truck}/clock"
     seeds = [next(p for p in by_fqn[f"/{t}/road"].parameters if isinstance(p, dict))["road_seed"] for t in TRUCKS]
     assert seeds == [1, 2, 3]  # "{index}" became the number
-    waits = {next(p for p in n.parameters if isinstance(p, dict))["wait_for_subscribers"] for n in spec.nodes
+    waits = {next(p for p in n.parameters if isinstance(p, dict))["wait_for_nodes"] for n in spec.nodes
              if n.name == "road"}
-    assert waits == {2}  # the simulator and the recorder
+    assert waits == {"simulator,recorder"}  # the truck's simulator and recorder (in its namespace)
     assert by_fqn["/truck_03/recorder"].args == ("-o", f"{tmp_path}/truck_03/bag", "--all", "--regex", "^/truck_03/")
     assert {n.stop_order for n in spec.nodes if n.name == "recorder"} == {1}  # they hold what the trucks sent
     assert {n.stop_order for n in spec.nodes if n.name != "recorder"} == {0}
@@ -52,8 +52,8 @@ def test_the_fleet_description_expands_into_namespaced_trucks_and_their_recorder
     assert recorders[0].args[-1] == r"^/truck_\d{2}/"
     unrecorded = load_launch("fleet", FleetOptions(recording="none")).nodes
     assert not any(n.executable == "hp-record" for n in unrecorded)
-    assert {next(p for p in n.parameters if isinstance(p, dict))["wait_for_subscribers"] for n in unrecorded
-            if n.name == "road"} == {1}
+    assert {next(p for p in n.parameters if isinstance(p, dict))["wait_for_nodes"] for n in unrecorded
+            if n.name == "road"} == {"simulator,"}
 
 
 @pytest.mark.parametrize("options, field", [

@@ -102,19 +102,25 @@ def test_a_healthy_truck_is_not_flagged_in_five_minutes() -> None:
 
 
 def test_a_recharge_clears_the_alarm() -> None:
-    """RL leaks to -35 %, then the strut is recharged (the telemetry continues, the truck is
-    healthy): ERROR, then WARN, then OK again, each step once."""
+    """RL leaks to -35 % in 7 s (the charge drifting within the window is fitted as a drift),
+    then the strut is recharged at once (the telemetry continues, the truck is healthy):
+    ERROR, then OK again, each step once. While the window holds both struts, before and
+    after the recharge, RL's pressure and stroke fit no single gas spring: RL "cannot tell"
+    (never OK, never a fault), for at most one window."""
     cfg = _truck(100.0)
     monitor = StrutMonitor(cfg)
     fast_leak = StrutFault("rl", "leak", 5.0, 0.05, 0.65)
-    seq = [e.corners[2].level for _, e in _feed(monitor, TruckStream(cfg, [fast_leak], seed=1), range(40)) if e.fresh]
-    assert seq[-1] == ERROR
-    after = [e.corners[2].level for _, e in _feed(monitor, TruckStream(cfg, seed=2), range(40), offset_s=40.0)
+    seq = [(t, e.corners[2]) for t, e in _feed(monitor, TruckStream(cfg, [fast_leak], seed=1), range(40)) if e.fresh]
+    assert seq[-1][1].level == ERROR and all(c.charge_state != "cannot tell" for _, c in seq), "a drift is fitted"
+    after = [(t + 40, e.corners[2]) for t, e in _feed(monitor, TruckStream(cfg, seed=2), range(40), offset_s=40.0)
              if e.fresh]
-    assert after[-1] == OK
-    levels = seq + after
+    assert after[-1][1].level == OK
+    doubt = [t for t, c in after if c.charge_state == "cannot tell"]
+    assert doubt and doubt[-1] <= 40 + MonitorOptions().window_s, doubt
+    assert all("do not fit one gas spring" in c.reason for t, c in after if t in doubt)
+    levels = [c.level for _, c in seq + after if c.charge_state != "cannot tell"]
     changes = [b for a, b in zip(levels, levels[1:]) if a != b]
-    assert changes == [WARN, ERROR, OK] or changes == [WARN, ERROR, WARN, OK], levels
+    assert changes in ([WARN, ERROR, OK], [WARN, ERROR, WARN, OK]), levels
 
 
 def test_hysteresis_does_not_flap_at_a_threshold() -> None:

@@ -122,11 +122,14 @@ class Accounting:
                 out[topic] = out.get(topic, 0) + n
         return out
 
-    def summary(self, recorded: Mapping[str, int]) -> dict[str, TopicAccount]:
-        """Every recorded topic (and every reported one) with its account."""
+    def summary(self, recorded: Mapping[str, int], not_selected: Iterable[str] = ()) -> dict[str, TopicAccount]:
+        """Every recorded topic (and every reported one) with its account; a reported topic
+        in ``not_selected`` (one the recorder saw and was not asked to record) has none: it
+        is not part of the record, so nothing of it is lost from the record."""
         published = self.published()
+        skip = set(not_selected) - set(recorded)
         out = {}
-        for topic in sorted(set(recorded) | set(published)):
+        for topic in sorted((set(recorded) | set(published)) - skip):
             writers = self.sequences.of(topic)
             # a writer that published but reported no count makes the publishers' total unknown
             reported_writers = sum(1 for counts in self.reports.values() if topic in counts)

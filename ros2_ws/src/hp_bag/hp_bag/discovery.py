@@ -74,6 +74,8 @@ class TopicDiscovery:
     on_skip: Callable[[str, str], None] | None = None
     taken: set[str] = field(default_factory=set)
     skipped: set[str] = field(default_factory=set)
+    #: topics seen in the graph that ``wants`` declined (not recorded by choice, not lost)
+    unwanted: set[str] = field(default_factory=set)
 
     def __post_init__(self) -> None:
         self._own = (self.node.get_name(), self.node.get_namespace())
@@ -97,9 +99,12 @@ class TopicDiscovery:
             if len(types) != 1:
                 if any(self.wants(topic, t) for t in types):
                     self.skip(topic, f"it has several types ({', '.join(types)})")
+                else:
+                    self.unwanted.add(topic)
                 continue
             type_name = types[0]
             if not self.wants(topic, type_name):
+                self.unwanted.add(topic)
                 continue
             offers = tuple(qos_from_rclpy(i.qos_profile) for i in self.node.get_publishers_info_by_topic(topic)
                            if (i.node_name, i.node_namespace) != self._own)

@@ -1,8 +1,9 @@
 """Recorder node (``hp-record``): chosen topics, received raw, into a rosbag2 MCAP bag.
 
-* Topics: by default every topic whose type is ``hp_msgs/*``, ``sensor_msgs/msg/Imu``,
-  ``diagnostic_msgs/msg/DiagnosticArray`` or ``rosgraph_msgs/msg/Clock``, and ``/clock``
-  whatever its type; or the topics named; or all; ``--regex`` keeps only matching names. They
+* Topics: by default every topic whose type is ``hp_msgs/*``, one of the telemetry
+  convention's ``sensor_msgs`` types (``Imu``, ``FluidPressure``, ``JointState``,
+  ``Temperature``), ``diagnostic_msgs/msg/DiagnosticArray`` or ``rosgraph_msgs/msg/Clock``,
+  and ``/clock`` whatever its type; or the topics named; or all; ``--regex`` keeps only matching names. They
   are discovered at run time (a topic that appears later is picked up within one discovery
   period) and subscribed with ``raw=True``: the CDR bytes go to the file as received, never
   deserialised.
@@ -67,8 +68,9 @@ __all__ = [
 ]
 
 #: Types recorded by default (prefix match) ...
-DEFAULT_TYPE_PREFIXES = ("hp_msgs/", "sensor_msgs/msg/Imu", "diagnostic_msgs/msg/DiagnosticArray",
-                         "rosgraph_msgs/msg/Clock")
+DEFAULT_TYPE_PREFIXES = ("hp_msgs/", "sensor_msgs/msg/Imu", "sensor_msgs/msg/FluidPressure",
+                         "sensor_msgs/msg/JointState", "sensor_msgs/msg/Temperature",
+                         "diagnostic_msgs/msg/DiagnosticArray", "rosgraph_msgs/msg/Clock")
 #: ... and topics recorded by default whatever their type.
 DEFAULT_TOPICS = ("/clock",)
 #: Messages taken from one subscription per wake-up before other work gets a turn ...
@@ -295,7 +297,7 @@ class Recorder:
 
     def summary(self) -> dict[str, Any]:
         """The accounting of every topic so far (see :mod:`hp_bag.accounting`)."""
-        return self.accounting.summary(self.counts)
+        return self.accounting.summary(self.counts, self._discovery.unwanted)
 
     def publish_status(self) -> None:
         """This recorder's report on /diagnostics: recorded against sent, and its own count."""

@@ -9,8 +9,9 @@ node entries before it is checked like any other::
                               # fleet: one recorder, one bag BAG_DIR/fleet_bag; none  (--recording)
       bag_dir: runs/fleet     # default runs/fleet-<date>-<time>                     (--bag-dir)
       truck:                  # the nodes of one truck; in every string {truck} is truck_NN and
-        - name: road          # {index} is N (a string that is exactly "{index}" becomes the number;
-          ...                 # "{listeners}": 2 with a recorder, else 1: what a road waits for)
+        - name: road          # {index} is N (a string that is exactly "{index}" becomes the number);
+          ...                 # {recorder} is the name of the recorder that records the truck ("recorder",
+                              # "/fleet_recorder", or "" without one): for wait_for_nodes (hp_ros.start_gate)
           ...
       optimizer:              # one optimiser node, started with --optimize truck_NN for that truck
         ...
@@ -59,16 +60,15 @@ def _error(field_name: str, value: Any, allowed: str) -> LaunchConfigError:
     return LaunchConfigError(field_name, value, allowed)
 
 
-def _substitute(value: Any, truck: str, index: int, listeners: int) -> Any:
+def _substitute(value: Any, truck: str, index: int, recorder: str) -> Any:
     if isinstance(value, str):
-        numbers = {"{index}": index, "{listeners}": listeners}
-        if value in numbers:
-            return numbers[value]
-        return value.replace("{truck}", truck).replace("{index}", str(index))
+        if value == "{index}":
+            return index
+        return value.replace("{truck}", truck).replace("{index}", str(index)).replace("{recorder}", recorder)
     if isinstance(value, list):
-        return [_substitute(v, truck, index, listeners) for v in value]
+        return [_substitute(v, truck, index, recorder) for v in value]
     if isinstance(value, dict):
-        return {_substitute(k, truck, index, listeners): _substitute(v, truck, index, listeners) for k, v in value.items()}
+        return {_substitute(k, truck, index, recorder): _substitute(v, truck, index, recorder) for k, v in value.items()}
     return value
 
 
@@ -129,14 +129,14 @@ def expand_fleet(data: dict[str, Any], options: FleetOptions | None = None) -> d
     if not isinstance(template, list) or not template:
         raise _error("fleet.truck", template, "a non-empty list of node entries (one truck)")
 
-    listeners = 1 if recording == "none" else 2  # a truck's road waits for its simulator (and recorder)
+    recorder = {"per_truck": "recorder", "fleet": "/fleet_recorder", "none": ""}[recording]
     nodes: list[Any] = list(copy.deepcopy(data.get("nodes") or []))
     for index in range(1, trucks + 1):
         truck = truck_name(index)
         if recording == "per_truck":  # (first: it is listening when the truck starts)
             nodes.append(_recorder("recorder", f"/{truck}", f"{bag_dir}/{truck}/bag", f"^/{truck}/"))
         for k, entry in enumerate(template):
-            nodes.append(_in_namespace(_substitute(copy.deepcopy(entry), truck, index, listeners), f"fleet.truck[{k}]",
+            nodes.append(_in_namespace(_substitute(copy.deepcopy(entry), truck, index, recorder), f"fleet.truck[{k}]",
                                        truck))
     if recording == "fleet":
         nodes.insert(0, _recorder("fleet_recorder", "", f"{bag_dir}/fleet_bag", r"^/truck_\d{2}/"))
@@ -148,7 +148,7 @@ def expand_fleet(data: dict[str, Any], options: FleetOptions | None = None) -> d
         entry = block.get("optimizer")
         if not isinstance(entry, dict):
             raise _error("fleet.optimizer", entry, "a node entry (needed by --optimize)")
-        node = _in_namespace(_substitute(copy.deepcopy(entry), truck, int(match.group(1)), listeners), "fleet.optimizer",
+        node = _in_namespace(_substitute(copy.deepcopy(entry), truck, int(match.group(1)), recorder), "fleet.optimizer",
                              truck)
         params = list(node.get("parameters") or [])
         node["parameters"] = [*params, {"simulator_filter": f"^/{truck}/", "output_dir": f"{bag_dir}/{truck}/optimizer"}]

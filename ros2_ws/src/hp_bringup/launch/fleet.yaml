@@ -14,7 +14,7 @@ fleet:
       executable: road
       parameters:
         - {source: iso8608, road_class: C, road_seed: "{index}", duration_s: 20.0, rate_factor: 1.0, loop: true,
-           wait_for_subscribers: "{listeners}", wait_for_nodes: simulator}  # its simulator, and its recorder when there is one
+           wait_for_nodes: "simulator,{recorder}"}  # its simulator, and its recorder when there is one
     - name: simulator
       package: hp_ros
       executable: simulator

@@ -17,7 +17,7 @@ nodes:
     executable: road
     parameters:
       - {source: iso8608, road_class: C, road_seed: 0, speed_m_s: 20.0, duration_s: 20.0, rate_factor: 1.0,
-         loop: true, wait_for_subscribers: 2, wait_for_nodes: "simulator,/recorder"}  # a count alone: a bridge or page may count
+         loop: true, wait_for_nodes: "simulator,/recorder"}  # named: a bridge or page subscribes too
   - name: simulator
     namespace: /twin
     package: hp_ros
@@ -38,7 +38,7 @@ nodes:
     nice: 5
     parameters:
       - {rate_hz: 100.0, road_class: C, road_seed: 0, speed_m_s: 20.0, duration_s: 7200.0,
-         wait_for_subscribers: 2}  # the monitor and the recorder
+         wait_for_nodes: "strut_monitor,/recorder"}
   - name: foxglove_bridge
     package: hp_live
     executable: foxglove_bridge

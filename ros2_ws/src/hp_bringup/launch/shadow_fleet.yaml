@@ -19,4 +19,4 @@ fleet:
       executable: virtual_truck
       parameters:
         - {rate_hz: 100.0, road_class: C, road_seed: "{index}", noise_seed: "{index}", speed_m_s: 20.0,
-           duration_s: 3600.0, wait_for_subscribers: "{listeners}"}  # its monitor, and its recorder when there is one
+           duration_s: 3600.0, wait_for_nodes: "strut_monitor,{recorder}"}  # its monitor, and its recorder when there is one

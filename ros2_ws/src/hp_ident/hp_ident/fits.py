@@ -35,7 +35,8 @@ from scipy.signal import savgol_filter
 
 from hp_sim.config import StrutGeometry
 
-__all__ = ["Estimate", "StrutFit", "DampingFit", "fit_strut", "fit_damping", "hac_covariance", "Z95", "orifice_force"]
+__all__ = ["Estimate", "StrutFit", "DampingFit", "fit_strut", "fit_damping", "hac_covariance", "Z95", "orifice_force",
+           "white_noise"]
 
 #: Two-sided 95 % normal quantile.
 Z95 = 1.959963984540054
@@ -78,23 +79,34 @@ class StrutFit:
     n_samples: int
     rms_pa: float
     index_fitted: bool
+    #: the white part of the residual (its first differences / sqrt 2): the pressure sensor's noise
+    noise_pa: float = math.nan
+    #: relative change of the charge per second over the samples, when fitted (else None)
+    charge_rate_per_s: Estimate | None = None
 
     def model(self, y: np.ndarray, area_m2: float) -> np.ndarray:
         return gas_pressure(y, self.static_pressure_pa.value, self.charge_pv_j.value, self.polytropic_index.value, area_m2)
 
 
-def gas_pressure(y: np.ndarray, pb: float, pv: float, r: float, area: float) -> np.ndarray:
+def gas_pressure(y: np.ndarray, pb: float, pv: float | np.ndarray, r: float, area: float) -> np.ndarray:
     u = np.maximum(1.0 - area * pb * y / pv, 1e-6)
     return pb * u ** (-r)
 
 
 def fit_strut(corner: str, y: np.ndarray, p: np.ndarray, strut: StrutGeometry, *, fit_index: bool = False,
-              lag: int = 50) -> StrutFit:
-    """Gas-spring fit of one corner from valid samples ``y`` [m], ``p`` [Pa] (see module doc)."""
+              lag: int = 50, time_s: np.ndarray | None = None) -> StrutFit:
+    """Gas-spring fit of one corner from valid samples ``y`` [m], ``p`` [Pa] (see module doc).
+
+    With ``time_s`` (the samples' stamps [s]) the charge may change linearly over the
+    samples, p_a V_a (1 + k (t - t_last)) (a leak, the gas warming): ``charge_pv_j`` is then
+    its value at the last sample and ``charge_rate_per_s`` = k."""
     area = strut.piston_area_m2
     r0 = strut.polytropic_index
     # samples on a stop carry no gas-law information: keep the travel inside both stops
     keep = np.isfinite(y) & np.isfinite(p) & (np.abs(y) < 0.95 * strut.limit_travel_m)
+    drift = time_s is not None
+    tau = (np.asarray(time_s, dtype=float)[keep] - float(np.max(np.asarray(time_s)[keep]))) if drift and keep.any() \
+        else np.zeros(int(keep.sum()))
     y, p = y[keep], p[keep]
     if y.size < 50:
         raise ValueError(f"{corner}: {y.size} usable pressure/stroke samples (need at least 50)")
@@ -103,33 +115,46 @@ def fit_strut(corner: str, y: np.ndarray, p: np.ndarray, strut: StrutGeometry, *
     slope, pb0 = np.polyfit(y, p, 1)
     pv0 = r0 * pb0**2 * area / max(slope, 1e3)
     scale = float(np.std(p)) or 1.0
+    k_at = 2 + int(fit_index)
 
-    def parts(theta: np.ndarray) -> tuple[float, float, float]:
-        return math.exp(theta[0]), math.exp(theta[1]), (theta[2] if fit_index else r0)
+    def parts(theta: np.ndarray) -> tuple[float, float, float, float]:
+        return (math.exp(theta[0]), math.exp(theta[1]), (theta[2] if fit_index else r0),
+                (float(theta[k_at]) if drift else 0.0))
 
     def resid(theta: np.ndarray) -> np.ndarray:
-        pb, pv, r = parts(theta)
-        return (gas_pressure(y, pb, pv, r, area) - p) / scale
+        pb, pv, r, k = parts(theta)
+        pvt = pv * np.maximum(1.0 + k * tau, 1e-3)
+        return (gas_pressure(y, pb, pvt, r, area) - p) / scale
 
     def jac(theta: np.ndarray) -> np.ndarray:
-        pb, pv, r = parts(theta)
-        s = area * pb * y / pv
+        pb, pv, r, k = parts(theta)
+        grow = np.maximum(1.0 + k * tau, 1e-3)
+        s = area * pb * y / (pv * grow)
         u = np.maximum(1.0 - s, 1e-6)
         model = pb * u ** (-r)
         cols = [model * (1.0 + r * s / u), -model * r * s / u]
         if fit_index:
             cols.append(-model * np.log(u))
+        if drift:
+            cols.append(-model * r * s / u * tau / grow)
         return np.stack(cols, axis=1) / scale
 
-    theta0 = np.array([math.log(pb0), math.log(pv0)] + ([r0] if fit_index else []))
+    theta0 = np.array([math.log(pb0), math.log(pv0)] + ([r0] if fit_index else []) + ([0.0] if drift else []))
     sol = least_squares(resid, theta0, jac=jac, method="lm", xtol=1e-12, ftol=1e-12)
     J, res = jac(sol.x) * scale, resid(sol.x) * scale
     cov = hac_covariance(J, res, lag)
-    pb, pv, r = parts(sol.x)
+    pb, pv, r, k = parts(sol.x)
     sd = np.sqrt(np.diag(cov))
     return StrutFit(corner, Estimate(pb, pb * sd[0]), Estimate(pv, pv * sd[1]),
                     Estimate(r, float(sd[2]) if fit_index else 0.0), int(y.size), float(np.sqrt(np.mean(res**2))),
-                    fit_index)
+                    fit_index, white_noise(res), Estimate(k, float(sd[k_at])) if drift else None)
+
+
+def white_noise(residual: np.ndarray) -> float:
+    """The white part of a residual (1 sigma): its first differences / sqrt 2 (a ride's motion
+    hardly changes from one sample to the next; white noise does)."""
+    r = np.asarray(residual, dtype=float)
+    return float(np.std(np.diff(r)) / math.sqrt(2.0)) if r.size > 2 else math.nan
 
 
 def orifice_force(v: np.ndarray, d: float, strut: StrutGeometry) -> tuple[np.ndarray, np.ndarray]:

@@ -6,17 +6,22 @@
   (default 20 %).
 
 The verdict goes by the estimate; ``confident`` says whether the whole 95 % interval lies
-beyond the threshold (else the data cannot rule the other side out).
+beyond the threshold (else the data cannot rule the other side out). A check whose inputs are
+inconsistent (a corner whose pressure and stroke do not fit one gas spring, a pressure at two
+scales: :mod:`hp_ident.quality`) is neither ok nor a fault: its state is "cannot tell", with
+the reason (``cannot_tell``), and it is never counted as a fault.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from hp_sim.config import CORNER_KEYS, ConfigError, CornerDesign
 
 from .fits import Estimate
+from .quality import CANNOT_TELL
 
 __all__ = ["Thresholds", "Verdict", "verdicts"]
 
@@ -44,36 +49,53 @@ class Verdict:
     threshold: str
     method: str
     unit: str
+    #: why this check cannot tell ('' when its verdict stands)
+    cannot_tell: str = ""
+
+    @property
+    def state(self) -> str:
+        """"ok", "fault" or "cannot tell"."""
+        return CANNOT_TELL if self.cannot_tell else ("fault" if self.fault else "ok")
 
     def as_dict(self) -> dict[str, Any]:
-        return {"corner": self.corner, "check": self.check, "fault": self.fault, "confident": self.confident,
+        return {"corner": self.corner, "check": self.check, "state": self.state, "fault": self.fault,
+                "confident": self.confident, "cannot_tell": self.cannot_tell,
                 "estimate": self.estimate.as_dict(self.unit), "nominal": self.nominal, "threshold": self.threshold,
                 "method": self.method}
 
     def line(self) -> str:
         lo, hi = self.estimate.ci95
-        state = "FAULT" if self.fault else "ok"
-        return (f"{self.corner} {self.check}: {state}{'' if self.confident or not self.fault else ' (not certain)'} "
+        if self.cannot_tell:
+            state = f"CANNOT TELL ({self.cannot_tell});"
+        else:
+            state = ("FAULT" if self.fault else "ok") + ("" if self.confident or not self.fault else " (not certain)")
+        return (f"{self.corner} {self.check}: {state} "
                 f"estimate {self.estimate.value:.5g} {self.unit} [95 %: {lo:.5g}, {hi:.5g}], nominal {self.nominal:.5g}, "
                 f"fault if {self.threshold} ({self.method})")
 
 
 def verdicts(pv: list[Estimate], pv_method: str, d: list[Estimate] | None, d_method: str, nominal: CornerDesign,
-             thresholds: Thresholds) -> list[Verdict]:
+             thresholds: Thresholds, cannot_tell: Mapping[str, str] | None = None) -> list[Verdict]:
+    """Both checks of every corner; ``cannot_tell``: corner -> why its inputs cannot be
+    trusted (both its checks then say so, and neither is a fault)."""
     out = []
+    doubt = cannot_tell or {}
     for i, c in enumerate(CORNER_KEYS):
         s = nominal.struts[i]
+        why = doubt.get(c, "")
         pv_nom = s.charge_pressure_pa * s.gas_volume_m3
         limit = (1.0 - thresholds.low_charge_fraction) * pv_nom
         e = pv[i]
-        out.append(Verdict(c, "low gas charge", e.value < limit, e.ci95[1] < limit, e, pv_nom,
-                           f"p_a V_a < {limit:.5g} J ({thresholds.low_charge_fraction:.0%} below nominal)", pv_method, "J"))
+        out.append(Verdict(c, "low gas charge", e.value < limit and not why, e.ci95[1] < limit and not why, e, pv_nom,
+                           f"p_a V_a < {limit:.5g} J ({thresholds.low_charge_fraction:.0%} below nominal)", pv_method, "J",
+                           why))
         if d is not None:
             dn = s.orifice_diameter_m
             lo, hi = dn * (1 - thresholds.orifice_fraction), dn * (1 + thresholds.orifice_fraction)
             e = d[i]
-            fault = not lo <= e.value <= hi
-            confident = e.ci95[1] < lo or e.ci95[0] > hi
+            fault = not lo <= e.value <= hi and not why
+            confident = (e.ci95[1] < lo or e.ci95[0] > hi) and not why
             out.append(Verdict(c, "orifice out of spec", fault, confident, e, dn,
-                               f"D_d outside [{lo:.5g}, {hi:.5g}] m ({thresholds.orifice_fraction:.0%} of nominal)", d_method, "m"))
+                               f"D_d outside [{lo:.5g}, {hi:.5g}] m ({thresholds.orifice_fraction:.0%} of nominal)", d_method,
+                               "m", why))
     return out

@@ -15,6 +15,7 @@ The verdicts use the best method the data allow (3, else 2 for D_d and 1 for p_a
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -31,10 +32,12 @@ from .fits import DampingFit, Estimate, StrutFit, fit_damping, fit_strut
 from .health import Thresholds, Verdict, verdicts
 from .logs import LogError, read_log
 from .output_error import CHANNELS, OutputErrorFit, fit_output_error
+from .quality import FitCheck, fit_checks, scale_mix, swap_suggestion
 from .telemetry_map import TelemetryMap
 
 __all__ = ["IdentifyOptions", "Identification", "identify", "strut_level", "body_level", "load_road",
-           "IDENTIFIABILITY", "lag_samples", "roughness_of", "identified_truck"]
+           "IDENTIFIABILITY", "lag_samples", "roughness_of", "identified_truck", "mass_and_cg", "CornerReview",
+           "review_corners"]
 
 IDENTIFIABILITY = ("The gas spring depends on p_a and V_a only through their product p_a V_a (the static state is "
                    "p_b, V_b = p_a V_a / p_b): ride data identify p_a V_a, never p_a and V_a apart. identified.yaml keeps "
@@ -74,6 +77,10 @@ class Identification:
     options: IdentifyOptions
     notes: list[str] = field(default_factory=list)
     roughness: RoughnessEstimate | None = None  # with options.speed_m_s
+    #: per corner: how well its pressure follows its stroke (the verdicts rest on it)
+    fit_checks: dict[str, FitCheck] = field(default_factory=dict)
+    #: corner -> why its checks cannot tell
+    doubts: dict[str, str] = field(default_factory=dict)
 
     @property
     def charge_pv(self) -> tuple[list[Estimate], str]:
@@ -130,7 +137,7 @@ def load_road(path: str | Path, end_s: float, step_s: float = 1.0e-3) -> np.ndar
     return np.stack([np.interp(grid, t, table.columns[c]) for c in ROAD_CSV_COLUMNS[1:]], axis=1)
 
 
-def _mass_and_cg(struts: list[StrutFit], config: TwinConfig) -> tuple[Estimate, Estimate]:
+def mass_and_cg(struts: list[StrutFit], config: TwinConfig) -> tuple[Estimate, Estimate]:
     area, g = config.strut.piston_area_m2, config.vehicle.gravity_m_s2
     loads = np.array([s.static_pressure_pa.value * area for s in struts])
     var = np.array([(s.static_pressure_pa.std * area) ** 2 for s in struts])
@@ -161,8 +168,62 @@ def strut_level(al: AlignedLog, config: TwinConfig, *, fit_index: bool = False,
                                     fit_index=fit_index, lag=lag))
         except ValueError as exc:
             raise LogError(f"strut-level fit: {exc}") from None
-    mass, cg = _mass_and_cg(struts, config)
+    mass, cg = mass_and_cg(struts, config)
     return struts, mass, cg
+
+
+@dataclass(frozen=True)
+class CornerReview:
+    """What the corners' estimates rest on (:func:`review_corners`)."""
+
+    fits: dict[str, StrutFit]  # the strut fits the estimates use, by corner
+    checks: dict[str, FitCheck]  # how well each corner's pressure follows its stroke
+    doubts: dict[str, str]  # corner -> why its checks cannot tell
+    notes: dict[str, str]  # corner -> what else its estimate rests on (a charge changing over the window)
+
+
+def review_corners(al: AlignedLog, fits: Mapping[str, StrutFit], config: TwinConfig, lag: int,
+                   doubts: Mapping[str, str] | None = None) -> CornerReview:
+    """Whether each fitted corner's inputs can be trusted (``doubts``: corners already in
+    doubt, e.g. two publishers on a topic). In doubt: a pressure at two scales, or a pressure
+    and stroke that do not fit one gas spring (:mod:`hp_ident.quality`; with a swap suggested
+    when two corners' signals fit each other's). A corner whose fit is bad only because its
+    charge changes over the samples (a leak, the gas warming) is refitted with a linear drift
+    of the charge: its estimate is then the charge at the newest sample, and it says so."""
+    fits = dict(fits)
+    doubt = dict(doubts or {})
+    for c in fits:
+        sid = f"pressure_{c}"
+        mix = scale_mix(al.values[sid][al.valid[sid]]) if c not in doubt else ""
+        if mix:
+            doubt[c] = f"{sid} holds samples at two scales: {mix}"
+    checks = fit_checks(list(fits.values()))
+    notes: dict[str, str] = {}
+    strokes, pressures = {}, {}
+    for c in fits:
+        ok = al.valid[f"pressure_{c}"] & al.valid[f"stroke_{c}"]
+        strokes[c] = np.where(ok, al.values[f"stroke_{c}"], np.nan)
+        pressures[c] = np.where(ok, al.values[f"pressure_{c}"], np.nan)
+    for c, chk in list(checks.items()):
+        if chk.good or c in doubt:
+            continue
+        ok = np.isfinite(strokes[c])
+        try:
+            drifting = fit_strut(c, strokes[c][ok], pressures[c][ok], config.strut, lag=lag, time_s=al.time_s[ok])
+        except ValueError:
+            continue
+        refit = FitCheck(c, drifting.n_samples, drifting.rms_pa, drifting.noise_pa, chk.reference_noise_pa,
+                         drifting.static_pressure_pa.value)
+        if refit.good and drifting.charge_rate_per_s is not None:
+            fits[c], checks[c] = drifting, refit
+            notes[c] = (f"gas charge changing by {100 * drifting.charge_rate_per_s.value:+.2f} %/s over the window: "
+                        f"the estimate is at its newest sample")
+    bad = {c: chk for c, chk in checks.items() if not chk.good and c not in doubt}
+    swap = swap_suggestion(strokes, pressures, bad, config.strut) if len(bad) > 1 else ""
+    for c, chk in bad.items():
+        pair = "; ".join(part for part in swap.split("; ") if part.startswith(f"{c} ") or f" and {c} " in part)
+        doubt[c] = chk.reason() + (f"; {pair}" if pair else "")
+    return CornerReview(fits, checks, doubt, notes)
 
 
 def _geometry(config: TwinConfig, struts: list[StrutFit], fit_index: bool) -> StrutGeometry:
@@ -198,6 +259,13 @@ def identify(log_path: str | Path, *, road: str | Path | None = None, telemetry:
     # 1. strut level
     t1 = time.perf_counter()
     struts, mass, cg = strut_level(al, config, fit_index=options.fit_index, lag=lag)
+    review = review_corners(al, {s.corner: s for s in struts}, config, lag)
+    if review.notes:
+        struts = [review.fits[c] for c in CORNER_KEYS]
+        mass, cg = mass_and_cg(struts, config)
+    doubts, checks = review.doubts, review.checks
+    notes.extend(f"{c}: {note}" for c, note in review.notes.items())
+    notes.extend(f"{c}: cannot tell: {why}" for c, why in doubts.items())
     timings["strut_level"] = time.perf_counter() - t1
     # 2. body level
     t2 = time.perf_counter()
@@ -227,10 +295,10 @@ def identify(log_path: str | Path, *, road: str | Path | None = None, telemetry:
                               settle_s=options.settle_s, lag=lag)
         timings["output_error"] = time.perf_counter() - t3
     ident = Identification(config, al, struts, mass, cg, damping, oe, [], timings, str(log_path), telemetry.source,
-                           None if road is None else str(road), options, notes)
+                           None if road is None else str(road), options, notes, fit_checks=checks, doubts=doubts)
     pv, pv_method = ident.charge_pv
     d, d_method = ident.orifice
-    ident.verdicts = verdicts(pv, pv_method, d, d_method, config.design, options.thresholds)
+    ident.verdicts = verdicts(pv, pv_method, d, d_method, config.design, options.thresholds, doubts)
     if options.speed_m_s is not None:
         t4 = time.perf_counter()
         ident.roughness = _roughness(ident, options.speed_m_s)
@@ -279,7 +347,9 @@ def summary_dict(ident: Identification) -> dict[str, Any]:
             "nominal": {"charge_pressure_pa": nominal.charge_pressure_pa, "gas_volume_m3": nominal.gas_volume_m3,
                         "charge_pv_j": nominal.charge_pressure_pa * nominal.gas_volume_m3,
                         "orifice_diameter_m": nominal.orifice_diameter_m},
-            "strut_fit": {"samples": s.n_samples, "pressure_rms_pa": s.rms_pa},
+            "strut_fit": {"samples": s.n_samples, "pressure_rms_pa": s.rms_pa}
+            | ({"check": ident.fit_checks[c].as_dict()} if c in ident.fit_checks else {}),
+            "cannot_tell": ident.doubts.get(c, ""),
         }
         if d is not None:
             entry["orifice_diameter_m"] = d[i].as_dict("m") | {"method": d_method}

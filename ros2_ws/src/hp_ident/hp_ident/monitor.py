@@ -48,9 +48,10 @@ from hp_sim.roughness import RoughnessEstimate
 from hp_sim.status import ERROR, LEVEL_NAMES, OK, STALE, WARN
 
 from .align import AlignedLog, AlignOptions, align
-from .fits import Estimate
-from .identify import body_level, identified_truck, lag_samples, roughness_of, strut_level
+from .fits import Estimate, StrutFit, fit_strut
+from .identify import body_level, identified_truck, lag_samples, mass_and_cg, review_corners, roughness_of
 from .logs import LogError, RawSeries
+from .quality import CANNOT_TELL, NOT_ASSESSED, FitCheck
 from .telemetry_map import SIGNAL_RANGES, TelemetryMap
 
 __all__ = ["OK", "WARN", "ERROR", "STALE", "LEVEL_NAMES", "MonitorOptions", "HealthTracker", "CornerHealth",
@@ -140,6 +141,15 @@ class HealthTracker:
 
 @dataclass(frozen=True)
 class CornerHealth:
+    """One corner's estimate and verdict, and what they rest on.
+
+    ``level``: the diagnostic level (OK, WARN, ERROR; WARN also when a check cannot tell or
+    is not assessed: such a corner is not vouched for). ``charge_state`` / ``orifice_state``:
+    "ok", "warn", "error", :data:`~hp_ident.quality.CANNOT_TELL` (its inputs are inconsistent
+    or fit badly) or :data:`~hp_ident.quality.NOT_ASSESSED` (an input it needs is missing);
+    ``reason`` says why for those. ``fresh``: from this update's window; otherwise it is the
+    corner's last estimate and ``data_age_s`` (the age of its newest sample) grows."""
+
     corner: str
     level: int
     verdict: str
@@ -149,6 +159,12 @@ class CornerHealth:
     charge_pv_nominal_j: float
     orifice_diameter_m: Estimate | None
     orifice_diameter_nominal_m: float
+    charge_state: str = "ok"
+    orifice_state: str = "ok"
+    reason: str = ""
+    fit: FitCheck | None = None
+    fresh: bool = True
+    data_age_s: float = 0.0
 
     @property
     def charge_deviation(self) -> float:
@@ -162,12 +178,18 @@ class CornerHealth:
     def evidence(self) -> dict[str, str]:
         """The key-values of this corner's diagnostic status."""
         e = self.charge_pv_j
-        out = {"charge_pv_j": f"{e.value:.6g}", "charge_pv_std_j": f"{e.std:.3g}",
+        out = {"charge_state": self.charge_state, "orifice_state": self.orifice_state,
+               "charge_pv_j": f"{e.value:.6g}", "charge_pv_std_j": f"{e.std:.3g}",
                "charge_pv_nominal_j": f"{self.charge_pv_nominal_j:.6g}",
                "charge_change_percent": f"{100 * self.charge_deviation:+.2f}",
                "static_pressure_pa": f"{self.static_pressure_pa.value:.6g}",
                "static_pressure_std_pa": f"{self.static_pressure_pa.std:.3g}",
-               "corner_load_n": f"{self.corner_load_n.value:.6g}"}
+               "corner_load_n": f"{self.corner_load_n.value:.6g}", "data_age_s": f"{self.data_age_s:.2f}"}
+        if self.reason:
+            out["reason"] = self.reason
+        if self.fit is not None:
+            out |= {"samples": str(self.fit.samples), "pressure_fit_rms_pa": f"{self.fit.residual_pa:.4g}",
+                    "pressure_noise_pa": f"{self.fit.noise_pa:.4g}", "pressure_fit_limit_pa": f"{self.fit.limit_pa:.4g}"}
         if self.orifice_diameter_m is not None:
             out |= {"orifice_diameter_m": f"{self.orifice_diameter_m.value:.6g}",
                     "orifice_diameter_std_m": f"{self.orifice_diameter_m.std:.3g}",
@@ -177,11 +199,11 @@ class CornerHealth:
 
 @dataclass(frozen=True)
 class MonitorEstimate:
-    """One update's result. ``fresh``: from a window newer than the last update's, with every
-    pressure and stroke topic live; otherwise ``corners`` etc. are the last estimate (None
-    before the first), ``data_age_s`` grows, and ``reason`` says why. ``stale`` lists every
-    topic silent for longer than ``stale_after_s`` (an IMU alone silent leaves the strut
-    estimates fresh, without orifices)."""
+    """One update's result. ``corners``: per corner its newest estimate, fresh or not (see
+    :class:`CornerHealth`; state "none" before its first); None before any corner had one.
+    ``fresh``: every corner is fresh. ``data_age_s``: the oldest corner's data age.
+    ``stale`` lists every topic silent for longer than ``stale_after_s``; ``reason`` why the
+    estimate is not fresh ('' when it is)."""
 
     fresh: bool
     corners: tuple[CornerHealth, ...] | None
@@ -240,6 +262,9 @@ class StrutMonitor:
         self._last_received: dict[str, float] = {}
         self.last: MonitorEstimate | None = None
         self._last_identified: TwinConfig | None = None
+        self._last_corner: list[tuple[CornerHealth, float] | None] = [None] * len(CORNER_KEYS)  # (estimate, received)
+        self._last_mass: tuple[Estimate, Estimate] | None = None  # (sprung mass, payload) of the last whole estimate
+        self._publishers: dict[str, int] = {}
         self._last_used_received = -math.inf
         self._last_window_end = -math.inf
         self._required_topics = {self.telemetry.specs[s].topic for s in REQUIRED}
@@ -326,17 +351,35 @@ class StrutMonitor:
         return tuple(t for t in topics if now_s - self._last_received.get(t, -math.inf) > self.options.stale_after_s)
 
     # ---- estimates ---------------------------------------------------------------------
+    def note_publishers(self, topic: str, count: int) -> None:
+        """How many publishers the ROS graph lists for ``topic`` now: more than one on a
+        signal's topic (two sources, perhaps in different units) makes its corners "cannot tell"."""
+        self._publishers[topic] = int(count)
+
+    def _corner_topics(self, corner: str) -> tuple[str, str]:
+        specs = self.telemetry.specs
+        return specs[f"pressure_{corner}"].topic, specs[f"stroke_{corner}"].topic
+
     def update(self, now_s: float) -> MonitorEstimate:
-        """Estimates and health over the newest window, at monotonic time ``now_s``."""
+        """Estimates and health over the newest window, at time ``now_s`` (the clock of the
+        receipt times)."""
         keep = max(self.options.window_s, self.options.roughness_window_s) + 2 * self.options.gap_s
         for buf in self._buffers.values():
             buf.trim(buf.newest_s - keep)
         stale = self.stale_topics(now_s)
-        with_imu = "accel_z" in self._buffers and self.telemetry.specs["accel_z"].topic not in stale
-        signals = REQUIRED + (("accel_z",) if with_imu else ())
+        live = tuple(c for c in CORNER_KEYS if not set(self._corner_topics(c)) & set(stale))
+        if not live:
+            never = sorted(t for t in self._required_topics if t not in self._last_received)
+            return self._no_estimate(now_s, stale, f"no samples yet of {', '.join(never[:3])}"
+                                     + (f" and {len(never) - 3} more" if len(never) > 3 else "") if never
+                                     else "no corner has live pressure and stroke data")
+        imu_topic = self.telemetry.specs["accel_z"].topic if "accel_z" in self._buffers else None
+        with_imu = imu_topic is not None and imu_topic not in stale and len(live) == len(CORNER_KEYS)
+        strut_signals = tuple(f"{k}_{c}" for k in ("pressure", "stroke") for c in live)
+        signals = strut_signals + (("accel_z",) if with_imu else ())
         win = self._window(self.options.window_s, signals)
         if isinstance(win, str) and with_imu:  # the strut level needs no IMU
-            signals = REQUIRED
+            with_imu, signals = False, strut_signals
             win = self._window(self.options.window_s, signals)
         if isinstance(win, str):
             return self._no_estimate(now_s, stale, win)
@@ -345,54 +388,115 @@ class StrutMonitor:
             return self._no_estimate(now_s, stale, "no new samples since the last estimate")
         try:
             al = self._align(raw)
-            lag = lag_samples(al.rate_hz)
-            struts, mass, cg = strut_level(al, self.config, lag=lag)
         except (LogError, ValueError) as exc:
             self.count("window without an estimate")
             return self._no_estimate(now_s, stale, f"no estimate from the window {start:.3f}-{end:.3f} s: {exc}")
-        damping = None
-        if "accel_z" in raw:
+        lag = lag_samples(al.rate_hz)
+        fits: dict[str, StrutFit] = {}
+        doubts: dict[str, str] = {}
+        for c in live:
+            ok = al.valid[f"pressure_{c}"] & al.valid[f"stroke_{c}"]
             try:
-                damping = body_level(al, self.config, struts, mass, lag=lag)
-            except ValueError:
-                damping = None
+                fits[c] = fit_strut(c, al.values[f"stroke_{c}"][ok], al.values[f"pressure_{c}"][ok], self.config.strut,
+                                    lag=lag)
+            except ValueError as exc:
+                doubts[c] = f"no strut fit: {exc}"
+        for c in live:
+            many = [t for t in self._corner_topics(c) if self._publishers.get(t, 1) > 1]
+            if many:
+                doubts[c] = "; ".join(f"{self._publishers[t]} publishers on {t} (two sources of one signal)" for t in many)
+        review = review_corners(al, fits, self.config, lag, doubts)
+        fits, checks, doubts = review.fits, review.checks, review.doubts
+        whole = len(fits) == len(CORNER_KEYS) and not doubts
+        mass = cg = damping = None
+        orifice_why = ""
+        if whole:
+            struts = [fits[c] for c in CORNER_KEYS]
+            mass, cg = mass_and_cg(struts, self.config)
+            if with_imu and "accel_z" in raw:
+                try:
+                    damping = body_level(al, self.config, struts, mass, lag=lag)
+                except ValueError as exc:
+                    orifice_why = f"no heave fit: {exc}"
+            elif imu_topic is None:
+                orifice_why = "no IMU in the telemetry map"
+            else:
+                orifice_why = f"{imu_topic} silent" if imu_topic in stale else f"no IMU samples in the window ({imu_topic})"
+        else:
+            missing = [c for c in CORNER_KEYS if c not in live]
+            unsure = [c for c in CORNER_KEYS if c in doubts]
+            orifice_why = "the heave equation needs all four corners: " + "; ".join(
+                part for part in (f"{', '.join(missing)} silent" if missing else "",
+                                  f"{', '.join(unsure)} cannot tell" if unsure else "") if part)
         area = self.config.strut.piston_area_m2
-        corners = []
+        corners: list[CornerHealth] = []
         for i, c in enumerate(CORNER_KEYS):
             nominal = self.config.design.struts[i]
             pv_nom = nominal.charge_pressure_pa * nominal.gas_volume_m3
-            s = struts[i]
+            if c not in live:
+                corners.append(self._stale_corner(i, now_s))
+                continue
+            fit = fits.get(c)
+            pb = fit.static_pressure_pa if fit is not None else Estimate(math.nan, math.nan)
+            pv = fit.charge_pv_j if fit is not None else Estimate(math.nan, math.nan)
             d = damping.orifice_m[i] if damping is not None else None
-            self._charge[i].update(s.charge_pv_j.value / pv_nom - 1.0)
-            if d is not None:
-                self._orifice[i].update(d.value / nominal.orifice_diameter_m - 1.0)
-            corner = CornerHealth(c, OK, "", s.static_pressure_pa,
-                                  Estimate(s.static_pressure_pa.value * area, s.static_pressure_pa.std * area),
-                                  s.charge_pv_j, pv_nom, d, nominal.orifice_diameter_m)
-            corners.append(_with_verdict(corner, self._charge[i].level, self._orifice[i].level if d is not None else OK))
-        empty = self.options.empty_sprung_mass_kg or self.config.vehicle.sprung_mass_kg
-        self._last_identified = identified_truck(self.config, mass.value, cg.value, [s.charge_pv_j.value for s in struts],
-                                                 None if damping is None else [e.value for e in damping.orifice_m])
+            corner = CornerHealth(c, OK, "", pb, Estimate(pb.value * area, pb.std * area), pv, pv_nom, d,
+                                  nominal.orifice_diameter_m, fit=checks.get(c), fresh=True,
+                                  data_age_s=max(0.0, now_s - received))
+            if c in doubts:
+                corner = dataclasses.replace(corner, level=WARN, charge_state=CANNOT_TELL, orifice_state=CANNOT_TELL,
+                                             reason=doubts[c], verdict=f"CANNOT TELL: {doubts[c]}")
+            else:
+                charge = self._charge[i].update(pv.value / pv_nom - 1.0)
+                orifice = self._orifice[i].update(d.value / nominal.orifice_diameter_m - 1.0) if d is not None else None
+                corner = _with_verdict(corner, charge, orifice, orifice_why)
+                if c in review.notes:
+                    corner = dataclasses.replace(corner, reason="; ".join(filter(None, (corner.reason, review.notes[c]))))
+            self._last_corner[i] = (corner, received)
+            corners.append(corner)
+        if mass is not None and cg is not None:
+            empty = self.options.empty_sprung_mass_kg or self.config.vehicle.sprung_mass_kg
+            self._last_identified = identified_truck(self.config, mass.value, cg.value,
+                                                     [fits[c].charge_pv_j.value for c in CORNER_KEYS],
+                                                     None if damping is None else [e.value for e in damping.orifice_m])
+            self._last_mass = (mass, Estimate(mass.value - empty, mass.std))
         self._last_used_received, self._last_window_end = received, end
-        required_stale = [t for t in stale if t in self._required_topics]
-        est = MonitorEstimate(not required_stale, tuple(corners), mass, Estimate(mass.value - empty, mass.std), start,
-                              end, max(0.0, now_s - received), stale,
-                              "silent: " + ", ".join(required_stale) if required_stale else "", dict(self.events))
+        missing = [t for t in stale if t in self._required_topics]
+        reasons = ([f"silent: {', '.join(missing)}"] if missing else []) + \
+            [f"{c}: cannot tell" for c in CORNER_KEYS if c in doubts]
+        fresh = len(live) == len(CORNER_KEYS)
+        payload = self._last_mass[1] if mass is not None and self._last_mass is not None else None
+        est = MonitorEstimate(fresh, tuple(corners), mass, payload, start, end, max(c.data_age_s for c in corners), stale,
+                              "; ".join(reasons) if not fresh else "", dict(self.events))
         self.last = est
         return est
 
+    def _stale_corner(self, i: int, now_s: float) -> CornerHealth:
+        """Corner ``i``'s last estimate, not fresh, aged to ``now_s`` (before its first: one
+        with no numbers, state "none")."""
+        last = self._last_corner[i]
+        if last is None:
+            nominal = self.config.design.struts[i]
+            none = Estimate(math.nan, math.nan)
+            return CornerHealth(CORNER_KEYS[i], STALE, "no estimate yet", none, none, none,
+                                nominal.charge_pressure_pa * nominal.gas_volume_m3, None, nominal.orifice_diameter_m,
+                                charge_state="none", orifice_state="none", fresh=False, data_age_s=math.inf)
+        corner, received = last
+        return dataclasses.replace(corner, fresh=False, data_age_s=max(0.0, now_s - received))
+
     def _no_estimate(self, now_s: float, stale: tuple[str, ...], reason: str) -> MonitorEstimate:
-        """No new estimate: the last one (if any) comes back with its age, not fresh; a silent
-        pressure or stroke topic comes first in the reason."""
+        """No new estimate: every corner's last one (if any) comes back with its age, not
+        fresh; a silent pressure or stroke topic comes first in the reason."""
         required_stale = [t for t in stale if t in self._required_topics]
         if required_stale:
             reason = f"silent: {', '.join(required_stale)}; {reason}"
+        corners = tuple(self._stale_corner(i, now_s) for i in range(len(CORNER_KEYS)))
         last = self.last
-        if last is None:
-            return MonitorEstimate(False, None, None, None, math.nan, math.nan, math.inf, stale, reason, dict(self.events))
-        est = MonitorEstimate(False, last.corners, last.sprung_mass_kg, last.payload_kg, last.window_start_s,
-                              last.window_end_s, max(0.0, now_s - self._last_used_received), stale, reason,
-                              dict(self.events))
+        if all(c is None for c in self._last_corner) or last is None:
+            est = MonitorEstimate(False, None, None, None, math.nan, math.nan, math.inf, stale, reason, dict(self.events))
+        else:
+            est = MonitorEstimate(False, corners, last.sprung_mass_kg, last.payload_kg, last.window_start_s,
+                                  last.window_end_s, max(c.data_age_s for c in corners), stale, reason, dict(self.events))
         self.last = est
         return est
 
@@ -435,10 +539,21 @@ class StrutMonitor:
             return f"no road estimate: {exc}"
 
 
-def _with_verdict(corner: CornerHealth, charge_level: int, orifice_level: int) -> CornerHealth:
+def _with_verdict(corner: CornerHealth, charge_level: int, orifice_level: int | None, orifice_why: str) -> CornerHealth:
+    """The corner's verdict from its checks' levels (``orifice_level`` None: that check was
+    not assessed, ``orifice_why`` says why; the corner is then at least WARN)."""
     parts = []
     if charge_level > OK:
         parts.append(f"{LEVEL_NAMES[charge_level]}: low gas charge ({100 * corner.charge_deviation:+.0f} %)")
-    if orifice_level > OK and corner.orifice_deviation is not None:
+    if orifice_level is not None and orifice_level > OK and corner.orifice_deviation is not None:
         parts.append(f"{LEVEL_NAMES[orifice_level]}: orifice out of spec ({100 * corner.orifice_deviation:+.0f} %)")
-    return dataclasses.replace(corner, level=max(charge_level, orifice_level), verdict="; ".join(parts) or "OK")
+    level = max(charge_level, OK if orifice_level is None else orifice_level)
+    if orifice_level is None:
+        parts.append(f"orifice {NOT_ASSESSED}: {orifice_why}")
+        level = max(level, WARN)
+    verdict = "; ".join(parts) if parts else "OK"
+    if orifice_level is None and charge_level == OK:
+        verdict = f"gas charge OK; {verdict}"
+    return dataclasses.replace(corner, level=level, verdict=verdict, charge_state=LEVEL_NAMES[charge_level].lower(),
+                               orifice_state=NOT_ASSESSED if orifice_level is None else LEVEL_NAMES[orifice_level].lower(),
+                               reason="" if orifice_level is not None else f"orifice: {orifice_why}")

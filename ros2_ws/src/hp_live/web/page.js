@@ -49,7 +49,50 @@ function monitorCorners(monitor) {
   return out;
 }
 
-function verdictClass(text) {
+// hp_msgs/StrutHealth, the twin's own monitor: each number said in words and in the units a
+// maintainer reads (MPa and bar, kJ, mm, kN), with its nominal value and its uncertainty.
+const isStrutHealth = (m) => m && Array.isArray(m.charge_state) && Array.isArray(m.charge_pv_j);
+const kpa = (pa) => (Math.abs(pa) >= 1e5 ? `${fmt(pa / 1e6, 2)} MPa` : `${fmt(pa / 1e3, 1)} kPa`);
+const pct = (v, nominal) => { const p = (100 * (v / nominal - 1)); return `${p >= 0 ? "+" : ""}${fmt(p, 1)} %`; };
+const STATE_WORDS = { ok: "OK", warn: "low", error: "low", "cannot tell": "cannot tell", "not assessed": "not assessed",
+  stale: "stale", none: "no estimate yet" };
+
+function strutHealthRows(m, i) {
+  const rows = [];
+  const state = (s) => `<span class="state ${stateClass(s)}">${STATE_WORDS[s] ?? s}</span>`;
+  const pv = m.charge_pv_j[i], nom = m.charge_pv_nominal_j[i];
+  rows.push(["gas charge p<sub>a</sub>V<sub>a</sub>", `${fmt(pv / 1000, 2)} &plusmn; ${fmt(1.96 * m.charge_pv_std_j[i] / 1000, 2)} kJ `
+    + `(nominal ${fmt(nom / 1000, 2)} kJ, ${isFinite(pv) ? pct(pv, nom) : "\u2013"}) ${state(m.charge_state[i])}`]);
+  const pb = m.static_pressure_pa[i];
+  rows.push(["static gas pressure", `${fmt(pb / 1e6, 2)} MPa (${fmt(pb / 1e5, 1)} bar) &plusmn; ${fmt(1.96 * m.static_pressure_std_pa[i] / 1e6, 3)}`]);
+  rows.push(["corner load", `${fmt(m.corner_load_n[i] / 1000, 1)} kN`]);
+  const d = m.orifice_diameter_m[i], dn = (m.orifice_diameter_nominal_m || [])[i];
+  rows.push(["damper orifice", (isFinite(d) ? `${fmt(d * 1000, 2)} &plusmn; ${fmt(1.96 * m.orifice_diameter_std_m[i] * 1000, 2)} mm `
+    + `(nominal ${fmt(dn * 1000, 2)} mm, ${pct(d, dn)}) ` : "") + state(m.orifice_state[i])]);
+  if (m.samples && m.samples[i] > 0) {
+    rows.push(["pressure fit", `residual ${kpa(m.pressure_fit_rms_pa[i])}, sensor noise ${kpa(m.pressure_noise_pa[i])} `
+      + `(good below ${kpa(m.pressure_fit_limit_pa[i])}), ${m.samples[i]} samples`]);
+  }
+  const age = (m.corner_data_age_s || [])[i];
+  rows.push(["newest sample", isFinite(age) ? `${fmt(age, 1)} s ago` : "none yet"]);
+  if (m.corner_reason && m.corner_reason[i]) rows.push(["why", m.corner_reason[i]]);
+  return rows;
+}
+
+function stateClass(state) {
+  return { ok: "ok", warn: "warn", error: "bad", stale: "stale", none: "stale", "cannot tell": "unknown",
+    "not assessed": "unknown" }[state] ?? "";
+}
+
+// The verdict's colour: by the diagnostic level where the message has one (0 OK, 1 WARN,
+// 2 ERROR, 3 STALE), else by its words.
+function verdictClass(text, level) {
+  if (typeof level === "number") {
+    if (level === 0) return "ok";
+    if (level === 3) return "stale";
+    if (text && /^cannot tell/i.test(text)) return "unknown";
+    return level === 2 ? "bad" : "warn";
+  }
   if (!text) return "";
   const t = text.toLowerCase();
   if (/(ok|healthy|good|normal)/.test(t)) return "ok";
@@ -58,11 +101,13 @@ function verdictClass(text) {
 }
 
 function renderCorners(snap) {
-  const mon = monitorCorners(snap.monitor);
+  const monitor = snap.monitor;
+  const mon = monitorCorners(monitor);
+  const ours = isStrutHealth(monitor);
   CORNERS.forEach((name, i) => {
     const el = $(`corner-${name}`);
     const c = snap.corners[i];
-    const verdict = snap.monitor ? (mon[i].verdict ?? "monitor: no verdict") : "no monitor";
+    const verdict = monitor ? (mon[i].verdict ?? "monitor: no verdict") : "no monitor";
     let rows = "";
     if (c) {
       for (const [key, value] of Object.entries(c)) if (key !== "corner") el.dataset[key.replace(/_([a-z])/g, (_, x) => x.toUpperCase())] = value;
@@ -72,10 +117,18 @@ function renderCorners(snap) {
       rows += `<tr><td>wheel dynamic load</td><td class="num">${fmt(c.wheel_dynamic_load_n / 1000, 1)} kN</td></tr>`;
       if (c.bump_stop_contact) rows += `<tr><td colspan="2"><b>bump stop contact</b></td></tr>`;
     }
-    for (const [k, v] of mon[i].rows) rows += `<tr class="estimate"><td>${k}</td><td class="num">${v}</td></tr>`;
+    if (ours) {
+      rows += `<tr><th colspan="2">strut monitor</th></tr>`;
+      for (const [k, v] of strutHealthRows(monitor, i)) rows += `<tr class="estimate"><td>${k}</td><td class="num">${v}</td></tr>`;
+    } else {
+      for (const [k, v] of mon[i].rows) rows += `<tr class="estimate"><td>${k}</td><td class="num">${v}</td></tr>`;
+    }
     for (const [k, x] of Object.entries(mon[i].raw)) el.dataset[("monitor_" + k).replace(/_([a-z])/g, (_, y) => y.toUpperCase())] = String(x);
-    el.innerHTML = `<h3>${name}<span class="verdict ${verdictClass(snap.monitor ? mon[i].verdict : "")}">${verdict}</span></h3><table>${rows}</table>`;
+    const level = monitor && Array.isArray(monitor.level) ? Number(monitor.level[i]) : undefined;
+    el.innerHTML = `<h3>${name}<span class="verdict ${verdictClass(monitor ? mon[i].verdict : "", level)}"></span></h3><table>${rows}</table>`;
+    el.querySelector(".verdict").textContent = verdict;
     el.dataset.verdict = verdict;
+    if (level !== undefined) el.dataset.level = String(level);
   });
 }
 
@@ -105,7 +158,8 @@ function drawPlot(canvas, series) {
 
 function render(snap) {
   document.body.dataset.snapshots = String(Number(document.body.dataset.snapshots || 0) + 1);
-  $("monitor-status").textContent = snap.monitor ? "live" : "no monitor";
+  const mstate = !snap.monitor ? "no monitor" : (snap.monitor.fresh === false ? `stale: ${snap.monitor.reason || "no fresh estimate"}` : "live");
+  $("monitor-status").textContent = mstate;
   $("monitor-topic").textContent = snap.monitor_topic;
   // the payload is the monitor's estimate: the ride state carries only the dynamic part of the strut forces
   const m = snap.monitor;
@@ -123,7 +177,10 @@ function render(snap) {
   }
   renderCorners(snap);
   if (snap.metrics) $("metrics-text").textContent = `objective ${fmt(snap.metrics.objective, 4)}, body acceleration RMS ${fmt(snap.metrics.rms_body_accel_cg_m_s2, 4)} m/s\u00b2, feasible ${snap.metrics.feasible}`;
-  for (const row of snap.series || []) history.push(row);
+  for (const row of snap.series || []) {
+    if (history.length && row[0] < history[history.length - 1][0]) history.length = 0; // a new stream: its own time
+    history.push(row);
+  }
   const tEnd = history.length ? history[history.length - 1][0] : 0;
   while (history.length && history[0][0] < tEnd - HISTORY_S) history.shift();
   drawPlot($("plot-accel"), [[1, 1, "#1d2330"]]);

@@ -370,6 +370,39 @@ def fill_imu(imu: Any, row: np.ndarray, header: Any, gravity_m_s2: float) -> Any
     return imu
 
 
+#: StrutHealth's per-corner arrays, filled by :func:`_corner_health_row`.
+_HEALTH_ARRAYS = ("verdict", "level", "charge_state", "orifice_state", "corner_reason", "static_pressure_pa",
+                  "static_pressure_std_pa", "corner_load_n", "corner_load_std_n", "charge_pv_j", "charge_pv_std_j",
+                  "charge_pv_low_j", "charge_pv_high_j", "charge_pv_nominal_j", "orifice_diameter_m",
+                  "orifice_diameter_std_m", "orifice_diameter_nominal_m", "samples", "pressure_fit_rms_pa",
+                  "pressure_noise_pa", "pressure_fit_limit_pa", "corner_data_age_s")
+
+
+def _corner_health_row(c: Any) -> dict[str, Any]:
+    """One corner's StrutHealth entries from a :class:`hp_ident.monitor.CornerHealth` (None:
+    no estimate yet); a corner that is not fresh is STALE with its last numbers."""
+    nan = math.nan
+    if c is None or c.charge_state == "none":
+        return dict.fromkeys(_HEALTH_ARRAYS, nan) | {
+            "verdict": "STALE: no estimate yet", "level": 3, "charge_state": "none", "orifice_state": "none",
+            "corner_reason": "", "samples": 0, "corner_data_age_s": math.inf}
+    stale = not c.fresh
+    d, fit = c.orifice_diameter_m, c.fit
+    return {
+        "verdict": f"STALE (last: {c.verdict})" if stale else c.verdict, "level": 3 if stale else c.level,
+        "charge_state": "stale" if stale else c.charge_state, "orifice_state": "stale" if stale else c.orifice_state,
+        "corner_reason": c.reason, "static_pressure_pa": c.static_pressure_pa.value,
+        "static_pressure_std_pa": c.static_pressure_pa.std, "corner_load_n": c.corner_load_n.value,
+        "corner_load_std_n": c.corner_load_n.std, "charge_pv_j": c.charge_pv_j.value, "charge_pv_std_j": c.charge_pv_j.std,
+        "charge_pv_low_j": c.charge_pv_j.ci95[0], "charge_pv_high_j": c.charge_pv_j.ci95[1],
+        "charge_pv_nominal_j": c.charge_pv_nominal_j, "orifice_diameter_m": nan if d is None else d.value,
+        "orifice_diameter_std_m": nan if d is None else d.std, "orifice_diameter_nominal_m": c.orifice_diameter_nominal_m,
+        "samples": 0 if fit is None else fit.samples,
+        "pressure_fit_rms_pa": nan if fit is None else fit.residual_pa,
+        "pressure_noise_pa": nan if fit is None else fit.noise_pa,
+        "pressure_fit_limit_pa": nan if fit is None else fit.limit_pa, "corner_data_age_s": float(c.data_age_s)}
+
+
 def strut_health_msg(est: Any, corner_names: Sequence[str], road: Any, road_age_s: float, stamp: Any) -> StrutHealth:
     """``StrutHealth`` of a :class:`hp_ident.monitor.MonitorEstimate` and the last road estimate
     (:class:`hp_sim.roughness.RoughnessEstimate` or None): NaN where nothing is estimated."""
@@ -377,28 +410,14 @@ def strut_health_msg(est: Any, corner_names: Sequence[str], road: Any, road_age_
     msg = StrutHealth()
     msg.header.stamp = stamp
     msg.corner = list(corner_names)
-    corners = est.corners
-    if corners is None:
-        msg.verdict = ["STALE"] * 4
-        msg.level = [3] * 4
-        for name in ("static_pressure_pa", "static_pressure_std_pa", "corner_load_n", "corner_load_std_n", "charge_pv_j",
-                     "charge_pv_std_j", "charge_pv_low_j", "charge_pv_high_j", "charge_pv_nominal_j", "orifice_diameter_m",
-                     "orifice_diameter_std_m"):
-            setattr(msg, name, [nan] * 4)
-    else:
-        msg.verdict = [c.verdict if est.fresh else f"STALE (last: {c.verdict})" for c in corners]
-        msg.level = [c.level if est.fresh else 3 for c in corners]
-        msg.static_pressure_pa = [c.static_pressure_pa.value for c in corners]
-        msg.static_pressure_std_pa = [c.static_pressure_pa.std for c in corners]
-        msg.corner_load_n = [c.corner_load_n.value for c in corners]
-        msg.corner_load_std_n = [c.corner_load_n.std for c in corners]
-        msg.charge_pv_j = [c.charge_pv_j.value for c in corners]
-        msg.charge_pv_std_j = [c.charge_pv_j.std for c in corners]
-        msg.charge_pv_low_j = [c.charge_pv_j.ci95[0] for c in corners]
-        msg.charge_pv_high_j = [c.charge_pv_j.ci95[1] for c in corners]
-        msg.charge_pv_nominal_j = [c.charge_pv_nominal_j for c in corners]
-        msg.orifice_diameter_m = [nan if c.orifice_diameter_m is None else c.orifice_diameter_m.value for c in corners]
-        msg.orifice_diameter_std_m = [nan if c.orifice_diameter_m is None else c.orifice_diameter_m.std for c in corners]
+    corners = est.corners if est.corners is not None else (None,) * len(corner_names)
+    values: dict[str, list[Any]] = {name: [] for name in _HEALTH_ARRAYS}
+    for c in corners:
+        row = _corner_health_row(c)
+        for name in _HEALTH_ARRAYS:
+            values[name].append(row[name])
+    for name, column in values.items():
+        setattr(msg, name, column)
     mass, payload = est.sprung_mass_kg, est.payload_kg
     msg.sprung_mass_kg, msg.sprung_mass_std_kg = (mass.value, mass.std) if mass is not None else (nan, nan)
     msg.payload_kg, msg.payload_std_kg = (payload.value, payload.std) if payload is not None else (nan, nan)

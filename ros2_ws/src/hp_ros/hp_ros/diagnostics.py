@@ -50,6 +50,10 @@ class CountedPublisher:
         self.publisher.publish(msg)
         self._counts[self.topic] += 1
 
+    @property
+    def topic_name(self) -> str:
+        return self.topic
+
     def get_subscription_count(self) -> int:
         return self.publisher.get_subscription_count()
 

@@ -17,23 +17,18 @@ Sources (parameter ``source``):
 Topic ``road`` (hp_msgs/RoadExcitation, relative, remappable): a stream of samples
 0..n (n = duration_s / step_s; one more than a run of n steps records), ``sample_index``
 counting from 0 in every stream, ``header.stamp`` = stream time (continuing across
-restarts, so it never runs backwards). Paced at real time x ``rate_factor``: a timer
-publishes every sample that is due, so the average rate is exact and a late tick catches
-up. Reliable, deep KEEP_LAST QoS (:func:`hp_ros.qos.stream_qos`). The stream
-starts once ``wait_for_subscribers`` subscriptions are matched and every node named in
-``wait_for_nodes`` subscribes to it (with ``autostart``, else on ``~/restart``): a count alone
-lets a quicker subscriber (a recorder, a bridge) start the stream before the simulator it is
-for has matched, and that simulator then waits for the next stream; a named node counts once
-the graph lists its subscription and every listed subscription is matched (or 1 s after, for
-one that never matches, e.g. of an incompatible QoS). At its end a stream starts again if
+restarts, so it never runs backwards). Paced by the node's clock at ``rate_factor`` x its
+rate (real time; sim time with ``use_sim_time``): a timer publishes every sample that is
+due, so the average rate is exact and a late tick catches up. Reliable, deep KEEP_LAST QoS
+(:func:`hp_ros.qos.stream_qos`). A stream starts (with ``autostart``, else on ``~/restart``)
+by the rule of :mod:`hp_ros.start_gate`: ``wait_for_subscribers`` matched and every node
+named in ``wait_for_nodes`` subscribed. At its end a stream starts again if
 ``loop`` is true. Service ``~/restart`` (std_srvs/Trigger) starts a new stream at once, with
 the road parameters then in effect.
 """
 
 from __future__ import annotations
 
-import re
-import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -54,6 +49,7 @@ from ..diagnostics import PublishCounter
 from ..params import CONFIG_SPEC, ParameterSpec, check_parameters, clash_reason, declare, refuse_unknown, truck_config, values_of
 from ..qos import stream_qos
 from ..runtime import run_node
+from ..start_gate import StartGate, subscriber_nodes
 from ..telemetry.ride_codec import fill_road_excitation
 
 SOURCES = ("iso8608", "csv", "topic")
@@ -63,22 +59,6 @@ MAX_BURST = 2000
 WAITING, IDLE = -1, -2
 #: Timer period while no stream runs [s].
 IDLE_PERIOD_S = 0.02
-#: After the nodes of wait_for_nodes subscribed, start even if not every subscription matched [s].
-MATCH_GRACE_S = 1.0
-_NODE_NAME = re.compile(r"^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
-
-
-def subscriber_nodes(text: str, namespace: str) -> frozenset[str]:
-    """The fully qualified node names of a ``wait_for_nodes`` value (comma-separated; a
-    relative name is in ``namespace``), or ConfigError naming the parameter."""
-    names = [n.strip() for n in text.split(",") if n.strip()]
-    bad = [n for n in names if not _NODE_NAME.match(n)]
-    if bad:
-        raise ConfigError("wait_for_nodes", text, f"comma-separated node names (e.g. 'simulator,/recorder'); "
-                                                  f"{bad[0]!r} is not one")
-    ns = namespace.rstrip("/")
-    return frozenset(n if n.startswith("/") else f"{ns}/{n}" for n in names)
-
 PARAMETERS = (
     ParameterSpec.local("source", "iso8608", "Where the road comes from", choices=SOURCES, read_only=True),
     ParameterSpec.of(RoadConfig, "road_class", aliases=("iso_class",)),
@@ -117,14 +97,13 @@ class RoadNode(Node):
         super().__init__("road")
         self._p = declare(self, PARAMETERS)
         refuse_unknown(self)
-        self._wait_for = subscriber_nodes(self._p["wait_for_nodes"], self.get_namespace())
-        self._named_since: float | None = None  # when the nodes of wait_for_nodes were all seen
         self._truck = truck_config(self, self._p)  # the wheelbase: of the config file, else of the preset
         # (a relay has no road of its own; an empty profile stands in)
         self._profile = self._make_profile(self._p) if self._p["source"] != "topic" else _NO_ROAD
         self._proposed_profile: RoadProfile | None = None
         self.counter = PublishCounter()
         self._publisher = self.counter.create(self, RoadExcitation, "road", stream_qos())
+        self._gate = StartGate(self, [self._publisher], self._p["wait_for_nodes"], self._p["wait_for_subscribers"])
         self._diag_pub = self.counter.create(self, DiagnosticArray, "/diagnostics", 10)
         self.create_timer(1.0, self._on_diagnostics_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -193,19 +172,16 @@ class RoadNode(Node):
         if self._next == IDLE:
             return
         if self._next == WAITING:
-            matched = self._publisher.get_subscription_count()
-            if matched < self._p["wait_for_subscribers"] or not self._named_nodes_ready(matched):
+            if not self._gate.ready():
                 return
-            self._named_since = None
-            named = f" (with {', '.join(sorted(self._wait_for))})" if self._wait_for else ""
-            self.get_logger().info(f"stream {self.streams_done + 1} starts: {matched} subscription(s) matched{named}")
+            self.get_logger().info(f"stream {self.streams_done + 1} starts: {self._gate.describe()}")
             # the stream's road is fixed when it starts; parameter changes apply to the next one
             self._z, self._rates = self._profile.elevation_m, self._profile.elevation_rate_m_s
             self._step, self._speed = float(self._p["step_s"]), float(self._p["speed_m_s"])
             self._set_state(0)
-            self._start_ns = time.monotonic_ns()
+            self._start_ns = self.get_clock().now().nanoseconds
         n = self._z.shape[0]
-        elapsed_s = (time.monotonic_ns() - self._start_ns) * 1e-9
+        elapsed_s = (self.get_clock().now().nanoseconds - self._start_ns) * 1e-9
         due = min(n, int(elapsed_s * self._p["rate_factor"] / self._step) + 1, self._next + MAX_BURST)
         try:
             for k in range(self._next, due):
@@ -220,20 +196,6 @@ class RoadNode(Node):
             self.streams_done += 1
             self.get_logger().info(f"stream {self.streams_done} complete: {n} samples")
             self._set_state(WAITING if self._p["loop"] else IDLE)
-
-    def _named_nodes_ready(self, matched: int) -> bool:
-        """Every node of wait_for_nodes subscribes to road, and every subscription the graph
-        lists is matched (or MATCH_GRACE_S passed since they all subscribed)."""
-        if not self._wait_for:
-            return True
-        subscriptions = self.get_subscriptions_info_by_topic(self._publisher.topic)
-        present = {f"{s.node_namespace.rstrip('/')}/{s.node_name}" for s in subscriptions}
-        if not self._wait_for <= present:
-            self._named_since = None
-            return False
-        now = time.monotonic()
-        self._named_since = self._named_since or now
-        return matched >= len(subscriptions) or now - self._named_since >= MATCH_GRACE_S
 
     def _on_diagnostics_timer(self) -> None:
         self.counter.report(self, self._diag_pub, [])
@@ -283,14 +245,14 @@ class RoadNode(Node):
 
     def _on_parameters_set(self, parameters: list[Parameter]) -> None:
         self._p.update(values_of(PARAMETERS, parameters))
-        self._wait_for = subscriber_nodes(self._p["wait_for_nodes"], self.get_namespace())
+        self._gate.configure(self._p["wait_for_nodes"], self._p["wait_for_subscribers"])
         if any(p.name in ROAD_PARAMETERS for p in parameters) and self._proposed_profile is not None:
             self._profile = self._proposed_profile  # used from the next stream on
             self._proposed_profile = None
         if any(p.name in ("rate_factor", "step_s") for p in parameters) and self._p["source"] != "topic":
             self._timer.timer_period_ns = int(self._period_s() * 1e9)
             if self._next > 0:  # keep the stream's position: restart the pacing from here
-                self._start_ns = time.monotonic_ns() - int(self._next * self._step / self._p["rate_factor"] * 1e9)
+                self._start_ns = self.get_clock().now().nanoseconds - int(self._next * self._step / self._p["rate_factor"] * 1e9)
 
 
 def main(args: Sequence[str] | None = None) -> int:

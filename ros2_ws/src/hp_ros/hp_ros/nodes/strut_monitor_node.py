@@ -136,6 +136,7 @@ class StrutMonitorNode(Node):
         self._subscribed_at = dict.fromkeys(by_topic, started)
         self._resubscribed: dict[str, int] = {}
         self._graph: dict[str, tuple[int, int]] = {}  # silent topic -> (publishers in the graph, matched)
+        self._publisher_counts: dict[str, int] = {}  # topic -> publishers in the graph (executor thread writes)
         self._telemetry_subs = {topic: self._subscribe(topic) for topic in by_topic}
         c = self.counter = PublishCounter()
         self._health_pub = c.create(self, StrutHealth, "strut_health", latched_qos())
@@ -177,6 +178,7 @@ class StrutMonitorNode(Node):
         publisher but delivered nothing for resubscribe_after_s (executor thread)."""
         after = self._p["resubscribe_after_s"]
         for topic, sub in list(self._telemetry_subs.items()):
+            self._publisher_counts[topic] = self.count_publishers(sub.topic_name)
             with self._lock:
                 heard = self._heard[topic]
             if now - heard < self._p["stale_after_s"]:
@@ -221,6 +223,8 @@ class StrutMonitorNode(Node):
                 received = max(r for _, r in items)
                 for sid, v in values.items():
                     self.monitor.add(sid, stamps, v, received)
+            for topic, n in dict(self._publisher_counts).items():
+                self.monitor.note_publishers(topic, n)
             now = time.monotonic()
             est = self.monitor.update(now)
             self._maybe_start_road(now)
@@ -260,10 +264,12 @@ class StrutMonitorNode(Node):
         statuses = []
         for i, c in enumerate(self.monitor.corner_names):
             corner = est.corners[i] if est.corners is not None else None
-            if corner is None or not est.fresh:
-                last = {} if corner is None else {"last_verdict": corner.verdict} | corner.evidence()
-                statuses.append(Status(f"{name}: strut {c}", STALE, f"no fresh estimate: {est.reason}",
-                                       {"data_age_s": est.data_age_s} | last))
+            if corner is None or corner.charge_state == "none":
+                statuses.append(Status(f"{name}: strut {c}", STALE, f"no estimate yet: {est.reason}"))
+            elif not corner.fresh:
+                statuses.append(Status(f"{name}: strut {c}", STALE,
+                                       f"no fresh estimate for {corner.data_age_s:.1f} s: {est.reason}",
+                                       {"last_verdict": corner.verdict} | corner.evidence()))
             else:
                 statuses.append(Status(f"{name}: strut {c}", corner.level, corner.verdict, corner.evidence()))
         stale_values = {f"{t} age_s": f"{now - self.monitor.last_received(t):.1f}" for t in est.stale}

@@ -10,7 +10,9 @@ absolute gas pressure [Pa]), ``truck/suspension/joint_states`` (sensor_msgs/Join
 (sensor_msgs/Imu at the CG, REP-103 body frame: linear_acceleration.z with gravity, roll and
 pitch rates; no orientation); the stroke reads zero at the strut's own static point, or with
 ``stroke_reference`` ``nominal`` at the nominal truck's ride height (a leaking strut sags);
-all at ``rate_hz``, stamped on the node's clock; ``/diagnostics`` (the struts' charge and
+all at ``rate_hz``, paced and stamped by the node's clock (sim time with ``use_sim_time``);
+the drive starts by the rule of :mod:`hp_ros.start_gate` (``wait_for_nodes``,
+``wait_for_subscribers``); ``/diagnostics`` (the struts' charge and
 orifice in effect, the drive's position, and the publish counts).
 The physics and the sensors are :class:`hp_sim.virtual_truck.TruckStream`: the truck
 (``config`` or ``vehicle_preset``, the twelve corner design parameters), its ISO 8608 road
@@ -22,7 +24,6 @@ white sensor noise, and one fault (``fault_corner`` '' = none) that develops fro
 from __future__ import annotations
 
 import dataclasses
-import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -41,6 +42,7 @@ from ..diagnostics import PublishCounter
 from ..params import CONFIG_SPEC, ParameterSpec, declare, refuse_unknown, truck_config
 from ..qos import stream_qos
 from ..runtime import run_node
+from ..start_gate import StartGate
 from .simulator_node import design_specs
 
 #: Most sensor samples one tick publishes (keeps the executor responsive when catching up).
@@ -66,7 +68,10 @@ PARAMETERS = (
                         choices=STROKE_REFERENCES, read_only=True),
     ParameterSpec.local("noise_seed", 0, "Seed of the sensor noise", "", 0, 2**31 - 1, read_only=True),
     ParameterSpec.local("wait_for_subscribers", 0, "Start driving once every telemetry topic has this many "
-                        "subscriptions (0 = at once)", "", 0, 100, read_only=True),
+                        "subscriptions matched (0 = at once)", "", 0, 100, read_only=True),
+    ParameterSpec.local("wait_for_nodes", "", "Start driving only once these nodes subscribe to every telemetry "
+                        "topic (comma-separated node names, relative ones in this node's namespace; '' = none)",
+                        read_only=True),
     ParameterSpec.local("fault_corner", "", "Corner of the fault ('' = a healthy truck)", choices=("", *CORNER_KEYS),
                         read_only=True),
     ParameterSpec.local("fault_kind", "leak", "leak: the precharge falls; clog: the orifice narrows",
@@ -104,9 +109,10 @@ class VirtualTruckNode(Node):
         self._imu = c.create(self, Imu, spec["accel_z"].topic.lstrip("/"), qos)
         self._diag_pub = c.create(self, DiagnosticArray, "/diagnostics", 10)
         self._names = [str(spec[f"stroke_{k}"].key) for k in CORNER_KEYS]
+        self._gate = StartGate(self, [*self._pressure, self._joints, self._imu], p["wait_for_nodes"],
+                               p["wait_for_subscribers"])
         self._ended = False
-        self._t0_mono: float | None = None  # the drive starts at the first tick with its subscribers matched
-        self._t0_ns = 0
+        self._t0_ns: int | None = None  # node-clock time the drive started (at the first tick the gate opens)
         self.create_timer(PERIOD_S, self._tick)
         self.create_timer(1.0, self._on_diagnostics_timer)
         self.get_logger().info(f"virtual truck: {p['duration_s']:g} s of class {p['road_class']} road at "
@@ -116,12 +122,13 @@ class VirtualTruckNode(Node):
                                   if faults else ""))
 
     def _tick(self) -> None:
-        if self._t0_mono is None:
-            wanted = self._p["wait_for_subscribers"]
-            if wanted and min(pub.get_subscription_count() for pub in (*self._pressure, self._joints, self._imu)) < wanted:
+        now_ns = self.get_clock().now().nanoseconds
+        if self._t0_ns is None:
+            if not self._gate.ready():
                 return
-            self._t0_mono, self._t0_ns = time.monotonic(), self.get_clock().now().nanoseconds
-        due = int((time.monotonic() - self._t0_mono) / self.stream.config.run.step_s)
+            self._t0_ns = now_ns
+            self.get_logger().info(f"driving: {self._gate.describe()}")
+        due = int((now_ns - self._t0_ns) * 1e-9 / self.stream.config.run.step_s)
         limit = self.stream.sample + MAX_BURST * self.stream.decimation
         index, values = self.stream.advance_to(min(due, limit))
         step_ns = int(round(self.stream.config.run.step_s * 1e9))
@@ -161,7 +168,7 @@ class VirtualTruckNode(Node):
         values = {f"{k}.charge_pressure_pa": f"{d.charge_pressure_pa:.6g}" for k, d in zip(CORNER_KEYS, design.struts)}
         values |= {f"{k}.orifice_diameter_m": f"{d.orifice_diameter_m:.6g}" for k, d in zip(CORNER_KEYS, design.struts)}
         drive_s = s.sample * s.config.run.step_s
-        state = ("road ended" if s.sample >= s.samples else "driving") if self._t0_mono is not None else \
+        state = ("road ended" if s.sample >= s.samples else "driving") if self._t0_ns is not None else \
             "waiting for subscribers"
         status = Status(f"{self.get_fully_qualified_name()}: truck", OK, f"{state} at {drive_s:.1f} s", values)
         self.counter.report(self, self._diag_pub, [status])
