@@ -137,6 +137,15 @@ def ros(ros_env: dict[str, str], ros_domain_id: int) -> Iterator[RosHarness]:
         rclpy.try_shutdown(context=context)
 
 
+@pytest.fixture
+def twin(ros_env: dict[str, str], ros_domain_id: int) -> Iterator[Any]:
+    """The twin's nodes in this process on a test clock (:class:`twin_harness.TwinHarness`)."""
+    from twin_harness import twin_harness
+
+    with twin_harness(ros_domain_id) as harness:
+        yield harness
+
+
 # ----------------------------------------------------------------------------- hp_msgs types
 HP_MSGS_SRC = REPO_ROOT / "hp_msgs"
 #: Part names of service and action types (rclpy: Interface.Request, ...; ros2msg: Name_Request).

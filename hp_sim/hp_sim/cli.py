@@ -82,10 +82,8 @@ def _parser() -> argparse.ArgumentParser:
         ap.add_argument(f"--{key}-dd-mm", type=float, help=f"{corner} strut orifice diameter, mm")
     ap.add_argument("--road-class", help="ISO 8608 class A..H")
     ap.add_argument("--road-seed", type=int, help="seed of the road realisation")
-    ap.add_argument("--seed", type=int, dest="road_seed", help=argparse.SUPPRESS)  # deprecated name of --road-seed
     ap.add_argument("--speed-m-s", type=float, help="vehicle speed, m/s")
     ap.add_argument("--correlated-tracks", action="store_true", help="correlated left/right tracks")
-    ap.add_argument("--correlated", action="store_true", dest="correlated_tracks", help=argparse.SUPPRESS)  # deprecated
     ap.add_argument("--road-csv", help="road from CSV: time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m")
     ap.add_argument("--duration-s", type=float)
     ap.add_argument("--step-s", type=float)

@@ -8,8 +8,7 @@ A bad value raises :class:`ConfigError` naming the field, the value and the allo
 and, when the value looks like a unit slip (``charge_pressure_pa: 5.0``), the likely one.
 
 ``to_dict`` / ``from_dict`` (and the YAML helpers at the bottom) round-trip every config
-exactly; ``from_dict`` also reads the field names of earlier releases (:data:`DEPRECATED_NAMES`)
-with a DeprecationWarning.
+exactly; an unknown field name is refused with the known ones.
 """
 
 from __future__ import annotations
@@ -17,7 +16,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -158,13 +156,6 @@ def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
     return value
 
 
-#: Field names of earlier releases, per config class: old -> new (read with a warning).
-DEPRECATED_NAMES: dict[str, dict[str, str]] = {
-    "RoadConfig": {"iso_class": "road_class", "seed": "road_seed", "correlated": "correlated_tracks",
-                   "vehicle_speed_m_s": "speed_m_s"},
-    "RunConfig": {"time_step_s": "step_s"},
-}
-
 C = TypeVar("C", bound="_Config")
 
 
@@ -198,16 +189,9 @@ class _Config:
         if not isinstance(data, Mapping):
             raise ConfigError(prefix or cls.__name__, data, "a mapping of field names to values")
         known = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-        renamed = DEPRECATED_NAMES.get(cls.__name__, {})
         kwargs: dict[str, Any] = {}
         for key, value in data.items():
             name = str(key)
-            if name in renamed:
-                warnings.warn(f"{prefix}{name} is deprecated: use {prefix}{renamed[name]}", DeprecationWarning,
-                              stacklevel=2)
-                if renamed[name] in data:
-                    raise ConfigError(prefix + name, value, f"only one of {name} and {renamed[name]} (its new name)")
-                name = renamed[name]
             if name not in known:
                 raise ConfigError(prefix + name, value, "known fields: " + ", ".join(sorted(known)))
             sub = cls.SECTIONS.get(name)
@@ -417,8 +401,8 @@ class CornerDesign(_Config):
 
     :meth:`SuspensionDesign.corners` maps the paper's axle form onto it; ``from_dict`` reads
     either a per-corner mapping (``{fl: ..., fr: ..., rl: ..., rr: ...}``, a missing corner
-    takes the default strut) or an axle-form one (``{front: ..., rear: ...}``, the files of
-    earlier releases).  Errors name the corner (``rl.charge_pressure_pa``).
+    takes the default strut) or an axle-form one (``{front: ..., rear: ...}``, the study's six
+    variables).  Errors name the corner (``rl.charge_pressure_pa``).
     """
 
     SECTIONS: ClassVar[dict[str, type]] = {key: StrutDesign for key in CORNER_KEYS}

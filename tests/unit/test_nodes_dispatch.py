@@ -84,6 +84,9 @@ class _Node:
     def get_logger(self) -> Any:
         return SimpleNamespace(info=self.lines.append, warning=self.lines.append)
 
+    def now_s(self) -> float:
+        return 0.0
+
     def liveliness(self, service: str, alive: int, died: int = 0) -> None:
         event = SimpleNamespace(alive_count=alive, not_alive_count_change=died)
         self.heartbeats[service.replace("evaluate_batch", "heartbeat")].liveliness(event)

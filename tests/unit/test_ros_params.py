@@ -1,4 +1,4 @@
-"""ROS parameters generated from the configs' metadata: one range, one reason, old names."""
+"""ROS parameters generated from the configs' metadata: one range, one reason, start-up values checked."""
 
 from __future__ import annotations
 
@@ -26,21 +26,32 @@ def test_a_parameter_takes_its_range_unit_and_checks_from_the_config_field() -> 
     assert "did you mean 5 MPa" in ParameterSpec.of(StrutDesign, "charge_pressure_pa").check(5.0)
 
 
-def test_old_names_are_start_up_aliases_and_refused_at_run_time(ros) -> None:
+def test_start_up_values_are_checked_recorded_as_given_and_unknown_ones_refused(ros) -> None:
+    """A twin node declares its start-up values as they come; declare() checks them against
+    the specs (an int for a float is taken), records which were given, and refuse_unknown
+    names a value that is no parameter of the node, with the nearest real name."""
     from rclpy.parameter import Parameter
 
-    from hp_ros.params import ParameterSpec, check_parameters, declare
+    from hp_ros.params import ParameterSpec, check_parameters, declare, refuse_unknown
+    from hp_ros.twin_node import TwinNode
     from hp_sim.config import RoadConfig
 
-    specs = (ParameterSpec.of(RoadConfig, "road_seed", aliases=("seed",)),
-             ParameterSpec.of(RoadConfig, "speed_m_s"))
-    node = ros.node("params_test", parameter_overrides=[Parameter("seed", value=7), Parameter("speed_m_s", value=12)])
-    values = declare(node, specs)
-    assert values == {"road_seed": 7, "speed_m_s": 12.0}
-    assert node.get_parameter("road_seed").value == 7  # the new name shows the value given by the old one
-    refused = check_parameters(specs, [Parameter("seed", value=3)])
-    assert not refused.successful and "set road_seed" in refused.reason
+    specs = (ParameterSpec.of(RoadConfig, "road_seed"), ParameterSpec.of(RoadConfig, "speed_m_s"))
+
+    def node(name: str, **values: object) -> TwinNode:
+        made = TwinNode(name, context=ros.context, parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
+        ros.nodes.append(made)
+        return made
+
+    given = node("params_test", speed_m_s=12)
+    assert declare(given, specs) == {"road_seed": 0, "speed_m_s": 12.0}
+    assert given.given_parameters == {"speed_m_s"} and given.declared_parameters == {"road_seed", "speed_m_s"}
+    refuse_unknown(given)  # nothing unknown
     bad = check_parameters(specs, [Parameter("speed_m_s", value=-1.0)])
     assert not bad.successful and bad.reason.startswith("speed_m_s = -1.0 is invalid")
     with pytest.raises(ValueError, match="road_seed = -2 is invalid"):
-        declare(ros.node("params_bad", parameter_overrides=[Parameter("road_seed", value=-2)]), specs[:1])
+        declare(node("params_bad", road_seed=-2), specs[:1])
+    typo = node("params_typo", road_sed=3)
+    declare(typo, specs)
+    with pytest.raises(ValueError, match=r"parameter 'road_sed' is not a parameter of this node \(did you mean 'road_seed'\?\)"):
+        refuse_unknown(typo)

@@ -7,7 +7,10 @@
 
 SIGINT and SIGTERM set ``stop`` (and ``stop.reason``, the signal's name) instead of
 interrupting the process, so the caller finishes its file (or its pass) and exits 0.
-rclpy is imported when the frame is entered, so the modules that use it import without ROS.
+:func:`stop_signals` is that mechanism on its own: every process of the twin that stops on a
+signal uses it (node processes, the recorder and the player, hp-launch, ``hp-twin main`` and
+``hp-twin live``). rclpy is imported when the frame is entered, so the modules that use it
+import without ROS.
 
 A :class:`StopWatchdog` thread learns of the first stop signal at once (through
 ``signal.set_wakeup_fd``: also when the main thread is held inside rclpy or DDS and Python's
@@ -32,7 +35,7 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
-__all__ = ["Stop", "StopWatchdog", "split_ros_args", "ros_process", "STUCK_EXIT_CODE"]
+__all__ = ["Stop", "StopWatchdog", "split_ros_args", "stop_signals", "ros_process", "STUCK_EXIT_CODE"]
 
 #: Exit code of a process whose ROS shutdown hung and whose watchdog ended it.
 STUCK_EXIT_CODE = 3
@@ -62,13 +65,35 @@ def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
 
 
 class Stop(threading.Event):
-    """An Event with the reason it was set (a signal name, "duration", ...)."""
+    """An Event with the reason it was set (a signal name, "duration", ...) and, when a
+    signal set it, the signal's number (``signum``; None otherwise)."""
 
     reason: str = ""
+    signum: int | None = None
 
     def set_because(self, reason: str) -> None:
         self.reason = self.reason or reason
         self.set()
+
+
+@contextmanager
+def stop_signals(stop: Stop | None = None) -> Iterator[Stop]:
+    """While inside, SIGINT and SIGTERM set ``stop`` (a new :class:`Stop` if None is given)
+    with the first signal's name and number, instead of interrupting the process; the
+    previous handlers are restored on the way out. Enter it in the main thread."""
+    stop = stop if stop is not None else Stop()
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        if stop.signum is None:
+            stop.signum = signum
+        stop.set_because(signal.Signals(signum).name)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 class StopWatchdog:
@@ -135,27 +160,20 @@ def ros_process(argv: Sequence[str], node_name: str, on_stuck: Callable[[], int 
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
 
-    stop = Stop()
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        stop.set_because(signal.Signals(signum).name)
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     ours, ros = split_ros_args(argv)
     program = os.path.basename(ours[0]) if ours else node_name
-    watchdog = StopWatchdog(stuck_after_s, program, on_stuck)
-    node = None
-    try:
-        rclpy.init(args=[*ours[:1], *ros], signal_handler_options=SignalHandlerOptions.NO)
+    with stop_signals() as stop:
+        watchdog = StopWatchdog(stuck_after_s, program, on_stuck)
+        node = None
         try:
-            node = Node(node_name)
-            yield node, stop
-            watchdog.work_done(0)
+            rclpy.init(args=[*ours[:1], *ros], signal_handler_options=SignalHandlerOptions.NO)
+            try:
+                node = Node(node_name)
+                yield node, stop
+                watchdog.work_done(0)
+            finally:
+                if node is not None:
+                    node.destroy_node()
+                rclpy.try_shutdown()
         finally:
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
-    finally:
-        watchdog.close()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+            watchdog.close()

@@ -55,6 +55,8 @@ from typing import TYPE_CHECKING, Any, TextIO
 
 import yaml
 
+from hp_bag.process import stop_signals
+
 if TYPE_CHECKING:
     from .fleet import FleetOptions
 
@@ -302,7 +304,8 @@ class Launcher:
     """Runs a LaunchSpec: start, supervise, stop (see the module docstring)."""
 
     def __init__(self, spec: LaunchSpec, out: TextIO = sys.stdout, log_dir: Path | None = None,
-                 sigint_timeout_s: float = 10.0, sigterm_timeout_s: float = 5.0) -> None:
+                 sigint_timeout_s: float = 10.0, sigterm_timeout_s: float = 5.0,
+                 stop: threading.Event | None = None) -> None:
         self.spec = spec
         self.out = out
         self.log_dir = log_dir
@@ -310,7 +313,7 @@ class Launcher:
         self.sigterm_timeout_s = sigterm_timeout_s
         self._running: list[_Running] = []
         self._out_lock = threading.Lock()
-        self._stop = threading.Event()
+        self._stop = stop if stop is not None else threading.Event()  # set: stop every node
         self.failed: list[str] = []
 
     def say(self, text: str) -> None:
@@ -330,8 +333,8 @@ class Launcher:
         if log is not None:
             log.close()
 
-    def request_stop(self, *_: Any) -> None:
-        """Signal handler: ask the supervision loop to stop every node."""
+    def request_stop(self) -> None:
+        """Ask the supervision loop to stop every node."""
         self._stop.set()
 
     def run(self) -> int:
@@ -466,12 +469,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except LaunchConfigError as err:
         print(f"hp-launch: error: {err}", file=sys.stderr)
         return 2
-    launcher = Launcher(spec, log_dir=args.log_dir, sigint_timeout_s=args.sigint_timeout,
-                        sigterm_timeout_s=args.sigterm_timeout)
-    signal.signal(signal.SIGINT, launcher.request_stop)
-    signal.signal(signal.SIGTERM, launcher.request_stop)
-    launcher.say(f"{spec.source}: {spec.description}".rstrip(": "))
-    return launcher.run()
+    with stop_signals() as stop:
+        launcher = Launcher(spec, log_dir=args.log_dir, sigint_timeout_s=args.sigint_timeout,
+                            sigterm_timeout_s=args.sigterm_timeout, stop=stop)
+        launcher.say(f"{spec.source}: {spec.description}".rstrip(": "))
+        return launcher.run()
 
 
 if __name__ == "__main__":

@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+
+from hp_bag.process import stop_signals
 
 from .launch import LaunchConfigError, Launcher, load_launch
 
@@ -75,13 +76,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except LaunchConfigError as err:
         print(f"hp-twin live: error: {err}", file=sys.stderr)
         return 2
-    launcher = Launcher(spec, log_dir=out / "logs")
-    signal.signal(signal.SIGINT, launcher.request_stop)
-    signal.signal(signal.SIGTERM, launcher.request_stop)
-    for line in urls(args.address, args.port, args.page_port):
-        launcher.say(line)
-    launcher.say(f"recording into {out / 'bag'}; Ctrl-C stops the twin and finishes the bag")
-    return launcher.run()
+    with stop_signals() as stop:
+        launcher = Launcher(spec, log_dir=out / "logs", stop=stop)
+        for line in urls(args.address, args.port, args.page_port):
+            launcher.say(line)
+        launcher.say(f"recording into {out / 'bag'}; Ctrl-C stops the twin and finishes the bag")
+        return launcher.run()
 
 
 if __name__ == "__main__":

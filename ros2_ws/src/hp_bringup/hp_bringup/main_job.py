@@ -35,7 +35,6 @@ import dataclasses
 import json
 import os
 import shutil
-import signal
 import sys
 import threading
 import time
@@ -44,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from hp_bag.accounting import Accounting, read_summary
+from hp_bag.process import Stop, stop_signals
 from hp_bag.reader import BagReader
 from hp_optimizer.optimize import PAPER_ALGORITHMS
 from hp_ros.convert import metrics_to_dict
@@ -352,14 +352,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"hp-twin main: error: {err}", file=sys.stderr)
         return EXIT_USAGE
     os.environ["ROS_DOMAIN_ID"] = str(domain)  # for this process and every node it starts
-    stop = threading.Event()
-    stopped_by: list[int] = []
+    with stop_signals() as stop:
+        return _run_job(opts, lease, domain, stop)
 
-    def on_signal(signum: int, _frame: Any) -> None:
-        stopped_by.append(signum)
-        stop.set()
 
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+def _run_job(opts: JobOptions, lease: DomainLease | None, domain: int, stop: Stop) -> int:
     started = time.monotonic()
     opts.run_dir.mkdir(parents=True, exist_ok=True)
     cfg = opts.config
@@ -384,13 +381,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         job.stop_all()
         if lease is not None:
             lease.release()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-    if stopped_by:
-        name = signal.Signals(stopped_by[0]).name
-        print(f"hp-twin main: stopped by {name}; every node stopped, the bag is finished: {opts.run_dir / 'bag'}",
+    if stop.signum is not None:
+        print(f"hp-twin main: stopped by {stop.reason}; every node stopped, the bag is finished: {opts.run_dir / 'bag'}",
               file=sys.stderr)
-        return 128 + stopped_by[0]
+        return 128 + stop.signum
     if failure is not None:
         print(f"hp-twin main: the study failed: {failure}", file=sys.stderr)
         return EXIT_FAILED

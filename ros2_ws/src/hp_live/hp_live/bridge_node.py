@@ -38,7 +38,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
@@ -48,6 +47,7 @@ from hp_bag.qos import QosProfile, adapt_to_offers
 from hp_bag.schema import SchemaError, ros2msg_schema
 from hp_ros.params import ParameterSpec, declare, refuse_unknown
 from hp_ros.runtime import run_node
+from hp_ros.twin_node import TwinNode
 
 from .bridge import Demand, Listener
 from .selection import TopicFilter
@@ -89,11 +89,11 @@ class Forwarded:
     count: int = 0
 
 
-class BridgeNode(Node):
+class BridgeNode(TwinNode):
     """Advertises the selected topics as Foxglove channels and forwards their CDR bytes."""
 
-    def __init__(self) -> None:
-        super().__init__("foxglove_bridge")
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("foxglove_bridge", **node_options)
         self._p = declare(self, PARAMETERS)
         refuse_unknown(self)
         self._filter = TopicFilter(self._p["allow_topics"], self._p["deny_topics"])

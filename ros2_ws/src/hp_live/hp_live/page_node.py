@@ -27,7 +27,6 @@ from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
 
-from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
 from hp_bag.messages import message_class
@@ -35,6 +34,7 @@ from hp_msgs.msg import RideState, RoadExcitation, RunMetrics
 from hp_ros.params import ParameterSpec, declare, refuse_unknown
 from hp_ros.qos import latched_qos, stream_qos
 from hp_ros.runtime import run_node
+from hp_ros.twin_node import TwinNode
 
 from .page_state import PageState, json_safe
 from .yamlmsg import message_to_dict
@@ -87,11 +87,11 @@ class _Handler(SimpleHTTPRequestHandler):
         return  # quiet: one line per file fetched would drown the node's log
 
 
-class PageNode(Node):
+class PageNode(TwinNode):
     """Serves the page and feeds it snapshots (see the module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__("strut_health_page")
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("strut_health_page", **node_options)
         self._p = declare(self, PARAMETERS)
         refuse_unknown(self)
         import foxglove

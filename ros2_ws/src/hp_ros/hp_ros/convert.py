@@ -3,10 +3,8 @@
 One place for each mapping the nodes need:
 
 * ``SuspensionParams`` <-> :class:`hp_sim.config.CornerDesign` (per corner) or
-  :class:`hp_sim.config.SuspensionDesign` (the axle form of earlier messages), the
-  simulator's parameter names ``fl.charge_pressure_pa`` ... (and the axle names
-  ``front.charge_pressure_pa`` ... that set two corners at start-up), and the
-  ``--params-file`` text that sets them;
+  :class:`hp_sim.config.SuspensionDesign` (the study's axle form), the simulator's parameter
+  names ``fl.charge_pressure_pa`` ..., and the ``--params-file`` text that sets them;
 * ``RunSettings`` -> :class:`hp_sim.config.TwinConfig` (defaults filled in from the
   simulator's configuration) and back;
 * a :class:`hp_sim.metrics.RideMetrics` row -> ``RunMetrics`` with its
@@ -54,9 +52,6 @@ from hp_sim.signals import ALL_CHANNELS
 #: The simulator's design parameters: one strut set per corner, in CornerDesign.VECTOR_NAMES
 #: order (``fl.charge_pressure_pa`` ... ``rr.orifice_diameter_m``).
 DESIGN_PARAMETERS = CornerDesign.VECTOR_NAMES
-#: The corners each axle-form parameter (``front.charge_pressure_pa``) sets, read at start-up.
-AXLE_PARAMETER_CORNERS = {f"{axle}.{name}": tuple(f"{CORNER_KEYS[c]}.{name}" for c in AXLE_CORNERS[axle])
-                          for axle in AXLES for name in STRUT_FIELDS}
 _PITCH, _ROLL = ALL_CHANNELS.index("pitch_rad"), ALL_CHANNELS.index("roll_rad")
 _HEAVE_ACC = ALL_CHANNELS.index("accel_cg_m_s2")
 _ROLL_RATE, _PITCH_RATE = ALL_CHANNELS.index("roll_rate_rad_s"), ALL_CHANNELS.index("pitch_rate_rad_s")

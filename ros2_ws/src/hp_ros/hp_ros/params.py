@@ -6,15 +6,15 @@ can change at run time. :meth:`ParameterSpec.of` takes the quantity from a confi
 (``RunConfig.duration_s``), so the range a node enforces is the config's, written once;
 :meth:`ParameterSpec.local` describes a node-only parameter.
 
-* :func:`declare` declares specs on a node with descriptors (description with the unit,
-  range or choices, read-only) and returns the values in effect. Every spec is declared
-  with dynamic typing and checked here, so ``-p duration_s:=20`` (an integer for a float)
-  is accepted and a value of the wrong type is refused with the same one-line reason as an
-  out-of-range one (ValueError: the node exits 2 with "cannot start").
-* A spec's ``aliases`` are deprecated names of the parameter (earlier releases): given at
-  start-up (command line, ``--params-file``) they set the parameter, with a warning; set
-  at run time they are refused with a reason naming the new name. One alias may stand for
-  several parameters (the simulator's ``front.charge_pressure_pa`` sets ``fl.`` and ``fr.``).
+* :func:`declare` declares specs on a :class:`~hp_ros.twin_node.TwinNode` with descriptors
+  (description with the unit, range or choices, read-only) and returns the values in
+  effect. Every spec is declared with dynamic typing and checked here, so ``-p
+  duration_s:=20`` (an integer for a float) is accepted and a value of the wrong type is
+  refused with the same one-line reason as an out-of-range one (ValueError: the node exits 2
+  with "cannot start"). A twin node declares its start-up values as they come
+  (``automatically_declare_parameters_from_overrides``), so a spec already declared was
+  given at start-up (:attr:`~hp_ros.twin_node.TwinNode.given_parameters`).
+* :func:`refuse_unknown` refuses a start-up value the node has no spec for.
 * :func:`check_parameters` is the on-set-parameters verdict: the first reason wins.
 """
 
@@ -28,11 +28,12 @@ from dataclasses import dataclass
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from hp_sim.config import ConfigError, Quantity, TwinConfig, field_quantity, load_yaml
 from hp_sim.csvtable import check_readable_file
+
+from .twin_node import TwinNode
 
 __all__ = ["ParameterSpec", "declare", "refuse_unknown", "check_parameters", "values_of", "clash_reason", "CONFIG_SPEC",
            "truck_config"]
@@ -46,29 +47,26 @@ class ParameterSpec:
     default: Any
     quantity: Quantity
     read_only: bool = False
-    aliases: tuple[str, ...] = ()
 
     @staticmethod
     def of(cls: type, field_name: str, *, name: str | None = None, default: Any = None, read_only: bool = False,
-           lo: float | None = None, hi: float | None = None, aliases: tuple[str, ...] = ()) -> ParameterSpec:
+           lo: float | None = None, hi: float | None = None) -> ParameterSpec:
         """The parameter of config field ``cls.field_name`` (named ``name``, default the
-        field's default); ``lo`` / ``hi`` narrow its range; ``aliases``: the parameter's
-        deprecated names on this node."""
+        field's default); ``lo`` / ``hi`` narrow its range."""
         q = field_quantity(cls, field_name)
         if lo is not None or hi is not None:
             q = dataclasses.replace(q, lo=q.lo if lo is None else float(lo), hi=q.hi if hi is None else float(hi),
                                     lo_open=q.lo_open and lo is None, hi_open=q.hi_open and hi is None)
         f = next(f for f in dataclasses.fields(cls) if f.name == field_name)
-        return ParameterSpec(name or field_name, f.default if default is None else default, q, read_only, aliases)
+        return ParameterSpec(name or field_name, f.default if default is None else default, q, read_only)
 
     @staticmethod
     def local(name: str, default: Any, description: str, unit: str = "", lo: float = -math.inf,
-              hi: float = math.inf, *, choices: tuple[str, ...] = (), read_only: bool = False,
-              aliases: tuple[str, ...] = ()) -> ParameterSpec:
+              hi: float = math.inf, *, choices: tuple[str, ...] = (), read_only: bool = False) -> ParameterSpec:
         """A node-only parameter (kind from the default)."""
         kind = type(default) if isinstance(default, (bool, int, float, str)) else float
         q = Quantity(description, kind, unit, float(lo), float(hi), choices=choices)
-        return ParameterSpec(name, default, q, read_only, aliases)
+        return ParameterSpec(name, default, q, read_only)
 
     def description(self) -> str:
         text = self.quantity.description + (f" [{self.quantity.unit}]" if self.quantity.unit else "")
@@ -98,8 +96,8 @@ class ParameterSpec:
         return ""
 
 
-def declare(node: Node, specs: Sequence[ParameterSpec]) -> dict[str, Any]:
-    """Declare every spec on ``node``; returns the values in effect (overrides applied,
+def declare(node: TwinNode, specs: Sequence[ParameterSpec]) -> dict[str, Any]:
+    """Declare every spec on ``node``; returns the values in effect (start-up values applied,
     converted to the spec's type). A start-up value the spec refuses raises ValueError
     naming it (the node then cannot start).
 
@@ -107,34 +105,31 @@ def declare(node: Node, specs: Sequence[ParameterSpec]) -> dict[str, Any]:
     so a bad value is reported with the spec's reason, not as an rclpy exception."""
     values = {}
     for spec in specs:
-        alias_value = None
-        for alias in spec.aliases:
-            if node.has_parameter(alias):  # an alias of several parameters (an axle name of two corners)
-                old = node.get_parameter(alias).value
-            else:
-                targets = [s.name for s in specs if alias in s.aliases]
-                old = node.declare_parameter(alias, None, ParameterDescriptor(
-                    description=f"deprecated name of {', '.join(targets)}", dynamic_typing=True)).value
-            if old is not None:
-                node.get_logger().warning(f"parameter {alias} is deprecated: use {spec.name} (taking {alias} = {old!r})")
-                alias_value = old
-        plain = ParameterDescriptor(description=spec.description(), dynamic_typing=True)
-        if alias_value is not None and spec.name not in getattr(node, "_parameter_overrides", {}):  # the new name wins
-            value = node.declare_parameter(spec.name, alias_value, plain, ignore_override=True).value
+        if node.has_parameter(spec.name):  # declared from a start-up value
+            node.given_parameters.add(spec.name)
+            value = node.get_parameter(spec.name).value
         else:
+            plain = ParameterDescriptor(description=spec.description(), dynamic_typing=True)
             value = node.declare_parameter(spec.name, spec.default, plain).value
+        node.declared_parameters.add(spec.name)
         values[spec.name] = spec.convert(value)
         node.set_descriptor(spec.name, spec.descriptor())
     return values
 
 
-def refuse_unknown(node: Node) -> None:
-    """ValueError (the node cannot start) when a start-up value (``-p``, ``--params-file``)
-    names a parameter the node did not declare: a typo would otherwise be ignored silently."""
-    overrides = getattr(node, "_parameter_overrides", {})  # rclpy's start-up values for this node
-    unknown = sorted(n for n in overrides if not node.has_parameter(n))
+#: Parameters every rclpy node has (rclpy declares them itself).
+RCLPY_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
+
+
+def refuse_unknown(node: TwinNode) -> None:
+    """ValueError (the node cannot start) when a start-up value (``-p``, ``--params-file``,
+    ``parameter_overrides``) names a parameter the node has no spec for: a typo would
+    otherwise be ignored silently."""
+    names = node.list_parameters([], 0).names
+    known = node.declared_parameters | RCLPY_PARAMETERS
+    unknown = sorted(n for n in names if n not in known and not n.startswith("qos_overrides."))
     if unknown:
-        hint = difflib.get_close_matches(unknown[0], list(node._parameters), n=1)
+        hint = difflib.get_close_matches(unknown[0], sorted(node.declared_parameters), n=1)
         raise ValueError(f"parameter {unknown[0]!r} is not a parameter of this node"
                          + (f" (did you mean {hint[0]!r}?)" if hint else "")
                          + (f"; also unknown: {', '.join(unknown[1:])}" if unknown[1:] else "")
@@ -144,14 +139,7 @@ def refuse_unknown(node: Node) -> None:
 def check_parameters(specs: Sequence[ParameterSpec], parameters: list[Parameter]) -> SetParametersResult:
     """The on-set-parameters verdict for the specs' ranges and choices (first reason wins)."""
     by_name = {s.name: s for s in specs}
-    aliases: dict[str, list[str]] = {}
-    for s in specs:
-        for a in s.aliases:
-            aliases.setdefault(a, []).append(s.name)
     for parameter in parameters:
-        if parameter.name in aliases:
-            return SetParametersResult(successful=False, reason=(
-                f"{parameter.name} is a deprecated name read at start-up only; set {' and '.join(aliases[parameter.name])}"))
         spec = by_name.get(parameter.name)
         if spec is None:
             continue
@@ -184,12 +172,12 @@ CONFIG_SPEC = ParameterSpec.local(
     "(piston and annulus areas, valve constants) and design; replaces vehicle_preset ('' = the preset)", read_only=True)
 
 
-def truck_config(node: Node, values: dict[str, Any]) -> TwinConfig:
+def truck_config(node: TwinNode, values: dict[str, Any]) -> TwinConfig:
     """The truck a node models: its ``config`` file, else its ``vehicle_preset``. ConfigError
     (the node cannot start) for an unreadable or invalid file, or when both are given."""
     if not values["config"]:
         return TwinConfig.default(values["vehicle_preset"])
-    if "vehicle_preset" in getattr(node, "_parameter_overrides", {}):
+    if "vehicle_preset" in node.given_parameters:
         raise ConfigError("vehicle_preset", values["vehicle_preset"], "not given with config (the file holds the vehicle)")
     check_readable_file("config", values["config"], "TwinConfig YAML file")
     return load_yaml(values["config"])

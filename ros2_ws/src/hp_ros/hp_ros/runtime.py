@@ -1,26 +1,25 @@
 """The main loop of every hp-twin node process: init, spin, clean shutdown, exit code.
 
-:func:`run_node` is the body of every console script's ``main``:
+:func:`run_node` is the body of every console script's ``main``; the node is a
+:class:`hp_ros.twin_node.TwinNode`, whose hooks it calls:
 
-* SIGINT and SIGTERM are handled here, not by rclpy: a signal asks the loop to stop, and the
-  ROS context stays up until the node has wound down, so work in progress can still answer
-  (an episode aborted by the shutdown sends its "simulator shutting down" result; nothing is
-  published into a dead context);
+* SIGINT and SIGTERM are handled here (:func:`hp_bag.process.stop_signals`), not by rclpy: a
+  signal asks the loop to stop, and the ROS context stays up until the node has wound down,
+  so work in progress can still answer (an episode aborted by the shutdown sends its
+  "simulator shutting down" result; nothing is published into a dead context);
 * the node spins on rclpy's EventsExecutor (one thread, the lowest overhead per callback,
   for kHz streams); a node with a ``worker`` node gets a MultiThreadedExecutor for it in a
   second thread (``workers`` threads), for callbacks that run long; a callback that raises
   is logged and that thread goes on serving (:func:`serve`), it never dies silently;
-* shutdown, on every exit path: ``node.stopping()`` (if it has one), then up to
-  ``STOP_GRACE_S`` while ``node.busy()`` says work is still finishing, then
-  ``node.final_report()`` (its last count of what it published, and a bounded wait until its
-  subscribers acknowledged everything, so a recorder holds all of it), then the executors
-  stop and their threads are joined, then ``node.close()``, the node is destroyed and rclpy
-  shut down;
+* shutdown, on every exit path: ``node.stopping()``, then up to ``STOP_GRACE_S`` while
+  ``node.busy()`` says work is still finishing, then ``node.final_report()`` (its last count
+  of what it published, and a bounded wait until its subscribers acknowledged everything, so
+  a recorder holds all of it), then the executors stop and their threads are joined, then
+  ``node.close()``, the node is destroyed and rclpy shut down;
 * a stop watchdog (:class:`hp_bag.process.StopWatchdog`) ends a process still alive
-  ``STOP_WATCHDOG_S`` after the first signal, with the stacks of its threads in its log (CI
-  saw a virtual truck and a recorder hang in their ROS shutdown): with the node's own exit
-  code if only the ROS teardown (destroying the node, shutting rclpy down) was left, its work,
-  final report and ``close()`` done (the log says so), else with
+  ``STOP_WATCHDOG_S`` after the first signal, with the stacks of its threads in its log: with
+  the node's own exit code if only the ROS teardown (destroying the node, shutting rclpy
+  down) was left, its work, final report and ``close()`` done (the log says so), else with
   :data:`hp_bag.process.STUCK_EXIT_CODE`;
 * ``--help`` (before any ``--ros-args``) prints the node's description and its parameter
   table (name, default, unit, allowed values, read-only) and exits 0 without starting ROS;
@@ -28,6 +27,9 @@
   cannot start ("<name>: cannot start: <reason>" on one line: an argument rclpy cannot parse,
   a missing or malformed ``--params-file``, a parameter value the node refuses, a parameter
   given that the node does not have), or the node's own ``exit_code``.
+
+Times here are wall-clock bounds on the process's own shutdown (a grace, a watchdog): they
+are not the twin's time, which every node keeps by its ROS clock.
 """
 
 from __future__ import annotations
@@ -35,7 +37,6 @@ from __future__ import annotations
 import inspect
 import os
 import re
-import signal
 import sys
 import tempfile
 import threading
@@ -51,9 +52,10 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from hp_bag.process import StopWatchdog, split_ros_args
+from hp_bag.process import StopWatchdog, split_ros_args, stop_signals
 
 from .params import ParameterSpec
+from .twin_node import TwinNode
 
 __all__ = ["STOP_GRACE_S", "STOP_WATCHDOG_S", "spin_once", "serve", "run_node"]
 
@@ -75,20 +77,21 @@ def spin_once(executor: Any, timeout_s: float) -> None:
             raise
 
 
-def serve(executor: Any, node: Node) -> None:
-    """Spin ``executor`` until it or the context shuts down; an exception a callback let out
-    (each should answer its request itself) is logged as an error of ``node`` and spinning
-    goes on, so one bad request cannot leave the node's services unanswered for good."""
-    while rclpy.ok(context=node.context) and not getattr(executor, "_is_shutdown", False):
+def serve(executor: Any, node: Node, done: threading.Event) -> None:
+    """Spin ``executor`` until ``done`` is set or the context shuts down; an exception a
+    callback let out (each should answer its request itself) is logged as an error of
+    ``node`` and spinning goes on, so one bad request cannot leave the node's services
+    unanswered for good."""
+    while rclpy.ok(context=node.context) and not done.is_set():
         try:
             executor.spin_once(timeout_sec=0.1)
         except Exception as err:  # the callback's request is lost; the next ones are served
-            if not rclpy.ok(context=node.context):
+            if not rclpy.ok(context=node.context) or done.is_set():
                 return
             node.get_logger().error(f"a callback raised {type(err).__name__}: {err}; still serving")
 
 
-def help_text(make_node: Callable[[], Node], name: str, parameters: Sequence[ParameterSpec]) -> str:
+def help_text(make_node: Callable[[], TwinNode], name: str, parameters: Sequence[ParameterSpec]) -> str:
     """What ``<node> --help`` prints: the node's description and its parameter table."""
     module = sys.modules.get(getattr(make_node, "__module__", ""))
     about = (inspect.getdoc(module) or inspect.getdoc(make_node) or "").split("\n\n")[0].replace("\n", " ")
@@ -97,8 +100,7 @@ def help_text(make_node: Callable[[], Node], name: str, parameters: Sequence[Par
              "read-only):"]
     for spec in parameters:
         flags = " (read-only)" if spec.read_only else ""
-        old = f" (deprecated names: {', '.join(spec.aliases)})" if spec.aliases else ""
-        lines.append(f"  {spec.name} = {spec.default!r}{flags}{old}")
+        lines.append(f"  {spec.name} = {spec.default!r}{flags}")
         lines.append(f"      {spec.description()}")
     return "\n".join(lines)
 
@@ -148,7 +150,7 @@ def _check_params_file(path: str) -> None:
         raise ValueError(f"--params-file {path}: expected NODE_NAME: {{ros__parameters: {{NAME: VALUE, ...}}}} sections")
 
 
-def run_node(make_node: Callable[[], Node], args: Sequence[str] | None, name: str, workers: int = 3,
+def run_node(make_node: Callable[[], TwinNode], args: Sequence[str] | None, name: str, workers: int = 3,
              parameters: Sequence[ParameterSpec] = ()) -> int:
     """Run one node process (see the module docstring); returns the exit code.
     ``parameters``: the node's parameters, for ``--help``."""
@@ -161,11 +163,6 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None, name: st
         print(f"{name}: cannot start: unknown argument {ours[0]!r} (node arguments go after --ros-args, "
               f"e.g. --ros-args -p NAME:=VALUE; --help lists the parameters)", file=sys.stderr)
         return 2
-    stop = threading.Event()
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        stop.set()
-
     try:
         for path in _params_files(argv):
             _check_params_file(path)
@@ -173,10 +170,19 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None, name: st
     except Exception as err:  # an rcl argument error: malformed --ros-args, unreadable --params-file
         print(f"{name}: cannot start: {_rcl_reason(err)}", file=sys.stderr)
         return 2
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node: Any = None
+    with stop_signals() as stop:
+        watchdog = StopWatchdog(STOP_WATCHDOG_S, name)
+        try:
+            return _run(make_node, name, stop, workers, watchdog)
+        finally:
+            rclpy.try_shutdown()
+            watchdog.close()
+
+
+def _run(make_node: Callable[[], TwinNode], name: str, stop: threading.Event, workers: int,
+         watchdog: StopWatchdog) -> int:
+    node: TwinNode | None = None
     code = 0
-    watchdog = StopWatchdog(STOP_WATCHDOG_S, name)
     finished = False
     try:
         try:
@@ -197,48 +203,40 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None, name: st
         finished = True
     finally:
         if node is not None:
-            close = getattr(node, "close", None)
-            if close is not None:
-                close()
-            code = code or int(getattr(node, "exit_code", 0))
+            node.close()
+            code = code or node.exit_code
         if finished:
             watchdog.work_done(code)
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
-        watchdog.close()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
     return code
 
 
-def _spin(node: Any, stop: threading.Event, workers: int) -> int:
+def _spin(node: TwinNode, stop: threading.Event, workers: int) -> int:
     live = EventsExecutor()
     live.add_node(node)
-    worker = getattr(node, "worker", None)
     pool = thread = None
-    if isinstance(worker, Node):
+    done = threading.Event()
+    if node.worker is not None:
         pool = MultiThreadedExecutor(num_threads=workers)
-        pool.add_node(worker)
-        thread = threading.Thread(target=serve, args=(pool, worker), name=f"{node.get_name()}-worker", daemon=True)
+        pool.add_node(node.worker)
+        thread = threading.Thread(target=serve, args=(pool, node.worker, done), name=f"{node.get_name()}-worker",
+                                  daemon=True)
         thread.start()
     try:
-        while not stop.is_set() and rclpy.ok() and not getattr(node, "finished", False):
+        while not stop.is_set() and rclpy.ok() and not node.finished:
             spin_once(live, 0.1)
-        stopping = getattr(node, "stopping", None)
-        if stopping is not None:
-            stopping()
-        busy = getattr(node, "busy", None)
+        node.stopping()
         deadline = time.monotonic() + STOP_GRACE_S
-        while busy is not None and busy() and time.monotonic() < deadline and rclpy.ok():
+        while node.busy() and time.monotonic() < deadline and rclpy.ok():
             spin_once(live, 0.05)
-        final = getattr(node, "final_report", None)
-        if final is not None and rclpy.ok():
-            final()
+        if rclpy.ok():
+            node.final_report()
     finally:
+        done.set()
         if pool is not None:
             pool.shutdown(timeout_sec=STOP_GRACE_S)
         if thread is not None:
             thread.join(timeout=2 * STOP_GRACE_S)  # no executor thread may touch the entities destroyed next
         live.shutdown()
-    return int(getattr(node, "exit_code", 0))
+    return node.exit_code

@@ -22,13 +22,10 @@ the first answer per shard counts (a late one is ignored).
 from __future__ import annotations
 
 import re
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
-
-from rclpy.node import Node
 
 from hp_msgs.srv import EvaluateBatch
 from hp_optimizer.run import OptimisationRun, WorkItem
@@ -36,6 +33,7 @@ from hp_sim.config import SuspensionDesign
 
 from ..convert import design_to_msg
 from ..heartbeat import watch
+from ..twin_node import TwinNode
 
 SERVICE_TYPE = "hp_msgs/srv/EvaluateBatch"
 
@@ -53,14 +51,14 @@ class SimulatorDispatch:
     """The simulators of ``node``'s run (see the module docstring). ``on_response(item,
     response)`` gets every answer; ``on_warning(text)`` every loss (for /diagnostics)."""
 
-    def __init__(self, node: Node, run: OptimisationRun, settings: Any, pattern: str,
+    def __init__(self, node: TwinNode, run: OptimisationRun, settings: Any, pattern: str,
                  on_response: Callable[[WorkItem, Any], None], on_warning: Callable[[str], None]) -> None:
         self._node, self._run, self._settings = node, run, settings
         self._filter = re.compile(pattern) if pattern else None
         self._on_response, self._on_warning = on_response, on_warning
         self.simulators: dict[str, _Simulator] = {}  # EvaluateBatch service name -> its state
         self.events: list[dict[str, Any]] = []
-        self._started = time.monotonic()
+        self._started = self._node.now_s()
 
     def alive(self) -> list[str]:
         return [name for name, s in self.simulators.items() if s.alive]
@@ -146,7 +144,7 @@ class SimulatorDispatch:
         if shard is None:
             self._event("lost", name, f"{why}; it held no work{then}")
         else:
-            taken = [i.worker for i in self._send(time.monotonic(), shard.index) if i.shard.index == shard.index]
+            taken = [i.worker for i in self._send(self._node.now_s(), shard.index) if i.shard.index == shard.index]
             others = [n for n in self.alive() if n != name]
             where = f"re-submitted to {taken[0]}" if taken else \
                 f"its shard waits for a simulator ({'busy: ' + ', '.join(others) if others else 'none alive'})"
@@ -168,7 +166,7 @@ class SimulatorDispatch:
             self._on_response(item, response)
 
     def _event(self, kind: str, name: str, detail: str) -> None:
-        self.events.append({"time_s": round(time.monotonic() - self._started, 3), "event": kind, "simulator": name,
+        self.events.append({"time_s": round(self._node.now_s() - self._started, 3), "event": kind, "simulator": name,
                             "detail": detail})
         text = f"simulator {name} {detail}"
         if kind in ("lost", "incompatible"):  # (rclpy wants one severity per call site)

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -36,7 +35,6 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 from rclpy.action import ActionClient
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from hp_msgs.msg import OptimizerProgress, RunMetrics
@@ -51,6 +49,7 @@ from ..diagnostics import PublishCounter
 from ..params import CONFIG_SPEC, ParameterSpec, check_parameters, declare, refuse_unknown, truck_config, values_of
 from ..qos import latched_qos
 from ..runtime import run_node
+from ..twin_node import TwinNode
 from .dispatch import SERVICE_TYPE, SimulatorDispatch
 from .recording import EpisodeRecording
 
@@ -62,7 +61,7 @@ PARAMETERS = (
     ParameterSpec.local("koa_variant", "code", "KOA: the authors' program ('code') or the paper's text ('paper')",
                         choices=("code", "paper"), read_only=True),
     *(ParameterSpec.of(RunConfig, name, read_only=True) for name in ("duration_s", "warmup_s", "step_s")),
-    ParameterSpec.of(RoadConfig, "speed_m_s", read_only=True, aliases=("vehicle_speed_m_s",)),
+    ParameterSpec.of(RoadConfig, "speed_m_s", read_only=True),
     *(ParameterSpec.of(RoadConfig, name, read_only=True) for name in ("road_class", "road_seed", "correlated_tracks")),
     ParameterSpec.local("vehicle_preset", "paper", "Vehicle preset", choices=VEHICLE_PRESETS, read_only=True),
     CONFIG_SPEC,
@@ -83,11 +82,11 @@ PARAMETERS = (
 )
 
 
-class OptimizerNode(Node):
+class OptimizerNode(TwinNode):
     """Runs one optimisation through simulators' EvaluateBatch services (see the module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__("optimizer")
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("optimizer", **node_options)
         p = self._p = declare(self, PARAMETERS)
         refuse_unknown(self)
         self.add_on_set_parameters_callback(lambda params: check_parameters(PARAMETERS, params))
@@ -116,7 +115,7 @@ class OptimizerNode(Node):
         self.create_timer(1.0, self._on_status_timer)
         self._recordings: list[EpisodeRecording] = []
         self._action_clients: dict[str, ActionClient] = {}
-        self._started = self._no_sim_since = time.monotonic()
+        self._started = self._no_sim_since = self.now_s()
         self.finished = False
         self.exit_code = 0
         self.get_logger().info(
@@ -133,7 +132,7 @@ class OptimizerNode(Node):
     def _tick(self) -> None:
         if self.finished:
             return
-        now, run = time.monotonic(), self.run
+        now, run = self.now_s(), self.run
         if self.sims.alive():
             self._no_sim_since = now
         elif 0 < self._p["wait_for_simulators_s"] < now - self._no_sim_since:
@@ -206,7 +205,7 @@ class OptimizerNode(Node):
         run, p = self.run, self._p
         best: RunMetrics | None = run.best_payload
         result = run.result_record(
-            time.monotonic(), algorithm_params=self._algo_params, seed=p["seed"],
+            self.now_s(), algorithm_params=self._algo_params, seed=p["seed"],
             settings={"vehicle_preset": p["vehicle_preset"], "config": p["config"], "road": self._config.road.to_dict(),
                       "run": self._config.run.to_dict()},
             best={"metrics": metrics_to_dict(best) if best is not None else None},

@@ -36,7 +36,6 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
@@ -51,6 +50,7 @@ from ..qos import stream_qos
 from ..runtime import run_node
 from ..start_gate import StartGate, subscriber_nodes
 from ..telemetry.ride_codec import fill_road_excitation
+from ..twin_node import TwinNode
 
 SOURCES = ("iso8608", "csv", "topic")
 #: Most samples one timer tick publishes (keeps the executor responsive when catching up).
@@ -61,17 +61,16 @@ WAITING, IDLE = -1, -2
 IDLE_PERIOD_S = 0.02
 PARAMETERS = (
     ParameterSpec.local("source", "iso8608", "Where the road comes from", choices=SOURCES, read_only=True),
-    ParameterSpec.of(RoadConfig, "road_class", aliases=("iso_class",)),
+    ParameterSpec.of(RoadConfig, "road_class"),
     ParameterSpec.of(RoadConfig, "speed_m_s"),
-    ParameterSpec.of(RoadConfig, "road_seed", aliases=("seed",)),
-    ParameterSpec.of(RoadConfig, "correlated_tracks", aliases=("correlated",)),
+    ParameterSpec.of(RoadConfig, "road_seed"),
+    ParameterSpec.of(RoadConfig, "correlated_tracks"),
     ParameterSpec.local("vehicle_preset", "paper", "Vehicle whose wheelbase sets the front-to-rear delay",
                         choices=VEHICLE_PRESETS),
     CONFIG_SPEC,
     ParameterSpec.of(RunConfig, "step_s"),
     ParameterSpec.of(RunConfig, "duration_s"),
-    ParameterSpec.local("road_csv", "", "Road CSV file for source 'csv' (columns time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m)",
-                        aliases=("csv_path",)),
+    ParameterSpec.local("road_csv", "", "Road CSV file for source 'csv' (columns time_s, z_fl_m, z_fr_m, z_rl_m, z_rr_m)"),
     ParameterSpec.local("rate_factor", 1.0, "Publish at real time x this factor", "", 0.01, 1000.0),
     ParameterSpec.local("loop", False, "Start a new stream when one ends"),
     ParameterSpec.local("autostart", True, "Start the first stream by itself (else on ~/restart)", read_only=True),
@@ -90,11 +89,11 @@ ROAD_PARAMETERS = ("road_class", "speed_m_s", "road_seed", "correlated_tracks", 
 _NO_ROAD = RoadProfile(np.zeros(1), np.zeros((1, 4)))
 
 
-class RoadNode(Node):
+class RoadNode(TwinNode):
     """Publishes RoadExcitation samples from a generated road, a CSV file, or a relayed topic."""
 
-    def __init__(self) -> None:
-        super().__init__("road")
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("road", **node_options)
         self._p = declare(self, PARAMETERS)
         refuse_unknown(self)
         self._truck = truck_config(self, self._p)  # the wheelbase: of the config file, else of the preset

@@ -18,9 +18,8 @@ generator), batches and baselines are :class:`hp_sim.scoring.Scorer`, diagnostic
   sample goes out on ``episode/road`` and ``episode/ride_state``. Batches (service
   ``evaluate_batch``): many designs on the same settings. Params all zero = the design in
   effect.
-* The design: services ``set_suspension_params`` / ``get_suspension_params`` and the six
-  twelve parameters ``fl.charge_pressure_pa`` ... ``rr.orifice_diameter_m`` (the axle names
-  ``front.charge_pressure_pa`` ... set two corners at start-up). A bad design is
+* The design: services ``set_suspension_params`` / ``get_suspension_params`` and the
+  twelve parameters ``fl.charge_pressure_pa`` ... ``rr.orifice_diameter_m``. A bad design is
   refused with a reason naming the field and range, and the design in effect stays.
 * ``/diagnostics`` every ``diagnostics_period_s``.
 * ``heartbeat`` (std_msgs/Header, :mod:`hp_ros.heartbeat`): liveliness AUTOMATIC with lease
@@ -37,7 +36,6 @@ node, ``<name>_worker``, spun by a MultiThreadedExecutor in its own thread
 from __future__ import annotations
 
 import dataclasses
-import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -45,7 +43,6 @@ import numba
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
@@ -61,7 +58,6 @@ from hp_sim.status import ERROR
 
 from ..access import WriteGuard
 from ..convert import (
-    AXLE_PARAMETER_CORNERS,
     DESIGN_PARAMETERS,
     design_from_msg,
     design_from_parameters,
@@ -76,6 +72,7 @@ from ..params import CONFIG_SPEC, ParameterSpec, check_parameters, clash_reason,
 from ..qos import latched_qos, stream_qos
 from ..runtime import run_node
 from ..telemetry.ride_codec import fill_ride_state, road_sample
+from ..twin_node import TwinNode
 from .simulator_worker import SimulatorWorker
 
 COMMON = (
@@ -87,7 +84,7 @@ COMMON = (
     ParameterSpec.of(RunConfig, "warmup_s"),
     ParameterSpec.of(RunConfig, "step_s"),
     ParameterSpec.of(RoadConfig, "road_class"),
-    ParameterSpec.of(RoadConfig, "speed_m_s", aliases=("vehicle_speed_m_s",)),
+    ParameterSpec.of(RoadConfig, "speed_m_s"),
     ParameterSpec.local("road_csv", "", "Road CSV of episodes and batches instead of the ISO 8608 road ('' = none)"),
     ParameterSpec.local("max_run_samples", CostLimits.max_run_samples, "Longest run (duration_s / step_s) of an episode, "
                         "a batch or the defaults; about 0.2 kB of memory per sample", "", 2, 100_000_000),
@@ -109,20 +106,20 @@ RUN_PARAMETERS = ("duration_s", "warmup_s", "step_s", "road_class", "speed_m_s")
 
 def design_specs(table2: bool, design: AnyDesign | None = None) -> tuple[ParameterSpec, ...]:
     """The twelve design parameters (``fl.charge_pressure_pa`` ...), checked against the Table 2
-    box or the physical ranges, defaults from ``design`` (the baseline); the axle names
-    (``front.charge_pressure_pa``) set two corners at start-up."""
+    box or the physical ranges, defaults from ``design`` (the baseline)."""
     bounds, default = design_bounds(table2), design_parameters(design or SuspensionDesign())
-    aliases = {corner: axle for axle, corners in AXLE_PARAMETER_CORNERS.items() for corner in corners}
     return tuple(ParameterSpec.of(StrutDesign, name.split(".")[1], name=name, default=default[name],
-                                  lo=bounds[name.split(".")[1]][0], hi=bounds[name.split(".")[1]][1],
-                                  aliases=(aliases[name],)) for name in DESIGN_PARAMETERS)
+                                  lo=bounds[name.split(".")[1]][0], hi=bounds[name.split(".")[1]][1])
+                 for name in DESIGN_PARAMETERS)
 
 
-class SimulatorNode(Node):
+class SimulatorNode(TwinNode):
     """Live twin driven by a road topic; episode action, batch service, parameter services."""
 
-    def __init__(self) -> None:
-        super().__init__("simulator")
+    worker: SimulatorWorker  # the episodes and batches, served by the runtime's worker executor
+
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("simulator", **node_options)
         self.p = declare(self, COMMON)
         self.writes = WriteGuard(self.p["read_only"])
         self.table2 = bool(self.p["enforce_table2"])
@@ -153,7 +150,7 @@ class SimulatorNode(Node):
         self.worker = SimulatorWorker(self)
         self.heartbeat = Heartbeat(self, self.p["heartbeat_lease_s"], self._refuse)  # after the worker's service
         self._msgs = (RideState(), Imu(), Clock())  # reused on the live path: publish() serialises at once
-        self._last_diag = time.monotonic()
+        self._last_diag = self.now_s()
         self.get_logger().info(f"ready: live on {self.resolve_topic_name('road')}, episodes on "
                                f"{self.resolve_topic_name('run_episode')}; design {self.design.to_vector()}")
 
@@ -273,7 +270,7 @@ class SimulatorNode(Node):
                                    f"{msg.rms_body_accel_cg_m_s2:.6f} m/s^2, feasible {msg.feasible}")
 
     def _on_diagnostics_timer(self) -> None:
-        now = time.monotonic()
+        now = self.now_s()
         statuses = [*self.live.statuses(self.get_fully_qualified_name(), now - self._last_diag),
                     self.writes.status(self.get_fully_qualified_name())]
         self._last_diag = now

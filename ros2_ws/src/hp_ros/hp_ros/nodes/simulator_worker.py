@@ -22,6 +22,7 @@ import numpy as np
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from hp_msgs.action import RunEpisode
 from hp_msgs.msg import RideState, RoadExcitation
@@ -43,7 +44,8 @@ class SimulatorWorker(Node):
 
     def __init__(self, sim: SimulatorNode) -> None:
         super().__init__(f"{sim.get_name()}_worker", namespace=sim.get_namespace(), context=sim.context,
-                         cli_args=["--ros-args", "-r", f"__node:={sim.get_name()}_worker"])
+                         cli_args=["--ros-args", "-r", f"__node:={sim.get_name()}_worker"],
+                         parameter_overrides=[Parameter("use_sim_time", value=sim.get_parameter("use_sim_time").value)])
         self._sim = sim
         self.closing = False
         self.active = 0  # episodes and batches in progress

@@ -29,14 +29,12 @@ import dataclasses
 import functools
 import math
 import threading
-import time
 from collections.abc import Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
 from hp_bag.messages import message_class
@@ -55,6 +53,7 @@ from ..diagnostics import PublishCounter
 from ..params import CONFIG_SPEC, ParameterSpec, declare, refuse_unknown, truck_config
 from ..qos import latched_qos, stream_qos
 from ..runtime import run_node
+from ..twin_node import TwinNode
 from .simulator_node import design_specs
 
 _DEFAULTS = MonitorOptions()
@@ -100,11 +99,11 @@ PARAMETERS = (
 )
 
 
-class StrutMonitorNode(Node):
+class StrutMonitorNode(TwinNode):
     """Feeds a :class:`StrutMonitor` from telemetry topics and publishes what it finds."""
 
-    def __init__(self) -> None:
-        super().__init__("strut_monitor")
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("strut_monitor", **node_options)
         p = self._p = declare(self, PARAMETERS)
         truck = truck_config(self, p)
         design = design_from_parameters(declare(self, design_specs(False, truck.design)))
@@ -131,7 +130,7 @@ class StrutMonitorNode(Node):
         self._pending: dict[str, list[tuple[bytes, float]]] = {t: [] for t in by_topic}
         self._lock = threading.Lock()
         self._classes = {t: message_class(specs[0].type_name) for t, specs in by_topic.items()}
-        started = time.monotonic()
+        started = self.now_s()
         self._heard = dict.fromkeys(by_topic, started)  # when each topic last delivered (or the start)
         self._subscribed_at = dict.fromkeys(by_topic, started)
         self._resubscribed: dict[str, int] = {}
@@ -148,7 +147,7 @@ class StrutMonitorNode(Node):
         self._road: RoughnessEstimate | None = None
         self._road_received = math.inf
         self._road_reason = "no road estimate yet" if p["speed_m_s"] > 0 else "off (speed_m_s = 0)"
-        self._road_due = time.monotonic() + p["roughness_period_s"]
+        self._road_due = self.now_s() + p["roughness_period_s"]
         self._skipped = 0
         self._stopped = False
         self.create_timer(p["update_period_s"], self._on_update_timer)
@@ -166,7 +165,7 @@ class StrutMonitorNode(Node):
         heard = self._heard
 
         def on_message(data: bytes) -> None:
-            now = time.monotonic()
+            now = self.now_s()
             with lock:
                 pending.append((data, now))
                 heard[topic] = now
@@ -198,7 +197,7 @@ class StrutMonitorNode(Node):
     def _on_update_timer(self) -> None:
         if self._stopped:
             return
-        self._check_silent_topics(time.monotonic())
+        self._check_silent_topics(self.now_s())
         if self._update_job is not None and not self._update_job.done():
             self._skipped += 1  # the last update is still running: this one is skipped (counted)
             return
@@ -225,7 +224,7 @@ class StrutMonitorNode(Node):
                     self.monitor.add(sid, stamps, v, received)
             for topic, n in dict(self._publisher_counts).items():
                 self.monitor.note_publishers(topic, n)
-            now = time.monotonic()
+            now = self.now_s()
             est = self.monitor.update(now)
             self._maybe_start_road(now)
             self._publish(est, now)
@@ -290,6 +289,10 @@ class StrutMonitorNode(Node):
         else:
             statuses.append(Status(f"{name}: road", OK if self._p["speed_m_s"] <= 0 else STALE, self._road_reason))
         self.counter.report(self, self._diag_pub, statuses, stamp)
+
+    def busy(self) -> bool:
+        """An update or a road estimate is being computed."""
+        return any(job is not None and not job.done() for job in (self._update_job, self._road_job))
 
     def stopping(self) -> None:
         self._stopped = True

@@ -25,10 +25,10 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, Imu, JointState
 
 from hp_ident.telemetry_map import TelemetryMap
@@ -43,6 +43,7 @@ from ..params import CONFIG_SPEC, ParameterSpec, declare, refuse_unknown, truck_
 from ..qos import stream_qos
 from ..runtime import run_node
 from ..start_gate import StartGate
+from ..twin_node import TwinNode
 from .simulator_node import design_specs
 
 #: Most sensor samples one tick publishes (keeps the executor responsive when catching up).
@@ -84,11 +85,11 @@ PARAMETERS = (
 )
 
 
-class VirtualTruckNode(Node):
+class VirtualTruckNode(TwinNode):
     """Publishes a :class:`TruckStream` at real time in the telemetry convention."""
 
-    def __init__(self) -> None:
-        super().__init__("virtual_truck")
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("virtual_truck", **node_options)
         p = self._p = declare(self, PARAMETERS)
         truck = truck_config(self, p)
         design = design_from_parameters(declare(self, design_specs(False, truck.design)))

@@ -1,0 +1,94 @@
+"""The strut-monitor node on a virtual truck's telemetry, in one process on the test clock:
+two trucks, each in its namespace with its monitor: /truck_01's RL strut leaks 35 % of its
+charge in 60 s from t = 30 s, /truck_02 drives 5 minutes healthy. RL is flagged WARN then
+ERROR, first within 20 s of sim time of the charge crossing -15 % (the truth: the virtual
+truck's own /diagnostics), nothing else is ever flagged, the estimates hold the truth within
+their uncertainty, the road class is right. Delays are in sim seconds."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+CORNERS = ("fl", "fr", "rl", "rr")
+NOMINAL_PV_J = 5.0e6 * 4.5e-3  # the paper design's p_a V_a (every corner)
+LEAK_RATE = 0.35 / 60.0
+
+
+def _stamp_s(stamp: Any) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def test_a_leak_is_flagged_on_its_corner_and_a_healthy_truck_never(twin: Any) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from hp_msgs.msg import StrutHealth
+    from hp_ros.nodes.strut_monitor_node import StrutMonitorNode
+    from hp_ros.nodes.virtual_truck_node import VirtualTruckNode
+    from hp_ros.qos import latched_qos
+
+    wall = time.monotonic()
+    health = {ns: twin.collect(StrutHealth, f"{ns}/strut_health", latched_qos(10)) for ns in ("/truck_01", "/truck_02")}
+    status: list[tuple[float, Any]] = []
+    twin.node("watch").create_subscription(
+        DiagnosticArray, "/diagnostics", lambda m: status.extend((_stamp_s(m.header.stamp), s) for s in m.status), 100)
+    for ns in ("/truck_01", "/truck_02"):
+        twin.add(StrutMonitorNode, namespace=ns, speed_m_s=10.0, stroke_noise_m=0.0001)
+    common = {"rate_hz": 250.0, "road_class": "D", "speed_m_s": 10.0, "wait_for_nodes": "strut_monitor"}
+    twin.add(VirtualTruckNode, namespace="/truck_01", duration_s=110.0, fault_corner="rl", fault_start_s=30.0,
+             fault_rate_per_s=LEAK_RATE, fault_floor=0.65, noise_seed=1, **common)
+    twin.add(VirtualTruckNode, namespace="/truck_02", duration_s=300.0, road_seed=5, noise_seed=2, **common)
+    twin.run_for(302.0, step_s=0.05)
+    print(f"\n302 s of sim time in {time.monotonic() - wall:.1f} s of wall time")
+
+    def statuses(name: str) -> list[tuple[float, Any]]:
+        return [(t, s) for t, s in status if s.name == name]
+
+    truth = [(t, float(dict((kv.key, kv.value) for kv in s.values)["rl.charge_pressure_pa"]))
+             for t, s in statuses("/truck_01/virtual_truck: truck")]
+    assert truth, "the virtual truck reports its charge"
+    crossing = next(t for t, p in truth if p < 0.85 * 5.0e6)
+    crossing_error = next(t for t, p in truth if p < 0.70 * 5.0e6)
+    h1 = [m for m in health["/truck_01"] if m.fresh]
+    h2 = [m for m in health["/truck_02"] if m.fresh]
+    assert len(h2) >= 280, f"{len(h2)} fresh estimates of the healthy truck in 5 minutes"
+    assert all(list(m.level) == [0, 0, 0, 0] and list(m.verdict) == ["OK"] * 4 for m in h2), "healthy truck flagged"
+    for i in (0, 1, 3):
+        assert all(m.level[i] == 0 for m in h1), f"{CORNERS[i]} of the leaky truck flagged"
+    rl = [(_stamp_s(m.header.stamp), int(m.level[2]), m.verdict[2]) for m in h1]
+    first_warn = next(t for t, lv, _ in rl if lv >= 1)
+    first_error = next(t for t, lv, _ in rl if lv == 2)
+    print(f"RL flagged WARN {first_warn - crossing:+.1f} s after its charge crossed -15 %, "
+          f"ERROR {first_error - crossing_error:+.1f} s after -30 % (sim time)")
+    assert crossing < first_warn <= crossing + 20.0
+    assert first_warn < first_error <= crossing_error + 20.0
+    levels = [lv for _, lv, _ in rl]
+    assert all(b >= a for a, b in zip(levels, levels[1:])), f"RL's level went down while it leaked: {levels}"
+    assert rl[-1][2].startswith("ERROR: low gas charge"), rl[-1]
+    diag = [s.level[0] for _, s in statuses("/truck_01/strut_monitor: strut rl")]
+    assert 1 in diag and 2 in diag and diag.index(1) < diag.index(2)
+    for c in ("fl", "fr", "rr"):
+        assert {s.level[0] for _, s in statuses(f"/truck_01/strut_monitor: strut {c}")} <= {0, 3}
+
+    def share_inside(rows: list[Any], i: int, truth_pv: float) -> float:
+        z = np.array([(m.charge_pv_j[i] - truth_pv) / m.charge_pv_std_j[i] for m in rows])
+        assert np.max(np.abs(z)) < 4.5, (CORNERS[i], z.round(2))
+        return float(np.mean(np.abs(z) < 1.96))
+
+    for i in range(4):
+        assert share_inside(h2[10:], i, NOMINAL_PV_J) >= 0.75
+    leak_start = crossing - 0.15 / LEAK_RATE
+    late = [m for m in h1 if m.window_start_s >= leak_start + 60.0 + 2.0]
+    assert len(late) >= 5
+    assert share_inside(late, 2, 0.65 * NOMINAL_PV_J) >= 0.6
+    m_s = np.array([m.sprung_mass_kg for m in h2])
+    assert np.abs(m_s / 51200.0 - 1.0).max() < 2e-3
+    road = [m for m in health["/truck_02"] if m.road_class]
+    assert road, "no road estimate"
+    g = np.array([m.roughness_m3 for m in road[3:]])
+    assert road[-1].road_class == "D" and np.all((g > 1024e-6 / 1.5) & (g < 1024e-6 * 1.5)), g

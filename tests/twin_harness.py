@@ -1,0 +1,190 @@
+"""The twin's nodes in one process, on one context, on a test clock the test steps.
+
+    twin = TwinHarness(domain_id)                     # (the ``twin`` fixture of conftest.py)
+    road = twin.add(RoadNode, namespace="/twin", duration_s=2.0, wait_for_nodes="simulator")
+    sim = twin.add(SimulatorNode, namespace="/twin", duration_s=2.0, warmup_s=0.5)
+    metrics = twin.collect(RunMetrics, "/twin/run_metrics", latched_qos())
+    twin.until(lambda: metrics, sim_s=5.0, what="the stream's metrics")
+
+Every node of the twin (a :class:`hp_ros.twin_node.TwinNode`) is built as it builds itself in
+its own process, with ``use_sim_time`` set: its clock is the harness's **test clock**, which
+moves only when the test steps it (:meth:`TwinHarness.step`, :meth:`TwinHarness.until`).
+Between steps the harness runs every callback that is ready, waits while a node says it is
+:meth:`~hp_ros.twin_node.TwinNode.busy` (a strut monitor's update in its worker thread), and
+returns once nothing happened for a few short waits: time stands still while the nodes
+compute, so a 20 s road stream or a 5-minute drive takes as long as its computation, and
+what the nodes do depends on the twin's time, not on how loaded the machine is. Waits are
+stated in sim seconds; a wall-clock bound (:data:`WALL_LIMIT_S` a step) only catches a hang.
+
+The clock is set on each node directly (``ROSClock.set_ros_time_override``); nothing is
+published on ``/clock`` (a simulator in the harness runs with ``publish_clock`` false).
+Messages between the nodes still go through DDS, as between processes.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import pytest
+
+#: Wall-clock bound of one step's settling: only a hang takes this long [s].
+WALL_LIMIT_S = 60.0
+#: A step has settled after this many waits in a row found nothing to do ...
+QUIET_WAITS = 3
+#: ... each this long [s] (in-process DDS delivers within it).
+QUIET_WAIT_S = 0.002
+
+
+class TwinHarness:
+    """See the module docstring. ``start_s``: the test clock's first reading [s]."""
+
+    def __init__(self, domain_id: int, start_s: float = 100.0) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.experimental import EventsExecutor
+
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.executor = EventsExecutor(context=self.context)
+        self.domain_id = domain_id
+        self._now_ns = int(round(start_s * 1e9))
+        self.twin_nodes: list[Any] = []  # TwinNodes (with their hooks)
+        self.nodes: list[Any] = []  # every node spun here, workers and the test's own included
+
+    # ------------------------------------------------------------------ nodes
+
+    def add(self, node_class: type, *, namespace: str = "", name: str | None = None, parameter_services: bool = False,
+            **parameters: Any) -> Any:
+        """A twin node, made as its process makes it (``parameters``: its start-up values),
+        on the test clock; its worker node (if any) is spun here too. ``parameter_services``:
+        offer rclpy's parameter services (``ros2 param``), off by default: every service is
+        one more entity each executor turn waits on."""
+        from rclpy.parameter import Parameter
+
+        overrides = [Parameter("use_sim_time", value=True), Parameter("start_type_description_service", value=False)]
+        overrides += [Parameter(k, value=v) for k, v in parameters.items()]
+        if node_class.__name__ == "SimulatorNode":
+            overrides.append(Parameter("publish_clock", value=False))  # the test clock is the time
+        cli = ["--ros-args", "-r", f"__node:={name}"] if name else None
+        node = node_class(context=self.context, namespace=namespace, parameter_overrides=overrides, cli_args=cli,
+                          start_parameter_services=parameter_services)
+        self.twin_nodes.append(node)
+        self._spin(node)
+        if node.worker is not None:
+            self._spin(node.worker)
+        return node
+
+    def node(self, name: str, **options: Any) -> Any:
+        """A plain node of the test's own (subscribers, clients), on the test clock."""
+        from rclpy.node import Node
+        from rclpy.parameter import Parameter
+
+        overrides = [Parameter("use_sim_time", value=True), Parameter("start_type_description_service", value=False)]
+        options.setdefault("start_parameter_services", False)
+        node = Node(name, context=self.context, parameter_overrides=overrides, **options)
+        self._spin(node)
+        return node
+
+    def _spin(self, node: Any) -> None:
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        self._set_clock(node)
+
+    def collect(self, msg_type: Any, topic: str, qos: Any, into: list[Any] | None = None) -> list[Any]:
+        """Every message of ``topic`` from now on, in a list (a subscription of a test node)."""
+        got: list[Any] = [] if into is None else into
+        if not hasattr(self, "_listener"):
+            self._listener = self.node("harness_listener")
+        self._listener.create_subscription(msg_type, topic, got.append, qos)
+        return got
+
+    # ------------------------------------------------------------------ time
+
+    @property
+    def now_s(self) -> float:
+        """The test clock [s]."""
+        return self._now_ns * 1e-9
+
+    def _set_clock(self, node: Any) -> None:
+        from rclpy.time import Time
+
+        node.get_clock().set_ros_time_override(Time(nanoseconds=self._now_ns))
+
+    def step(self, dt_s: float) -> None:
+        """Move the test clock by ``dt_s`` and run what becomes ready (see the module docstring)."""
+        self._now_ns += int(round(dt_s * 1e9))
+        for node in self.nodes:
+            self._set_clock(node)
+        self.settle()
+
+    def settle(self) -> None:
+        """Run every ready callback until nothing happens for a few short waits and no node
+        is busy; the test clock does not move."""
+        quiet = 0
+        deadline = time.monotonic() + WALL_LIMIT_S
+        while quiet < QUIET_WAITS:
+            now = time.monotonic()
+            if now > deadline:
+                pytest.fail(f"the nodes did not settle within {WALL_LIMIT_S:g} s of wall time at sim time "
+                            f"{self.now_s:.3f} s (a hang?)")
+            self.executor.spin_once(timeout_sec=QUIET_WAIT_S)
+            # the events executor returns at once after running a callback, else after the wait
+            idle = time.monotonic() - now >= 0.9 * QUIET_WAIT_S
+            quiet = quiet + 1 if idle and not any(n.busy() for n in self.twin_nodes) else 0
+
+    def until(self, predicate: Callable[[], Any], sim_s: float, what: str, step_s: float = 0.01) -> float:
+        """Step the clock by ``step_s`` until ``predicate()`` is true; fail after ``sim_s`` of
+        sim time. Returns the sim time waited [s]."""
+        start = self._now_ns
+        self.settle()
+        while not predicate():
+            if (self._now_ns - start) * 1e-9 >= sim_s:
+                pytest.fail(f"not within {sim_s:g} s of sim time: {what}")
+            self.step(step_s)
+        return (self._now_ns - start) * 1e-9
+
+    def run_for(self, sim_s: float, step_s: float = 0.01) -> None:
+        """Step the clock through ``sim_s``."""
+        end = self._now_ns + int(round(sim_s * 1e9))
+        while self._now_ns < end:
+            self.step(min(step_s, (end - self._now_ns) * 1e-9))
+
+    def wait_future(self, future: Any, sim_s: float, what: str) -> Any:
+        """Step until an rclpy future is done; its result."""
+        self.until(future.done, sim_s, what)
+        return future.result()
+
+    # ------------------------------------------------------------------ the end
+
+    def stop(self) -> None:
+        """Stop every twin node as its process would after a signal (stopping, busy, final
+        report), without the wall-clock waits; then close them."""
+        for node in self.twin_nodes:
+            node.stopping()
+        self.settle()
+        for node in self.twin_nodes:
+            node.final_report()
+        self.settle()
+
+    def close(self) -> None:
+        import rclpy
+
+        for node in self.twin_nodes:
+            node.close()
+        for node in reversed(self.nodes):
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.context)
+
+
+@contextmanager
+def twin_harness(domain_id: int, start_s: float = 100.0) -> Iterator[TwinHarness]:
+    harness = TwinHarness(domain_id, start_s)
+    try:
+        yield harness
+    finally:
+        harness.close()
