@@ -1,11 +1,15 @@
 """The ros2cli stand-ins (``hp-twin topic|service|param|node``, console script ``hp-ros2``)
-against live nodes: a simulator and a road node in /twin (2 s road, looping)."""
+against live nodes: a simulator and a road node in /twin (2 s road, looping); a message type
+that is not the topic's is refused, a signal ends a command quietly."""
 
 from __future__ import annotations
 
 import os
+import queue
 import re
+import signal
 import subprocess
+import threading
 import time
 from typing import Any
 
@@ -113,6 +117,36 @@ def test_topic_list_info_hz_and_node_and_service_list(ros: Any, twin: Any) -> No
     during = [t for t in stamps if start_ns <= t <= end_ns]
     published = (len(during) - 1) / ((during[-1] - during[0]) * 1e-9)
     assert 0.65 * published < rates[-1] < 1.35 * published, (rates, published)
+
+
+def test_echo_of_another_type_than_the_topics_is_refused_in_one_line(twin: Any) -> None:
+    out = hp_ros2(twin, "topic", "echo", "/twin/ride_state", "std_msgs/msg/String", "--once")
+    assert out.returncode == 2 and out.stdout == "", out
+    assert out.stderr == "hp-ros2: topic /twin/ride_state has type hp_msgs/msg/RideState, not std_msgs/msg/String\n", out.stderr
+
+
+def test_sigterm_ends_topic_hz_quietly_with_143(twin: Any) -> None:
+    proc = subprocess.Popen([executable("hp_live", "hp-ros2"), "topic", "hz", "/twin/ride_state"], env=twin["env"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines: queue.Queue[str] = queue.Queue()
+    def read() -> None:
+        for line in proc.stdout:  # type: ignore[union-attr]
+            lines.put(line)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        first = lines.get(timeout=90.0)  # hz is counting: its first report
+        assert first.startswith(("average rate: ", "no new messages")), first
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30.0) == 128 + signal.SIGTERM
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    reader.join(timeout=10.0)
+    err = proc.stderr.read()  # type: ignore[union-attr]
+    assert "Traceback" not in err and all(line.startswith("WARNING: topic [") for line in err.splitlines()), err
 
 
 def test_service_call_sets_the_design(ros: Any, twin: Any) -> None:

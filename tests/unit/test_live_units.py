@@ -1,4 +1,5 @@
-"""hp_live's plain parts: the bridge's topic filter and demand, YAML of messages, the layouts."""
+"""hp_live's plain parts: the bridge's topic filter and demand, YAML of messages, the layouts,
+the ros2cli stand-ins' refusals of bad arguments (before ROS starts)."""
 
 from __future__ import annotations
 
@@ -184,3 +185,65 @@ def test_message_yaml_round_trip_and_refusals_name_the_field() -> None:
         with pytest.raises(ValueError) as info:
             set_message_fields(SetSuspensionParams.Request(), values, message_class)
         assert str(info.value) == error
+
+
+@pytest.mark.ros
+def test_a_request_of_the_wrong_shape_is_refused_naming_the_field() -> None:
+    from rcl_interfaces.srv import GetParameters
+
+    from hp_bag.messages import message_class
+    from hp_live.yamlmsg import set_message_fields
+    from hp_msgs.srv import EvaluateBatch
+
+    assert list(set_message_fields(GetParameters.Request(), {"names": ["a", "b"]}).names) == ["a", "b"]
+    for request, values, error in (
+            (GetParameters.Request(), {"names": 5}, "names = 5: expected a list (sequence<string>)"),
+            (GetParameters.Request(), {"names": ["a", 5]}, "names[1] = 5: expected a string"),
+            (EvaluateBatch.Request(), {"designs": 5}, "designs = 5: expected a list (sequence<hp_msgs/SuspensionParams>)"),
+            (EvaluateBatch.Request(), {"settings": {"road_seed": -1}}, "settings.road_seed = -1: expected an integer in "
+                                                                     "[0, 18446744073709551615] (uint64)")):
+        with pytest.raises(ValueError) as info:
+            set_message_fields(request, values, message_class)
+        assert str(info.value) == error
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize(("argv", "error"), [
+    (["param", "set", "/twin/simulator", "road_class", "[1, 2"],
+     "hp-ros2: the value '[1, 2' is not YAML: expected ',' or ']', but got '<stream end>' at line 1, column 6"),
+    (["service", "call", "/n/get_parameters", "rcl_interfaces/srv/GetParameters", "{names: 5}"],
+     "hp-ros2: Failed to populate field: names = 5: expected a list (sequence<string>)"),
+    (["service", "call", "/n/get_parameters", "rcl_interfaces/srv/GetParameters", "{names: [a"],
+     "hp-ros2: the request '{names: [a' is not YAML: expected ',' or ']', but got '<stream end>' at line 1, column 11"),
+    (["service", "call", "/n/x", "nopkg/srv/Nope", "{}"], "hp-ros2: The passed service type is invalid: nopkg/srv/Nope"),
+    (["topic", "echo", "/twin/ride_state", "nopkg/msg/Nope"], "hp-ros2: The message type 'nopkg/msg/Nope' is invalid"),
+    (["topic", "echo", "/twin/ride_state", "std_msgs/msg/Nope"], "hp-ros2: The message type 'std_msgs/msg/Nope' is invalid"),
+])
+def test_ros2cli_bad_arguments_are_one_line_and_exit_2_before_ros_starts(argv: list[str], error: str,
+                                                                         monkeypatch: pytest.MonkeyPatch,
+                                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    from hp_live import ros2cli
+
+    def no_ros(*_: object) -> None:
+        raise AssertionError("ROS started for arguments that were bad")
+
+    monkeypatch.setattr(ros2cli, "Graph", no_ros)
+    assert ros2cli.main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.err == error + "\n" and captured.out == "", captured.err
+
+
+@pytest.mark.ros
+def test_param_set_types_its_value_as_ros2cli_does() -> None:
+    from hp_live.ros2cli import parameter_value
+
+    def typed(text: str) -> tuple[int, object]:
+        pv = parameter_value(text)
+        field = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value", 6: "bool_array_value",
+                 7: "integer_array_value", 8: "double_array_value", 9: "string_array_value"}[pv.type]
+        value = getattr(pv, field)
+        return pv.type, value if pv.type < 5 else list(value)
+
+    assert typed("true") == (1, True) and typed("3") == (2, 3) and typed("2.5e-3") == (3, 0.0025) and typed("D") == (4, "D")
+    assert typed("[1, 2]") == (7, [1, 2]) and typed("[1, 2.5]") == (8, [1.0, 2.5]) and typed("[a, b]") == (9, ["a", "b"])
+    assert typed("[true, false]") == (6, [True, False]) and typed("{a: 1}") == (4, "{a: 1}") and typed("[1, a]") == (4, "[1, a]")

@@ -17,16 +17,22 @@ Same syntax and output as ``ros2`` for what they cover (``hp-twin topic ...`` ru
     node list                                fully qualified node names
 
 Exit codes: 0, 1 when the service or node does not answer / a parameter is refused, 2 for bad
-arguments. The graph is discovered for ``--spin-time`` seconds (default 2) before listing; a
-node's parameter services are waited for up to 15 s.
+arguments (one line: a value or request that is not YAML or does not fit its type, a message
+type that does not exist or is not the topic's), 128 + the signal's number when SIGINT or
+SIGTERM stops it (130, 143; quietly, as the shell reports a process a signal ended). Arguments
+are checked before ROS starts. The graph is discovered for ``--spin-time`` seconds (default 2)
+before listing; a node's parameter services are waited for up to 15 s.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import math
+import signal
 import statistics
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -54,6 +60,99 @@ class CliError(Exception):
     def __init__(self, text: str, code: int = 1) -> None:
         super().__init__(text)
         self.code = code
+
+
+class Stopped(BaseException):
+    """SIGINT or SIGTERM arrived: the command ends (exit code 128 + ``signum``)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _on_signal(signum: int, _frame: Any) -> None:
+    raise Stopped(signum)
+
+
+def _yaml_error(exc: yaml.YAMLError) -> str:
+    """A YAML error in one line: what is wrong and where."""
+    if isinstance(exc, yaml.MarkedYAMLError) and exc.problem:
+        mark = exc.problem_mark
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        return f"{exc.problem}{where}"
+    return " ".join(str(exc).split())
+
+
+def _load_yaml_arg(what: str, text: str) -> Any:
+    try:
+        return load_yaml(text)
+    except yaml.YAMLError as exc:
+        raise CliError(f"{what} {text!r} is not YAML: {_yaml_error(exc)}", 2) from None
+
+
+def _message_type(type_name: str) -> Any:
+    try:
+        return message_class(type_name)
+    except (ImportError, AttributeError, ValueError):
+        raise CliError(f"The message type '{type_name}' is invalid", 2) from None
+
+
+def _service_request(a: argparse.Namespace) -> tuple[Any, Any]:
+    """(service class, filled request) of ``service call``'s arguments."""
+    service_type = a.service_type
+    if service_type.count("/") == 1:
+        service_type = service_type.replace("/", "/srv/")
+    package, _, name = service_type.partition("/srv/")
+    try:
+        srv = getattr(importlib.import_module(f"{package}.srv"), name)
+    except (ImportError, AttributeError, ValueError):
+        raise CliError(f"The passed service type is invalid: {a.service_type}", 2) from None
+    values = _load_yaml_arg("the request", a.values)
+    try:
+        return srv, set_message_fields(srv.Request(), values or {}, message_class)
+    except ValueError as exc:
+        raise CliError(f"Failed to populate field: {exc}", 2) from None
+
+
+def parameter_value(text: str) -> Any:
+    """``param set``'s VALUE as an rcl_interfaces ParameterValue, typed as ros2cli types it
+    (YAML: a bool, integer, double or string, or a list of one of them; anything else is the
+    text as a string); a list of integers and doubles is a double array."""
+    from rcl_interfaces.msg import ParameterValue
+
+    value = _load_yaml_arg("the value", text)
+    pv = ParameterValue()
+    scalars = {bool: (1, "bool_value"), int: (2, "integer_value"), float: (3, "double_value"), str: (4, "string_value")}
+    if type(value) in scalars:
+        pv.type = scalars[type(value)][0]
+        setattr(pv, scalars[type(value)][1], value)
+        return pv
+    if isinstance(value, list):
+        kinds = {type(v) for v in value}
+        if kinds <= {bool}:
+            pv.type, pv.bool_array_value = 6, value
+        elif kinds <= {int}:
+            pv.type, pv.integer_array_value = 7, value
+        elif kinds <= {int, float}:
+            pv.type, pv.double_array_value = 8, [float(v) for v in value]
+        elif kinds <= {str}:
+            pv.type, pv.string_array_value = 9, value
+        else:
+            pv.type, pv.string_value = 4, text
+        return pv
+    pv.type, pv.string_value = 4, text
+    return pv
+
+
+def prepare(a: argparse.Namespace) -> None:
+    """The checks that need no ROS, before it starts: a message type, a service request, a
+    parameter value (one-line CliError, exit code 2)."""
+    if a.command == "topic" and a.verb == "echo" and a.message_type:
+        _message_type(a.message_type)
+    if a.command == "service" and a.verb == "call":
+        a.srv, a.request = _service_request(a)
+    if a.command == "param" and a.verb == "set":
+        a.parameter_value = parameter_value(a.value)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -107,8 +206,9 @@ class Graph:
     def __init__(self, spin_time_s: float) -> None:
         import rclpy
         from rclpy.experimental import EventsExecutor
+        from rclpy.signals import SignalHandlerOptions
 
-        rclpy.init(args=[])
+        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)  # main's handlers end the command
         self.node = rclpy.create_node(f"hp_ros2_{int(time.time() * 1000) % 10**9}", start_parameter_services=False)
         # (the executor of the twin's nodes: a SingleThreadedExecutor handles one message per
         # spin_once, a few ms each on a loaded machine, too few for `topic hz` of a 1 kHz topic)
@@ -139,12 +239,21 @@ class Graph:
         rclpy.try_shutdown()
 
 
+def _check_type(g: Graph, topic: str, given: str) -> None:
+    """CliError (2) when ``topic`` has publishers and none of type ``given`` (a subscription of
+    another type would never match and never print)."""
+    types = sorted({info.topic_type for info in g.node.get_publishers_info_by_topic(topic)})
+    if types and given not in types:
+        raise CliError(f"topic {topic} has type {', '.join(types)}, not {given}", 2)
+
+
 def _type_of(g: Graph, topic: str, given: str | None, wait_s: float) -> str:
     end = time.monotonic() + wait_s
     warned = False
     while True:
         types = dict(g.node.get_topic_names_and_types()).get(topic)
         if given:
+            _check_type(g, topic, given)
             return given
         if types:
             if len(types) > 1:
@@ -179,8 +288,12 @@ def topic_echo(g: Graph, a: argparse.Namespace) -> int:
     got: list[Any] = []
     _subscribe(g, a.topic_name, type_name, got.append)
     printed, last = 0, time.monotonic()
+    checked = last
     while want == 0 or printed < want:
         g.executor.spin_once(timeout_sec=0.05)
+        if a.message_type and not printed and time.monotonic() - checked > 0.5:  # a publisher of another type
+            checked = time.monotonic()
+            _check_type(g, a.topic_name, type_name)
         while got and (want == 0 or printed < want):
             msg = got.pop(0)
             truncate = a.truncate_length if a.truncate_length > 0 else None
@@ -266,22 +379,8 @@ def _endpoint(info: Any) -> str:
 
 
 def service_call(g: Graph, a: argparse.Namespace) -> int:
-    service_type = a.service_type
-    if service_type.count("/") == 1:
-        service_type = service_type.replace("/", "/srv/")
-    package, _, name = service_type.partition("/srv/")
-    try:
-        import importlib
-
-        srv = getattr(importlib.import_module(f"{package}.srv"), name)
-    except (ImportError, AttributeError, ValueError):
-        raise CliError(f"The passed service type is invalid: {a.service_type}", 2) from None
-    try:
-        values = load_yaml(a.values) or {}
-        request = set_message_fields(srv.Request(), values, message_class)
-    except (yaml.YAMLError, ValueError) as exc:
-        raise CliError(f"Failed to populate field: {exc}", 2) from None
-    client: Any = g.node.create_client(srv, a.service_name)
+    request = a.request
+    client: Any = g.node.create_client(a.srv, a.service_name)
     end = time.monotonic() + a.timeout_s
     if not client.service_is_ready():
         print("waiting for service to become available...", flush=True)
@@ -312,7 +411,7 @@ def _value(value: Any) -> Any:
 
 
 def param_command(g: Graph, a: argparse.Namespace) -> int:
-    from rcl_interfaces.msg import Parameter, ParameterValue
+    from rcl_interfaces.msg import Parameter
     from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 
     if a.verb == "list":
@@ -329,16 +428,8 @@ def param_command(g: Graph, a: argparse.Namespace) -> int:
             return 1
         print(f"{KINDS[values[0].type]} value is: {_value(values[0])}")
         return 0
-    value = load_yaml(a.value)
-    pv = ParameterValue()
-    kinds = {bool: (1, "bool_value"), int: (2, "integer_value"), float: (3, "double_value"), str: (4, "string_value")}
-    if type(value) not in kinds:
-        pv.type, pv.string_value = 4, a.value
-    else:
-        pv.type = kinds[type(value)][0]
-        setattr(pv, kinds[type(value)][1], value)
     client = _param_client(g, a.node_name, "set_parameters", SetParameters)
-    request = SetParameters.Request(parameters=[Parameter(name=a.parameter_name, value=pv)])
+    request = SetParameters.Request(parameters=[Parameter(name=a.parameter_name, value=a.parameter_value)])
     result = g.wait(client.call_async(request), 10.0, "set_parameters").results[0]
     if result.successful:
         print("Set parameter successful")
@@ -380,13 +471,19 @@ def run(a: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    main_thread = threading.current_thread() is threading.main_thread()  # (signal handlers can only be set there)
+    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
     try:
+        prepare(args)
         return run(args)
     except CliError as exc:
         print(f"hp-ros2: {exc}", file=sys.stderr)
         return exc.code
-    except KeyboardInterrupt:
-        return 0
+    except Stopped as stop:
+        return 128 + stop.signum
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

@@ -7,7 +7,8 @@
 * :func:`set_message_fields`: fill a message from the mapping of a YAML text such as
   ``ros2 service call`` takes (``"{params: {fl: {charge_pressure_pa: 6.0e6}}}"``): nested
   mappings fill nested messages, lists of mappings fill sequences of messages; an unknown
-  field is a ValueError naming it and the fields there are.
+  field, or a value of another type than its field's (a number for a list of strings, an
+  integer out of the field's range, a list of the wrong length), is a ValueError naming it.
 
 Duck-typed on the generated classes (``get_fields_and_field_types``), so it imports no ROS;
 the element class of a sequence of messages is found with ``message_class``.
@@ -89,6 +90,51 @@ def _element_class(type_text: str, message_class: Callable[[str], Any]) -> Any:
     return message_class(f"{package}/msg/{rest}")
 
 
+_INTEGERS = {"octet": (0, 2**8 - 1), "char": (0, 2**8 - 1), "byte": (0, 2**8 - 1), "uint8": (0, 2**8 - 1),
+             "int8": (-(2**7), 2**7 - 1), "uint16": (0, 2**16 - 1), "int16": (-(2**15), 2**15 - 1),
+             "uint32": (0, 2**32 - 1), "int32": (-(2**31), 2**31 - 1), "uint64": (0, 2**64 - 1),
+             "int64": (-(2**63), 2**63 - 1)}
+_FLOATS = {"float", "double", "long double"}
+_SEQUENCE = re.compile(r"^sequence<(.+?)(?:, (\d+))?>$")
+_ARRAY = re.compile(r"^(.+)\[(\d+)\]$")
+_STRING = re.compile(r"^w?string(?:<(\d+)>)?$")
+
+
+def _checked(type_text: str, value: Any, path: str) -> Any:
+    """``value`` for a field of ROS type ``type_text`` (``double``, ``sequence<string>``,
+    ``int32[4]``, ...), converted where a ROS setter would (int -> float); ValueError when it
+    cannot be one."""
+    seq, arr = _SEQUENCE.match(type_text), _ARRAY.match(type_text)
+    if seq or arr:
+        element, size = (seq.group(1), seq.group(2)) if seq else (arr.group(1), arr.group(2))  # type: ignore[union-attr]
+        if element in ("octet", "byte", "uint8", "char") and isinstance(value, (bytes, bytearray)):
+            value = list(value)
+        if not isinstance(value, list):
+            raise ValueError(f"{path} = {value!r}: expected a list ({type_text})")
+        if size is not None and (len(value) != int(size) if arr else len(value) > int(size)):
+            raise ValueError(f"{path}: {len(value)} items, expected {'exactly' if arr else 'at most'} {size} ({type_text})")
+        return [_checked(element, v, f"{path}[{i}]") for i, v in enumerate(value)]
+    if type_text == "boolean":
+        if not isinstance(value, bool):
+            raise ValueError(f"{path} = {value!r}: expected true or false")
+    elif type_text in _FLOATS:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{path} = {value!r}: expected a number")
+        value = float(value)
+    elif type_text in _INTEGERS:
+        lo, hi = _INTEGERS[type_text]
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{path} = {value!r}: expected an integer")
+        if not lo <= value <= hi:
+            raise ValueError(f"{path} = {value!r}: expected an integer in [{lo}, {hi}] ({type_text})")
+    elif (string := _STRING.match(type_text)) is not None:
+        if not isinstance(value, str):
+            raise ValueError(f"{path} = {value!r}: expected a string")
+        if string.group(1) is not None and len(value) > int(string.group(1)):
+            raise ValueError(f"{path}: {len(value)} characters, expected at most {string.group(1)} ({type_text})")
+    return value
+
+
 def set_message_fields(msg: Any, values: Mapping[str, Any], message_class: Callable[[str], Any] | None = None,
                        where: str = "") -> Any:
     """Fill ``msg`` from ``values`` (see the module docstring); returns ``msg``."""
@@ -106,18 +152,8 @@ def set_message_fields(msg: Any, values: Mapping[str, Any], message_class: Calla
         element = _element_class(fields[name], message_class) if message_class and isinstance(value, list) else None
         if element is not None:
             value = [set_message_fields(element(), v, message_class, f"{path}[{i}]") for i, v in enumerate(value)]
-        elif isinstance(current, float):
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"{path} = {value!r}: expected a number")
-            value = float(value)
-        elif isinstance(current, bool):
-            if not isinstance(value, bool):
-                raise ValueError(f"{path} = {value!r}: expected true or false")
-        elif isinstance(current, int):
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise ValueError(f"{path} = {value!r}: expected an integer")
-        elif isinstance(current, str) and not isinstance(value, str):
-            raise ValueError(f"{path} = {value!r}: expected a string")
+        else:
+            value = _checked(fields[name], value, path)
         try:
             setattr(msg, name, value)
         except (TypeError, ValueError, AssertionError) as exc:
