@@ -207,7 +207,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         truck = load_yaml(args.config)
         roughness = args.roughness_m3 if args.roughness_m3 is not None else ISO8608_GQ_M3[args.road_class]
-        loads = (LoadCase("loaded", truck.vehicle.sprung_mass_kg), LoadCase("empty", args.empty_sprung_mass_kg))
+        loaded = truck.vehicle.sprung_mass_kg
+        if args.empty_sprung_mass_kg > loaded:
+            raise ConfigError("--empty-sprung-mass-kg", args.empty_sprung_mass_kg,
+                              f"at most the loaded truck's sprung mass, vehicle.sprung_mass_kg = {loaded:g} kg in "
+                              f"--config {args.config}")
+        loads = (LoadCase("loaded", loaded), LoadCase("empty", args.empty_sprung_mass_kg))
         if args.out.exists() and any(args.out.iterdir()):
             raise ConfigError("--out", str(args.out), "a new or empty folder")
         problem = ChargeRetuneProblem(truck, roughness, loads, roads=args.roads, step_s=args.step_s)

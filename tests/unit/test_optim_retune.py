@@ -5,12 +5,13 @@ reproducible; roads at any roughness are the class road scaled exactly."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from hp_optimizer.problem import PAPER_KOA
-from hp_optimizer.retune import ChargeRetuneProblem, LoadCase, retune
+from hp_optimizer.retune import ChargeRetuneProblem, LoadCase, main, retune
 from hp_sim.config import ISO8608_GQ_M3, ConfigError, RoadConfig, RunConfig, TwinConfig, VehicleParams
 from hp_sim.road import iso8608_road, road_at_roughness
 
@@ -66,6 +67,18 @@ def test_bad_problem_settings_are_refused_naming_them() -> None:
         _problem(roads=0)
     with pytest.raises(ConfigError, match="sprung_mass_kg = 1.0"):
         _problem(load_cases=(LoadCase("absurd", 1.0),))
+
+
+def test_an_empty_truck_heavier_than_the_loaded_one_is_refused_naming_both(tmp_path: Path,
+                                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    truck = tmp_path / "truck.yaml"
+    truck.write_text("vehicle:\n  sprung_mass_kg: 51200.0\n")
+    out = tmp_path / "out"
+    assert main(["--config", str(truck), "--road-class", "C", "--empty-sprung-mass-kg", "60000", "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    assert captured.err == ("hp-retune: error: --empty-sprung-mass-kg = 60000.0 is invalid; allowed: at most the loaded "
+                            f"truck's sprung mass, vehicle.sprung_mass_kg = 51200 kg in --config {truck}\n"), captured.err
+    assert captured.out == "" and not out.exists()
 
 
 def test_the_retune_step_of_2_ms_keeps_the_objective_terms_within_2_percent_of_1_ms() -> None:
