@@ -1,7 +1,7 @@
 """Bad logs (issue 13): a missing topic, a topic of the wrong type, NaNs, values out of range,
-a truncated MCAP, stamps out of order, repeated messages, a clock jump: each is a clear error
-naming topic, time and value, or a counted warning with a result that stays right; never a
-wrong answer without a word."""
+a truncated MCAP, stamps out of order, repeated messages, a clock jump, a CSV without data rows
+or with its time in milliseconds: each is a clear error naming topic, time and value, or a
+counted warning with a result that stays right; never a wrong answer without a word."""
 
 from __future__ import annotations
 
@@ -135,3 +135,35 @@ def test_truncated_mcap_is_refused_with_one_line_and_exit_2(truck: tuple, tmp_pa
     assert not (tmp_path / "out").exists()
     assert identify_main([str(tmp_path / "nothing.mcap"), "--out", str(tmp_path / "out")]) == 2
     assert "error: " in (err := capsys.readouterr().err) and "no such log" in err
+
+
+def test_a_csv_with_only_its_header_is_refused_naming_the_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    header = tmp_path / "header.csv"
+    header.write_text("time_s,p_fl_pa,p_fr_pa,p_rl_pa,p_rr_pa,y_fl_m,y_fr_m,y_rl_m,y_rr_m,imu_az_m_s2,imu_wx_rad_s,imu_wy_rad_s\n")
+    assert identify_main([str(header), "--out", str(tmp_path / "out")]) == 2
+    captured = capsys.readouterr()
+    assert captured.err == f"hp-identify: error: {header}: no data rows, only the header line\n", captured.err
+    assert captured.out == "" and not (tmp_path / "out").exists()
+
+
+def test_a_csv_whose_time_is_in_milliseconds_is_refused_in_one_line(truck: tuple, tmp_path: Path,
+                                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    lines = write_csv(_log(truck), tmp_path / "s.csv").read_text().splitlines()
+    ms = tmp_path / "ms.csv"
+    ms.write_text("\n".join([lines[0]] + [f"{float(t) * 1e3:.6f},{rest}" for t, rest in (r.split(",", 1) for r in lines[1:])]))
+    assert identify_main([str(ms), "--out", str(tmp_path / "out")]) == 2
+    captured = capsys.readouterr()
+    assert captured.err == ("hp-identify: error: ms.csv: time_s: median sample period 4 s (0.25 Hz): a truck's telemetry "
+                            "runs at >= 10 Hz; is time_s in milliseconds?\n"), captured.err
+    assert captured.out == "" and not (tmp_path / "out").exists()
+
+
+def test_a_slow_log_is_refused_naming_the_topic(truck: tuple, tmp_path: Path) -> None:
+    log = _log(truck)
+    every = np.arange(0, log.time_ns["accel_z"].size, 50)  # the IMU at 5 Hz
+    slow = _copy(log, **{k: {s: getattr(log, k)[s][every] for s in ("accel_z", "roll_rate", "pitch_rate")}
+                         for k in ("time_ns", "value", "index")})
+    with pytest.raises(LogError, match=r"^/truck/imu: median sample period 0\.2 s \(5 Hz\): a truck's telemetry runs at "
+                                       r">= 10 Hz; a log this slow cannot show the struts' motion$"):
+        identify(write_mcap(slow, tmp_path / "slow.mcap"))
+

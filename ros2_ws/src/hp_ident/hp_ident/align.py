@@ -11,7 +11,8 @@ is an :class:`Issue` with a count; while the share of samples lost stays at most
 The time base: uniform at ``rate_hz`` (default: the median rate of the stroke signals), time 0
 = the earliest stamp of any signal (the log's origin, to which a road CSV's ``time_s`` refers).
 Each signal is interpolated linearly onto it; a sample is valid for a signal only inside that
-signal's span and outside its gaps (nothing is interpolated across a gap).
+signal's span and outside its gaps (nothing is interpolated across a gap). A signal with fewer
+than two samples, or sampled more slowly than ``min_rate_hz``, is a LogError.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .logs import LogError, RawSeries
+from .logs import MIN_RATE_HZ, LogError, RawSeries, slow_log_error
 from .telemetry_map import SIGNAL_RANGES
 
 __all__ = ["AlignOptions", "Issue", "AlignedLog", "align"]
@@ -33,6 +34,8 @@ class AlignOptions:
     max_bad_fraction: float = 0.05
     max_backstep_s: float = 1.0
     min_duration_s: float = 2.0
+    #: a signal sampled less often (median period) is refused
+    min_rate_hz: float = MIN_RATE_HZ
 
 
 @dataclass(frozen=True)
@@ -87,8 +90,6 @@ def _clean(series: RawSeries, origin: float, opts: AlignOptions, issues: list[Is
     s = series
     t, v = np.asarray(s.time_s, float), np.asarray(s.value, float)
     n0 = t.size
-    if n0 < 2:
-        raise LogError(f"{s.where}: {n0} samples of {s.spec.id} (need a recorded signal)")
 
     def note(kind: str, mask: np.ndarray, detail: str = "") -> None:
         k = int(np.count_nonzero(mask))
@@ -139,9 +140,15 @@ def _clean(series: RawSeries, origin: float, opts: AlignOptions, issues: list[Is
 def align(raw: dict[str, RawSeries], opts: AlignOptions | None = None) -> AlignedLog:
     """All of ``raw`` on one time base (see the module docstring)."""
     opts = opts or AlignOptions()
+    for r in raw.values():
+        if np.asarray(r.time_s).size < 2:
+            raise LogError(f"{r.where}: {np.asarray(r.time_s).size} samples of {r.spec.id} (need a recorded signal)")
     origin = min(float(np.nanmin(r.time_s)) for r in raw.values())
     issues: list[Issue] = []
     cleaned = {sid: _clean(r, origin, opts, issues) for sid, r in raw.items()}
+    for sid, (_, _, period) in cleaned.items():
+        if period * opts.min_rate_hz > 1.0:
+            raise slow_log_error(raw[sid].where, period)
     rates = {sid: 1.0 / c[2] for sid, c in cleaned.items()}
     rate = opts.rate_hz or float(np.median([rates[s] for s in rates if s.startswith("stroke")] or list(rates.values())))
     end = min(c[0][-1] for c in cleaned.values())

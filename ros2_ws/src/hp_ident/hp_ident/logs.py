@@ -7,7 +7,8 @@ field the type does not have, a message that does not decode or a damaged file i
 :class:`LogError` naming the topic (and the message's log time).
 
 CSV form (one row per sample, header line first, ``#`` comments): :data:`CSV_COLUMNS`; an
-empty field or ``nan`` is a missing sample.
+empty field or ``nan`` is a missing sample. A file without data rows, or with stamps too far
+apart for a truck's telemetry (:data:`MIN_RATE_HZ`; a ``time_s`` in milliseconds), is refused.
 """
 
 from __future__ import annotations
@@ -28,7 +29,12 @@ from hp_sim.csvtable import read_csv_table
 from .sensor_cdr import FAST_TYPES, CdrError, decode_columns
 from .telemetry_map import SignalSpec, TelemetryMap
 
-__all__ = ["LogError", "RawSeries", "read_log", "CSV_COLUMNS", "csv_column", "field_value", "signal_columns"]
+__all__ = ["LogError", "RawSeries", "read_log", "CSV_COLUMNS", "csv_column", "field_value", "signal_columns",
+           "MIN_RATE_HZ", "slow_log_error"]
+
+#: A truck's telemetry is sampled at least this often [Hz]; a log whose samples lie further
+#: apart is not one the methods can use (or its time column is in another unit).
+MIN_RATE_HZ = 10.0
 
 
 class LogError(ValueError):
@@ -77,12 +83,29 @@ def read_log(path: str | os.PathLike[str], telemetry: TelemetryMap | None = None
         raise LogError(str(exc)) from None
 
 
+def slow_log_error(where: str, period_s: float, time_name: str | None = None) -> LogError:
+    """The refusal of samples ``period_s`` apart (median), slower than :data:`MIN_RATE_HZ`;
+    ``time_name``: the time column, named with a likely unit slip."""
+    rate = 1.0 / period_s
+    hint = (f"; is {time_name} in milliseconds?" if time_name and rate * 1e3 >= MIN_RATE_HZ else
+            "; a log this slow cannot show the struts' motion")
+    return LogError(f"{where}: median sample period {period_s:.4g} s ({rate:.4g} Hz): a truck's telemetry runs at "
+                    f">= {MIN_RATE_HZ:g} Hz{hint}")
+
+
 def _read_csv(path: Path, telemetry: TelemetryMap) -> dict[str, RawSeries]:
     try:
         table = read_csv_table(path, CSV_COLUMNS, "LOG", allow_missing=True)
     except ConfigError as exc:
         raise LogError(str(exc)) from None
     t = table.columns["time_s"]
+    if t.size < 2:
+        raise LogError(f"{path}: no data rows, only the header line" if t.size == 0 else
+                       f"{path}: 1 data row (a log needs samples over at least 2 s)")
+    steps = np.diff(t[np.isfinite(t)])
+    period = float(np.median(steps)) if steps.size else 0.0
+    if period > 1.0 / MIN_RATE_HZ:
+        raise slow_log_error(f"{path.name}: time_s", period, "time_s")
     out = {}
     for sid, spec in telemetry.specs.items():
         csv_spec = SignalSpec(spec.kind, spec.corner, f"{path.name}:{csv_column(spec.kind, spec.corner)}", "csv",
