@@ -1,10 +1,12 @@
 """Bad logs (issue 13): a missing topic, a topic of the wrong type, NaNs, values out of range,
 a truncated MCAP, stamps out of order, repeated messages, a clock jump, a CSV without data rows
 or with its time in milliseconds: each is a clear error naming topic, time and value, or a
-counted warning with a result that stays right; never a wrong answer without a word."""
+counted warning with a result that stays right; never a wrong answer without a word. A truck
+standing still gives its static loads alone, saying why."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -167,3 +169,52 @@ def test_a_slow_log_is_refused_naming_the_topic(truck: tuple, tmp_path: Path) ->
                                        r">= 10 Hz; a log this slow cannot show the struts' motion$"):
         identify(write_mcap(slow, tmp_path / "slow.mcap"))
 
+
+def _standing(truck: tuple) -> TruckLog:
+    """The truck of ``truck`` standing still: every signal its first true value plus sensor noise."""
+    cfg, vt, (t, road, true) = truck
+    return vt.log(truth=(t, road, np.repeat(true[:1], t.size, axis=0)))
+
+
+def test_a_truck_standing_still_gives_its_static_loads_and_says_nothing_else_is_identifiable(
+        truck: tuple, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg, _, (_, _, true) = truck
+    out = tmp_path / "out"
+    assert identify_main([str(write_csv(_standing(truck), tmp_path / "still.csv")), "--out", str(out), "--no-figures",
+                          "--speed-m-s", "10"]) == 0
+    captured = capsys.readouterr()
+    lines = captured.out.splitlines()
+    assert captured.err == ""
+    assert lines[0].startswith("hp-identify: no motion in the log: at no corner does the pressure follow the stroke "
+                               "(a straight line explains at most "), lines[0]
+    assert lines[0].endswith("mm, sensor noise): nothing to identify beyond the static loads; p_a V_a and D_d not "
+                             "identifiable, no verdicts"), lines[0]
+    assert [ln.split()[0] for ln in lines[1:5]] == ["fl", "fr", "rl", "rr"] and "static pressure" in lines[1]
+    assert lines[5].startswith("sprung mass ") and not any("FAULT" in ln or " ok " in ln for ln in lines)
+    assert sorted(p.name for p in out.iterdir()) == ["identification.json", "report.md"]  # no struts to simulate
+    result = json.loads((out / "identification.json").read_text())
+    assert result["no_motion"] == lines[0].removeprefix("hp-identify: ").split("; p_a V_a")[0]
+    assert result["verdicts"] == [] and result["road_roughness"] is None
+    assert result["methods"] == {"static_loads": True, "strut_level": False, "body_level": False, "output_error": False}
+    area = cfg.strut.piston_area_m2
+    for i, c in enumerate(("fl", "fr", "rl", "rr")):
+        corner = result["corners"][c]
+        assert corner["charge_pv_j"] is None and corner["orifice_diameter_m"] is None
+        pb = corner["static_pressure_pa"]
+        assert abs(pb["value"] - true[0, i]) < 4 * pb["std"] and pb["std"] < 2e3  # 20 kPa noise over 1250 samples
+        assert corner["static_load_n"]["value"] == pytest.approx(pb["value"] * area, rel=1e-12)
+    mass = result["vehicle"]["sprung_mass_kg"]
+    assert abs(mass["value"] - cfg.vehicle.sprung_mass_kg) < 4 * mass["std"] + 0.02 * cfg.vehicle.sprung_mass_kg
+    assert "not identifiable" in (out / "report.md").read_text()
+
+
+def test_one_stroke_sensor_that_shows_no_motion_on_a_moving_truck_is_an_error_naming_its_corner(
+        truck: tuple, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log = _log(truck)
+    still = _standing(truck)
+    stuck = write_mcap(_copy(log, value={"stroke_rl": still.value["stroke_rl"]}), tmp_path / "stuck.mcap")
+    assert identify_main([str(stuck), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and err.startswith("hp-identify: error: strut-level fit: rl: the pressure does not "
+                                                         "follow the stroke (a straight line explains "), err
+    assert "no motion beyond sensor noise" in err

@@ -1,7 +1,8 @@
 """``hp-identify`` and ``hp-virtual-truck`` (no ROS needed).
 
-Exit codes: 0 done, 2 a bad option or a log that cannot be used (one line naming what and
-why), 1 an unexpected failure.
+Exit codes: 0 done (also for a log in which no strut moves: ``hp-identify`` then says so in
+its first line and gives the static loads alone), 2 a bad option or a log that cannot be used
+(one line naming what and why), 1 an unexpected failure.
 """
 
 from __future__ import annotations
@@ -66,17 +67,24 @@ def identify_main(argv: Sequence[str] | None = None) -> int:
         paths = write_outputs(ident, args.out, figures=not args.no_figures)
     except (ConfigError, LogError) as exc:
         return _fail("hp-identify", str(exc))
+    if ident.no_motion is not None:
+        print(f"hp-identify: {ident.no_motion}; p_a V_a and D_d not identifiable, no verdicts")
     for issue in ident.aligned.issues:
         print(issue.line())
     for v in ident.verdicts:
         print(v.line())
+    if ident.no_motion is not None:
+        area = ident.config.strut.piston_area_m2
+        for c, pb in zip(CORNER_KEYS, ident.static_pressures):
+            print(f"{c} static pressure {pb.value * 1e-6:.4f} MPa ± {1.96 * pb.std * 1e-6:.4f}, "
+                  f"load {pb.value * area * 1e-3:.2f} kN ± {1.96 * pb.std * area * 1e-3:.2f}")
     if ident.roughness is not None:
         r = ident.roughness
         print(f"road roughness G_q(n0) {r.roughness_m3:.4g} m^3 (90 % {r.interval_m3[0]:.4g} .. {r.interval_m3[1]:.4g}), "
               f"ISO 8608 class {r.road_class}")
     m = ident.sprung_mass
-    print(f"sprung mass {m.value:.1f} kg ± {1.96 * m.std:.1f}; wrote {paths['params']}, {paths['json']}, {paths['report']} "
-          f"({ident.timings_s['total']:.1f} s)")
+    wrote = ", ".join(str(paths[k]) for k in ("params", "json", "report") if k in paths)
+    print(f"sprung mass {m.value:.1f} kg ± {1.96 * m.std:.1f}; wrote {wrote} ({ident.timings_s['total']:.1f} s)")
     return 0
 
 

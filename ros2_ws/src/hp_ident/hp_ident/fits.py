@@ -9,7 +9,10 @@ polytropically from its static state (p_b, V_b = p_a V_a / p_b):
 so a least-squares fit of p against y gives p_b (the pressure at the static ride height: the
 static corner load is p_b A_2) and the product p_a V_a; p_a and V_a enter only through it, so
 they are never separately identifiable from ride data. With ``fit_index`` the polytropic index
-r is fitted too (weakly identified: it needs strokes of many mm).
+r is fitted too (weakly identified: it needs strokes of many mm). The fit needs the strut to
+move: when a straight line through pressure against stroke explains less than
+:data:`MIN_MOTION_R2` of the pressure's variance (a truck standing still: both are sensor
+noise), it raises :class:`NoMotion`; :func:`static_pressure` is then all the corner gives.
 
 **Body level** (adds the IMU). The heave equation with measured gas pressures,
 
@@ -35,10 +38,23 @@ from scipy.signal import savgol_filter
 
 from hp_sim.config import StrutGeometry
 
-__all__ = ["Estimate", "StrutFit", "DampingFit", "fit_strut", "fit_damping", "hac_covariance", "Z95", "orifice_force"]
+__all__ = ["Estimate", "StrutFit", "DampingFit", "fit_strut", "fit_damping", "hac_covariance", "Z95", "orifice_force",
+           "NoMotion", "MIN_MOTION_R2", "static_pressure"]
 
 #: Two-sided 95 % normal quantile.
 Z95 = 1.959963984540054
+#: The share of the pressure's variance a straight line in the stroke must explain for the gas
+#: spring to be fitted (a moving truck: > 0.99; one standing still: about 0).
+MIN_MOTION_R2 = 0.1
+
+
+class NoMotion(ValueError):
+    """A corner's stroke shows no motion the pressure follows: its gas spring cannot be fitted."""
+
+    def __init__(self, text: str, r2: float, stroke_std_m: float) -> None:
+        super().__init__(text)
+        self.r2 = r2
+        self.stroke_std_m = stroke_std_m
 
 
 @dataclass(frozen=True)
@@ -98,8 +114,11 @@ def fit_strut(corner: str, y: np.ndarray, p: np.ndarray, strut: StrutGeometry, *
     y, p = y[keep], p[keep]
     if y.size < 50:
         raise ValueError(f"{corner}: {y.size} usable pressure/stroke samples (need at least 50)")
-    if np.std(y) < 1e-5:
-        raise ValueError(f"{corner}: the stroke hardly moves (std {np.std(y):.2e} m): nothing to fit the gas spring to")
+    r2 = float(np.corrcoef(y, p)[0, 1] ** 2) if np.std(y) > 0 and np.std(p) > 0 else 0.0
+    if np.std(y) < 1e-5 or not r2 >= MIN_MOTION_R2:
+        raise NoMotion(f"{corner}: the pressure does not follow the stroke (a straight line explains {r2:.1%} of its "
+                       f"variance, at least {MIN_MOTION_R2:.0%} needed; stroke std {np.std(y) * 1e3:.3f} mm): no motion "
+                       f"beyond sensor noise to fit the gas spring to", r2, float(np.std(y)))
     slope, pb0 = np.polyfit(y, p, 1)
     pv0 = r0 * pb0**2 * area / max(slope, 1e3)
     scale = float(np.std(p)) or 1.0
@@ -121,15 +140,33 @@ def fit_strut(corner: str, y: np.ndarray, p: np.ndarray, strut: StrutGeometry, *
             cols.append(-model * np.log(u))
         return np.stack(cols, axis=1) / scale
 
-    theta0 = np.array([math.log(pb0), math.log(pv0)] + ([r0] if fit_index else []))
-    sol = least_squares(resid, theta0, jac=jac, method="lm", xtol=1e-12, ftol=1e-12)
-    J, res = jac(sol.x) * scale, resid(sol.x) * scale
-    cov = hac_covariance(J, res, lag)
-    pb, pv, r = parts(sol.x)
+    try:
+        theta0 = np.array([math.log(pb0), math.log(pv0)] + ([r0] if fit_index else []))
+        sol = least_squares(resid, theta0, jac=jac, method="lm", xtol=1e-12, ftol=1e-12)
+        J, res = jac(sol.x) * scale, resid(sol.x) * scale
+        cov = hac_covariance(J, res, lag)
+        pb, pv, r = parts(sol.x)
+    except (OverflowError, ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+        raise ValueError(f"{corner}: the gas-spring fit diverged ({type(exc).__name__}: {exc})") from None
     sd = np.sqrt(np.diag(cov))
+    if not (np.isfinite(sd).all() and math.isfinite(pb) and math.isfinite(pv)):
+        raise ValueError(f"{corner}: the gas-spring fit gave no finite estimate (p_b {pb:.4g} Pa, p_a V_a {pv:.4g} J)")
     return StrutFit(corner, Estimate(pb, pb * sd[0]), Estimate(pv, pv * sd[1]),
                     Estimate(r, float(sd[2]) if fit_index else 0.0), int(y.size), float(np.sqrt(np.mean(res**2))),
                     fit_index)
+
+
+def static_pressure(p: np.ndarray, lag: int = 50) -> Estimate:
+    """The mean of a corner's valid pressure samples ``p`` [Pa], with the standard error of a
+    mean of coloured samples (the sandwich over ``lag`` samples): the static pressure of a
+    strut that does not move."""
+    p = np.asarray(p, float)
+    p = p[np.isfinite(p)]
+    if p.size < 50:
+        raise ValueError(f"{p.size} usable pressure samples (need at least 50)")
+    mean = float(np.mean(p))
+    cov = hac_covariance(np.ones((p.size, 1)), p - mean, lag)
+    return Estimate(mean, float(np.sqrt(cov[0, 0])))
 
 
 def orifice_force(v: np.ndarray, d: float, strut: StrutGeometry) -> tuple[np.ndarray, np.ndarray]:

@@ -9,7 +9,10 @@ Methods, by the signals they need (README, "Identification"):
 3. output error (adds the road under the wheels): p_a V_a and D_d of every corner by fitting
    the whole twin to pressures, strokes and body acceleration (KOA, then Levenberg-Marquardt).
 
-The verdicts use the best method the data allow (3, else 2 for D_d and 1 for p_a V_a).
+The verdicts use the best method the data allow (3, else 2 for D_d and 1 for p_a V_a). A log
+in which no strut moves (a truck standing still: pressures and strokes are sensor noise) gives
+the static loads only: each corner's static pressure and load and the sprung mass and CG from
+them, with p_a V_a and D_d not identifiable and no verdicts (``Identification.no_motion``).
 """
 
 from __future__ import annotations
@@ -27,18 +30,22 @@ from hp_sim.road import ROAD_CSV_COLUMNS
 from hp_sim.roughness import RoughnessEstimate, RoughnessEstimator
 
 from .align import AlignedLog, AlignOptions, align
-from .fits import DampingFit, Estimate, StrutFit, fit_damping, fit_strut
+from .fits import DampingFit, Estimate, NoMotion, StrutFit, fit_damping, fit_strut, static_pressure
 from .health import Thresholds, Verdict, verdicts
 from .logs import LogError, read_log
 from .output_error import CHANNELS, OutputErrorFit, fit_output_error
 from .telemetry_map import TelemetryMap
 
 __all__ = ["IdentifyOptions", "Identification", "identify", "strut_level", "body_level", "load_road",
-           "IDENTIFIABILITY", "lag_samples", "roughness_of", "identified_truck"]
+           "IDENTIFIABILITY", "lag_samples", "roughness_of", "identified_truck", "NoMotionLog"]
 
 IDENTIFIABILITY = ("The gas spring depends on p_a and V_a only through their product p_a V_a (the static state is "
                    "p_b, V_b = p_a V_a / p_b): ride data identify p_a V_a, never p_a and V_a apart. identified.yaml keeps "
                    "the configured V_a and sets p_a = (p_a V_a) / V_a.")
+
+
+class NoMotionLog(LogError):
+    """No strut moves in the log: nothing beyond the static loads can be identified from it."""
 
 
 @dataclass(frozen=True)
@@ -74,6 +81,15 @@ class Identification:
     options: IdentifyOptions
     notes: list[str] = field(default_factory=list)
     roughness: RoughnessEstimate | None = None  # with options.speed_m_s
+    #: why only the static loads were identified (no strut moves in the log), else None
+    no_motion: str | None = None
+    #: each corner's static pressure when ``no_motion`` (else the struts' fits hold it)
+    static_only_pressures: list[Estimate] = field(default_factory=list)
+
+    @property
+    def static_pressures(self) -> list[Estimate]:
+        """Each corner's static pressure p_b [Pa], FL FR RL RR."""
+        return [s.static_pressure_pa for s in self.struts] if self.struts else list(self.static_only_pressures)
 
     @property
     def charge_pv(self) -> tuple[list[Estimate], str]:
@@ -130,10 +146,10 @@ def load_road(path: str | Path, end_s: float, step_s: float = 1.0e-3) -> np.ndar
     return np.stack([np.interp(grid, t, table.columns[c]) for c in ROAD_CSV_COLUMNS[1:]], axis=1)
 
 
-def _mass_and_cg(struts: list[StrutFit], config: TwinConfig) -> tuple[Estimate, Estimate]:
+def _mass_and_cg(pressures: list[Estimate], config: TwinConfig) -> tuple[Estimate, Estimate]:
     area, g = config.strut.piston_area_m2, config.vehicle.gravity_m_s2
-    loads = np.array([s.static_pressure_pa.value * area for s in struts])
-    var = np.array([(s.static_pressure_pa.std * area) ** 2 for s in struts])
+    loads = np.array([p.value * area for p in pressures])
+    var = np.array([(p.std * area) ** 2 for p in pressures])
     total = loads.sum()
     mass = Estimate(total / g, float(np.sqrt(var.sum())) / g)
     rear = loads[2:].sum()
@@ -152,16 +168,25 @@ def lag_samples(rate_hz: float) -> int:
 def strut_level(al: AlignedLog, config: TwinConfig, *, fit_index: bool = False,
                 lag: int = 50) -> tuple[list[StrutFit], Estimate, Estimate]:
     """Method 1 on an aligned log: each corner's gas spring, then sprung mass and CG (LogError
-    when a corner's samples cannot be fitted)."""
-    struts = []
+    when a corner's samples cannot be fitted; :class:`NoMotionLog` when no corner moves)."""
+    struts, still = [], []
     for c in CORNER_KEYS:
         ok = al.valid[f"pressure_{c}"] & al.valid[f"stroke_{c}"]
         try:
             struts.append(fit_strut(c, al.values[f"stroke_{c}"][ok], al.values[f"pressure_{c}"][ok], config.strut,
                                     fit_index=fit_index, lag=lag))
+        except NoMotion as exc:
+            still.append(exc)
         except ValueError as exc:
             raise LogError(f"strut-level fit: {exc}") from None
-    mass, cg = _mass_and_cg(struts, config)
+    if len(still) == len(CORNER_KEYS):
+        stds = [e.stroke_std_m * 1e3 for e in still]
+        raise NoMotionLog(f"no motion in the log: at no corner does the pressure follow the stroke (a straight line "
+                          f"explains at most {max(e.r2 for e in still):.1%} of its variance; stroke std "
+                          f"{min(stds):.3f}-{max(stds):.3f} mm, sensor noise): nothing to identify beyond the static loads")
+    if still:
+        raise LogError(f"strut-level fit: {still[0]}" + (f" (and {len(still) - 1} more corners)" if len(still) > 1 else ""))
+    mass, cg = _mass_and_cg([s.static_pressure_pa for s in struts], config)
     return struts, mass, cg
 
 
@@ -197,7 +222,11 @@ def identify(log_path: str | Path, *, road: str | Path | None = None, telemetry:
     notes = [IDENTIFIABILITY]
     # 1. strut level
     t1 = time.perf_counter()
-    struts, mass, cg = strut_level(al, config, fit_index=options.fit_index, lag=lag)
+    try:
+        struts, mass, cg = strut_level(al, config, fit_index=options.fit_index, lag=lag)
+    except NoMotionLog as exc:
+        return _static_loads(al, config, str(exc), lag, str(log_path), telemetry.source,
+                             None if road is None else str(road), options, timings, t0)
     timings["strut_level"] = time.perf_counter() - t1
     # 2. body level
     t2 = time.perf_counter()
@@ -239,6 +268,25 @@ def identify(log_path: str | Path, *, road: str | Path | None = None, telemetry:
     return ident
 
 
+def _static_loads(al: AlignedLog, config: TwinConfig, reason: str, lag: int, log_path: str, source: str,
+                  road: str | None, options: IdentifyOptions, timings: dict[str, float], t0: float) -> Identification:
+    """The identification of a log in which no strut moves: the static loads alone."""
+    try:
+        pressures = [static_pressure(al.values[f"pressure_{c}"][al.valid[f"pressure_{c}"]], lag) for c in CORNER_KEYS]
+    except ValueError as exc:
+        raise LogError(f"static pressures: {exc}") from None
+    mass, cg = _mass_and_cg(pressures, config)
+    notes = [f"{reason}. p_a V_a and D_d are not identifiable from it: no verdicts. The static pressure of each "
+             "corner is the mean of its samples."]
+    if road is not None:
+        notes.append("the road was given, but a truck that does not move has no ride to fit the twin to")
+    if options.speed_m_s is not None:
+        notes.append("no road roughness: the strokes show no motion")
+    timings["total"] = time.perf_counter() - t0
+    return Identification(config, al, [], mass, cg, None, None, [], timings, log_path, source, road, options, notes,
+                          no_motion=reason, static_only_pressures=pressures)
+
+
 def _roughness(ident: Identification, speed_m_s: float) -> RoughnessEstimate:
     try:
         return roughness_of(ident.aligned, ident.identified_config(), speed_m_s)
@@ -266,19 +314,26 @@ def summary_dict(ident: Identification) -> dict[str, Any]:
     d, d_method = ident.orifice
     corners = {}
     for i, c in enumerate(CORNER_KEYS):
-        s = ident.struts[i]
+        pb = ident.static_pressures[i]
         nominal = cfg.design.struts[i]
         entry: dict[str, Any] = {
-            "static_pressure_pa": s.static_pressure_pa.as_dict("Pa"),
-            "static_load_n": Estimate(s.static_pressure_pa.value * area, s.static_pressure_pa.std * area).as_dict("N"),
+            "static_pressure_pa": pb.as_dict("Pa"),
+            "static_load_n": Estimate(pb.value * area, pb.std * area).as_dict("N"),
+            "nominal": {"charge_pressure_pa": nominal.charge_pressure_pa, "gas_volume_m3": nominal.gas_volume_m3,
+                        "charge_pv_j": nominal.charge_pressure_pa * nominal.gas_volume_m3,
+                        "orifice_diameter_m": nominal.orifice_diameter_m},
+        }
+        if ident.no_motion is not None:
+            entry |= {"charge_pv_j": None, "orifice_diameter_m": None, "not_identifiable": ["charge_pv_j", "orifice_diameter_m"]}
+            corners[c] = entry
+            continue
+        s = ident.struts[i]
+        entry |= {
             "charge_pv_j": pv[i].as_dict("J") | {"method": pv_method},
             "charge_pv_strut_level_j": s.charge_pv_j.as_dict("J"),
             "charge_pressure_pa": None, "gas_volume_m3": None,
             "polytropic_index": (s.polytropic_index.as_dict("") | {"fitted": True}) if s.index_fitted
             else {"value": s.polytropic_index.value, "fitted": False},
-            "nominal": {"charge_pressure_pa": nominal.charge_pressure_pa, "gas_volume_m3": nominal.gas_volume_m3,
-                        "charge_pv_j": nominal.charge_pressure_pa * nominal.gas_volume_m3,
-                        "orifice_diameter_m": nominal.orifice_diameter_m},
             "strut_fit": {"samples": s.n_samples, "pressure_rms_pa": s.rms_pa},
         }
         if d is not None:
@@ -295,7 +350,7 @@ def summary_dict(ident: Identification) -> dict[str, Any]:
     }
     if ident.options.empty_sprung_mass_kg is not None:
         vehicle["payload_kg"] = Estimate(mass.value - ident.options.empty_sprung_mass_kg, mass.std).as_dict("kg")
-    quality: dict[str, Any] = {"strut_level_pressure_rms_pa": {s.corner: s.rms_pa for s in ident.struts}}
+    quality: dict[str, Any] = {"strut_level_pressure_rms_pa": {s.corner: s.rms_pa for s in ident.struts}} if ident.struts else {}
     if ident.damping is not None:
         quality["body_level_heave_rms_n"] = ident.damping.rms_n
     if ident.output_error is not None:
@@ -305,7 +360,9 @@ def summary_dict(ident: Identification) -> dict[str, Any]:
                                    "global_algorithm": oe.global_algorithm, "seconds": oe.elapsed_s}
     return {
         "log": ident.log_path, "telemetry_map": ident.telemetry_source, "road": ident.road_path,
-        "methods": {"strut_level": True, "body_level": ident.damping is not None, "output_error": ident.output_error is not None},
+        "methods": {"static_loads": True, "strut_level": bool(ident.struts), "body_level": ident.damping is not None,
+                    "output_error": ident.output_error is not None},
+        "no_motion": ident.no_motion,
         "data": {"duration_s": float(al.time_s[-1]), "rate_hz": al.rate_hz, "signal_rates_hz": al.rates_hz,
                  "valid_fraction": {k: float(np.mean(v)) for k, v in al.valid.items()},
                  "issues": [i.__dict__ for i in al.issues]},

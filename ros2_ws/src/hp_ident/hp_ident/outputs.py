@@ -1,6 +1,7 @@
 """What ``hp-identify`` writes: ``identified.yaml`` (a simulator ``--params-file``),
 ``identified_config.yaml`` (the identified truck as a TwinConfig), ``identification.json`` and
-``report.md`` with its figures."""
+``report.md`` with its figures; of a log in which no strut moves (the static loads only: no
+struts to simulate) ``identification.json`` and ``report.md`` alone."""
 
 from __future__ import annotations
 
@@ -90,6 +91,24 @@ def _figures(ident: Identification, fig_dir: Path) -> list[tuple[str, str]]:
     return out
 
 
+def _static_report(ident: Identification, summary: dict) -> str:
+    d, v = summary["data"], summary["vehicle"]
+    lines = ["# Strut identification: static loads only", "", f"Log `{ident.log_path}` ({ident.telemetry_source}), "
+             f"{d['duration_s']:.1f} s at {d['rate_hz']:.1f} Hz.", "", f"**{ident.no_motion}.** The gas charge p_a V_a and "
+             "the orifice D_d are not identifiable from it; no verdicts.", "", "Data quality:", ""]
+    lines += [f"- {i.line()}" for i in ident.aligned.issues] or ["- no issues"]
+    lines += ["", "| corner | static pressure [MPa] | static load [kN] |", "|---|---|---|"]
+    for c, e in summary["corners"].items():
+        pb, load = e["static_pressure_pa"], e["static_load_n"]
+        lines.append(f"| {c} | {pb['value'] * 1e-6:.4f} ± {1.96 * pb['std'] * 1e-6:.4f} | "
+                     f"{load['value'] * 1e-3:.2f} ± {1.96 * load['std'] * 1e-3:.2f} |")
+    lines += ["", f"- sprung mass {v['sprung_mass_kg']['value']:.1f} kg ± {1.96 * v['sprung_mass_kg']['std']:.1f} (95 %); "
+              f"configured {v['configured_sprung_mass_kg']:.1f} kg, payload change {v['payload_change_kg']['value']:+.1f} kg",
+              f"- CG to front axle {v['cg_to_front_axle_m']['value']:.4f} m ± {1.96 * v['cg_to_front_axle_m']['std']:.4f}", ""]
+    lines += [f"- {n}" for n in ident.notes[1:]] + [""]
+    return "\n".join(lines)
+
+
 def _report(ident: Identification, summary: dict, figures: list[tuple[str, str]]) -> str:
     lines = ["# Strut identification", "", f"Log `{ident.log_path}` ({ident.telemetry_source}); road: "
              f"{'`' + ident.road_path + '`' if ident.road_path else 'not given (road-free methods only)'}.", ""]
@@ -127,6 +146,13 @@ def _report(ident: Identification, summary: dict, figures: list[tuple[str, str]]
 def write_outputs(ident: Identification, out_dir: str | Path, figures: bool = True) -> dict[str, Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    if ident.no_motion is not None:
+        summary = summary_dict(ident)
+        js = out / "identification.json"
+        js.write_text(json.dumps(summary, indent=2, default=float) + "\n")
+        report = out / "report.md"
+        report.write_text(_static_report(ident, summary))
+        return {"json": js, "report": report}
     cfg_path = out / "identified_config.yaml"
     dump_yaml(ident.identified_config(), cfg_path)
     params = out / "identified.yaml"
