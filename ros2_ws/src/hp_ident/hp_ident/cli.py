@@ -2,17 +2,19 @@
 
 Exit codes: 0 done (also for a log in which no strut moves: ``hp-identify`` then says so in
 its first line and gives the static loads alone), 2 a bad option or a log that cannot be used
-(one line naming what and why), 1 an unexpected failure.
+(one line naming what and why), 1 an unexpected failure. An output's folder is created when
+its parent folder exists (and is not the filesystem root); otherwise that is a bad option.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from hp_sim.config import CORNER_KEYS, ROAD_CLASSES, ConfigError, TwinConfig, load_yaml
+from hp_sim.config import CORNER_KEYS, ROAD_CLASSES, ConfigError, StrutDesign, TwinConfig, field_quantity, load_yaml
 
 from .align import AlignOptions
 from .health import Thresholds
@@ -29,6 +31,26 @@ def _fail(prog: str, msg: str) -> int:
 
 def _config(path: str | None) -> TwinConfig:
     return load_yaml(path) if path else TwinConfig.default()
+
+
+def _output(option: str, path: str, *, folder: bool = False) -> Path:
+    """``path`` (a file, or with ``folder`` a folder) checked to be creatable: its folder exists
+    or is new directly under an existing folder other than the filesystem root."""
+    p = Path(path)
+    where = p if folder else p.parent
+    if where.is_dir():
+        return p
+    if where.exists():
+        raise ConfigError(option, path, f"{'a folder' if folder else 'a path in a folder'} ({where} is a file)")
+    parent = where.parent
+    if not parent.is_dir():
+        reason = f"{parent} does not exist"
+    elif parent.resolve() == Path(parent.resolve().anchor):
+        reason = f"{where} does not exist, and no folder is made in the filesystem root"
+    else:
+        return p
+    raise ConfigError(option, path, f"a path in an existing folder, or in a new folder directly under an existing one "
+                                    f"({reason})")
 
 
 def identify_main(argv: Sequence[str] | None = None) -> int:
@@ -59,13 +81,14 @@ def identify_main(argv: Sequence[str] | None = None) -> int:
             raise ConfigError("--budget", args.budget, "an integer >= 1")
         if args.rate_hz is not None and not 1.0 <= args.rate_hz <= 10000.0:
             raise ConfigError("--rate-hz", args.rate_hz, "[1, 10000] Hz")
+        _output("--out", args.out, folder=True)
         opts = IdentifyOptions(thresholds=Thresholds(args.low_charge_fraction, args.orifice_fraction),
                                align=AlignOptions(rate_hz=args.rate_hz), fit_index=args.fit_polytropic_index,
                                algorithm=args.algorithm, budget=args.budget, seed=args.seed,
                                empty_sprung_mass_kg=args.empty_sprung_mass_kg, speed_m_s=args.speed_m_s)
         ident = identify(args.log, road=args.road, telemetry=telemetry, config=_config(args.config), options=opts)
         paths = write_outputs(ident, args.out, figures=not args.no_figures)
-    except (ConfigError, LogError) as exc:
+    except (ConfigError, LogError, OSError) as exc:
         return _fail("hp-identify", str(exc))
     if ident.no_motion is not None:
         print(f"hp-identify: {ident.no_motion}; p_a V_a and D_d not identifiable, no verdicts")
@@ -88,27 +111,40 @@ def identify_main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def _corner_values(flag: str, items: Sequence[str], scale: float) -> dict[str, float]:
+def _corner_values(flag: str, items: Sequence[str], scale: float, metavar: str, what: str, lo: float, hi: float,
+                   hi_open: bool = False) -> dict[str, float]:
+    """``CORNER=VALUE`` items as {corner: VALUE x scale}; VALUE in [lo, hi] (or [lo, hi))."""
+    allowed = (f"CORNER={metavar} with CORNER one of {', '.join(CORNER_KEYS)} and {metavar} ({what}) in "
+               f"[{lo:g}, {hi:g}{')' if hi_open else ']'}")
     out = {}
     for item in items:
-        corner, _, value = item.partition("=")
+        corner, _, text = item.partition("=")
         if corner not in CORNER_KEYS:
-            raise ConfigError(flag, item, f"CORNER=VALUE with CORNER one of {', '.join(CORNER_KEYS)}")
+            raise ConfigError(flag, item, allowed)
+        if corner in out:
+            raise ConfigError(flag, item, f"{allowed}, each corner once ({corner} is given twice)")
         try:
-            out[corner] = float(value) * scale
+            value = float(text)
         except ValueError:
-            raise ConfigError(flag, item, "CORNER=NUMBER") from None
+            raise ConfigError(flag, item, allowed) from None
+        if not (lo <= value < hi if hi_open else lo <= value <= hi):
+            raise ConfigError(flag, item, allowed)
+        out[corner] = value * scale
     return out
 
 
 def virtual_truck_main(argv: Sequence[str] | None = None) -> int:
+    orifice = field_quantity(StrutDesign, "orifice_diameter_m")
     ap = argparse.ArgumentParser(prog="hp-virtual-truck",
                                  description="Telemetry of a truck with known struts, from the simulator (default convention).")
     ap.add_argument("--config", help="TwinConfig YAML of the nominal truck (default: Table 1, Table 2 level 2)")
     ap.add_argument("--duration-s", type=float, default=20.0)
     ap.add_argument("--sprung-mass-kg", type=float, default=None, help="the payload, as the sprung mass")
-    ap.add_argument("--charge-loss", nargs="*", default=[], metavar="CORNER=FRACTION", help="e.g. rl=0.35: 35 %% of p_a V_a lost")
-    ap.add_argument("--orifice-mm", nargs="*", default=[], metavar="CORNER=MM", help="e.g. fr=3.5: a partly blocked orifice")
+    ap.add_argument("--charge-loss", nargs="*", default=[], metavar="CORNER=FRACTION",
+                    help="e.g. rl=0.35: 35 %% of p_a V_a lost (a fraction in [0, 1))")
+    ap.add_argument("--orifice-mm", nargs="*", default=[], metavar="CORNER=MM",
+                    help=f"e.g. fr=3.5: a partly blocked orifice (the diameter, in [{orifice.lo * 1e3:g}, "
+                         f"{orifice.hi * 1e3:g}] mm)")
     ap.add_argument("--road-class", choices=ROAD_CLASSES, default=None)
     ap.add_argument("--road-seed", type=int, default=None)
     ap.add_argument("--rate-hz", type=float, default=500.0)
@@ -124,19 +160,27 @@ def virtual_truck_main(argv: Sequence[str] | None = None) -> int:
     try:
         if not (args.mcap or args.csv):
             raise ConfigError("--mcap/--csv", "none", "at least one output")
-        for p in (args.mcap, args.csv, args.road_csv):
+        for option, p in (("--mcap", args.mcap), ("--csv", args.csv), ("--road-csv", args.road_csv)):
             if p and Path(p).is_dir():
-                raise ConfigError("output", p, "a file path, not a directory")
+                raise ConfigError(option, p, "a file path, not a directory")
+            if p:
+                _output(option, p)
+        if not (math.isfinite(args.rate_hz) and args.rate_hz > 0):
+            raise ConfigError("--rate-hz", args.rate_hz, "a rate that divides the simulator's 1000 Hz (e.g. 500, 250, 1000)")
+        if args.noise_seed < 0:
+            raise ConfigError("--noise-seed", args.noise_seed, "an integer >= 0")
         telemetry = TelemetryMap.load(args.map_path) if args.map_path else TelemetryMap.default()
         cfg = truck_config(_config(args.config), duration_s=args.duration_s, sprung_mass_kg=args.sprung_mass_kg,
-                           charge_loss=_corner_values("--charge-loss", args.charge_loss, 1.0),
-                           orifice_m=_corner_values("--orifice-mm", args.orifice_mm, 1e-3),
+                           charge_loss=_corner_values("--charge-loss", args.charge_loss, 1.0, "FRACTION",
+                                                      "the share of p_a V_a lost", 0.0, 1.0, hi_open=True),
+                           orifice_m=_corner_values("--orifice-mm", args.orifice_mm, 1e-3, "MM", "the orifice diameter in mm",
+                                                    orifice.lo * 1e3, orifice.hi * 1e3),
                            road_class=args.road_class, road_seed=args.road_seed)
         sensors = SensorModel.ideal(args.rate_hz) if args.ideal else SensorModel(rate_hz=args.rate_hz, seed=args.noise_seed)
         log = VirtualTruck(cfg, sensors).log(telemetry)
         for p in (args.mcap, args.csv, args.road_csv):  # generated files: written afresh
             if p:
-                Path(p).parent.mkdir(parents=True, exist_ok=True)
+                Path(p).parent.mkdir(exist_ok=True)  # checked above: its parent exists
                 Path(p).unlink(missing_ok=True)
         if args.mcap:
             write_mcap(log, args.mcap, telemetry)
@@ -144,7 +188,7 @@ def virtual_truck_main(argv: Sequence[str] | None = None) -> int:
             write_csv(log, args.csv)
         if args.road_csv:
             write_road_csv(log, args.road_csv)
-    except (ConfigError, ValueError) as exc:
+    except (ConfigError, ValueError, OSError) as exc:
         return _fail("hp-virtual-truck", str(exc))
     print(f"wrote {', '.join(p for p in (args.mcap, args.csv, args.road_csv) if p)}: {args.duration_s:g} s at {args.rate_hz:g} Hz")
     return 0
