@@ -324,7 +324,7 @@ def test_a_silent_topic_with_a_publisher_is_reported_with_the_graph_and_subscrib
     node = ros.node("deaf_truck")
     pub = node.create_publisher(FluidPressure, "/deaf/truck/suspension/fl/pressure",
                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-    fl, rl = "/truck/suspension/fl/pressure", "/truck/suspension/rl/pressure"
+    fl, rl = "/deaf/truck/suspension/fl/pressure", "/deaf/truck/suspension/rl/pressure"
     key = f"{fl}: subscribed anew (silent with a publisher)"
 
     def latest() -> dict[str, str]:

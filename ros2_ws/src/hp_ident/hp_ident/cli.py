@@ -58,6 +58,8 @@ def identify_main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("log", help="rosbag2 directory, bare .mcap file, or .csv (the CSV form)")
     ap.add_argument("--road", help="road CSV under the wheels (time_s from the log's first stamp): enables the output-error fit")
     ap.add_argument("--map", dest="map_path", help="telemetry map YAML (default: the default convention)")
+    ap.add_argument("--namespace", help="the namespace of the map's relative topics in the bag, e.g. /truck_01 "
+                                        "(default: the one namespace that holds them all)")
     ap.add_argument("--config", help="TwinConfig YAML of the truck's nominal design and geometry (default: Table 1, Table 2 level 2)")
     ap.add_argument("--out", required=True, help="output directory")
     ap.add_argument("--low-charge-fraction", type=float, default=0.15)
@@ -85,7 +87,8 @@ def identify_main(argv: Sequence[str] | None = None) -> int:
         opts = IdentifyOptions(thresholds=Thresholds(args.low_charge_fraction, args.orifice_fraction),
                                align=AlignOptions(rate_hz=args.rate_hz), fit_index=args.fit_polytropic_index,
                                algorithm=args.algorithm, budget=args.budget, seed=args.seed,
-                               empty_sprung_mass_kg=args.empty_sprung_mass_kg, speed_m_s=args.speed_m_s)
+                               empty_sprung_mass_kg=args.empty_sprung_mass_kg, speed_m_s=args.speed_m_s,
+                               namespace=args.namespace)
         ident = identify(args.log, road=args.road, telemetry=telemetry, config=_config(args.config), options=opts)
         paths = write_outputs(ident, args.out, figures=not args.no_figures)
     except (ConfigError, LogError, OSError) as exc:

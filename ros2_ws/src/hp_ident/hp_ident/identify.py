@@ -62,6 +62,8 @@ class IdentifyOptions:
     empty_sprung_mass_kg: float | None = None
     #: the truck's speed over the log [m/s]: with it, the road's roughness is estimated too
     speed_m_s: float | None = None
+    #: where the map's relative topics are in a bag (default: found in it)
+    namespace: str | None = None
 
 
 @dataclass
@@ -215,7 +217,7 @@ def identify(log_path: str | Path, *, road: str | Path | None = None, telemetry:
     telemetry = telemetry or TelemetryMap.default()
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    raw = read_log(log_path, telemetry)
+    raw = read_log(log_path, telemetry, options.namespace)
     al = align(raw, options.align)
     timings["read_and_align"] = time.perf_counter() - t0
     lag = lag_samples(al.rate_hz)

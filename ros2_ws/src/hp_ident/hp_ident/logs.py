@@ -6,6 +6,12 @@ Every signal of a :class:`~hp_ident.telemetry_map.TelemetryMap` becomes a :class
 field the type does not have, a message that does not decode or a damaged file is a
 :class:`LogError` naming the topic (and the message's log time).
 
+The map's relative topic names (the default convention's are) match a log's topics under one
+namespace: ``truck/imu`` is ``/truck/imu`` in a log of a truck at the root and
+``/truck_01/truck/imu`` in one recorded in ``/truck_01``; the namespace that holds every
+relative topic of the map is taken (``namespace`` names one instead, and must when several
+do: a fleet's bag). Absolute names are looked up as they are.
+
 CSV form (one row per sample, header line first, ``#`` comments): :data:`CSV_COLUMNS`; an
 empty field or ``nan`` is a missing sample. A file without data rows, or with stamps too far
 apart for a truck's telemetry (:data:`MIN_RATE_HZ`; a ``time_s`` in milliseconds), is refused.
@@ -27,10 +33,10 @@ from hp_sim.config import CORNER_KEYS, ConfigError
 from hp_sim.csvtable import read_csv_table
 
 from .sensor_cdr import FAST_TYPES, CdrError, decode_columns
-from .telemetry_map import SignalSpec, TelemetryMap
+from .telemetry_map import SignalSpec, TelemetryMap, check_namespace
 
 __all__ = ["LogError", "RawSeries", "read_log", "CSV_COLUMNS", "csv_column", "field_value", "signal_columns",
-           "MIN_RATE_HZ", "slow_log_error"]
+           "resolve_topics", "MIN_RATE_HZ", "slow_log_error"]
 
 #: A truck's telemetry is sampled at least this often [Hz]; a log whose samples lie further
 #: apart is not one the methods can use (or its time column is in another unit).
@@ -68,9 +74,16 @@ CSV_COLUMNS = ("time_s", *(f"p_{c}_pa" for c in CORNER_KEYS), *(f"y_{c}_m" for c
                "imu_az_m_s2", "imu_wx_rad_s", "imu_wy_rad_s")
 
 
-def read_log(path: str | os.PathLike[str], telemetry: TelemetryMap | None = None) -> dict[str, RawSeries]:
-    """Every mapped signal of the log at ``path`` (bag directory, ``.mcap`` file or ``.csv``)."""
+def read_log(path: str | os.PathLike[str], telemetry: TelemetryMap | None = None,
+             namespace: str | None = None) -> dict[str, RawSeries]:
+    """Every mapped signal of the log at ``path`` (bag directory, ``.mcap`` file or ``.csv``);
+    ``namespace``: where the map's relative topics are (default: found in the log)."""
     telemetry = telemetry or TelemetryMap.default()
+    if namespace is not None:
+        try:
+            check_namespace("--namespace", namespace)
+        except ConfigError as exc:
+            raise LogError(str(exc)) from None
     p = Path(path)
     if not p.exists():
         raise LogError(f"{p}: no such log (a rosbag2 directory, an .mcap file or a .csv file)")
@@ -78,9 +91,33 @@ def read_log(path: str | os.PathLike[str], telemetry: TelemetryMap | None = None
         return _read_csv(p, telemetry)
     try:
         with BagReader(p) as bag:
-            return _read_bag(bag, telemetry)
+            return _read_bag(bag, telemetry, namespace)
     except BagError as exc:
         raise LogError(str(exc)) from None
+
+
+def resolve_topics(telemetry: TelemetryMap, recorded: Sequence[str], namespace: str | None = None,
+                   where: str = "log") -> tuple[TelemetryMap, str]:
+    """(``telemetry`` with its relative topics resolved against the ``recorded`` topic names,
+    the namespace taken): ``namespace`` if given; else the one namespace under which every
+    relative topic was recorded; else the one holding most of them, so that the missing ones
+    are named; '/' when none is. LogError when several namespaces hold them all."""
+    relative = telemetry.relative_topics()
+    if namespace is not None or not relative:
+        return telemetry.in_namespace(namespace or "/"), namespace or "/"
+    found: dict[str, set[str]] = {}  # namespace -> relative topics recorded under it
+    for name in recorded:
+        for rel in relative:
+            if name.endswith("/" + rel):
+                found.setdefault(name[: -len(rel) - 1] or "/", set()).add(rel)
+    most = max((len(v) for v in found.values()), default=0)
+    best = sorted(ns for ns, rels in found.items() if len(rels) == most)
+    if len(best) > 1:
+        held = "every one" if most == len(relative) else f"{most} of the {len(relative)}"
+        raise LogError(f"{where}: the map's relative topics ({', '.join(relative)}) are recorded under "
+                       f"{len(best)} namespaces, {held} in each: {', '.join(best)}; choose one with --namespace")
+    ns = best[0] if best else "/"
+    return telemetry.in_namespace(ns), ns
 
 
 def slow_log_error(where: str, period_s: float, time_name: str | None = None) -> LogError:
@@ -194,13 +231,17 @@ def _generic_columns(bag: BagReader, topic: str, specs: list[SignalSpec]) -> dic
     return out
 
 
-def _read_bag(bag: BagReader, telemetry: TelemetryMap) -> dict[str, RawSeries]:
+def _read_bag(bag: BagReader, mapped: TelemetryMap, namespace: str | None) -> dict[str, RawSeries]:
+    telemetry, ns = resolve_topics(mapped, sorted(bag.topics), namespace, str(bag.path))
     by_topic: dict[str, list[SignalSpec]] = {}
     for spec in telemetry.specs.values():
         info = bag.topics.get(spec.topic)
         if info is None:
             recorded = ", ".join(sorted(bag.topics)) or "none"
-            raise LogError(f"{bag.path}: no topic {spec.topic!r} for signal {spec.id} ({telemetry.source}; recorded: {recorded})")
+            given = mapped.specs[spec.id].topic
+            resolved = "" if given.startswith("/") else f", {given!r} in namespace {ns}"
+            raise LogError(f"{bag.path}: no topic {spec.topic!r} for signal {spec.id} ({telemetry.source}{resolved}; "
+                           f"recorded: {recorded})")
         if info.type_name != spec.type_name:
             raise LogError(f"{bag.path}: topic {spec.topic!r} has type {info.type_name}, expected {spec.type_name} "
                            f"for signal {spec.id} ({telemetry.source})")

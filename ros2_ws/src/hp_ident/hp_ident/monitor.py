@@ -226,7 +226,9 @@ class StrutMonitor:
     def __init__(self, config: TwinConfig, telemetry: TelemetryMap | None = None,
                  options: MonitorOptions | None = None) -> None:
         self.config = config
-        self.telemetry = telemetry or TelemetryMap.default()
+        # topics name the signals in statuses: relative ones the caller left (the node resolves
+        # them in its namespace) are named as in the root namespace
+        self.telemetry = (telemetry or TelemetryMap.default()).in_namespace("/")
         self.options = options or MonitorOptions()
         o = self.options
         #: the signals the monitor reads (pressures and strokes, and the IMU's vertical force when mapped)

@@ -126,8 +126,9 @@ class VirtualTruck:
 
 
 def raw_series(log: TruckLog, telemetry: TelemetryMap | None = None) -> dict[str, RawSeries]:
-    """``log`` as the log readers give it (in memory: no file between the truck and the fit)."""
-    telemetry = telemetry or TelemetryMap.default()
+    """``log`` as the log readers give it (in memory: no file between the truck and the fit;
+    relative topics named as in the root namespace)."""
+    telemetry = (telemetry or TelemetryMap.default()).in_namespace("/")
     return {sid: RawSeries(telemetry.specs[sid], log.time_ns[sid] * 1e-9, log.value[sid].copy()) for sid in log.value}
 
 
@@ -137,8 +138,9 @@ def _raw(spec: SignalSpec, value: np.ndarray) -> np.ndarray:
 
 
 def write_mcap(log: TruckLog, path: str | os.PathLike[str], telemetry: TelemetryMap | None = None) -> Path:
-    """``log`` as a bare ``.mcap`` file (rosbag2's storage format; no ``metadata.yaml``)."""
-    telemetry = telemetry or TelemetryMap.default()
+    """``log`` as a bare ``.mcap`` file (rosbag2's storage format; no ``metadata.yaml``), the
+    map's relative topics in the root namespace."""
+    telemetry = (telemetry or TelemetryMap.default()).in_namespace("/")
     out = Path(path)
     if out.exists():
         raise FileExistsError(f"{out} exists")

@@ -17,6 +17,11 @@ value_SI = raw * unit_factor * scale + offset. ``field`` is a path of attributes
 (``linear_acceleration.z``, ``data[2]``); ``key`` picks the element of an array field whose
 entry in the array ``key_field`` (default ``name``) equals it (JointState). Signals the file
 leaves out keep the default convention's entry. Errors name the file, the entry and the value.
+
+Topic names are ROS names: absolute (``/ins/imu``) or relative (``truck/imu``, as the default
+convention's are). :meth:`TelemetryMap.in_namespace` resolves the relative ones in a namespace,
+as ROS resolves a node's relative names (the strut monitor: in its own namespace); offline,
+:func:`hp_ident.logs.read_log` finds the namespace the log recorded them under.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ from typing import Any
 
 from hp_sim.config import CORNER_KEYS, ConfigError, read_yaml
 
-__all__ = ["SignalSpec", "TelemetryMap", "SIGNALS", "UNITS", "signal_id", "SIGNAL_RANGES"]
+__all__ = ["SignalSpec", "TelemetryMap", "SIGNALS", "UNITS", "signal_id", "SIGNAL_RANGES", "in_namespace", "check_namespace"]
 
 #: Signal kinds: (per corner?, SI unit).
 SIGNALS = {"pressure": (True, "Pa"), "stroke": (True, "m"), "accel_z": (False, "m/s^2"),
@@ -43,11 +48,29 @@ _UNIT_KIND = {"Pa": "pressure", "kPa": "pressure", "MPa": "pressure", "bar": "pr
               "psi": "pressure", "m": "stroke", "cm": "stroke", "mm": "stroke", "m/s^2": "accel_z", "g": "accel_z",
               "rad/s": "rate", "deg/s": "rate"}
 _PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?)*$")
+#: A ROS topic name without substitutions: tokens of letters, digits and underscores, not
+#: starting with a digit, joined by '/'; a leading '/' makes it absolute.
+_TOPIC = re.compile(r"^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
 _KEYS = {"signal", "corner", "topic", "type", "field", "key", "key_field", "unit", "scale", "offset"}
 
 
 def signal_id(kind: str, corner: str | None) -> str:
     return f"{kind}_{corner}" if corner else kind
+
+
+def check_namespace(name: str, namespace: str) -> str:
+    """``namespace`` as a ROS namespace ('/', '/truck_01', '/site/truck_01'), or ConfigError
+    naming ``name``."""
+    if namespace != "/" and not (namespace.startswith("/") and _TOPIC.match(namespace)):
+        raise ConfigError(name, namespace, "a ROS namespace such as '/' or '/truck_01'")
+    return namespace
+
+
+def in_namespace(topic: str, namespace: str) -> str:
+    """``topic`` resolved in ``namespace``: a relative name goes under it, an absolute one stays."""
+    if topic.startswith("/"):
+        return topic
+    return f"{namespace.rstrip('/')}/{topic}"
 
 
 @dataclass(frozen=True)
@@ -82,13 +105,13 @@ class SignalSpec:
 def _default_specs() -> dict[str, SignalSpec]:
     specs = {}
     for c in CORNER_KEYS:
-        specs[signal_id("pressure", c)] = SignalSpec("pressure", c, f"/truck/suspension/{c}/pressure",
+        specs[signal_id("pressure", c)] = SignalSpec("pressure", c, f"truck/suspension/{c}/pressure",
                                                      "sensor_msgs/msg/FluidPressure", "fluid_pressure")
-        specs[signal_id("stroke", c)] = SignalSpec("stroke", c, "/truck/suspension/joint_states",
+        specs[signal_id("stroke", c)] = SignalSpec("stroke", c, "truck/suspension/joint_states",
                                                    "sensor_msgs/msg/JointState", "position", key=f"strut_{c}")
-    specs["accel_z"] = SignalSpec("accel_z", None, "/truck/imu", "sensor_msgs/msg/Imu", "linear_acceleration.z")
-    specs["roll_rate"] = SignalSpec("roll_rate", None, "/truck/imu", "sensor_msgs/msg/Imu", "angular_velocity.x")
-    specs["pitch_rate"] = SignalSpec("pitch_rate", None, "/truck/imu", "sensor_msgs/msg/Imu", "angular_velocity.y")
+    specs["accel_z"] = SignalSpec("accel_z", None, "truck/imu", "sensor_msgs/msg/Imu", "linear_acceleration.z")
+    specs["roll_rate"] = SignalSpec("roll_rate", None, "truck/imu", "sensor_msgs/msg/Imu", "angular_velocity.x")
+    specs["pitch_rate"] = SignalSpec("pitch_rate", None, "truck/imu", "sensor_msgs/msg/Imu", "angular_velocity.y")
     return specs
 
 
@@ -115,6 +138,16 @@ class TelemetryMap:
             specs[spec.id] = spec
         return TelemetryMap(specs, where)
 
+    def in_namespace(self, namespace: str) -> TelemetryMap:
+        """The map with its relative topics resolved in ``namespace`` (absolute ones kept)."""
+        check_namespace("namespace", namespace)
+        return TelemetryMap({k: replace(s, topic=in_namespace(s.topic, namespace)) for k, s in self.specs.items()},
+                            self.source)
+
+    def relative_topics(self) -> list[str]:
+        """The map's relative topic names, sorted."""
+        return sorted({s.topic for s in self.specs.values() if not s.topic.startswith("/")})
+
     def topics(self) -> dict[str, str]:
         """topic -> type, of every signal."""
         return {s.topic: s.type_name for s in self.specs.values()}
@@ -138,8 +171,9 @@ def _parse_entry(where: str, entry: Any, defaults: dict[str, SignalSpec]) -> Sig
     base = defaults[signal_id(kind, corner)]
     spec = replace(base, key=None, unit=None, scale=1.0, offset=0.0)
     topic = entry.get("topic", base.topic)
-    if not isinstance(topic, str) or not topic.startswith("/") or any(ch.isspace() for ch in topic):
-        raise ConfigError(f"{where}.topic", topic, "an absolute ROS topic name such as '/truck/imu'")
+    if not isinstance(topic, str) or not _TOPIC.match(topic):
+        raise ConfigError(f"{where}.topic", topic, "a ROS topic name, absolute ('/ins/imu') or relative to the "
+                                                    "truck's namespace ('truck/imu')")
     type_name = entry.get("type", base.type_name)
     if not isinstance(type_name, str) or type_name.count("/") != 2:
         raise ConfigError(f"{where}.type", type_name, "a ROS 2 type name pkg/msg/Type")

@@ -4,7 +4,7 @@
 
 Subscribes (raw bytes, no work in the callbacks) to the telemetry topics of the default
 convention (relative names, so ``-r __ns:=/truck_01`` watches that truck) or of a
-``telemetry_map`` YAML (its names as written). Every ``update_period_s`` the pending samples
+``telemetry_map`` YAML (relative or absolute names). Every ``update_period_s`` the pending samples
 are decoded and :class:`hp_ident.monitor.StrutMonitor` estimates, over the newest
 ``window_s``, each corner's static pressure and load, p_a V_a and orifice diameter with their
 standard errors, the sprung mass and payload, and each strut's health (hysteresis: a level is
@@ -63,8 +63,8 @@ PARAMETERS = (
     ParameterSpec.local("vehicle_preset", "paper", "Vehicle preset of the nominal truck", choices=VEHICLE_PRESETS,
                         read_only=True),
     CONFIG_SPEC,
-    ParameterSpec.local("telemetry_map", "", "Telemetry map YAML of the truck's stack ('' = the default convention, "
-                        "topics relative to the node's namespace)", read_only=True),
+    ParameterSpec.local("telemetry_map", "", "Telemetry map YAML of the truck's stack ('' = the default convention; "
+                        "relative topics resolve in the node's namespace)", read_only=True),
     ParameterSpec.local("window_s", _DEFAULTS.window_s, "Window of each estimate", "s", 2.0, 600.0, read_only=True),
     ParameterSpec.local("min_window_s", _DEFAULTS.min_window_s, "Shortest data span that gives an estimate", "s", 2.0,
                         600.0, read_only=True),
@@ -114,6 +114,7 @@ class StrutMonitorNode(Node):
             telemetry = TelemetryMap.load(p["telemetry_map"])
         else:
             telemetry = TelemetryMap.default()
+        telemetry = telemetry.in_namespace(self.get_namespace())
         options = MonitorOptions(
             window_s=p["window_s"], min_window_s=p["min_window_s"], stale_after_s=p["stale_after_s"], gap_s=p["gap_s"],
             warn_fraction=p["warn_fraction"], error_fraction=p["error_fraction"],
@@ -122,7 +123,6 @@ class StrutMonitorNode(Node):
             roughness_window_s=p["roughness_window_s"],
             empty_sprung_mass_kg=p["empty_sprung_mass_kg"] or None)
         self.monitor = StrutMonitor(dataclasses.replace(truck, design=design), telemetry, options)
-        self._relative = not p["telemetry_map"]
         by_topic: dict[str, list[SignalSpec]] = {}
         for sid in self.monitor.signals:
             spec = telemetry.specs[sid]
@@ -156,8 +156,7 @@ class StrutMonitorNode(Node):
                                + (f", road at {p['speed_m_s']:g} m/s" if p["speed_m_s"] > 0 else ""))
 
     def _subscribe(self, topic: str) -> Any:
-        name = topic.lstrip("/") if self._relative else topic
-        return self.create_subscription(self._classes[topic], name, self._receiver(topic), stream_qos(), raw=True)
+        return self.create_subscription(self._classes[topic], topic, self._receiver(topic), stream_qos(), raw=True)
 
     def _receiver(self, topic: str) -> Any:
         pending = self._pending[topic]
