@@ -248,7 +248,9 @@ class StrutMonitor:
     def __init__(self, config: TwinConfig, telemetry: TelemetryMap | None = None,
                  options: MonitorOptions | None = None) -> None:
         self.config = config
-        self.telemetry = telemetry or TelemetryMap.default()
+        # topics name the signals in statuses: relative ones the caller left (the node resolves
+        # them in its namespace) are named as in the root namespace
+        self.telemetry = (telemetry or TelemetryMap.default()).in_namespace("/")
         self.options = options or MonitorOptions()
         o = self.options
         #: the signals the monitor reads (pressures and strokes, and the IMU's vertical force when mapped)
@@ -412,7 +414,7 @@ class StrutMonitor:
         orifice_why = ""
         if whole:
             struts = [fits[c] for c in CORNER_KEYS]
-            mass, cg = mass_and_cg(struts, self.config)
+            mass, cg = mass_and_cg([s.static_pressure_pa for s in struts], self.config)
             if with_imu and "accel_z" in raw:
                 try:
                     damping = body_level(al, self.config, struts, mass, lag=lag)
