@@ -219,11 +219,12 @@ def review_corners(al: AlignedLog, fits: Mapping[str, StrutFit], config: TwinCon
     of the charge: its estimate is then the charge at the newest sample, and it says so."""
     fits = dict(fits)
     doubt = dict(doubts or {})
-    for c in fits:
+    for c in sorted(set(fits) | set(doubt)):  # a pressure at two scales is the likelier cause of a failed fit
         sid = f"pressure_{c}"
-        mix = scale_mix(al.values[sid][al.valid[sid]]) if c not in doubt else ""
+        mix = scale_mix(al.values[sid][al.valid[sid]]) if sid in al.values else ""
         if mix:
             doubt[c] = f"{sid} holds samples at two scales: {mix}"
+            fits.pop(c, None)
     checks = fit_checks(list(fits.values()))
     notes: dict[str, str] = {}
     strokes, pressures = {}, {}
@@ -292,7 +293,7 @@ def identify(log_path: str | Path, *, road: str | Path | None = None, telemetry:
                              None if road is None else str(road), options, timings, t0)
     review = review_corners(al, {s.corner: s for s in struts}, config, lag)
     if review.notes:
-        struts = [review.fits[c] for c in CORNER_KEYS]
+        struts = [review.fits.get(s.corner, s) for s in struts]
         mass, cg = mass_and_cg([s.static_pressure_pa for s in struts], config)
     doubts, checks = review.doubts, review.checks
     notes.extend(f"{c}: {note}" for c, note in review.notes.items())
