@@ -38,6 +38,7 @@ from .config import (
     design_bounds,
     field_quantity,
 )
+from .lanemath import pow_, sin_cos
 
 STATE_NAMES = (
     "heave_m",
@@ -236,6 +237,22 @@ def pack_parameters(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np
 
 # ---- compiled kernels ---------------------------------------------------------------
 
+#: Designs per block of the compiled kernels. A block's states, parameters and work arrays
+#: are rows of one flat array b (row r of lane ln at b[r * LANES + ln]; the rows: :mod:`hp_sim.integrator`),
+#: and every loop over the lanes is a SIMD loop: no per-design branch (the strut's regimes
+#: are selects), and rows at fixed offsets of one array, which the compiler proves apart.
+#: 16 float64 lanes are four AVX2 vectors, which hides the latency of the divisions (and is
+#: faster than 8 or 4 in bench_sim.py).
+LANES = 16
+
+# Rows of one right-hand side evaluation (a "stage", :func:`evaluate`), from its first row:
+# acc (7 generalised accelerations), per strut (4 rows each) deflection y, rate v, dynamic
+# force f, its y- and v-derivatives kk and cc, gas force fg, stop contact; then sin and cos of
+# pitch and roll.
+S_ACC, S_Y, S_V, S_F, S_KK, S_CC, S_FG, S_CONTACT = 0, 7, 11, 15, 19, 23, 27, 31
+S_SIN_PITCH, S_COS_PITCH, S_SIN_ROLL, S_COS_ROLL = 35, 36, 37, 38
+STAGE_ROWS = 39
+
 
 @njit(cache=True, error_model="numpy", inline="always")
 def strut_law(y, v, sl, pv, yb, kc, ke, r, kstop, fd, lin_spring, lin_damp, clin):
@@ -244,102 +261,107 @@ def strut_law(y, v, sl, pv, yb, kc, ke, r, kstop, fd, lin_spring, lin_damp, clin
     Returns (F, dF/dy, dF/dv, gas force, contact): F is the dynamic strut force
     (total minus the static load, N, + pushes body up); gas force is the absolute
     gas-spring force, clamped at the bump stop (N); contact is 1.0 on a stop.
+    Every regime is a select, so that a loop over designs stays one SIMD loop.
     """
     # gas spring, paper eq. 7; beyond the bump stop it is continued along its tangent
-    if lin_spring != 0.0:
-        k0 = r * sl * sl / pv
-        ye = min(y, yb)
-        fg = sl + k0 * ye
-        kk = k0
-        fk = sl + k0 * y
-    else:
-        yc = pv / sl
-        ye = min(y, yb)
-        fg = sl * (1.0 - ye / yc) ** (-r)
-        kk = r * fg / (yc - ye)
-        fk = fg + kk * (y - ye)
-    fs = 0.0
-    ks = 0.0
-    contact = 0.0
-    if y > yb:
-        fs = kstop * (y - yb)
-        ks = kstop
-        contact = 1.0
-    elif y < -fd:
-        fs = kstop * (y + fd)
-        ks = kstop
-        contact = 1.0
+    ye = min(y, yb)
+    yc = pv / sl
+    fg_gas = sl * pow_(1.0 - ye / yc, -r)
+    kk_gas = r * fg_gas / (yc - ye)
+    k0 = r * sl * sl / pv
+    linear = lin_spring != 0.0
+    fg = sl + k0 * ye if linear else fg_gas
+    kk = k0 if linear else kk_gas
+    fk = sl + k0 * y if linear else fg_gas + kk_gas * (y - ye)
+    bump = y > yb
+    rebound = y < -fd
+    fs = kstop * (y - yb) if bump else (kstop * (y + fd) if rebound else 0.0)
+    on_stop = bump or rebound
+    ks = kstop if on_stop else 0.0
+    contact = 1.0 if on_stop else 0.0
     # orifice + check valve, paper eq. 14 (v >= 0 compression: valve open)
-    if lin_damp != 0.0:
-        fc = clin * v
-        cc = clin
-    else:
-        coef = kc if v >= 0.0 else ke
-        fc = coef * v * abs(v)
-        cc = 2.0 * coef * abs(v)
+    coef = kc if v >= 0.0 else ke
+    fc = clin * v if lin_damp != 0.0 else coef * v * abs(v)
+    cc = clin if lin_damp != 0.0 else 2.0 * coef * abs(v)
     return fk - sl + fs + fc, kk + ks, cc, fg, contact
 
 
 @njit(cache=True, error_model="numpy")
-def evaluate(u, road, k, p, acc, y, v, f, kk, cc, fg, contact):
-    """Right-hand side pieces at state u (14,) and road heights road[k] (4,).
-
-    Fills acc (7,: generalised accelerations), y, v (strut deflection and rate),
-    f, kk, cc (strut force and its y- and v-derivatives), fg (gas force), contact.
-    """
-    st = math.sin(u[1])
-    ct = math.cos(u[1])
-    sf = math.sin(u[2])
-    cf = math.cos(u[2])
-    r = p[P_R]
-    kstop = p[P_KSTOP]
-    fd = p[P_FD]
-    link = p[P_LINK]
-    linc = p[P_LINC]
-    clin = p[P_CLIN]
-    fz = 0.0
-    mp = 0.0
-    mr = 0.0
+def evaluate(b, u, z, p, s):
+    """Right-hand side pieces of a block's LANES designs from the rows of b at state u (14),
+    road heights z (4) and parameters p (N_PARAM) into the stage rows s (:data:`STAGE_ROWS`)."""
+    for ln in range(LANES):
+        st, ct = sin_cos(b[(u + 1) * LANES + ln])
+        sf, cf = sin_cos(b[(u + 2) * LANES + ln])
+        b[(s + S_SIN_PITCH) * LANES + ln] = st
+        b[(s + S_COS_PITCH) * LANES + ln] = ct
+        b[(s + S_SIN_ROLL) * LANES + ln] = sf
+        b[(s + S_COS_ROLL) * LANES + ln] = cf
+        b[(s + S_ACC + 0) * LANES + ln] = 0.0
+        b[(s + S_ACC + 1) * LANES + ln] = 0.0
+        b[(s + S_ACC + 2) * LANES + ln] = 0.0
     for i in range(4):
-        ls = p[C_LS + i]
-        lt = p[C_LT + i]
-        xs = u[0] + ls * st + lt * sf  # eq. 17
-        vs = u[7] + ls * ct * u[8] + lt * cf * u[9]
-        y[i] = u[3 + i] - xs
-        v[i] = u[10 + i] - vs
-        fi, ki, ci, gi, hi = strut_law(
-            y[i], v[i], p[C_SL + i], p[C_PV + i], p[C_YB + i], p[C_KC + i], p[C_KE + i],
-            r, kstop, fd, link, linc, clin,
-        )
-        f[i] = fi
-        kk[i] = ki
-        cc[i] = ci
-        fg[i] = gi
-        contact[i] = hi
-        fz += fi
-        mp += ls * fi  # eq. 15: -a(F1+F2) + b(F3+F4)
-        mr += lt * fi  # eq. 15:  d(F1+F3) - d(F2+F4)
-        acc[3 + i] = (p[C_KT + i] * (road[k, i] - u[3 + i]) - fi) / p[C_MU + i]  # eq. 16
-    acc[0] = fz / p[P_MS]
-    acc[1] = mp / p[P_IP]
-    acc[2] = mr / p[P_IR]
+        for ln in range(LANES):
+            ls = b[(p + C_LS + i) * LANES + ln]
+            lt = b[(p + C_LT + i) * LANES + ln]
+            xs = b[u * LANES + ln] + ls * b[(s + S_SIN_PITCH) * LANES + ln] + lt * b[(s + S_SIN_ROLL) * LANES + ln]  # eq. 17
+            vs = (b[(u + 7) * LANES + ln] + ls * b[(s + S_COS_PITCH) * LANES + ln] * b[(u + 8) * LANES + ln]
+                  + lt * b[(s + S_COS_ROLL) * LANES + ln] * b[(u + 9) * LANES + ln])
+            y = b[(u + 3 + i) * LANES + ln] - xs
+            v = b[(u + 10 + i) * LANES + ln] - vs
+            fi, ki, ci, gi, hi = strut_law(
+                y, v, b[(p + C_SL + i) * LANES + ln], b[(p + C_PV + i) * LANES + ln], b[(p + C_YB + i) * LANES + ln],
+                b[(p + C_KC + i) * LANES + ln], b[(p + C_KE + i) * LANES + ln], b[(p + P_R) * LANES + ln],
+                b[(p + P_KSTOP) * LANES + ln], b[(p + P_FD) * LANES + ln], b[(p + P_LINK) * LANES + ln],
+                b[(p + P_LINC) * LANES + ln], b[(p + P_CLIN) * LANES + ln],
+            )
+            b[(s + S_Y + i) * LANES + ln] = y
+            b[(s + S_V + i) * LANES + ln] = v
+            b[(s + S_F + i) * LANES + ln] = fi
+            b[(s + S_KK + i) * LANES + ln] = ki
+            b[(s + S_CC + i) * LANES + ln] = ci
+            b[(s + S_FG + i) * LANES + ln] = gi
+            b[(s + S_CONTACT + i) * LANES + ln] = hi
+            b[(s + S_ACC + 0) * LANES + ln] += fi
+            b[(s + S_ACC + 1) * LANES + ln] += ls * fi  # eq. 15: -a(F1+F2) + b(F3+F4)
+            b[(s + S_ACC + 2) * LANES + ln] += lt * fi  # eq. 15:  d(F1+F3) - d(F2+F4)
+            tyre = b[(p + C_KT + i) * LANES + ln] * (b[(z + i) * LANES + ln] - b[(u + 3 + i) * LANES + ln])
+            b[(s + S_ACC + 3 + i) * LANES + ln] = (tyre - fi) / b[(p + C_MU + i) * LANES + ln]  # eq. 16
+    for ln in range(LANES):
+        b[(s + S_ACC + 0) * LANES + ln] = b[(s + S_ACC + 0) * LANES + ln] / b[(p + P_MS) * LANES + ln]
+        b[(s + S_ACC + 1) * LANES + ln] = b[(s + S_ACC + 1) * LANES + ln] / b[(p + P_IP) * LANES + ln]
+        b[(s + S_ACC + 2) * LANES + ln] = b[(s + S_ACC + 2) * LANES + ln] / b[(p + P_IR) * LANES + ln]
 
 
-@njit(cache=True, error_model="numpy")
-def evaluate_work():
-    """Work arrays of :func:`evaluate`: acc (7,), then y, v, f, kk, cc, fg, contact (4,)."""
-    return (np.empty(7), np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4),
-            np.empty(4))
+def lane_parameters(params: np.ndarray) -> np.ndarray:
+    """Parameter rows (N, N_PARAM) as blocks (ceil(N / LANES), N_PARAM, LANES); the last
+    block's spare lanes repeat the last design (computed, never recorded)."""
+    n = params.shape[0]
+    blocks = -(-n // LANES)
+    rows = np.concatenate([params, np.repeat(params[-1:], blocks * LANES - n, axis=0)])
+    return np.ascontiguousarray(rows.reshape(blocks, LANES, N_PARAM).transpose(0, 2, 1))
+
+
+# rows of the block that :func:`rhs` uses
+_RHS_U, _RHS_Z, _RHS_P, _RHS_S = 0, N_STATE, N_STATE + 4, N_STATE + 4 + N_PARAM
 
 
 @njit(cache=True, error_model="numpy")
 def rhs(u, zg, p):
-    """du/dt of the 7-DOF model for one design (state u (14,), road zg (4,), params p)."""
-    acc, y, v, f, kk, cc, fg, ct = evaluate_work()
-    evaluate(u, zg.reshape(1, 4), 0, p, acc, y, v, f, kk, cc, fg, ct)
+    """du/dt of the 7-DOF model for one design (state u (14,), road zg (4,), params p (N_PARAM,))."""
+    b = np.empty((_RHS_S + STAGE_ROWS) * LANES)
+    for ln in range(LANES):
+        for j in range(N_STATE):
+            b[(_RHS_U + j) * LANES + ln] = u[j]
+        for j in range(4):
+            b[(_RHS_Z + j) * LANES + ln] = zg[j]
+        for j in range(N_PARAM):
+            b[(_RHS_P + j) * LANES + ln] = p[j]
+    evaluate(b, _RHS_U, _RHS_Z, _RHS_P, _RHS_S)
     du = np.empty(N_STATE)
     du[:7] = u[7:]
-    du[7:] = acc
+    for j in range(7):
+        du[7 + j] = b[(_RHS_S + S_ACC + j) * LANES]
     return du
 
 

@@ -44,6 +44,25 @@ def group_start(prefix: str) -> int:
     raise KeyError(f"no per-corner channel group {prefix!r}")
 
 
+
+#: Column of each single channel and of the FL channel of each per-corner group (FR, RL, RR
+#: follow): what the integrator writes where.
+COL_ACCEL_CG = ALL_CHANNELS.index("accel_cg_m_s2")
+COL_ACCEL_FRONT = ALL_CHANNELS.index("accel_front_m_s2")
+COL_ACCEL_REAR = ALL_CHANNELS.index("accel_rear_m_s2")
+COL_PITCH = ALL_CHANNELS.index("pitch_rad")
+COL_ROLL = ALL_CHANNELS.index("roll_rad")
+COL_DEFLECTION = group_start("deflection")
+COL_WHEEL_LOAD = group_start("wheel_load")
+COL_CONTACT = group_start("contact")
+COL_HEAVE = ALL_CHANNELS.index("heave_m")
+COL_HEAVE_RATE = ALL_CHANNELS.index("heave_rate_m_s")
+COL_PITCH_RATE = ALL_CHANNELS.index("pitch_rate_rad_s")
+COL_ROLL_RATE = ALL_CHANNELS.index("roll_rate_rad_s")
+COL_DEFLECTION_RATE = group_start("deflection_rate")
+COL_STRUT_FORCE = group_start("strut_force")
+COL_GAS_PRESSURE = group_start("gas_pressure")
+
 @dataclass(frozen=True)
 class RideSignals:
     """Telemetry of N designs over n samples: ``data[design, sample, channel]``.
