@@ -11,13 +11,15 @@
 #              for the tests that open bags the way Foxglove does (needs Node.js >= 20, npm)
 #   5b. apt    Debian's chromium (headless) for the page's browser test, when missing and run as root
 #   6. env     write ros2_ws/env.sh (source it to get the venv + ROS 2 environment)
+#   7. jit     compile hp_sim's numba kernels into their cache (hp_sim/hp_sim/__pycache__), so
+#              that no later process, the first main job included, compiles them
 #
-# Idempotent: steps 2, 4 and 5 are skipped when the stamp of their inputs is unchanged, so a
+# Idempotent: steps 2, 4, 5 and 7 are skipped when the stamp of their inputs is unchanged, so a
 # re-run with nothing changed takes seconds. Logs: ros2_ws/log/bootstrap/. A failing step
 # stops the bootstrap with its name, its log and what to do, and a non-zero exit.
 #
 # Usage: ros2_ws/bootstrap.sh [--force] [--clean] [--quiet]
-#   --force  re-run pip, the build and npm even if the stamps say they are current
+#   --force  re-run pip, the build, npm and the JIT compile even if the stamps say they are current
 #   --clean  delete .venv, build/, install/, tests/js/node_modules and the stamps first
 #            (a from-scratch bootstrap)
 #   --quiet  print nothing when everything is already current
@@ -32,6 +34,7 @@ LOG_DIR="$WS/log/bootstrap"
 PIP_STAMP="$WS/.bootstrap-stamp-pip"
 BUILD_STAMP="$WS/.bootstrap-stamp-build"
 NPM_STAMP="$WS/.bootstrap-stamp-npm"
+JIT_STAMP="$WS/.bootstrap-stamp-jit"
 JS_DIR="$REPO/tests/js"
 LOCK_FILE="$WS/.bootstrap-stamp.lock"
 ENV_SCRIPT="$WS/env.sh"
@@ -94,10 +97,12 @@ stamp_current() { # stamp_current FILE KEY
     [[ "$FORCE" == 0 && -f "$1" && "$(cat "$1")" == "$2" ]]
 }
 
-# Hash of this script as the pip and build stamps see it: without its npm step (between the
-# '# >>> npm step' and '# <<< npm step' lines), whose edits need no new venv or build.
+# Hash of this script as the pip and build stamps see it: without its npm and jit steps
+# (between the '# >>> npm step' and '# <<< npm step' lines, and likewise for jit), whose
+# edits need no new venv or build.
 bootstrap_key() {
-    sed '/^# >>> npm step/,/^# <<< npm step/d' "$WS/bootstrap.sh" | sha256sum | cut -d' ' -f1
+    sed -e '/^# >>> npm step/,/^# <<< npm step/d' -e '/^# >>> jit step/,/^# <<< jit step/d' "$WS/bootstrap.sh" \
+        | sha256sum | cut -d' ' -f1
 }
 
 mkdir -p "$LOG_DIR"
@@ -109,7 +114,7 @@ fi
 
 if [[ "$CLEAN" == 1 ]]; then
     say "--clean: removing .venv, build, install, tests/js/node_modules and stamps"
-    rm -rf "$VENV" "$WS/build" "$WS/install" "$JS_DIR/node_modules" "$PIP_STAMP" "$BUILD_STAMP" "$NPM_STAMP" "$ENV_SCRIPT"
+    rm -rf "$VENV" "$WS/build" "$WS/install" "$JS_DIR/node_modules" "$PIP_STAMP" "$BUILD_STAMP" "$NPM_STAMP" "$JIT_STAMP" "$ENV_SCRIPT"
 fi
 
 t_start=$SECONDS
@@ -327,6 +332,28 @@ else
     mv -f "$env_tmp" "$ENV_SCRIPT"
     did_work=1
 fi
+
+# >>> jit step
+# ---------------------------------------------------------------- 7. jit (numba cache)
+# hp_sim's kernels are compiled with cache=True; compiling them here (tens of seconds) spares
+# every later process the compile. Skipped while hp_sim's sources and the venv are unchanged
+# and the cache files are there; otherwise the old cache files are removed first (numba checks
+# a cached kernel against its own file only, not against the kernels it calls).
+jit_key="$(hash_files "$REPO"/hp_sim/hp_sim/*.py "$PIP_STAMP")"
+if compgen -G "$REPO/hp_sim/hp_sim/__pycache__/*.nbi" >/dev/null && stamp_current "$JIT_STAMP" "$jit_key"; then
+    :
+else
+    did_work=1
+    t0=$SECONDS
+    say "[jit] compiling hp_sim's numba kernels into their cache (log: $LOG_DIR/jit.log)"
+    rm -f "$JIT_STAMP"
+    run_logged "jit" "$LOG_DIR/jit.log" \
+        "read the log: a kernel of hp_sim failed to compile; run 'python -m hp_sim.jit_cache' in the environment to see it." \
+        bash -c 'set +u; . "$1"; set -u; exec python -m hp_sim.jit_cache' _ "$ENV_SCRIPT"
+    echo "$jit_key" >"$JIT_STAMP"
+    say "[jit] done in $((SECONDS - t0)) s"
+fi
+# <<< jit step
 
 # ---------------------------------------------------------------- verify (after a change)
 if [[ "$did_work" == 1 ]]; then

@@ -76,6 +76,44 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INCOMPLETE = 0, 1, 2, 3
 OPTIMIZER_NICE = 10
 
 
+class PhaseClock:
+    """Where the job's wall time goes: consecutive phases, each timed from the end of the one
+    before (so that the phases add up to the whole run); a phase may name the part of it that
+    was simulation (an optimiser's own run)."""
+
+    def __init__(self, started: float) -> None:
+        self._last = started
+        self.phases: list[dict[str, Any]] = []
+
+    def mark(self, phase: str, simulation_s: float | None = None) -> None:
+        """End ``phase`` now."""
+        now = time.monotonic()
+        entry: dict[str, Any] = {"phase": phase, "wall_s": round(now - self._last, 3)}
+        if simulation_s is not None:
+            entry["simulation_s"] = round(min(simulation_s, now - self._last), 3)
+        self.phases.append(entry)
+        self._last = now
+
+    def totals(self) -> dict[str, float]:
+        """Seconds of simulation (the optimisers' runs), of the live run, and of everything else."""
+        simulation = sum(p.get("simulation_s", 0.0) for p in self.phases)
+        live = sum(p["wall_s"] for p in self.phases if p["phase"] == "live run")
+        total = sum(p["wall_s"] for p in self.phases)
+        return {"total_s": round(total, 3), "simulation_s": round(simulation, 3), "live_run_s": round(live, 3),
+                "other_s": round(total - simulation - live, 3)}
+
+    def table(self) -> list[str]:
+        """The phase table as text lines (the job's final lines and the report)."""
+        lines = [f"  {'phase':34s} {'wall [s]':>9s} {'of it simulation [s]':>21s}"]
+        for p in self.phases:
+            sim = f"{p['simulation_s']:21.1f}" if "simulation_s" in p else f"{'':21s}"
+            lines.append(f"  {p['phase']:34s} {p['wall_s']:9.1f} {sim}")
+        t = self.totals()
+        lines.append(f"  {'total':34s} {t['total_s']:9.1f} {t['simulation_s']:21.1f}")
+        lines.append(f"  outside the simulation and the live run: {t['other_s']:.1f} s")
+        return lines
+
+
 # ----------------------------------------------------------------------------- options
 
 def _parser() -> argparse.ArgumentParser:
@@ -206,9 +244,10 @@ def _optimizer(opts: JobOptions, algorithm: str, out: Path) -> LaunchSpec:
 class Job:
     """One run of the main job (see the module docstring)."""
 
-    def __init__(self, opts: JobOptions, stop: threading.Event) -> None:
+    def __init__(self, opts: JobOptions, stop: threading.Event, clock: PhaseClock) -> None:
         self.opts = opts
         self.stop = stop
+        self.clock = clock
         self.logs = opts.run_dir / "logs"
         self.results: dict[str, Any] = {"config": opts.config.to_dict(), "algorithms": {}, "telemetry_runs": {}}
         self.recorder: _Background | None = None
@@ -231,9 +270,11 @@ class Job:
         ros.spin_until(lambda: "/recorder" in ros.node_names(), 60.0, "the recorder to start")
         self.twin = _Background(_twin(opts), self.logs, "twin")
         ros.start_live_run()
+        self.clock.mark("start-up")
         print(f"hp-twin main: live run: {cfg.run.duration_s:g} s of ISO 8608 class {cfg.road.road_class} road "
               "streaming in real time", flush=True)
         live = ros.live_run_metrics(cfg.run.duration_s)
+        self.clock.mark("live run")
         self.results["live_run"] = metrics_to_dict(live)
         print(f"  live run scored: objective {live.objective:.6f} (baseline design), body acceleration RMS "
               f"{live.rms_body_accel_cg_m_s2:.4f} m/s^2, feasible {live.feasible}", flush=True)
@@ -247,6 +288,7 @@ class Job:
         for label, x in (("baseline", SuspensionDesign().to_vector()), ("optimum", best["x"])):
             ros.run_episode(SuspensionDesign.from_vector(x), cfg, opts.preset)
             self.results["telemetry_runs"][label] = {"x": [float(v) for v in x]}
+        self.clock.mark("final episodes (full telemetry)")
         self.results["best"] = {"algorithm": winner, **best}
 
     def _dead(self) -> str:
@@ -272,6 +314,7 @@ class Job:
         self.results["algorithms"][algo] = r
         self.ros.final_line(r)
         self.ros.algorithm_finished(r["evaluations"])
+        self.clock.mark(f"{algo.upper()} optimiser (start, run, stop)", simulation_s=float(r.get("wall_time_s", 0.0)))
 
     def stop_all(self) -> None:
         """Phase 5, on every exit path: optimiser, then simulator and road, then the recorder."""
@@ -308,10 +351,20 @@ class Job:
         rescored = float(fitness(ma, mb)[0])
         rel = abs(rescored - best["fitness"]) / abs(best["fitness"])
         best["rescored_from_bag"] = {"fitness": rescored, "relative_difference": rel, "agree": rel <= RESCORE_TOLERANCE}
+        self.clock.mark("re-score from the bag")
         self.results["wall_time_s"] = time.monotonic() - started
         seeds = [s for s in range(1, 10_000) if s != cfg.road.road_seed][: opts.robustness_seeds]
         write_report(dataclasses.replace(inp, robustness_seeds=tuple(seeds), wall_time_s=self.results["wall_time_s"]),
                      opts.run_dir / "report")
+        self.clock.mark("report (robustness seeds, figures)")
+        self.results["wall_time_s"] = time.monotonic() - started
+        self.results["phases"] = {"table": self.clock.phases, **self.clock.totals()}
+        with (opts.run_dir / "report" / "report.md").open("a") as report:
+            report.write("\n## Where the job's time went\n\n" + "\n".join(
+                ["| phase | wall [s] | of it simulation [s] |", "|---|---:|---:|"]
+                + [f"| {p['phase']} | {p['wall_s']:.1f} | {p.get('simulation_s', '')} |" for p in self.clock.phases]
+                + [f"| total | {self.results['phases']['total_s']:.1f} | {self.results['phases']['simulation_s']:.1f} |"])
+                + f"\n\nOutside the simulation and the live run: {self.results['phases']['other_s']:.1f} s.\n")
         (opts.run_dir / "results.json").write_text(json.dumps(self.results, indent=2, allow_nan=False) + "\n")
         return rescored
 
@@ -367,7 +420,8 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"{opts.generations} iterations ({opts.budget} evaluations each) on ISO 8608 class {cfg.road.road_class} "
           f"(seed {cfg.road.road_seed}), {cfg.run.duration_s:g} s runs, preset {opts.preset}; run folder {opts.run_dir}; "
           f"ROS domain {domain} (to watch: export ROS_DOMAIN_ID={domain})", flush=True)
-    job = Job(opts, stop)
+    clock = PhaseClock(started)
+    job = Job(opts, stop, clock)
     failure = None
     try:
         job.run()
@@ -394,6 +448,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if failure is not None:
         print(f"hp-twin main: the study failed: {failure}", file=sys.stderr)
         return EXIT_FAILED
+    clock.mark("shutdown (nodes stop, bag finished)")
     for text in job.warnings:
         print(f"hp-twin main: warning: {text}; the study's work was recorded", file=sys.stderr)
     record = job.account()
@@ -404,6 +459,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"hp-twin main: re-scored fitness {rescored!r} differs from the optimiser's {best['fitness']!r}",
               file=sys.stderr)
         return EXIT_FAILED
+    print("hp-twin main: where the time went:")
+    print("\n".join(clock.table()))
     print(f"hp-twin main: done in {time.monotonic() - started:.0f} s. Best: {best['algorithm'].upper()} fitness "
           f"{best['fitness']:.6f} (re-scored from the bag: {rescored:.6f}). Record: {record['messages']} messages on "
           f"{len(record['summary'])} topics, {record['line']}.")
