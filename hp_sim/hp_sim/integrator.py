@@ -412,10 +412,18 @@ class BatchStepper:
         self.state = np.zeros((self.params.shape[0], N_STATE))
         self.sample = 0
         self.substepped = np.zeros(self.params.shape[0], dtype=np.int64)  # steps redone in sub-steps, per design
+        self._lanes: tuple[np.ndarray, np.ndarray] | None = None  # (params, their lane blocks), see _lane_params
 
     @property
     def n_designs(self) -> int:
         return self.params.shape[0]
+
+    def _lane_params(self) -> np.ndarray:
+        """The parameter rows as lane blocks, made again only when ``params`` is replaced (a live
+        run advances one sample per call)."""
+        if self._lanes is None or self._lanes[0] is not self.params:
+            self._lanes = (self.params, lane_parameters(self.params))
+        return self._lanes[1]
 
     def advance(self, road: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Step through road samples (m+1, 4) = z_k..z_{k+m}; return outputs (N, m, C).
@@ -435,7 +443,7 @@ class BatchStepper:
             out = np.empty(shape)
         elif out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
             raise ValueError(f"out buffer {out.shape} {out.dtype}: expected C-contiguous float64 {shape}")
-        params = lane_parameters(self.params)
+        params = self._lane_params()
         n = self.n_designs
         blocks = params.shape[0]
         lanes = np.concatenate([self.state, np.repeat(self.state[-1:], blocks * LANES - n, axis=0)])
