@@ -33,9 +33,9 @@ import pytest
 #: Wall-clock bound of one step's settling: only a hang takes this long [s].
 WALL_LIMIT_S = 60.0
 #: A step has settled after this many waits in a row found nothing to do ...
-QUIET_WAITS = 3
+QUIET_WAITS = 2
 #: ... each this long [s] (in-process DDS delivers within it).
-QUIET_WAIT_S = 0.002
+QUIET_WAIT_S = 0.001
 
 
 class TwinHarness:

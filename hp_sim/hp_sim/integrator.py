@@ -449,7 +449,10 @@ class BatchStepper:
         lanes = np.concatenate([self.state, np.repeat(self.state[-1:], blocks * LANES - n, axis=0)])
         lane_states = np.ascontiguousarray(lanes.reshape(blocks, LANES, N_STATE).transpose(0, 2, 1))
         redone = np.zeros((blocks, LANES), dtype=np.int64)
-        _advance_batch(params, lane_states, road, self.step_s, out, redone)
+        if blocks == 1:  # one block (a live run, an episode): no parallel launch, the same arithmetic
+            _advance_block(lane_states[0], params[0], road, self.step_s, out, 0, n, redone[0])
+        else:
+            _advance_batch(params, lane_states, road, self.step_s, out, redone)
         states = lane_states.transpose(0, 2, 1).reshape(blocks * LANES, N_STATE)[:n]
         redone = redone.reshape(-1)[:n]
         bad = ~np.isfinite(states).all(axis=1)
