@@ -88,6 +88,18 @@ class TwinHarness:
         self._spin(node)
         return node
 
+    def remove(self, node: Any) -> None:
+        """Take a twin node (and its worker) out of the twin at once, as if its process died:
+        destroyed without its stop hooks (its DDS entities go, so its heartbeat's liveliness
+        is lost)."""
+        for n in (node, node.worker) if getattr(node, "worker", None) is not None else (node,):
+            self.executor.remove_node(n)
+            self.nodes.remove(n)
+            n.destroy_node()
+        if node in self.twin_nodes:
+            self.twin_nodes.remove(node)
+            node.close()
+
     def _spin(self, node: Any) -> None:
         self.nodes.append(node)
         self.executor.add_node(node)
