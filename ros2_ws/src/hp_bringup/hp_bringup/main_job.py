@@ -222,8 +222,7 @@ def _twin(opts: JobOptions) -> LaunchSpec:
         NodeSpec(name="road", package="hp_ros", executable="road", namespace=NAMESPACE,
                  parameters=({"source": "iso8608", "road_class": cfg.road.road_class, "road_seed": cfg.road.road_seed,
                               "vehicle_preset": opts.preset, "duration_s": cfg.run.duration_s, "rate_factor": 1.0,
-                              "loop": False, "autostart": False, "wait_for_subscribers": 2,  # simulator + recorder
-                              "wait_for_nodes": "simulator"},)),
+                              "loop": False, "autostart": False, "wait_for_nodes": "simulator,/recorder"},)),
     ), description="hp-twin main job: simulator and road")
 
 

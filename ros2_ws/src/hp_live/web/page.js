@@ -21,8 +21,8 @@ function setConnection(on, text) {
 }
 
 // The monitor's message, whatever its type: per-corner fields are arrays of four; a field X
-// with X_std / X_sigma (or X_low and X_high) is an estimate with its uncertainty; a string
-// array is the verdict.
+// with X_std / X_sigma (or X_low and X_high) is an estimate with its uncertainty; the string
+// array "verdict" (else the first string array) is the verdict.
 function monitorCorners(monitor) {
   const out = CORNERS.map(() => ({ verdict: null, rows: [], raw: {} }));
   if (!monitor) return out;
@@ -31,7 +31,11 @@ function monitorCorners(monitor) {
     const v = monitor[k];
     if (!Array.isArray(v) || v.length !== 4 || k === "corner" || k === "level") continue;
     if (/_(std|sigma|low|high)(_|$)/.test(k)) continue;
-    if (typeof v[0] === "string") { v.forEach((x, i) => { out[i].verdict = x; }); continue; }
+    if (typeof v[0] === "string") {
+      // the verdict: the field named so where there is one, else the first string array
+      if (k === "verdict" || !keys.includes("verdict")) v.forEach((x, i) => { if (k === "verdict" || out[i].verdict === null) out[i].verdict = x; });
+      continue;
+    }
     if (typeof v[0] !== "number") continue;
     const base = k.replace(/(_[a-z0-9]+)$/, "");
     const unit = k.slice(base.length + 1);

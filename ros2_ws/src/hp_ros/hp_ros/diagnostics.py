@@ -4,6 +4,7 @@ so that a recorder can show that nothing went missing."""
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -111,14 +112,29 @@ class PublishCounter:
             node.get_logger().warning(f"not acknowledged by every subscriber within {timeout_s:g} s: {', '.join(late)}")
 
     def wait_acked(self, timeout_s: float) -> list[str]:
-        """Wait (bounded) until every reliable subscriber has acknowledged everything sent;
-        returns the topics still unacknowledged."""
+        """Wait (bounded by ``timeout_s`` of wall time) until every reliable subscriber has
+        acknowledged everything sent; returns the topics not known to be acknowledged.
+
+        The waits run in a thread of their own: a DDS writer's wait can overrun the timeout
+        it is given while its readers shut down, and a node's shutdown must not hang on it."""
         from rclpy.duration import Duration
 
-        deadline = time.monotonic() + timeout_s
-        late = []
-        for pub in self._publishers:
-            left = max(0.0, deadline - time.monotonic())
-            if not pub.publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
-                late.append(pub.topic)
-        return late
+        acked: list[str] = []
+        done = threading.Event()
+
+        def wait_all() -> None:
+            deadline = time.monotonic() + timeout_s
+            try:
+                for pub in self._publishers:
+                    left = max(0.0, deadline - time.monotonic())
+                    if pub.publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                        acked.append(pub.topic)
+            except Exception:  # noqa: BLE001 (a publisher destroyed meanwhile: not acknowledged)
+                pass
+            finally:
+                done.set()
+
+        threading.Thread(target=wait_all, name="wait-acked", daemon=True).start()
+        done.wait(timeout_s + 0.5)
+        got = set(acked)
+        return [pub.topic for pub in self._publishers if pub.topic not in got]
