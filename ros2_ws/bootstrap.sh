@@ -323,6 +323,8 @@ unset -f _hp_prepend
 export RMW_IMPLEMENTATION="\${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 # Localhost-only discovery: a multi-host setup sets ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET.
 export ROS_AUTOMATIC_DISCOVERY_RANGE="\${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+# Fast DDS settings the ROS QoS does not cover (a reliable writer's heartbeat period): ros2_ws/fastdds.xml
+export FASTDDS_DEFAULT_PROFILES_FILE="\${FASTDDS_DEFAULT_PROFILES_FILE:-\$HP_TWIN_WS/fastdds.xml}"
 export ROS_LOG_DIR="\${ROS_LOG_DIR:-\$HP_TWIN_WS/log/ros}"
 export PYTHONNOUSERSITE=1
 EOF

@@ -57,7 +57,7 @@ class JobNode:
         self.node.create_subscription(RunMetrics, f"/{namespace}/run_metrics", self.live_metrics.append, latched_qos(10))
         self._episodes: Any = ActionClient(self.node, RunEpisode, f"/{namespace}/run_episode")
         self._restart: Any = self.node.create_client(Trigger, f"/{namespace}/road/restart")
-        self._goal_type, self._trigger_type = RunEpisode.Goal, Trigger.Request
+        self._goal_type, self._trigger_type, self._trigger_cls = RunEpisode.Goal, Trigger.Request, Trigger
 
     # ------------------------------------------------------------------ waiting
 
@@ -97,7 +97,7 @@ class JobNode:
         return any(f"{i.node_namespace.rstrip('/')}/{i.node_name}" == node_fqn
                    for i in self.node.get_subscriptions_info_by_topic(topic))
 
-    def other_twin(self, settle_s: float = 2.0) -> str | None:
+    def other_twin(self, settle_s: float = 1.0) -> str | None:
         """The name of a simulator already in this namespace (another twin), after discovery settled."""
         deadline = time.monotonic() + settle_s
         while time.monotonic() < deadline:
@@ -117,6 +117,17 @@ class JobNode:
         answer = self.call(self._restart, self._trigger_type(), "the road stream to start")
         if not answer.success:
             raise RuntimeError(f"the road node did not start its stream: {answer.message}")
+
+    def start_optimizer(self, name: str, timeout_s: float = 60.0) -> None:
+        """Call the ``~/start`` of the optimiser node ``name`` (started ahead with autostart off)."""
+        client: Any = self.node.create_client(self._trigger_cls, f"/{self.ns}/{name}/start")
+        try:
+            self.spin_until(client.service_is_ready, timeout_s, f"the {name} node's ~/start service")
+            answer = self.call(client, self._trigger_type(), f"{name} to start")
+        finally:
+            self.node.destroy_client(client)
+        if not answer.success:
+            raise RuntimeError(f"{name} did not start: {answer.message}")
 
     def live_run_metrics(self, duration_s: float) -> Any:
         """Wait for the scored metrics of the live run :meth:`start_live_run` started."""

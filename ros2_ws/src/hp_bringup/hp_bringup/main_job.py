@@ -232,7 +232,8 @@ def _optimizer(opts: JobOptions, algorithm: str, out: Path) -> LaunchSpec:
               "seed": opts.seed, "duration_s": cfg.run.duration_s, "warmup_s": cfg.run.warmup_s,
               "road_class": cfg.road.road_class, "road_seed": cfg.road.road_seed, "vehicle_preset": opts.preset,
               "output_dir": str(out), "simulator_filter": f"^/{NAMESPACE}/", "wait_for_simulators_s": 60.0,
-              "wait_for_subscribers": 2}  # the job's progress lines and the recorder
+              "wait_for_subscribers": 2,  # the job's progress lines and the recorder
+              "autostart": False}  # started ahead, run when the job calls its ~/start
     return LaunchSpec(nodes=(NodeSpec(name=f"optimizer_{algorithm}", package="hp_ros", executable="optimizer",
                                       namespace=NAMESPACE, parameters=(params,), exit_stops_all=True,
                                       nice=OPTIMIZER_NICE),))
@@ -251,7 +252,9 @@ class Job:
         self.results: dict[str, Any] = {"config": opts.config.to_dict(), "algorithms": {}, "telemetry_runs": {}}
         self.recorder: _Background | None = None
         self.twin: _Background | None = None
-        self.optimizer: _Background | None = None
+        self.optimizers: dict[str, _Background] = {}  # started ahead, each moved on once it wrote its result
+        self.finished_optimizers: list[_Background] = []  # winding down
+        self._running = ""  # the algorithm whose optimiser runs now
         self.ros: JobNode | None = None
         self.warnings: list[str] = []
 
@@ -265,10 +268,15 @@ class Job:
             raise _Refused(f"another twin is running in this ROS domain (node {other}); set another ROS_DOMAIN_ID, or "
                            "unset it to let the job pick a free domain")
         dump_yaml(cfg, opts.run_dir / "twin.yaml")
+        # the recorder and the twin start together (the road's stream waits for the simulator
+        # and the recorder by name); the optimisers start (at a lower priority) while the
+        # live run streams, each waits until the job starts it
         self.recorder = _Background(_recorder(opts), self.logs, "recorder")
-        ros.spin_until(lambda: "/recorder" in ros.node_names(), 60.0, "the recorder to start")
         self.twin = _Background(_twin(opts), self.logs, "twin")
         ros.start_live_run()
+        for algo in opts.algorithms:
+            self.optimizers[algo] = _Background(_optimizer(opts, algo, self._optimizer_dir(algo)), self.logs,
+                                                f"optimizer_{algo}")
         self.clock.mark("start-up")
         print(f"hp-twin main: live run: {cfg.run.duration_s:g} s of ISO 8608 class {cfg.road.road_class} road "
               "streaming in real time", flush=True)
@@ -291,24 +299,33 @@ class Job:
         self.results["best"] = {"algorithm": winner, **best}
 
     def _dead(self) -> str:
-        """'' while the recorder and the twin run, else which of them stopped and why."""
-        for name in ("recorder", "twin"):
-            background = getattr(self, name)
+        """'' while the recorder, the twin and the optimisers waiting for their turn run, else
+        which of them stopped and why (the optimiser at work ends by itself: :meth:`_optimise`)."""
+        waiting = {f"optimizer_{a}": bg for a, bg in self.optimizers.items() if a != self._running}
+        for name, background in {"recorder": self.recorder, "twin": self.twin, **waiting}.items():
             if background is not None and not background.thread.is_alive():
                 why = ", ".join(background.launcher.failed) or f"exit {background.code}"
                 return f"the {name} processes stopped ({why}; see {self.logs})"
         return ""
 
+    def _optimizer_dir(self, algo: str) -> Path:
+        return self.opts.run_dir / "optimizer" / algo
+
     def _optimise(self, algo: str) -> None:
         assert self.ros is not None
-        out = self.opts.run_dir / "optimizer" / algo
-        self.optimizer = job = _Background(_optimizer(self.opts, algo, out), self.logs, f"optimizer_{algo}")
-        self.ros.spin_while(job.thread.is_alive)
-        code = job.stop()
-        self.optimizer = None
-        self.ros.drain(algo)
-        if code != 0 or not (out / "result.json").exists():
+        out = self._optimizer_dir(algo)
+        job = self.optimizers[algo]
+        self._running = algo
+        self.ros.start_optimizer(f"optimizer_{algo}")
+        # its result is written before its process winds down: the next one starts meanwhile
+        self.ros.spin_while(lambda: job.thread.is_alive() and not (out / "result.json").exists())
+        self._running = ""
+        if not (out / "result.json").exists():
+            code = job.stop()
+            del self.optimizers[algo]
             raise RuntimeError(f"the {algo} optimiser failed (exit {code}); see {self.logs}")
+        self.finished_optimizers.append(self.optimizers.pop(algo))
+        self.ros.drain(algo)
         r = json.loads((out / "result.json").read_text())
         self.results["algorithms"][algo] = r
         self.ros.final_line(r)
@@ -320,7 +337,16 @@ class Job:
         if self.ros is not None:
             self.ros.close()
             self.ros = None
-        for name in ("optimizer", "twin", "recorder"):
+        for algo in list(self.optimizers):
+            code = self.optimizers.pop(algo).stop()
+            if code != 0:
+                self.warnings.append(f"the optimizer_{algo} process exited with {code} while stopping (see {self.logs})")
+        for background in self.finished_optimizers:  # (each ends by itself after its run)
+            code = background.stop()
+            if code != 0:
+                self.warnings.append(f"an optimiser exited with {code} after its run (see {self.logs})")
+        self.finished_optimizers = []
+        for name in ("twin", "recorder"):
             background = getattr(self, name)
             if background is None:
                 continue

@@ -16,6 +16,9 @@ a :class:`~hp_optimizer.problem.SuspensionProblem`.
   once to an idle one; with none left the node waits (and says so) until one is alive again.
 * Progress: hp_msgs/OptimizerProgress on ``optimizer_progress`` (latched) after every
   generation.
+* The run starts by itself (``autostart``), or, with ``autostart`` false, when ``~/start``
+  (std_srvs/Trigger) is called: a job starts its optimisers ahead of time (their start-up
+  and discovery then overlap other work) and runs them one after the other.
 * With ``record_best`` the baseline and every new best design are run again as episodes,
   recorded to MCAP and re-scored offline (:mod:`.recording`); both scores are in the result.
 * Output (``output_dir``): ``result.json`` (settings, best design and fitness, its metrics,
@@ -36,6 +39,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
 
 from hp_msgs.msg import OptimizerProgress, RunMetrics
 from hp_optimizer.optimize import PAPER_ALGORITHMS, make_optimizer
@@ -72,6 +76,8 @@ PARAMETERS = (
     ParameterSpec.local("simulator_filter", "", "Regular expression the EvaluateBatch service name must match ('' = any)",
                         read_only=True),
     ParameterSpec.local("min_simulators", 1, "Simulators to wait for before the first evaluation", "", 1, 1000),
+    ParameterSpec.local("autostart", True, "Start the run by itself once simulators are ready (else on ~/start: a job "
+                        "starts its optimisers ahead and runs them one after the other)", read_only=True),
     ParameterSpec.local("wait_for_subscribers", 0, "Start once optimizer_progress and /diagnostics have this many "
                         "subscribers (e.g. a recorder, so that it holds the whole run)", "", 0, 100, read_only=True),
     ParameterSpec.local("wait_for_simulators_s", 0.0, "Give up when no live simulator (or too few subscribers) for this "
@@ -112,12 +118,12 @@ class OptimizerNode(TwinNode):
                                       lambda text: self._publish_status(Status(self._status_name(), WARN, text)))
         self._discovery = self.create_timer(p["discovery_period_s"], self.sims.discover)
         self.create_timer(0.02, self._tick)
+        self._start_requested = bool(p["autostart"])
+        self.create_service(Trigger, "~/start", self._on_start)
         self.create_timer(1.0, self._on_status_timer)
         self._recordings: list[EpisodeRecording] = []
         self._action_clients: dict[str, ActionClient] = {}
         self._started = self._no_sim_since = self.now_s()
-        self.finished = False
-        self.exit_code = 0
         self.get_logger().info(
             f"{p['algorithm']} population {pop}, {gens} generations (budget {self.run.optimizer.budget}), seed "
             f"{p['seed']}; {p['duration_s']:g} s class {p['road_class']} road seed {p['road_seed']}; waiting for "
@@ -137,7 +143,7 @@ class OptimizerNode(TwinNode):
             self._no_sim_since = now
         elif 0 < self._p["wait_for_simulators_s"] < now - self._no_sim_since:
             return self._abort(f"no live simulator offering {SERVICE_TYPE} for {self._p['wait_for_simulators_s']:g} s")
-        if run.phase == "waiting" and len(self.sims.ready()) >= self._p["min_simulators"]:
+        if run.phase == "waiting" and self._start_requested and len(self.sims.ready()) >= self._p["min_simulators"]:
             if self._listened():
                 run.start(now)
             elif 0 < self._p["wait_for_simulators_s"] < now - self._started:
@@ -153,6 +159,15 @@ class OptimizerNode(TwinNode):
             if run.failure:
                 return self._abort(run.failure)
             self._finish()
+
+    def _on_start(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self._start_requested:
+            response.success, response.message = False, f"already started ({self.run.phase})"
+        else:
+            self._start_requested = True
+            self._started = self.now_s()  # (the subscribers' wait counts from here)
+            response.success, response.message = True, "starting once the simulators are ready"
+        return response
 
     def _listened(self) -> bool:
         need = self._p["wait_for_subscribers"]

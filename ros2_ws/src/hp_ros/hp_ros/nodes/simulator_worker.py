@@ -33,7 +33,7 @@ from hp_sim.scoring import failure_reason
 
 from ..convert import design_from_msg, metrics_to_msg, params_unset, settings_to_config, unsimulated_metrics_msg
 from ..qos import stream_qos
-from ..telemetry.ride_codec import fill_ride_state, fill_road_excitation
+from ..telemetry.ride_codec import ride_state_cdr, road_excitation_cdr
 
 if TYPE_CHECKING:
     from .simulator_node import SimulatorNode
@@ -102,7 +102,7 @@ class SimulatorWorker(Node):
         episode = Episode(config.design, config, road, max(1, round(self._sim.p["episode_chunk_s"] / config.run.step_s)),
                           full=publish)
         self._set_threads()
-        feedback, msgs, rates = RunEpisode.Feedback(), (RoadExcitation(), RideState()), road.elevation_rate_m_s
+        feedback, rates = RunEpisode.Feedback(), road.elevation_rate_m_s
         for chunk in episode:
             if goal_handle.is_cancel_requested or self.closing:
                 cancelled = goal_handle.is_cancel_requested
@@ -112,13 +112,13 @@ class SimulatorWorker(Node):
                                 f"{chunk.n_steps} samples"
                 return result
             if publish:
-                self._publish_episode(range(chunk.start, chunk.done), chunk.rows, road, rates, config, msgs)
+                self._publish_episode(range(chunk.start, chunk.done), chunk.rows, road, rates, config)
             feedback.samples_done = chunk.done
             feedback.sim_time_s = chunk.done * config.run.step_s
             feedback.progress_fraction = chunk.done / chunk.n_steps
             goal_handle.publish_feedback(feedback)
         if publish:  # the road's last sample (the run reads n + 1)
-            self._publish_episode(range(episode.n_steps, episode.n_steps + 1), None, road, rates, config, msgs)
+            self._publish_episode(range(episode.n_steps, episode.n_steps + 1), None, road, rates, config)
         metrics = episode.metrics()
         result.metrics = metrics_to_msg(metrics, 0, config.design, config,
                                         float(self._sim.scorer.objective(metrics, config, road)[0]), goal.settings)
@@ -128,24 +128,21 @@ class SimulatorWorker(Node):
         return result
 
     def _publish_episode(self, samples: range, rows: np.ndarray | None, road: Any, rates: np.ndarray,
-                         config: TwinConfig, msgs: tuple[RoadExcitation, RideState]) -> None:
+                         config: TwinConfig) -> None:
         """Publish road samples ``samples`` and, with ``rows`` (telemetry from ``samples[0]``
-        on), their ride states; a topic nobody subscribes to is skipped (checked per chunk)."""
-        road_msg, state_msg = msgs
-        to_road = self._episode_road_pub.get_subscription_count() > 0
-        to_state = rows is not None and self._episode_state_pub.get_subscription_count() > 0
+        on), their ride states, serialized in bulk (:func:`~hp_ros.telemetry.ride_codec.ride_state_cdr`);
+        a topic nobody subscribes to is skipped (checked per chunk)."""
+        k = np.arange(samples.start, samples.stop, dtype=np.uint64)
         step_s = config.run.step_s
-        for j, k in enumerate(samples):
-            stamp_ns = int(round(k * step_s * 1e9))
-            if to_road:
-                self._episode_road_pub.publish(fill_road_excitation(
-                    road_msg, road.elevation_m[k], rates[k], sample_index=k, stamp_ns=stamp_ns, sample_period_s=step_s,
-                    speed_m_s=config.road.speed_m_s))
-            if to_state:
-                assert rows is not None
-                self._episode_state_pub.publish(fill_ride_state(
-                    state_msg, rows[j], sample_index=k, stamp_ns=stamp_ns,
-                    static_strut_load_n=self._sim.vehicle.static_strut_load_n(), frame_id=self._sim.p["frame_id"]))
+        stamps = np.round(k.astype(float) * step_s * 1e9).astype(np.int64)
+        if self._episode_road_pub.get_subscription_count() > 0:
+            for raw in road_excitation_cdr(road.elevation_m[samples.start:samples.stop], rates[samples.start:samples.stop],
+                                           k, stamps, step_s, config.road.speed_m_s):
+                self._episode_road_pub.publish(raw)
+        if rows is not None and self._episode_state_pub.get_subscription_count() > 0:
+            for raw in ride_state_cdr(rows[: len(samples)], k, stamps, self._sim.vehicle.static_strut_load_n(),
+                                      self._sim.p["frame_id"]):
+                self._episode_state_pub.publish(raw)
 
     def _on_evaluate_batch(self, request: EvaluateBatch.Request, response: EvaluateBatch.Response):
         self._work(+1)

@@ -45,6 +45,8 @@ __all__ = [
     "ride_state_message",
     "fill_road_excitation",
     "road_sample",
+    "ride_state_cdr",
+    "road_excitation_cdr",
 ]
 
 RIDE_STATE_TYPE = "hp_msgs/msg/RideState"
@@ -257,3 +259,100 @@ def road_sample(msg: Any) -> tuple[int, float, np.ndarray]:
     if z.shape != (4,):
         raise ValueError(f"RoadExcitation.elevation_m has shape {z.shape}: expected (4,)")
     return int(msg.sample_index), float(msg.sample_period_s), z
+
+
+# ----------------------------------------------------------------------------- CDR in bulk
+#
+# A stream's messages as serialized CDR (little endian, the 4-byte encapsulation header
+# first), many at a time with numpy: what ``rclpy.serialization.serialize_message`` makes
+# of each filled message, byte for byte (tests/unit/test_ride_codec_cdr.py checks it), at a
+# fraction of the cost. A publisher takes these bytes as they are (``publish(bytes)``).
+# Field order and types are the .msg files'; a field's offset is aligned to its size,
+# counted from the end of the encapsulation header.
+
+_CDR_LE = b"\x00\x01\x00\x00"
+
+
+def _align(offset: int, size: int) -> int:
+    return (offset + size - 1) // size * size
+
+
+def _header_layout(frame_id: str) -> tuple[int, bytes]:
+    """(offset after std_msgs/Header, the header's bytes after the stamp) for ``frame_id``."""
+    text = frame_id.encode() + b"\x00"
+    return 8 + 4 + len(text), len(text).to_bytes(4, "little") + text
+
+
+def _stream_dtype(frame_id: str, fields: Sequence[tuple[str, str, int]]) -> tuple[np.dtype, bytes]:
+    """The packed record of one message whose Header carries ``frame_id``, then ``fields``
+    ((name, numpy type, count), each aligned to its item size); and the frame_id's bytes."""
+    end, frame = _header_layout(frame_id)
+    names: list[str] = ["sec", "nanosec", "frame"]
+    formats: list[Any] = ["<i4", "<u4", f"V{len(frame)}"]
+    offsets = [0, 4, 8]
+    offset = end
+    for name, kind, count in fields:
+        size = np.dtype(kind).itemsize
+        offset = _align(offset, size)
+        names.append(name)
+        formats.append((kind, (count,)) if count > 1 else kind)
+        offsets.append(offset)
+        offset += size * count
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": offset}), frame
+
+
+_RIDE_FIELDS = (("sample_index", "<u8", 1), *((f, "<f8", 1) for f in (
+    "body_accel_cg_m_s2", "body_accel_front_m_s2", "body_accel_rear_m_s2", "heave_m", "heave_rate_m_s", "pitch_rad",
+    "pitch_rate_rad_s", "roll_rad", "roll_rate_rad_s")), *((f, "<f8", 4) for f in (
+    "deflection_m", "deflection_rate_m_s", "wheel_dynamic_load_n", "strut_force_n", "gas_pressure_pa")),
+    ("bump_stop_contact", "u1", 4))
+_ROAD_FIELDS = (("sample_index", "<u8", 1), ("sample_period_s", "<f8", 1), ("speed_m_s", "<f8", 1),
+                ("elevation_m", "<f8", 4), ("elevation_rate_m_s", "<f8", 4))
+
+
+def _serialized(records: np.ndarray) -> list[bytes]:
+    raw = records.tobytes()
+    size = records.dtype.itemsize
+    return [_CDR_LE + raw[i * size:(i + 1) * size] for i in range(records.shape[0])]
+
+
+def _set_stamps(records: np.ndarray, frame: bytes, stamps_ns: np.ndarray) -> None:
+    sec, nsec = np.divmod(np.asarray(stamps_ns, dtype=np.int64), 1_000_000_000)
+    records["sec"], records["nanosec"] = sec, nsec
+    records["frame"] = np.frombuffer(frame, dtype=records.dtype["frame"])[0]
+
+
+def ride_state_cdr(rows: np.ndarray, sample_index: np.ndarray, stamps_ns: np.ndarray,
+                   static_strut_load_n: Sequence[float], frame_id: str = "base_link") -> list[bytes]:
+    """RideState messages of telemetry ``rows`` (n, N_ALL), serialized: the bytes
+    :func:`fill_ride_state` + ``serialize_message`` give for each row."""
+    r = np.asarray(rows, dtype=float)
+    if r.ndim != 2 or r.shape[1] != N_ALL:
+        raise ValueError(f"telemetry rows shape {r.shape}: expected (n, {N_ALL})")
+    dtype, frame = _stream_dtype(frame_id, _RIDE_FIELDS)
+    out = np.zeros(r.shape[0], dtype=dtype)
+    _set_stamps(out, frame, stamps_ns)
+    out["sample_index"] = sample_index
+    for f, k in RIDE_STATE_SCALARS:
+        out[f] = r[:, k]
+    sl = _static_load(static_strut_load_n)
+    for f, k in RIDE_STATE_CORNER_ARRAYS:
+        block = r[:, k:k + 4]
+        out[f] = block != 0.0 if k == _CONTACT else (block - sl if k == _FORCE else block)
+    return _serialized(out)
+
+
+def road_excitation_cdr(elevation_m: np.ndarray, elevation_rate_m_s: np.ndarray, sample_index: np.ndarray,
+                        stamps_ns: np.ndarray, sample_period_s: float, speed_m_s: float,
+                        frame_id: str = "road") -> list[bytes]:
+    """RoadExcitation messages of road samples (n, 4) and rates (n, 4), serialized as
+    :func:`fill_road_excitation` + ``serialize_message`` give them."""
+    z = np.asarray(elevation_m, dtype=float)
+    if z.ndim != 2 or z.shape[1] != 4:
+        raise ValueError(f"road samples shape {z.shape}: expected (n, 4)")
+    dtype, frame = _stream_dtype(frame_id, _ROAD_FIELDS)
+    out = np.zeros(z.shape[0], dtype=dtype)
+    _set_stamps(out, frame, stamps_ns)
+    out["sample_index"], out["sample_period_s"], out["speed_m_s"] = sample_index, sample_period_s, speed_m_s
+    out["elevation_m"], out["elevation_rate_m_s"] = z, elevation_rate_m_s
+    return _serialized(out)
