@@ -1,4 +1,9 @@
-"""The main job end to end with a tiny budget: real processes, a real bag, a real report."""
+"""The main job end to end with a tiny budget: real processes, a real bag, a real report.
+
+One run, six checks: the bag opens in rosbags with the twin's topics; the live run ran and the
+record misses nothing; Foxglove's libraries decode every message to what rosbags reads; the
+best fitness equals its re-score from the bag; the figures are PNGs and the report's numbers
+its JSON's; hp-report reproduces the report from the log alone."""
 
 import json
 import re
@@ -13,11 +18,20 @@ pytestmark = pytest.mark.ros
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.fixture(scope="module")
-def run_folder(tmp_path_factory, ros_domain_id):
+def test_a_tiny_main_job_end_to_end(tmp_path, ros_domain_id):
+    run_folder = _run_job(tmp_path / "main", ros_domain_id)
+    bag_opens_in_rosbags_and_holds_the_twin_topics(run_folder)
+    the_live_run_really_ran_and_the_record_misses_nothing(run_folder)
+    every_message_of_the_bag_decodes_with_foxglove(run_folder)
+    best_fitness_equals_the_one_rescored_from_the_bag(run_folder)
+    figures_are_valid_pngs_and_report_numbers_equal_the_json(run_folder)
+    report_command_reproduces_the_report_from_the_log_alone(run_folder, tmp_path)
+
+
+def _run_job(folder, ros_domain_id):
     import os
 
-    out = tmp_path_factory.mktemp("main") / "run"
+    out = folder / "run"
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     cmd = [sys.executable, "-m", "hp_bringup.main_job", "--out", str(out), "--population-size", "6",
            "--generations", "3", "--duration-s", "4", "--robustness-seeds", "3"]
@@ -28,7 +42,7 @@ def run_folder(tmp_path_factory, ros_domain_id):
     return out
 
 
-def test_bag_opens_in_rosbags_and_holds_the_twin_topics(run_folder):
+def bag_opens_in_rosbags_and_holds_the_twin_topics(run_folder):
     from rosbags.highlevel import AnyReader
 
     with AnyReader([run_folder / "bag"]) as reader:
@@ -44,7 +58,7 @@ def test_bag_opens_in_rosbags_and_holds_the_twin_topics(run_folder):
     assert last.sample_index == 3999
 
 
-def test_the_live_run_really_ran_and_the_record_misses_nothing(run_folder):
+def the_live_run_really_ran_and_the_record_misses_nothing(run_folder):
     """Every message a publisher reported sending is in the bag, topic by topic, and the
     live run's 4 s at 1 kHz are there (ride state, Imu, /clock, its scored metrics)."""
     from hp_bag.accounting import read_summary
@@ -66,7 +80,7 @@ def test_the_live_run_really_ran_and_the_record_misses_nothing(run_folder):
     assert results["record"]["/twin/road"]["lost"] == 0
 
 
-def test_every_message_of_the_bag_decodes_with_foxglove(run_folder):
+def every_message_of_the_bag_decodes_with_foxglove(run_folder):
     """Foxglove's own libraries decode all of it; the values equal rosbags' reading."""
     from foxglove_support import decode_with_foxglove, dumped_messages, topic_counts, topic_errors
     from rosbags.highlevel import AnyReader
@@ -90,7 +104,7 @@ def test_every_message_of_the_bag_decodes_with_foxglove(run_folder):
     assert [c["name"] for c in live["constraints"]] == [c.name for c in want["/twin/run_metrics"][0].constraints]
 
 
-def test_best_fitness_equals_the_one_rescored_from_the_bag(run_folder):
+def best_fitness_equals_the_one_rescored_from_the_bag(run_folder):
     from hp_ros.telemetry.ride_log import read_ride_signals
     from hp_sim.config import TwinConfig, load_yaml
     from hp_sim.metrics import ride_metrics
@@ -112,7 +126,7 @@ def test_best_fitness_equals_the_one_rescored_from_the_bag(run_folder):
     assert f"{best['x'][0]!r}" in params or f"{best['x'][0]}" in params
 
 
-def test_figures_are_valid_pngs_and_report_numbers_equal_the_json(run_folder):
+def figures_are_valid_pngs_and_report_numbers_equal_the_json(run_folder):
     report = run_folder / "report"
     data = json.loads((report / "report.json").read_text())
     md = (report / "report.md").read_text()
@@ -134,7 +148,7 @@ def test_figures_are_valid_pngs_and_report_numbers_equal_the_json(run_folder):
     assert np.isfinite(data["robustness"]["objective"]["mean"])
 
 
-def test_report_command_reproduces_the_report_from_the_log_alone(run_folder, tmp_path):
+def report_command_reproduces_the_report_from_the_log_alone(run_folder, tmp_path):
     from hp_bringup.analysis import main
 
     assert main([str(run_folder / "bag"), "--topic", "/twin/episode/ride_state", "--robustness-seeds", "0",

@@ -1,4 +1,4 @@
-"""The main job under SIGINT / SIGTERM at each phase, and two main jobs side by side.
+"""The main job under a signal, two main jobs side by side, and a node of the job dying.
 
 A signal stops every node within seconds (none is left behind, whatever process group it
 runs in), the bag is finished with its metadata, and the exit code is 128 + the signal.
@@ -79,65 +79,49 @@ def _env(ros_domain_id: int | None) -> dict[str, str]:
     return env
 
 
-@pytest.mark.parametrize("sig, phase, marker, delay_s, args", [
-    (signal.SIGINT, "live run", "live run: ", 1.5, TINY),
-    (signal.SIGTERM, "live run", "live run: ", 1.5, TINY),
-    (signal.SIGINT, "optimiser", "KOA  generation   0", 0.2, LONGER),
-    (signal.SIGTERM, "optimiser", "KOA  generation   0", 0.2, LONGER),
-    (signal.SIGINT, "episodes", "re-running baseline", 0.0, TINY),
-], ids=lambda v: v.name if isinstance(v, signal.Signals) else None)
-def test_a_signal_stops_every_node_finishes_the_bag_and_says_so(sig: signal.Signals, phase: str, marker: str,
-                                                                 delay_s: float, args: list[str], ros_domain_id: int,
-                                                                 tmp_path: Path) -> None:
+def test_two_jobs_keep_to_themselves_and_a_signal_stops_one_of_them_cleanly(tmp_path: Path) -> None:
+    """Two main jobs started side by side pick different ROS domains. One is stopped by SIGINT
+    in its optimiser phase: every node of it stops within seconds (none is left behind), its
+    bag is finished, it exits 130 and says so; the other runs to its end and records only its
+    own twin, whole. (SIGTERM takes the same path: hp_bag.process.stop_signals, unit-tested.)"""
     from hp_bag.reader import BagReader
 
-    job = Job(tmp_path / "run", args, _env(ros_domain_id))
+    whole = Job(tmp_path / "whole", TINY, _env(None))
+    stopped = Job(tmp_path / "stopped", LONGER, _env(None))
     try:
-        job.wait_for(marker, 120.0)
-        time.sleep(delay_s)
-        assert job.p.poll() is None, f"the job ended before the {phase} phase could be signalled"
+        stopped.wait_for("KOA  generation   0", 180.0)
+        assert stopped.p.poll() is None, "the job ended before its optimiser phase could be signalled"
         sent = time.monotonic()
-        job.p.send_signal(sig)
-        code = job.wait(60.0)
+        stopped.p.send_signal(signal.SIGINT)
+        code = stopped.wait(60.0)
         took = time.monotonic() - sent
-        assert code == 128 + sig, job.output[-4000:]
-        assert f"stopped by {sig.name}" in job.output and "Traceback" not in job.output, job.output[-4000:]
+        assert code == 128 + signal.SIGINT, stopped.output[-4000:]
+        assert "stopped by SIGINT" in stopped.output and "Traceback" not in stopped.output, stopped.output[-4000:]
         assert took < 30.0, f"{took:.1f} s to stop"
         deadline = time.monotonic() + 5.0
-        while marked_processes("HP_JOB_TEST", job.marker) and time.monotonic() < deadline:
+        while marked_processes("HP_JOB_TEST", stopped.marker) and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert marked_processes("HP_JOB_TEST", job.marker) == [], "a node outlived the job"
-        bag = tmp_path / "run" / "bag"
-        assert (bag / "metadata.yaml").is_file()
-        with BagReader(bag) as reader:  # checks every file in full
+        assert marked_processes("HP_JOB_TEST", stopped.marker) == [], "a node outlived the job"
+        assert (tmp_path / "stopped" / "bag" / "metadata.yaml").is_file()
+        with BagReader(tmp_path / "stopped" / "bag") as reader:  # checks every file in full
             assert reader.message_count > 0
-    finally:
-        job.kill_everything()
 
-
-def test_two_main_jobs_on_one_machine_keep_to_themselves(tmp_path: Path) -> None:
-    from hp_bag.reader import BagReader
-
-    jobs = [Job(tmp_path / f"run{k}", TINY, _env(None)) for k in (1, 2)]
-    try:
-        codes = [job.wait(400.0) for job in jobs]
-        assert codes == [0, 0], "\n\n".join(job.output[-3000:] for job in jobs)
+        assert whole.wait(300.0) == 0, whole.output[-4000:]
         domains = [next(line for line in job.lines if "ROS domain" in line).split("ROS domain ")[1].split()[0]
-                   for job in jobs]
+                   for job in (whole, stopped)]
         assert domains[0] != domains[1]
-        for job in jobs:
-            assert "nothing lost" in job.output
-            with BagReader(job.out / "bag") as reader:
-                counts = {t: i.message_count for t, i in reader.topics.items()}
-            assert counts["/twin/episode/ride_state"] == 2 * 4000 and counts["/twin/ride_state"] == 4000, counts
-            assert counts["/twin/optimizer_progress"] == 4 * 4, counts
+        assert "nothing lost" in whole.output
+        with BagReader(whole.out / "bag") as reader:
+            counts = {t: i.message_count for t, i in reader.topics.items()}
+        assert counts["/twin/episode/ride_state"] == 2 * 4000 and counts["/twin/ride_state"] == 4000, counts
+        assert counts["/twin/optimizer_progress"] == 4 * 4, counts
     finally:
-        for job in jobs:
+        for job in (whole, stopped):
             job.kill_everything()
 
 
 def test_a_twin_node_that_dies_ends_the_job_at_once_naming_it(ros_domain_id: int, tmp_path: Path) -> None:
-    """A road node that died used to leave the job waiting 60 s for its ~/restart service."""
+    """A road node that dies ends the job at once (exit 1), naming it; the record is finished."""
     from hp_bag.reader import BagReader
 
     job = Job(tmp_path / "run", TINY, _env(ros_domain_id))

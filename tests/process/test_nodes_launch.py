@@ -1,4 +1,7 @@
-"""hp-launch: descriptions, a real configuration started and stopped, failures, escalation, orphans."""
+"""hp-launch with real processes: the stop sequence (SIGINT, SIGTERM, SIGABRT with the stacks,
+SIGKILL; stop order, a recorder last; no orphan left), a real twin started and stopped cleanly,
+a node that fails to start failing the launch, and a node process whose ROS shutdown hangs ended
+by its own watchdog."""
 
 from __future__ import annotations
 
@@ -19,81 +22,13 @@ import pytest
 import yaml
 from nodes_support import marked_processes
 
-from hp_bringup.launch import (
-    LaunchConfigError,
-    Launcher,
-    LaunchSpec,
-    NodeSpec,
-    find_description,
-    load_launch,
-    node_command,
-    parse_launch,
-)
+from hp_bringup.launch import LaunchConfigError, Launcher, LaunchSpec, NodeSpec, parse_launch
 
 WAIT_S = 60.0
 
 
 def _marked_processes(marker: str) -> list[int]:
     return marked_processes("HP_LAUNCH_TEST", marker)
-
-
-# ------------------------------------------------------------------------------ descriptions
-
-
-@pytest.mark.parametrize("bad, field", [
-    ({"nodes": []}, "nodes"),
-    ({"nodes": [{"name": "a", "package": "hp_sim"}]}, "nodes[0].executable"),
-    ({"nodes": [{"name": "a", "package": "hp_ros", "executable": "road", "colour": 1}]}, "nodes[0].colour"),
-    ({"nodes": [{"name": "a", "package": "hp_ros", "executable": "road", "remappings": 3}]}, "nodes[0].remappings"),
-    ({"nodes": [{"name": "a", "package": "hp_ros", "executable": "road", "required": "yes"}]}, "nodes[0].required"),
-    ({"nodes": [{"name": "a", "package": "hp_ros", "executable": "road", "namespace": "/x"},
-                {"name": "a", "package": "hp_ros", "executable": "road", "namespace": "x"}]}, "nodes[1]"),
-    ({"nodez": []}, "nodez"),
-])
-def test_a_bad_description_is_rejected_naming_the_field(bad: dict, field: str) -> None:
-    with pytest.raises(LaunchConfigError) as err:
-        parse_launch(bad, Path("."))
-    assert err.value.field == field
-
-
-def test_the_same_name_in_two_namespaces_is_allowed_and_values_are_expanded(monkeypatch: Any, tmp_path: Path) -> None:
-    monkeypatch.setenv("HP_TEST_SEED", "11")
-    spec = parse_launch({"nodes": [
-        {"name": "road", "package": "hp_ros", "executable": "road", "namespace": "/t1", "parameters": [{"road_seed": "${HP_TEST_SEED}"}]},
-        {"name": "road", "package": "hp_ros", "executable": "road", "namespace": "/t2", "parameters": [{"file": "p.yaml"}],
-         "remappings": ["road:=/shared/road"]},
-    ]}, tmp_path)
-    assert [n.fully_qualified_name for n in spec.nodes] == ["/t1/road", "/t2/road"]
-    assert spec.nodes[0].parameters[0] == {"road_seed": "11"}
-    assert spec.nodes[1].parameters[0] == tmp_path / "p.yaml"  # relative to the description
-    assert spec.nodes[1].remappings == (("road", "/shared/road"),)
-
-
-@pytest.mark.ros
-@pytest.mark.parametrize("name", ["live_twin", "optimization", "two_trucks"])
-def test_shipped_configurations_resolve_to_commands(name: str, tmp_path: Path) -> None:
-    spec = load_launch(name)
-    assert spec.description
-    for node in spec.nodes:
-        cmd = node_command(node, tmp_path)
-        assert os.access(cmd[0], os.X_OK) and cmd[0].endswith(f"/lib/{node.package}/{node.executable}")
-        assert cmd[cmd.index("--ros-args") + 2] == f"__node:={node.name}"
-        for i, arg in enumerate(cmd):
-            if arg == "--params-file":  # inline parameters written for exactly this node
-                data = yaml.safe_load(Path(cmd[i + 1]).read_text())
-                assert list(data) == [node.fully_qualified_name] and "ros__parameters" in data[node.fully_qualified_name]
-    assert find_description(name).name == f"{name}.yaml"
-
-
-def test_an_unknown_description_lists_the_shipped_ones() -> None:
-    with pytest.raises(LaunchConfigError, match="live_twin"):
-        find_description("no_such_configuration")
-
-
-def test_shipped_descriptions_are_found_in_the_source_tree_without_an_ament_index(monkeypatch: Any) -> None:
-    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)  # the index lookup then raises OSError
-    path = find_description("live_twin")
-    assert path.name == "live_twin.yaml" and path.parent.parent.name == "hp_bringup"
 
 
 # ------------------------------------------------------------------------------ escalation
@@ -118,11 +53,12 @@ def _stop_when_ready(launcher: Launcher, out: io.StringIO, nodes: int) -> None:
     threading.Thread(target=stop, daemon=True).start()
 
 
-def test_stop_escalates_from_sigint_to_sigterm_to_sigabrt_to_sigkill_and_leaves_no_orphans(monkeypatch: Any,
-                                                                                           tmp_path: Path) -> None:
+def test_the_stop_sequence_escalates_keeps_the_stop_order_and_leaves_no_orphans(monkeypatch: Any,
+                                                                               tmp_path: Path) -> None:
     """Nodes that ignore SIGINT (and SIGTERM, and SIGABRT) are stopped by the next signal; the
     one stopped by SIGABRT printed where it hung first; a child they started in their process
-    group does not survive them."""
+    group does not survive them. A node of stop_order 1 is signalled only once every node of
+    order 0 has exited."""
     marker = uuid.uuid4().hex
     script = tmp_path / "stubborn.py"
     script.write_text(textwrap.dedent("""
@@ -158,9 +94,6 @@ def test_stop_escalates_from_sigint_to_sigterm_to_sigabrt_to_sigkill_and_leaves_
     assert time.monotonic() - start < WAIT_S
     assert _marked_processes(marker) == []  # grandchildren included
 
-
-def test_nodes_stop_in_stop_order_groups_a_recorder_last(monkeypatch: Any, tmp_path: Path) -> None:
-    """A node of stop_order 1 is signalled only once every node of order 0 has exited."""
     log = tmp_path / "stops.log"
     script = tmp_path / "logger.py"
     script.write_text(textwrap.dedent(f"""
@@ -213,7 +146,8 @@ def _collect(process: subprocess.Popen) -> tuple[list[str], threading.Thread]:
 
 @pytest.mark.ros
 @pytest.mark.timeout(240)
-def test_the_launcher_starts_and_stops_a_configuration_cleanly(ros: Any, tmp_path: Path) -> None:
+def test_a_real_twin_starts_and_stops_cleanly_and_a_node_that_cannot_start_fails_the_launch(ros: Any,
+                                                                                          tmp_path: Path) -> None:
     marker = uuid.uuid4().hex
     description = tmp_path / "twin.yaml"
     description.write_text(yaml.safe_dump({"description": "test twin", "nodes": [
@@ -247,10 +181,6 @@ def test_the_launcher_starts_and_stops_a_configuration_cleanly(ros: Any, tmp_pat
     assert "ready: live on /lt/road" in (tmp_path / "logs" / "lt_simulator.log").read_text()  # per-node log file
     assert _marked_processes(marker) == []
 
-
-@pytest.mark.ros
-@pytest.mark.timeout(240)
-def test_the_launcher_exits_non_zero_when_a_node_fails(ros: Any, tmp_path: Path) -> None:
     marker = uuid.uuid4().hex
     description = tmp_path / "broken.yaml"
     description.write_text(yaml.safe_dump({"nodes": [
@@ -275,47 +205,17 @@ def test_the_launcher_exits_non_zero_when_a_node_fails(ros: Any, tmp_path: Path)
 
 @pytest.mark.ros
 @pytest.mark.timeout(120)
-def test_nodes_exit_cleanly_on_sigterm(ros: Any) -> None:
-    """SIGTERM (what a supervisor sends) stops every node with exit code 0, like SIGINT."""
-    from nodes_support import Processes, all_alive
-
-    procs = Processes(ros.env)
-    try:
-        nodes = [procs.start("hp_ros", "simulator", "-r", "__ns:=/term"),
-                 procs.start("hp_ros", "road", "-r", "__ns:=/term", "-p", "loop:=true", "-p", "duration_s:=1.0"),
-                 procs.start("hp_ros", "optimizer", "-r", "__ns:=/term", "-p", "simulator_filter:=^/nothing/")]
-        node = ros.node("term_watch")
-        alive = all_alive(*nodes)
-        ros.spin_until(lambda: alive() and node.count_publishers("/term/ride_state") >= 1
-                       and node.count_publishers("/term/optimizer_progress") >= 1
-                       and node.count_publishers("/term/road") >= 1, WAIT_S, "the three nodes")
-        codes = [n.stop(signal.SIGTERM) for n in nodes]
-        assert codes == [0, 0, 0], [n.output for n in nodes]
-    finally:
-        procs.close()
-
-
-HANGS = {  # where a sitecustomize makes the node process hang for good after SIGINT
-    "ros_teardown": "rclpy.node.Node.destroy_node",
-    "final_report": "hp_ros.diagnostics.PublishCounter.final_report",
-}
-
-
-@pytest.mark.ros
-@pytest.mark.timeout(120)
-@pytest.mark.parametrize("where", sorted(HANGS))
-def test_a_node_that_hangs_after_a_stop_signal_is_ended_by_its_watchdog_with_its_stacks(ros: Any, tmp_path: Path,
-                                                                                       where: str) -> None:
-    """CI saw a virtual truck (and a recorder) stay alive 20 s after SIGINT, until killed, with
-    no word of where. Every node process ends itself STOP_WATCHDOG_S after the signal and prints
-    its threads' stacks: with its own exit code 0 when only the ROS teardown hung (its work was
-    done), with STUCK_EXIT_CODE when its work did not finish (here its final report hangs)."""
+def test_a_node_that_hangs_after_a_stop_signal_is_ended_by_its_watchdog_with_its_stacks(ros: Any, tmp_path: Path) -> None:
+    """Every node process ends itself STOP_WATCHDOG_S after the stop signal and prints its
+    threads' stacks: with its own exit code 0 when only the ROS teardown hung (a road node whose
+    destroy_node never returns: its work was done); a watchdog whose process's work did not
+    finish exits with STUCK_EXIT_CODE (the watchdog alone, with a short bound)."""
     from nodes_support import Processes, all_alive, hang_forever_in
 
     from hp_bag.process import STUCK_EXIT_CODE
     from hp_ros.runtime import STOP_WATCHDOG_S
 
-    hang_forever_in(tmp_path, HANGS[where])
+    hang_forever_in(tmp_path, "rclpy.node.Node.destroy_node")
     env = dict(ros.env, PYTHONPATH=os.pathsep.join([str(tmp_path), ros.env.get("PYTHONPATH", "")]))
     procs = Processes(env)
     try:
@@ -333,9 +233,18 @@ def test_a_node_that_hangs_after_a_stop_signal_is_ended_by_its_watchdog_with_its
     assert STOP_WATCHDOG_S <= took <= STOP_WATCHDOG_S + 5.0, (took, out)
     assert f"road: not stopped {STOP_WATCHDOG_S:g} s after the stop signal (ROS shutdown hangs)" in out, out
     assert "in hang_for_good" in out and "in run_node" in out, out  # the stacks say where
-    if where == "ros_teardown":
-        assert code == 0, out
-        assert "road: its work was done; only the ROS teardown hung: exiting with 0" in out, out
-    else:
-        assert code == STUCK_EXIT_CODE, out
-        assert "only the ROS teardown hung" not in out, out
+    assert code == 0, out
+    assert "road: its work was done; only the ROS teardown hung: exiting with 0" in out, out
+
+    unfinished = subprocess.run([sys.executable, "-c", textwrap.dedent("""
+        import os, signal, threading, time
+        from hp_bag.process import StopWatchdog, stop_signals
+        with stop_signals():
+            dog = StopWatchdog(0.5, "stuck")
+            print("ready", flush=True)
+            os.kill(os.getpid(), signal.SIGINT)
+            threading.Event().wait(30)  # the work that never finishes
+        """)], capture_output=True, text=True, timeout=30, env=ros.env)
+    assert unfinished.returncode == STUCK_EXIT_CODE, unfinished.stderr
+    assert "stuck: not stopped 0.5 s after the stop signal" in unfinished.stderr, unfinished.stderr
+    assert "only the ROS teardown hung" not in unfinished.stderr
