@@ -1,4 +1,4 @@
-"""Benchmark (issue 13, part 4): identification of a 60 s log at 500 Hz.
+"""Benchmark: identification of a 60 s log at 500 Hz.
 
 A virtual truck (RL strut 35 % of its charge lost, FR orifice 3.5 mm, 45 t sprung mass; sensor
 noise, late stamps, dropped messages) writes a bare MCAP and its road; then hp_ident times

@@ -11,8 +11,9 @@ each is run, when running it in full would not fit a test:
   seeds; 6 x 3 generations unless the README gives a budget);
 * ``hp-twin test`` with ``--collect-only -q`` (the suite does not run itself);
 * benchmarks and soak scripts with ``--help`` (they print figures over minutes);
-* nodes, the launcher, ``hp-twin live`` and the recorder for a few seconds, then SIGINT: they must stop cleanly
-  (with ``--help``, to their end).
+* nodes, the launcher, ``hp-twin live`` and the recorder until they say they are up (a node's first
+  log line; every node of a launch; the recorder's "recording into"), then SIGINT: they must stop
+  cleanly (with ``--help``, to their end).
 
 A command fails the test on a non-zero exit code, "not found", "No such file" or a traceback.
 The one block for a full ROS 2 install (``source /opt/ros/...``) cannot run here and is only
@@ -37,7 +38,8 @@ pytestmark = pytest.mark.ros
 README = REPO / "README.md"
 SHORT_JOB = ["--duration-s", "4", "--robustness-seeds", "0"]
 TINY_BUDGET = ["--population-size", "6", "--generations", "3"]
-RUN_FOR_S = 6.0
+#: Longest wait for a long-running command to say it is up [s].
+UP_WITHIN_S = 60.0
 FAILURE_SIGNS = ("not found", "No such file", "Traceback (most recent call last)")
 
 
@@ -89,21 +91,34 @@ def _run(argv: list[str], mode: str, cwd: Path, env: dict[str, str], n: int) -> 
     if mode == "job":
         argv = [*argv, "--out", str(cwd / "runs" / f"twin-readme-{n}")]
     if mode == "for_a_while":
-        p = subprocess.Popen(argv, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                             start_new_session=True)
-        time.sleep(RUN_FOR_S)
+        log = cwd / f"command-{n}.log"
+        with open(log, "w") as sink:
+            p = subprocess.Popen(argv, cwd=cwd, env=env, stdout=sink, stderr=subprocess.STDOUT, text=True,
+                                 start_new_session=True)
+        deadline = time.monotonic() + UP_WITHIN_S
+        while p.poll() is None and not _is_up(log.read_text()) and time.monotonic() < deadline:
+            time.sleep(0.1)
         still_running = p.poll() is None
         if still_running:
             os.killpg(p.pid, signal.SIGINT)
         try:
-            out, _ = p.communicate(timeout=60)
+            p.wait(timeout=60)
         except subprocess.TimeoutExpired:
             os.killpg(p.pid, signal.SIGKILL)
-            out, _ = p.communicate()
-            return -9, out + "\n(did not stop within 60 s of SIGINT)"
-        return (p.returncode if still_running else -1000 - p.returncode), out
+            p.wait()
+            return -9, log.read_text() + "\n(did not stop within 60 s of SIGINT)"
+        return (p.returncode if still_running else -1000 - p.returncode), log.read_text()
     proc = subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
     return proc.returncode, proc.stdout + proc.stderr
+
+
+def _is_up(output: str) -> bool:
+    """Whether a long-running command's output says it is up: every node a launch started
+    logged a line, a single node logged its first, the recorder records."""
+    started = re.findall(r"\[hp-launch\] started (\S+) \(pid", output)
+    if started:
+        return all(f"[{name.lstrip('/')}] " in output for name in started)
+    return "recording into" in output or re.search(r"^\[(INFO|WARN)\] \[\d", output, re.M) is not None
 
 
 def test_the_readme_lists_its_two_commands_first() -> None:
@@ -120,7 +135,9 @@ def test_every_readme_command_runs(scratch: Path, ros_env: dict[str, str]) -> No
     failures = []
     for n, command in enumerate(ordered):
         mode, argv = _how(command)
+        began = time.monotonic()
         code, out = _run(argv, mode, scratch, env, n)
+        print(f"{time.monotonic() - began:6.1f} s  {command}")
         bad_sign = next((s for s in FAILURE_SIGNS if s in out), None)
         if code != 0 or bad_sign:
             why = f"exit {code}" if code > -1000 else f"ended by itself with {-1000 - code} before SIGINT"

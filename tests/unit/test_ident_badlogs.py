@@ -1,4 +1,4 @@
-"""Bad logs (issue 13): a missing topic, a topic of the wrong type, NaNs, values out of range,
+"""Bad logs: a missing topic, a topic of the wrong type, NaNs, values out of range,
 a truncated MCAP, stamps out of order, repeated messages, a clock jump, a CSV without data rows
 or with its time in milliseconds: each is a clear error naming topic, time and value, or a
 counted warning with a result that stays right; never a wrong answer without a word. A truck

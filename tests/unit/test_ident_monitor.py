@@ -1,4 +1,4 @@
-"""The strut monitor's core (hp_ident.monitor, issue 14 part 2) fed by the virtual truck's
+"""The strut monitor's core (hp_ident.monitor) fed by the virtual truck's
 stream offline, second by second as the node feeds it: a leak is flagged WARN then ERROR on its
 corner only and in time, a healthy truck is never flagged, a recharge clears the alarm,
 the estimates hold the truth within their stated uncertainty, bad telemetry is counted and
@@ -20,7 +20,7 @@ from hp_sim.config import CORNER_KEYS, RunConfig, TwinConfig
 from hp_sim.faults import StrutFault
 from hp_sim.virtual_truck import TRUCK_SIGNALS, TruckStream
 
-#: The issue's leak: 35 % of RL's charge lost in 60 s from t = 30 s (it stops there).
+#: A leak: 35 % of RL's charge lost in 60 s from t = 30 s (it stops there).
 LEAK = StrutFault("rl", "leak", 30.0, 0.35 / 60.0, 0.65)
 #: Drive times the leak crosses the WARN (15 %) and ERROR (30 %) thresholds [s].
 CROSS_WARN_S, CROSS_ERROR_S = 30.0 + 0.15 / LEAK.rate_per_s, 30.0 + 0.30 / LEAK.rate_per_s

@@ -116,7 +116,7 @@ def test_finite_everywhere_in_the_box(preset, road_class):
         assert sig.group("contact").max() == 1.0
 
 
-# ---------------------------------------------------------------- hard stop impacts (issue 11, part 2)
+# ---------------------------------------------------------------- hard stop impacts
 
 def _same_road(vehicle, road, run, step_s):
     """The road of ``run`` (1 ms) piecewise linear on a grid of ``step_s``: one input, two steps."""

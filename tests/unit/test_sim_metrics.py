@@ -115,7 +115,7 @@ def test_cli_corner_flags_set_one_strut_after_the_axle_flags(tmp_path):
     assert design == CornerDesign(StrutDesign(6e6), StrutDesign(7e6), StrutDesign(gas_volume_m3=3e-3), StrutDesign())
 
 
-# ---------------------------------------------------------------- where the model holds (issue 11, part 2)
+# ---------------------------------------------------------------- where the model holds
 
 def _flat_run(n: int = 1000) -> tuple[RunConfig, np.ndarray]:
     """A 1 s run without warm-up and telemetry of one design at rest (every channel 0)."""

@@ -144,7 +144,7 @@ def test_bad_csv_is_rejected_with_the_offending_field(tmp_path, text, field):
 
 
 def test_csv_road_is_read_by_header_name_not_by_position(tmp_path):
-    """A reordered header used to swap corners silently."""
+    """A reordered header does not swap corners."""
     path = tmp_path / "road.csv"
     path.write_text("z_rr_m,time_s,z_fl_m,note_m,z_rl_m,z_fr_m\n"
                     "0.04,0,0.01,9,0.03,0.02\n0.04,2,0.01,9,0.03,0.02\n")
@@ -189,8 +189,8 @@ def test_csv_missing_file_or_directory_is_a_config_error(tmp_path, make, allowed
 
 
 def _union_road(road, vehicle, run):
-    """The generator as it was before issue 11 (np.union1d of the front and rear grids, one
-    draw of all the noise, a Python recursion): the reference the road must equal bit for bit."""
+    """A reference generator written another way (np.union1d of the front and rear grids, one
+    draw of all the noise, a Python recursion): the road must equal it bit for bit."""
     n = run.n_steps
     k = np.arange(n + 1, dtype=float)
     delay = vehicle.wheelbase_m / road.speed_m_s / run.step_s

@@ -69,7 +69,7 @@ def test_the_infeasible_offset_separates_feasible_from_infeasible() -> None:
     assert SuspensionDesign.from_vector(X[2]) == BASELINE
 
 
-# ---------------------------------------------------------------- every request answered (issue 11, part 2)
+# ---------------------------------------------------------------- every request answered
 
 def test_the_cost_limits_refuse_a_long_run_and_a_large_batch_naming_field_value_and_limit() -> None:
     from hp_sim.config import ConfigError

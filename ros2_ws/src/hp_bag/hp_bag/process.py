@@ -18,8 +18,8 @@ handler cannot run) and, if the process is still alive ``stuck_after_s`` later, 
 stack of every thread, calls ``on_stuck`` if given (the recorder finishes its bag there) and
 ends the process: with the code ``on_stuck`` returns, or 0 when the frame's body had finished
 and only the ROS teardown hung, else :data:`STUCK_EXIT_CODE`. Every node process has one
-(:func:`hp_ros.runtime.run_node` too): a ROS shutdown that hangs, seen in CI in the recorder
-and in a virtual truck, never hangs the process, and the stacks say where it hung.
+(:func:`hp_ros.runtime.run_node` too): a ROS shutdown that hangs never hangs the process, and
+the stacks say where it hung.
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@
   topics and counts.
 * The bag is finished on every exit path: SIGINT, SIGTERM, ``--duration-s`` elapsed, or an
   exception (which is then re-raised); and when the ROS shutdown after a stop signal hangs
-  (``--stuck-after-s``, seen once in CI: no output for 15 s after SIGINT), a watchdog thread
+  (``--stuck-after-s``), a watchdog thread
   prints every thread's stack, finishes the bag without ROS and exits: 0 if the recording had
   finished (drained and accounted; only the ROS teardown hung), else 3
   (:data:`hp_bag.process.STUCK_EXIT_CODE`).

@@ -312,7 +312,7 @@ def topic_echo(g: Graph, a: argparse.Namespace) -> int:
 
 #: ``topic hz`` counts the messages taken from this long after it subscribed [s]: the first
 #: spin takes the messages that queued up while the process got going in one burst, and their
-#: receive times would tell a rate the topic never had (CI: 344 Hz for a 250 Hz topic).
+#: receive times would tell a rate the topic never had.
 HZ_WARMUP_S = 1.0
 
 

@@ -3,8 +3,8 @@
 With Fast DDS a goal can go unanswered right after the server was discovered: the client saw
 the server ready, but the server's reply writer has not matched the client's reply reader
 yet; its ``send_goal_response`` then fails (rclpy's action server logs "Failed to send goal
-response" and does not execute the goal), or the request itself reached no reader. CI saw
-that once: a fresh simulator never answered a RunEpisode goal in 60 s. :func:`send_goal`
+response" and does not execute the goal), or the request itself reached no reader, and the
+goal is never answered. :func:`send_goal`
 sends the goal again, as a new goal, when no answer came within ``answer_within_s``; an
 earlier attempt that is accepted after all is cancelled, so one goal at most runs.
 """

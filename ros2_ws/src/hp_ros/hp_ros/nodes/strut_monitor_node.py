@@ -18,8 +18,8 @@ exists), ``telemetry`` (WARN naming each silent topic and its age; the counts of
 non-finite, out-of-range samples and clock jumps; for a silent topic also how many publishers
 the graph lists and how many this monitor's subscription matched) and ``road``. A topic that
 the graph gives a publisher but that sent nothing for ``resubscribe_after_s`` is subscribed
-anew (counted, logged): seen once in a fleet test, one subscription of one monitor received
-nothing for 80 s while its truck's recorder got every message of the same publisher. Every
+anew (counted, logged): a subscription can stay deaf to a publisher that other subscriptions
+of the same topic hear. Every
 parameter is read-only: a monitor is restarted to be changed.
 """
 
