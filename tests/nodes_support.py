@@ -199,14 +199,3 @@ def send_goal(ros: Any, client: Any, goal: Any, name: str, feedback_callback: Ca
     except TimeoutError as err:
         pytest.fail(str(err))
 
-
-def road_samples(n: int, period_s: float = 1.0e-3) -> list[Any]:
-    """``n`` RoadExcitation samples of a smooth, distinct road per wheel (1 cm amplitude), from sample 0."""
-    import numpy as np
-
-    from hp_msgs.msg import RoadExcitation
-    from hp_ros.telemetry.ride_codec import fill_road_excitation
-
-    z = 0.01 * np.sin(np.arange(n)[:, None] * 0.05 + np.arange(4)[None, :])
-    return [fill_road_excitation(RoadExcitation(), z[k], np.zeros(4), sample_index=k, stamp_ns=int(round(k * period_s * 1e9)),
-                                 sample_period_s=period_s, speed_m_s=20.0) for k in range(n)]

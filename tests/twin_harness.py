@@ -100,6 +100,41 @@ class TwinHarness:
             self.twin_nodes.remove(node)
             node.close()
 
+    @contextmanager
+    def worker_thread(self, node: Any, threads: int = 3) -> Iterator[None]:
+        """Inside the ``with``, the worker of twin node ``node`` is spun by its own
+        MultiThreadedExecutor in a thread, as its process spins it (:func:`hp_ros.runtime.run_node`):
+        a long callback there (an episode) runs while the other nodes are served, so that a
+        request can reach it on the way (a cancel between its chunks). The test clock still
+        moves only by the test's steps, and a step waits while ``node.busy()``."""
+        import threading
+
+        from rclpy.executors import MultiThreadedExecutor
+
+        worker = node.worker
+        pool = MultiThreadedExecutor(num_threads=threads, context=self.context)
+        done = threading.Event()
+
+        def serve() -> None:
+            while not done.is_set():
+                pool.spin_once(timeout_sec=0.01)
+
+        self.executor.remove_node(worker)
+        # the events executor lets go of the worker's entities (their middleware callbacks) on
+        # its next turn; an event of an entity it no longer holds would crash it
+        self.settle()
+        pool.add_node(worker)
+        thread = threading.Thread(target=serve, name=f"{worker.get_name()}-harness", daemon=True)
+        thread.start()
+        try:
+            yield
+        finally:
+            done.set()
+            thread.join(timeout=WALL_LIMIT_S)
+            pool.remove_node(worker)
+            pool.shutdown()
+            self.executor.add_node(worker)
+
     def _spin(self, node: Any) -> None:
         self.nodes.append(node)
         self.executor.add_node(node)

@@ -1,7 +1,7 @@
-"""Random and extreme input thrown at live road and simulator nodes (hypothesis).
+"""Random and extreme input thrown at a road node and a simulator on the harness (hypothesis).
 
-Every example is one request to a running node: a batch (EvaluateBatch), an episode
-(RunEpisode), a design (SetSuspensionParams), a parameter change (SetParameters, any name
+Every example is one request to the nodes: a batch (EvaluateBatch), an episode (RunEpisode),
+a design (SetSuspensionParams), a parameter change (rclpy's SetParameters service: any name
 of the node, any type of value) or a burst of road samples (RoadExcitation, published on the
 simulator's road topic). Values are drawn from what a careless or hostile client could send:
 NaN, +-inf, zero, negative, huge, tiny, wrong-unit numbers, junk strings, and sane values
@@ -9,30 +9,31 @@ near them. After every example:
 
 * the request was answered within the bound (a refusal has a non-empty reason);
 * a refused design or parameter change left the node's state as it was;
-* both nodes are alive.
+* no callback of the nodes raised (on the harness that fails the example at once: in a
+  process, it would have lost the request or killed a thread).
 
 At the end the simulator serves a normal batch and its result equals the library's. The
-number of requests of each kind is printed (``-s`` shows it).
+number of requests of each kind is printed (``-s`` shows it). The examples are the same in
+every run (``derandomize``), a bounded number per kind.
 """
 
 from __future__ import annotations
 
 import math
-import os
 from collections import Counter
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from nodes_support import WAIT_S, Processes, all_alive, call, wait_service
+from simulator_support import SIM_WAIT_S
 
-pytestmark = [pytest.mark.ros, pytest.mark.timeout(900)]
+pytestmark = pytest.mark.ros
 
 NS = "/fuzz"
-EXAMPLES = 120  # per kind of request
-ANSWER_S = 60.0
+EXAMPLES = 120  # per kind of request (a third of it for episodes)
 
 #: floats a hostile or careless client sends
 NASTY = st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0, -1.0, 1e-300, 5e-324, 1e300, 1.7976931348623157e308,
@@ -115,63 +116,57 @@ def _parameter_values() -> Any:
 
 
 @pytest.fixture(scope="module")
-def fuzz(ros_domain_id: int) -> Any:
-    import rclpy
-    from conftest import RosHarness
+def fuzz(ros_domain_id: int) -> Iterator[dict[str, Any]]:
+    """A simulator and a road node (with rclpy's parameter services) on one harness for the
+    whole module, the fuzzer's clients, and the counts of requests and refusals."""
+    import os
+
     from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
     from rclpy.action import ActionClient
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
+    from twin_harness import twin_harness
 
     from hp_msgs.action import RunEpisode
     from hp_msgs.msg import RoadExcitation
     from hp_msgs.srv import EvaluateBatch, GetSuspensionParams, SetSuspensionParams
+    from hp_ros.nodes.road_node import RoadNode
+    from hp_ros.nodes.simulator_node import SimulatorNode
     from hp_ros.qos import stream_qos
 
-    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    env.pop("ROS_STATIC_PEERS", None)
-    procs = Processes(env)
-    context = Context()
-    rclpy.init(context=context, domain_id=ros_domain_id)
-    ros = RosHarness(context=context, domain_id=ros_domain_id, env=env, executor=SingleThreadedExecutor(context=context))
-    sim = procs.start("hp_ros", "simulator", "-r", f"__ns:={NS}", "-p", "duration_s:=2.0", "-p", "warmup_s:=0.5",
-                      "-p", "publish_clock:=false", "-p", "num_threads:=1")
-    road = procs.start("hp_ros", "road", "-r", f"__ns:={NS}", "-p", "duration_s:=2.0", "-p", "autostart:=false")
-    node = ros.node("fuzzer")
-    c = {
-        "batch": node.create_client(EvaluateBatch, f"{NS}/evaluate_batch"),
-        "set": node.create_client(SetSuspensionParams, f"{NS}/set_suspension_params"),
-        "get": node.create_client(GetSuspensionParams, f"{NS}/get_suspension_params"),
-        "episode": ActionClient(node, RunEpisode, f"{NS}/run_episode"),
-        "road_pub": node.create_publisher(RoadExcitation, f"{NS}/road", stream_qos()),
-    }
-    for target in ("simulator", "road"):
-        for kind, srv in (("set_params", SetParameters), ("get_params", GetParameters), ("list_params", ListParameters)):
-            c[f"{target}.{kind}"] = node.create_client(srv, f"{NS}/{target}/{kind.replace('_params', '_parameters')}")
-    nodes = [sim, road]
-    for name, client in c.items():
-        if name not in ("episode", "road_pub"):
-            wait_service(ros, client, nodes, name)
-    alive = all_alive(*nodes)
-    ros.spin_until(lambda: alive() and c["episode"].server_is_ready(), WAIT_S, "run_episode")
-    names = {}
-    for target in ("simulator", "road"):
-        reply = call(ros, c[f"{target}.list_params"], ListParameters.Request(), "list_parameters")
-        names[target] = sorted(reply.result.names)
-    try:
-        yield {"ros": ros, "c": c, "nodes": nodes, "names": names, "count": Counter(), "refused": Counter()}
-    finally:
-        procs.close()
-        for n in ros.nodes:
-            n.destroy_node()
-        ros.executor.shutdown()
-        rclpy.try_shutdown(context=context)
+    with pytest.MonkeyPatch.context() as env:  # as the ros_env fixture, for the module
+        env.setenv("ROS_DOMAIN_ID", str(ros_domain_id))
+        env.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        env.delenv("ROS_STATIC_PEERS", raising=False)
+        env.delenv("ROS_LOCALHOST_ONLY", raising=False)
+        env.setenv("RMW_IMPLEMENTATION", os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"))
+        with twin_harness(ros_domain_id) as twin:
+            twin.add(SimulatorNode, namespace=NS, parameter_services=True, duration_s=2.0, warmup_s=0.5, num_threads=1)
+            twin.add(RoadNode, namespace=NS, parameter_services=True, duration_s=2.0, autostart=False)
+            node = twin.node("fuzzer")
+            c = {
+                "batch": node.create_client(EvaluateBatch, f"{NS}/evaluate_batch"),
+                "set": node.create_client(SetSuspensionParams, f"{NS}/set_suspension_params"),
+                "get": node.create_client(GetSuspensionParams, f"{NS}/get_suspension_params"),
+                "episode": ActionClient(node, RunEpisode, f"{NS}/run_episode"),
+                "road_pub": node.create_publisher(RoadExcitation, f"{NS}/road", stream_qos()),
+            }
+            for target in ("simulator", "road"):
+                for kind, srv in (("set_params", SetParameters), ("get_params", GetParameters),
+                                  ("list_params", ListParameters)):
+                    c[f"{target}.{kind}"] = node.create_client(srv, f"{NS}/{target}/{kind.replace('_params', '_parameters')}")
+            clients = [v for k, v in c.items() if k not in ("episode", "road_pub")]
+            twin.until(lambda: all(client.service_is_ready() for client in clients) and c["episode"].server_is_ready()
+                       and c["road_pub"].get_subscription_count() >= 1, SIM_WAIT_S, "the nodes' services and topics")
+            names = {}
+            for target in ("simulator", "road"):
+                reply = twin.wait_future(c[f"{target}.list_params"].call_async(ListParameters.Request()), SIM_WAIT_S,
+                                         "list_parameters")
+                names[target] = sorted(reply.result.names)
+            yield {"twin": twin, "c": c, "names": names, "count": Counter(), "refused": Counter()}
 
 
 def _answered(fz: Any, future: Any, what: str) -> Any:
-    fz["ros"].spin_until(lambda: future.done() or not all_alive(*fz["nodes"])(), ANSWER_S, f"an answer to {what}")
-    assert all_alive(*fz["nodes"])(), f"a node died on {what}:\n" + "\n".join(n.output[-3000:] for n in fz["nodes"])
-    return future.result()
+    """The answer to a request (a callback of the nodes that raised fails the test here)."""
+    return fz["twin"].wait_future(future, SIM_WAIT_S, f"an answer to {what}")
 
 
 def _design(fz: Any) -> tuple:
@@ -192,9 +187,10 @@ def _parameters(fz: Any, target: str) -> list:
 
 
 HEALTH = [HealthCheck.function_scoped_fixture, HealthCheck.too_slow, HealthCheck.data_too_large]
+FUZZ = settings(deadline=None, suppress_health_check=HEALTH, database=None, derandomize=True)
 
 
-@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=HEALTH, database=None)
+@settings(FUZZ, max_examples=EXAMPLES)
 @given(data=st.data())
 def test_random_batches_are_all_answered(fuzz: Any, data: Any) -> None:
     from hp_msgs.srv import EvaluateBatch
@@ -210,7 +206,7 @@ def test_random_batches_are_all_answered(fuzz: Any, data: Any) -> None:
         assert not any(math.isnan(f) for f in reply.fitness), reply.fitness  # infeasible is +inf, never NaN
 
 
-@settings(max_examples=EXAMPLES // 3, deadline=None, suppress_health_check=HEALTH, database=None)
+@settings(FUZZ, max_examples=EXAMPLES // 3)
 @given(data=st.data())
 def test_random_episodes_are_all_answered(fuzz: Any, data: Any) -> None:
     from hp_msgs.action import RunEpisode
@@ -227,7 +223,7 @@ def test_random_episodes_are_all_answered(fuzz: Any, data: Any) -> None:
         assert result.reason.strip(), "an aborted episode without a reason"
 
 
-@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=HEALTH, database=None)
+@settings(FUZZ, max_examples=EXAMPLES)
 @given(params=designs())
 def test_random_designs_are_refused_or_taken_and_a_refusal_changes_nothing(fuzz: Any, params: Any) -> None:
     from hp_msgs.srv import SetSuspensionParams
@@ -243,7 +239,7 @@ def test_random_designs_are_refused_or_taken_and_a_refusal_changes_nothing(fuzz:
         assert all(math.isfinite(v) and v > 0 for v in _design(fuzz))
 
 
-@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=HEALTH, database=None)
+@settings(FUZZ, max_examples=EXAMPLES)
 @given(data=st.data())
 def test_random_parameter_changes_are_answered_and_a_refusal_changes_nothing(fuzz: Any, data: Any) -> None:
     from rcl_interfaces.msg import Parameter
@@ -263,7 +259,7 @@ def test_random_parameter_changes_are_answered_and_a_refusal_changes_nothing(fuz
         assert _parameters(fuzz, target) == before, f"a refused change of {name} changed the parameters"
 
 
-@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=HEALTH, database=None)
+@settings(FUZZ, max_examples=EXAMPLES)
 @given(data=st.data())
 def test_random_road_samples_never_kill_the_simulator(fuzz: Any, data: Any) -> None:
     from hp_msgs.msg import RoadExcitation
@@ -278,7 +274,8 @@ def test_random_road_samples_never_kill_the_simulator(fuzz: Any, data: Any) -> N
         msg.elevation_rate_m_s = [data.draw(ANY_FLOAT) for _ in range(4)]
         fuzz["c"]["road_pub"].publish(msg)
     fuzz["count"]["road samples"] += n
-    _design(fuzz)  # the simulator still answers (after its road callbacks ran)
+    fuzz["twin"].settle()  # the simulator's road callbacks ran (one that raised fails here) ...
+    _design(fuzz)  # ... and it still answers
 
 
 def test_after_the_fuzzing_a_normal_batch_equals_the_library(fuzz: Any) -> None:
