@@ -92,9 +92,12 @@ class TwinHarness:
         """Take a twin node (and its worker) out of the twin at once, as if its process died:
         destroyed without its stop hooks (its DDS entities go, so its heartbeat's liveliness
         is lost)."""
-        for n in (node, node.worker) if getattr(node, "worker", None) is not None else (node,):
+        gone = (node, node.worker) if getattr(node, "worker", None) is not None else (node,)
+        for n in gone:
             self.executor.remove_node(n)
             self.nodes.remove(n)
+        self.settle()  # (the events executor lets go of a removed node's entities in its next turn)
+        for n in gone:
             n.destroy_node()
         if node in self.twin_nodes:
             self.twin_nodes.remove(node)
