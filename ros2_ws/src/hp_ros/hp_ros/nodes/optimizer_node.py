@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -227,11 +228,13 @@ class OptimizerNode(TwinNode):
             baseline={"metrics": metrics_to_dict(run.baseline_payload)},
             simulator_events=self.sims.events, recordings=[r.outcome for r in self._recordings],
             params_file=str(self._out / "best_params.yaml"))
-        (self._out / "result.json").write_text(json.dumps(result, indent=2, allow_nan=False) + "\n")
-        (self._out / "best_params.yaml").write_text(params_file_text(
+        # best_params.yaml first, result.json last, each whole at once (a new file renamed into
+        # place): a reader that waits for result.json finds both complete
+        _write_whole(self._out / "best_params.yaml", params_file_text(
             run.best_design(), comment=f"Best design of {result['algorithm']} (seed {p['seed']}, fitness "
                                        f"{run.optimizer.f_best:.6g}).\nLoad with: ros2 run hp_ros simulator --ros-args "
                                        "--params-file best_params.yaml"))
+        _write_whole(self._out / "result.json", json.dumps(result, indent=2, allow_nan=False) + "\n")
         self.get_logger().info(f"done: best fitness {run.optimizer.f_best:.6f}; wrote {self._out / 'result.json'}")
         self.finished = True
 
@@ -268,6 +271,13 @@ class OptimizerNode(TwinNode):
     def close(self) -> None:
         for rec in self._recordings:
             rec.close()
+
+
+def _write_whole(path: Path, text: str) -> None:
+    """``text`` into ``path`` so that nobody ever reads it in part."""
+    part = path.with_name(path.name + ".part")
+    part.write_text(text)
+    os.replace(part, path)
 
 
 def main(args: Sequence[str] | None = None) -> int:
