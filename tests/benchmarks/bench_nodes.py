@@ -12,7 +12,9 @@ and whether the two best designs are identical.
 ``live``: road node -> simulator at 1 kHz in real time for ``--seconds``; a subscriber in
 this process takes every ride state (raw, with its DDS timestamps) and prints the achieved rate
 and the p50 / p99 / max deviation of the publish period (DDS source timestamps) and of
-the receive period from the nominal 1 ms.
+the receive period from the nominal 1 ms; and ``hp-ros2 topic hz`` run meanwhile (for half
+the stream, at most 5 s): its last average rate against the rate the simulator published
+while it counted (the source timestamps).
 
 ``scaling``: one generation batch (``--designs`` designs, 20 s road) through EvaluateBatch
 on one simulator process with all numba threads, and split over 1, 2, 4 ... processes of one
@@ -29,6 +31,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -152,11 +155,23 @@ def bench_live(args: argparse.Namespace) -> None:
         procs.append(_start("hp_ros", "road", "-r", "__ns:=/bench_live", "-p", f"duration_s:={seconds}",
                             "-p", "rate_factor:=1.0", "-p", "wait_for_subscribers:=1"))
         n = int(round(seconds / 1e-3)) // args.decimation
+        _spin_until(executor, lambda: len(source) >= 1, WAIT_S, "the stream")
+        hz_s = min(5.0, seconds / 2)
+        hz_from = time.time_ns()
+        hz = subprocess.run([executable("hp_live", "hp-ros2"), "topic", "hz", "/bench_live/ride_state", "--duration-s",
+                             f"{hz_s:g}"], env=_env(), capture_output=True, text=True, timeout=hz_s + WAIT_S)
+        hz_until = time.time_ns()
         _spin_until(executor, lambda: len(source) >= n, seconds + WAIT_S, f"{n} ride states")
     finally:
         _stop(procs)
         node.destroy_node()
         rclpy.try_shutdown()
+    rates = re.findall(r"^average rate: ([0-9.]+)$", hz.stdout, re.M)
+    # hz counts from 1 s after it subscribed (a start-up burst would tell a rate the topic never had)
+    during = [t for t in source if hz_until - int((hz_s - 1.0) * 1e9) <= t <= hz_until]
+    published = (len(during) - 1) / ((during[-1] - during[0]) * 1e-9) if len(during) > 1 else float("nan")
+    print(f"hp-ros2 topic hz over {hz_s:g} s ({(hz_until - hz_from) * 1e-9:.1f} s with its start-up): last average rate "
+          f"{rates[-1] if rates else 'none'} Hz; the simulator published {published:.1f} Hz over its counting window")
     nominal_ms = 1.0 * args.decimation
     skip = int(round(args.settle_s / (nominal_ms * 1e-3)))
     print(f"the first {args.settle_s:g} s of ride states went out in {(source[skip] - source[0]) * 1e-9:.3f} s "

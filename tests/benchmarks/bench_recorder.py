@@ -11,6 +11,12 @@
 2. A 1 kHz, 20 s run (20 000 ride states from the integrator, full telemetry) is written
    as a bag; reported: the time to read and score it in-process (``score_bag``) and with
    the ``hp-score`` command (process start included).
+3. The player's timing: a log of /ride_state at 200 Hz and /road at 100 Hz (``--replay-s``
+   long) is played by ``hp-play`` at rate 1 and recorded again by ``hp-record``; reported:
+   how far from its schedule (its time since the start of the log) the player sent each
+   message (the second log's publish times, the DDS source timestamps: median, 95th
+   percentile, largest, in ms), and how long the same log takes with ``--fast`` against its
+   recorded span.
 
     ros2_ws/hp-twin exec python tests/benchmarks/bench_recorder.py [--messages 200000] [--scenarios ...]
 
@@ -202,11 +208,71 @@ def bench_score(workdir: Path) -> dict:
             "cli_s": t_cli, "accel_rms_rel_diff": rel}
 
 
+def _record_play(env: dict[str, str], workdir: Path, src: Path, name: str, play_args: list[str]) -> Path:
+    """``hp-record`` of /ride_state and /road while ``hp-play SRC PLAY_ARGS`` runs; the new bag."""
+    out = workdir / name
+    rec = subprocess.Popen([sys.executable, "-m", "hp_bag.recorder", "-o", str(out), "--topics", "/ride_state", "/road"],
+                           env=env, stderr=subprocess.PIPE, text=True)
+    play = subprocess.run([sys.executable, "-m", "hp_bag.player", str(src), "--wait-for-subscribers", "1", *play_args],
+                          env=env, capture_output=True, text=True, timeout=600)
+    rec.send_signal(signal.SIGINT)
+    _, rec_err = rec.communicate(timeout=120)
+    if play.returncode != 0 or rec.returncode != 0:
+        raise SystemExit(f"hp-play {play.returncode}: {play.stderr}\nhp-record {rec.returncode}: {rec_err}")
+    return out
+
+
+def bench_replay(seconds: float, domain: int, workdir: Path) -> dict:
+    from rclpy.serialization import serialize_message
+
+    from hp_bag.reader import BagReader
+    from hp_bag.writer import BagWriter
+    from hp_msgs.msg import RoadExcitation
+    from hp_ros.telemetry.ride_codec import fill_road_excitation, ride_state_message
+
+    env = _env(domain)
+    src = workdir / f"replay_src_{time.time_ns()}"
+    rng = np.random.default_rng(3)
+    t0 = 1_000_000_000_000
+    with BagWriter(src) as w:
+        ride = w.add_topic("/ride_state", "hp_msgs/msg/RideState")
+        road = w.add_topic("/road", "hp_msgs/msg/RoadExcitation")
+        for k in range(int(seconds * 200)):  # 200 Hz and 100 Hz, interleaved in log-time order
+            row = rng.normal(size=33)
+            row[13:17] = 0.0
+            w.write(ride, serialize_message(ride_state_message(row, sample_index=k, stamp_ns=k * 5_000_000,
+                                                               static_strut_load_n=(1.0, 2.0, 3.0, 4.0))), t0 + k * 5_000_000)
+            if k % 2 == 0:
+                msg = fill_road_excitation(RoadExcitation(), [k * 1e-4] * 4, [0.0] * 4, sample_index=k // 2,
+                                           stamp_ns=k * 5_000_000, sample_period_s=0.01, speed_m_s=20.0)
+                w.write(road, serialize_message(msg), t0 + k * 5_000_000)
+
+    def per_topic(path: Path) -> dict[str, list[tuple[int, int]]]:
+        out: dict[str, list[tuple[int, int]]] = {}
+        with BagReader(path) as r:
+            for m in r.messages():
+                out.setdefault(m.topic, []).append((m.log_time_ns, m.publish_time_ns))
+        return out
+
+    a = per_topic(src)
+    b = per_topic(_record_play(env, workdir, src, f"replay_rate1_{time.time_ns()}", []))
+    start_a = min(v[0][0] for v in a.values())
+    start_b = min(v[0][1] for v in b.values())
+    errors = [abs((pb - start_b) - (ta - start_a)) for t in a for (ta, _), (_, pb) in zip(a[t], b.get(t, []))]
+    c = per_topic(_record_play(env, workdir, src, f"replay_fast_{time.time_ns()}", ["--fast"]))
+    span = lambda d, i: (max(v[-1][i] for v in d.values()) - min(v[0][i] for v in d.values())) / 1e9  # noqa: E731
+    ms = np.array(errors) / 1e6
+    return {"messages": sum(len(v) for v in a.values()), "replayed": sum(len(v) for v in b.values()),
+            "median_ms": float(np.median(ms)), "p95_ms": float(np.percentile(ms, 95)), "max_ms": float(ms.max()),
+            "recorded_span_s": span(a, 0), "fast_span_s": span(c, 1), "fast_messages": sum(len(v) for v in c.values())}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--messages", type=int, default=200_000, help="ride states per recorder run")
     ap.add_argument("--scenarios", default="best_effort@20000,best_effort@30000,best_effort@0,reliable@0",
                     help="comma list of RELIABILITY@RATE (msg/s; 0 = as fast as possible)")
+    ap.add_argument("--replay-s", type=float, default=5.0, help="length of the log the player's timing is measured on")
     ap.add_argument("--domain", type=int, default=90 + os.getpid() % 10, help="ROS_DOMAIN_ID to use")
     ap.add_argument("--reliability", choices=("reliable", "best_effort"), default="best_effort", help=argparse.SUPPRESS)
     ap.add_argument("--rate", type=float, default=0.0, help=argparse.SUPPRESS)
@@ -231,6 +297,11 @@ def main() -> None:
         print(f"score a 1 kHz 20 s run ({s['samples']} ride states): read+score {s['score_s_best']:.3f} s "
               f"(runs {', '.join(f'{t:.3f}' for t in s['score_s_all'])}); hp-score command {s['cli_s']:.2f} s "
               f"incl. process start; writing the bag took {s['write_s']:.2f} s; |rel diff| vs core {s['accel_rms_rel_diff']:.1e}")
+        p = bench_replay(args.replay_s, args.domain, work)
+        print(f"player at rate 1 ({p['messages']} messages, {p['recorded_span_s']:.1f} s; {p['replayed']} recorded again): "
+              f"sent {p['median_ms']:.2f} ms from its schedule (median), {p['p95_ms']:.2f} ms (95 %), {p['max_ms']:.1f} ms "
+              f"(largest); --fast: {p['fast_messages']} messages in {p['fast_span_s']:.2f} s against the "
+              f"{p['recorded_span_s']:.1f} s recorded", flush=True)
 
 
 if __name__ == "__main__":

@@ -40,6 +40,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import re
 import sys
@@ -140,6 +141,8 @@ class Recorder:
     (reliable ones keep all, so a slow recorder slows the publisher instead of losing
     messages). ``close()`` removes the subscriptions (it does not finish the writer).
     Every use of ``writer`` holds ``writer_lock``, so another thread may finish the bag.
+    Any rclpy executor may spin the node (rclpy's EventsExecutor hands a callback that takes
+    the message info both as one tuple; the callbacks here take either form).
     """
 
     node: Any
@@ -246,10 +249,12 @@ class Recorder:
                 see(topic, bytes(gid["data"]), int(seq))
             return 1
 
-        def on_message(data: bytes, info: Any) -> None:
+        def on_message(data: Any, info: Any = None) -> None:
             # Take what else is waiting without a trip through the executor (a wake-up there
             # costs more than several messages), and linger briefly while messages keep
             # coming; return within LINGER_MAX_S so timers and /clock get their turn.
+            if info is None:  # rclpy's EventsExecutor passes (data, info) as one argument
+                data, info = data
             sim = clock.ros_time_is_active
             written = store(data, info, sim)
             n = 1
@@ -277,6 +282,8 @@ class Recorder:
                     n += 1
             rec.count += written
 
+        # a callback taking the message info: rclpy tells by the signature
+        on_message.__signature__ = inspect.signature(lambda data, info: None)  # type: ignore[attr-defined]
         return on_message
 
     def _read_reports(self, data: bytes) -> bool:

@@ -129,6 +129,11 @@ class BridgeNode(TwinNode):
         """Messages forwarded per advertised topic so far."""
         return {t: f.count for t, f in self._forwarded.items()}
 
+    @property
+    def channels(self) -> dict[str, int]:
+        """The channel id of every advertised topic (what a client subscribes to)."""
+        return {t: int(f.channel.id()) for t, f in self._forwarded.items()}
+
     def _warn_skip(self, topic: str, why: str) -> None:
         self.get_logger().warning(f"not forwarding {topic}: {why}")
 

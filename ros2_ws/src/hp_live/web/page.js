@@ -21,17 +21,19 @@ function setConnection(on, text) {
 }
 
 // The monitor's message, whatever its type: per-corner fields are arrays of four; a field X
-// with X_std / X_sigma (or X_low and X_high) is an estimate with its uncertainty; a string
-// array is the verdict.
+// with X_std / X_sigma (or X_low and X_high) is an estimate with its uncertainty; the string
+// array named verdict is the verdict (a message without one: its first string array).
 function monitorCorners(monitor) {
   const out = CORNERS.map(() => ({ verdict: null, rows: [], raw: {} }));
   if (!monitor) return out;
   const keys = Object.keys(monitor);
+  const verdictKey = keys.includes("verdict") ? "verdict"
+    : keys.find((k) => k !== "corner" && Array.isArray(monitor[k]) && monitor[k].length === 4 && typeof monitor[k][0] === "string");
   for (const k of keys) {
     const v = monitor[k];
     if (!Array.isArray(v) || v.length !== 4 || k === "corner" || k === "level") continue;
     if (/_(std|sigma|low|high)(_|$)/.test(k)) continue;
-    if (typeof v[0] === "string") { v.forEach((x, i) => { out[i].verdict = x; }); continue; }
+    if (typeof v[0] === "string") { if (k === verdictKey) v.forEach((x, i) => { out[i].verdict = x; }); continue; }
     if (typeof v[0] !== "number") continue;
     const base = k.replace(/(_[a-z0-9]+)$/, "");
     const unit = k.slice(base.length + 1);

@@ -1,20 +1,21 @@
 """Every command-line entry point refuses bad input in one line with exit code 2: no
 traceback, nothing started, nothing written (issue 11, "errors as tracebacks").
 
-Each case runs the real executable (the workspace's console script) in a scratch
-directory, with an isolated ROS domain so a node that did start could not disturb others.
+Each case calls the console script's ``main`` in this process, as its script does, in a
+scratch directory: the refusal comes before any of them starts ROS spinning (a node's
+``run_node`` returns 2 from the node's constructor, or before it initialises rclpy), so no
+process is needed. Output is read at the file descriptors (rcl's logger writes there).
 """
 
 from __future__ import annotations
 
-import os
-import subprocess
+import importlib
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from nodes_support import REPO, executable
 
-pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
+pytestmark = pytest.mark.ros
 
 BAD_YAML = "vehicle: [1, 2\n"
 BAD_PARAMS = "simulator:\n  ros__parameters:\n    duration_s: [1\n"
@@ -62,11 +63,25 @@ CASES = [
     ("node_parameters_that_clash", ["simulator", "--ros-args", "-p", "duration_s:=1.0"], "warmup_s"),
 ]
 
-NODES = {"simulator": "hp_ros", "road": "hp_ros", "optimizer": "hp_ros"}
+#: The ``main`` of each command (module, function); nodes take their program name first.
+MAINS = {
+    "hp-sim-run": ("hp_sim.cli", "main"),
+    "main": ("hp_bringup.main_job", "main"),
+    "hp-study": ("hp_optimizer.study", "main"),
+    "hp-score": ("hp_ros.telemetry.score", "main"),
+    "hp-report": ("hp_bringup.analysis", "main"),
+    "hp-play": ("hp_bag.player", "main"),
+    "hp-record": ("hp_bag.recorder", "main"),
+    "hp-retune": ("hp_optimizer.retune", "main"),
+    "hp-identify": ("hp_ident.cli", "identify_main"),
+    "hp-virtual-truck": ("hp_ident.cli", "virtual_truck_main"),
+}
+NODES = ("simulator", "road", "optimizer")
 
 
 @pytest.fixture
-def scratch(tmp_path: Path, ros_domain_id: int) -> tuple[Path, dict[str, str]]:
+def scratch(tmp_path: Path, ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A scratch working directory with the files the cases refer to (and this module's ROS domain)."""
     (tmp_path / "bad.yaml").write_text(BAD_YAML)
     (tmp_path / "badp.yaml").write_text(BAD_PARAMS)
     (tmp_path / "slip.yaml").write_text("design:\n  front:\n    charge_pressure_pa: 5.0\n")
@@ -74,45 +89,58 @@ def scratch(tmp_path: Path, ros_domain_id: int) -> tuple[Path, dict[str, str]]:
     (tmp_path / "truck.yaml").write_text("vehicle:\n  sprung_mass_kg: 51200.0\n")
     (tmp_path / "existing").mkdir()  # an earlier run's folder (an empty folder would be taken)
     (tmp_path / "existing" / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
-    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    return tmp_path, env
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
 
 
-def _command(argv: list[str]) -> list[str]:
+def command(argv: list[str]) -> Callable[[], int]:
+    """The call of the console script ``argv[0]`` with the rest of ``argv``, as its script makes it."""
     head, rest = argv[0], argv[1:]
-    if head == "main":
-        return [str(REPO / "ros2_ws/hp-twin"), "main", *rest]
     if head in NODES:
-        return [executable(NODES[head], head), *rest]
-    return [head, *rest]  # a command link in ros2_ws/bin (on PATH in the environment)
+        main = importlib.import_module(f"hp_ros.nodes.{head}_node").main
+        return lambda: int(main([head, *rest]))
+    module, name = MAINS[head]
+    main = getattr(importlib.import_module(module), name)
+    return lambda: int(main(rest))
+
+
+def exit_code(call: Callable[[], int]) -> int:
+    try:
+        return call()
+    except SystemExit as exc:  # argparse's refusals
+        return int(exc.code or 0)
 
 
 @pytest.mark.parametrize("argv, expected", [c[1:] for c in CASES], ids=[c[0] for c in CASES])
-def test_bad_input_is_one_line_and_exit_2(scratch: tuple[Path, dict[str, str]], argv: list[str], expected: str) -> None:
-    cwd, env = scratch
-    before = sorted(p.name for p in cwd.rglob("*"))
-    proc = subprocess.run(_command(argv), cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
-    out = proc.stdout + proc.stderr
+def test_bad_input_is_one_line_and_exit_2(scratch: Path, argv: list[str], expected: str,
+                                          capfd: pytest.CaptureFixture[str]) -> None:
+    import rclpy
+
+    before = sorted(p.name for p in scratch.rglob("*"))
+    code = exit_code(command(argv))
+    captured = capfd.readouterr()
+    out = captured.out + captured.err
     errors = [line for line in out.splitlines() if "error" in line.lower() or "cannot start" in line]
-    assert proc.returncode == 2, out
+    assert code == 2, out
     assert "Traceback" not in out, out
     assert len(errors) == 1 and expected in errors[0], out
-    assert sorted(p.name for p in cwd.rglob("*")) == before  # nothing written
+    assert sorted(p.name for p in scratch.rglob("*")) == before  # nothing written
+    assert not rclpy.ok()  # nothing left running
 
 
-@pytest.mark.parametrize("node", sorted(NODES))
-def test_node_help_lists_every_parameter_and_starts_nothing(node: str, ros_domain_id: int) -> None:
+@pytest.mark.parametrize("node", NODES)
+def test_node_help_lists_every_parameter_and_starts_nothing(node: str, capfd: pytest.CaptureFixture[str]) -> None:
     """The nodes used to ignore --help and start (the optimiser then waited forever)."""
-    import importlib
+    import rclpy
 
     module = importlib.import_module(f"hp_ros.nodes.{node}_node")
     specs = module.COMMON + module.design_specs(True) if node == "simulator" else module.PARAMETERS
-    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    proc = subprocess.run([executable(NODES[node], node), "--help"], env=env, capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.startswith(f"usage: {node} ") and "ready" not in proc.stdout + proc.stderr
-    listed = [line.split(" = ")[0].strip() for line in proc.stdout.splitlines() if line.startswith("  ") and " = " in line
+    assert module.main([node, "--help"]) == 0
+    out = capfd.readouterr().out
+    assert out.startswith(f"usage: {node} ") and "ready" not in out
+    assert not rclpy.ok()  # ROS was not started
+    listed = [line.split(" = ")[0].strip() for line in out.splitlines() if line.startswith("  ") and " = " in line
               and not line.startswith("      ")]
     assert listed == [s.name for s in specs]
     for spec in specs:  # each with its description, unit and allowed values
-        assert spec.description() in proc.stdout
+        assert spec.description() in out
