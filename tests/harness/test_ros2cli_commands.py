@@ -46,8 +46,10 @@ def cli(twin: Any, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixtur
 
         def spin_until_future_complete(self, future: Any, timeout_sec: float = 0.0) -> None:
             end = twin.now_s + timeout_sec
-            while not future.done() and twin.now_s < end - 1e-9:
-                twin.step(min(0.01, end - twin.now_s))
+            while True:  # at least one step: the clock moves on every call
+                twin.step(min(0.01, max(end - twin.now_s, 0.001)))
+                if future.done() or twin.now_s >= end - 1e-9:
+                    return
 
     class HarnessGraph(ros2cli.Graph):
         """ros2cli's graph node, made in the harness instead of a context of its own."""

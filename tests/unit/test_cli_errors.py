@@ -1,5 +1,5 @@
 """Every command-line entry point refuses bad input in one line with exit code 2: no
-traceback, nothing started, nothing written (issue 11, "errors as tracebacks").
+traceback, nothing started, nothing written.
 
 Each case calls the console script's ``main`` in this process, as its script does, in a
 scratch directory: the refusal comes before any of them starts ROS spinning (a node's
@@ -130,7 +130,8 @@ def test_bad_input_is_one_line_and_exit_2(scratch: Path, argv: list[str], expect
 
 @pytest.mark.parametrize("node", NODES)
 def test_node_help_lists_every_parameter_and_starts_nothing(node: str, capfd: pytest.CaptureFixture[str]) -> None:
-    """The nodes used to ignore --help and start (the optimiser then waited forever)."""
+    """``--help`` prints the node's parameters and exits 0 before ROS starts (a node that started
+    instead, the optimiser, would wait for simulators)."""
     import rclpy
 
     module = importlib.import_module(f"hp_ros.nodes.{node}_node")
@@ -138,7 +139,7 @@ def test_node_help_lists_every_parameter_and_starts_nothing(node: str, capfd: py
     assert module.main([node, "--help"]) == 0
     out = capfd.readouterr().out
     assert out.startswith(f"usage: {node} ") and "ready" not in out
-    assert not rclpy.ok()  # ROS was not started
+    assert not rclpy.ok()  # ROS not started
     listed = [line.split(" = ")[0].strip() for line in out.splitlines() if line.startswith("  ") and " = " in line
               and not line.startswith("      ")]
     assert listed == [s.name for s in specs]

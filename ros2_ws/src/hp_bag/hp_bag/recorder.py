@@ -141,8 +141,9 @@ class Recorder:
     (reliable ones keep all, so a slow recorder slows the publisher instead of losing
     messages). ``close()`` removes the subscriptions (it does not finish the writer).
     Every use of ``writer`` holds ``writer_lock``, so another thread may finish the bag.
-    Any rclpy executor may spin the node (rclpy's EventsExecutor hands a callback that takes
-    the message info both as one tuple; the callbacks here take either form).
+    Any rclpy executor may spin the node: rclpy's EventsExecutor calls a callback that takes
+    the message info with one argument, the tuple (message, info); the callbacks here take
+    either form.
     """
 
     node: Any
