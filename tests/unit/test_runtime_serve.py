@@ -18,7 +18,7 @@ def test_a_callback_that_raises_is_logged_and_serving_goes_on(ros: Any) -> None:
 
     node = ros.node("serve_test")
     lines: list[str] = []
-    node.get_logger().error = lines.append  # type: ignore[method-assign]
+    node.get_logger().error = lines.append
     done = threading.Event()
     calls: list[int] = []
 

@@ -172,10 +172,11 @@ class Recorder:
         self.accounting = Accounting()
         self._diagnostics_class = DiagnosticArray
         self._own_prefix = f"{self.node.get_fully_qualified_name()}: "
-        # transient local (depth 1): a late subscriber gets the last report; and the offer does
-        # not downgrade the QoS this recorder adapts to on /diagnostics
+        # volatile, as every /diagnostics publisher: a second recorder that sees this one's offer
+        # first then subscribes volatile too, and hears the twin's reports (a transient-local
+        # subscription matches no volatile publisher); the report is sent again every period
         self._status_pub = self.node.create_publisher(
-            DiagnosticArray, "/diagnostics", QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            DiagnosticArray, "/diagnostics", QoSProfile(depth=10, durability=DurabilityPolicy.VOLATILE))
         # steady clock: with use_sim_time the node clock stands still until /clock arrives
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = self.node.create_timer(self.discovery_period_s, self._tick, clock=steady)

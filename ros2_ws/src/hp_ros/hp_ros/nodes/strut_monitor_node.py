@@ -130,9 +130,10 @@ class StrutMonitorNode(TwinNode):
         self._pending: dict[str, list[tuple[bytes, float]]] = {t: [] for t in by_topic}
         self._lock = threading.Lock()
         self._classes = {t: message_class(specs[0].type_name) for t, specs in by_topic.items()}
-        started = self.now_s()
-        self._heard = dict.fromkeys(by_topic, started)  # when each topic last delivered (or the start)
-        self._subscribed_at = dict.fromkeys(by_topic, started)
+        # when each topic last delivered and was subscribed: from the first check on (the clock
+        # may start only then: sim time before its first /clock reads 0)
+        self._heard: dict[str, float | None] = dict.fromkeys(by_topic, None)
+        self._subscribed_at: dict[str, float | None] = dict.fromkeys(by_topic, None)
         self._resubscribed: dict[str, int] = {}
         self._graph: dict[str, tuple[int, int]] = {}  # silent topic -> (publishers in the graph, matched)
         self._publisher_counts: dict[str, int] = {}  # topic -> publishers in the graph (executor thread writes)
@@ -147,7 +148,7 @@ class StrutMonitorNode(TwinNode):
         self._road: RoughnessEstimate | None = None
         self._road_received = math.inf
         self._road_reason = "no road estimate yet" if p["speed_m_s"] > 0 else "off (speed_m_s = 0)"
-        self._road_due = self.now_s() + p["roughness_period_s"]
+        self._road_due: float | None = None  # the first update sets it (see _heard)
         self._skipped = 0
         self._stopped = False
         self.create_timer(p["update_period_s"], self._on_update_timer)
@@ -179,12 +180,16 @@ class StrutMonitorNode(TwinNode):
             self._publisher_counts[topic] = self.count_publishers(sub.topic_name)
             with self._lock:
                 heard = self._heard[topic]
+                if heard is None:
+                    heard = self._heard[topic] = now
+            if self._subscribed_at[topic] is None:
+                self._subscribed_at[topic] = now
             if now - heard < self._p["stale_after_s"]:
                 self._graph.pop(topic, None)
                 continue
             publishers, matched = self.count_publishers(sub.topic_name), sub.get_publisher_count()
             self._graph[topic] = (publishers, matched)
-            if after <= 0 or publishers == 0 or now - max(heard, self._subscribed_at[topic]) < after:
+            if after <= 0 or publishers == 0 or now - max(heard, self._subscribed_at[topic] or now) < after:
                 continue
             self.get_logger().warning(f"{sub.topic_name}: nothing for {now - heard:.0f} s though the graph lists "
                                       f"{publishers} publisher(s) ({matched} matched): subscribing anew")
@@ -233,6 +238,8 @@ class StrutMonitorNode(TwinNode):
 
     def _maybe_start_road(self, now: float) -> None:
         speed = self._p["speed_m_s"]
+        if self._road_due is None:
+            self._road_due = now + self._p["roughness_period_s"]
         if speed <= 0 or now < self._road_due or (self._road_job is not None and not self._road_job.done()):
             return
         got = self.monitor.roughness_input()
