@@ -60,10 +60,12 @@ def test_silent_topics_make_their_corners_stale_on_strut_health_with_their_age()
     newest sample, while the other corners are fresh (until then the window waits for FL's
     samples: no corner has a new estimate, none is shown as fresh); then all four are STALE with growing
     ages; back, every corner is fresh again within one minimum window."""
+    from builtin_interfaces.msg import Time
+
     from hp_ros.convert import strut_health_msg
 
     def msg(est: Any) -> Any:
-        return strut_health_msg(est, CORNER_KEYS, None, math.inf, None)
+        return strut_health_msg(est, CORNER_KEYS, None, math.inf, Time())
 
     cfg = _truck(60.0)
     drive = Drive(StrutMonitor(cfg), TruckStream(cfg, rate_hz=250, seed=3))

@@ -77,8 +77,8 @@ PARAMETERS = (
     ParameterSpec.local("simulator_filter", "", "Regular expression the EvaluateBatch service name must match ('' = any)",
                         read_only=True),
     ParameterSpec.local("min_simulators", 1, "Simulators to wait for before the first evaluation", "", 1, 1000),
-    ParameterSpec.local("autostart", True, "Start the run by itself once simulators are ready (else on ~/start: a job "
-                        "starts its optimisers ahead and runs them one after the other)", read_only=True),
+    ParameterSpec.local("autostart", True, "Start the run by itself once min_simulators can take work (else on "
+                        "~/start: a job starts its optimisers ahead and runs them one after the other)", read_only=True),
     ParameterSpec.local("wait_for_subscribers", 0, "Start once optimizer_progress and /diagnostics have this many "
                         "subscribers (e.g. a recorder, so that it holds the whole run)", "", 0, 100, read_only=True),
     ParameterSpec.local("wait_for_simulators_s", 0.0, "Give up when no live simulator (or too few subscribers) for this "

@@ -177,17 +177,14 @@ class StrutMonitorNode(TwinNode):
         publisher but delivered nothing for resubscribe_after_s (executor thread)."""
         after = self._p["resubscribe_after_s"]
         for topic, sub in list(self._telemetry_subs.items()):
-            self._publisher_counts[topic] = self.count_publishers(sub.topic_name)
+            publishers = self._publisher_counts[topic] = self.count_publishers(sub.topic_name)
             with self._lock:
-                heard = self._heard[topic]
-                if heard is None:
-                    heard = self._heard[topic] = now
-            if self._subscribed_at[topic] is None:
-                self._subscribed_at[topic] = now
+                heard = self._heard[topic] = self._heard[topic] or now
+            self._subscribed_at[topic] = self._subscribed_at[topic] or now
             if now - heard < self._p["stale_after_s"]:
                 self._graph.pop(topic, None)
                 continue
-            publishers, matched = self.count_publishers(sub.topic_name), sub.get_publisher_count()
+            matched = sub.get_publisher_count()
             self._graph[topic] = (publishers, matched)
             if after <= 0 or publishers == 0 or now - max(heard, self._subscribed_at[topic] or now) < after:
                 continue
