@@ -100,6 +100,85 @@ class TwinHarness:
             self.twin_nodes.remove(node)
             node.close()
 
+    def add_apart(self, node_class: type, *, namespace: str = "", name: str | None = None, **parameters: Any) -> Any:
+        """:meth:`add`, the node (and its worker) on an rclpy context of its own: a DDS
+        participant of its own, as the node has in its own process; spun here, on the test
+        clock, like the others. Liveliness is kept between participants: a heartbeat
+        (liveliness AUTOMATIC) gives a reader in its own participant no liveliness event at
+        all, so the simulators an optimiser watches are added apart. :meth:`remove` then
+        deletes the node's writers: the reader's event counts one writer fewer (alive count
+        down, "not alive" unchanged; a killed process is counted "not alive" one lease later,
+        which only a process boundary shows)."""
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.parameter import Parameter
+
+        context = Context()
+        rclpy.init(context=context, domain_id=self.domain_id)
+        self.context.on_shutdown(lambda: rclpy.try_shutdown(context=context))  # (close() shuts this one down)
+        overrides = [Parameter("use_sim_time", value=True), Parameter("start_type_description_service", value=False)]
+        overrides += [Parameter(k, value=v) for k, v in parameters.items()]
+        if node_class.__name__ == "SimulatorNode":
+            overrides.append(Parameter("publish_clock", value=False))
+        cli = ["--ros-args", "-r", f"__node:={name}"] if name else None
+        node = node_class(context=context, namespace=namespace, parameter_overrides=overrides, cli_args=cli,
+                          start_parameter_services=False)
+        self.twin_nodes.append(node)
+        self._spin(node)
+        if node.worker is not None:
+            self._spin(node.worker)
+        return node
+
+    def hold(self, node: Any) -> None:
+        """Run none of ``node``'s callbacks until :meth:`release` (its process is busy with
+        something else, e.g. a simulator's worker thread with a long batch): what it is sent
+        from now on waits in DDS. What was already queued for it runs first (the executor runs
+        an event queued before the node left it, and would after the node was destroyed too,
+        raising InvalidHandle): hold a node, and its worker, before :meth:`remove` if anything
+        may be on its way to it. Its clock still follows the test clock."""
+        self.executor.remove_node(node)
+        self.drain()
+
+    def drain(self) -> None:
+        """Run every event already in the executor's queue (first in, first out), the test
+        clock standing still: a marker message sent now is taken after them."""
+        from std_msgs.msg import Empty
+
+        if not hasattr(self, "_drain_pub"):
+            node = self.node("harness_drain")
+            self._drained = [0]
+            node.create_subscription(Empty, "/_harness/drain", lambda _: self._drained.append(0), 10)
+            self._drain_pub = node.create_publisher(Empty, "/_harness/drain", 10)
+        start = time.monotonic()
+        while self._drain_pub.get_subscription_count() < 1:  # (one participant: at once)
+            if time.monotonic() - start > WALL_LIMIT_S:
+                pytest.fail("the harness's drain topic did not match")
+            self.executor.spin_once(timeout_sec=QUIET_WAIT_S)
+        seen = len(self._drained)
+        self._drain_pub.publish(Empty())
+        while len(self._drained) == seen:
+            if time.monotonic() - start > WALL_LIMIT_S:
+                pytest.fail(f"the executor's queue did not drain within {WALL_LIMIT_S:g} s of wall time (a hang?)")
+            self.executor.spin_once(timeout_sec=QUIET_WAIT_S)
+
+    def release(self, node: Any) -> None:
+        """Run ``node``'s callbacks again after :meth:`hold`."""
+        self.executor.add_node(node)
+
+    def settle_until(self, predicate: Callable[[], Any], what: str) -> float:
+        """Run callbacks, the test clock standing still, until ``predicate()`` is true: for
+        what the middleware does in its own (wall) time between participants, such as
+        discovery and a heartbeat's first liveliness assertion, so that the sim time the
+        nodes see does not depend on it. Fails after :data:`WALL_LIMIT_S`; returns the wall
+        time waited [s]."""
+        start = time.monotonic()
+        while not predicate():
+            if time.monotonic() - start > WALL_LIMIT_S:
+                pytest.fail(f"not within {WALL_LIMIT_S:g} s of wall time (the test clock at {self.now_s:.3f} s): {what}")
+            self.executor.spin_once(timeout_sec=QUIET_WAIT_S)
+        self.settle()
+        return time.monotonic() - start
+
     def _spin(self, node: Any) -> None:
         self.nodes.append(node)
         self.executor.add_node(node)
