@@ -139,6 +139,56 @@ class TwinHarness:
         self.executor.remove_node(node)
         self.drain()
 
+    def add_recorder(self, output: Any, selection: Any, *, namespace: str = "", name: str = "recorder",
+                     remappings: Any = (), **writer_options: Any) -> Any:
+        """hp-record's recorder (:class:`hp_bag.recorder.Recorder`, writing a
+        :class:`hp_bag.writer.BagWriter` at ``output``) on a node of the test clock named
+        like hp-record's (``namespace``, ``name``, ``remappings`` (from, to) pairs), spun as
+        hp-record spins it: by a SingleThreadedExecutor of its own (rclpy's EventsExecutor
+        cannot call a subscription callback that takes the message info, which the
+        recorder's accounting reads). That executor is run from a timer of the test clock
+        on this harness's executor, every step, until the recorder takes nothing more (and
+        by :meth:`finish_recorder`). Returns the Recorder (``.node``, ``.writer``)."""
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.parameter import Parameter
+
+        from hp_bag.recorder import Recorder
+        from hp_bag.writer import BagWriter
+
+        cli = ["--ros-args", "-r", f"__node:={name}", *(a for src, dst in remappings for a in ("-r", f"{src}:={dst}"))]
+        node = Node("hp_recorder", context=self.context, namespace=namespace, cli_args=cli,
+                    parameter_overrides=[Parameter("use_sim_time", value=True)], start_parameter_services=False)
+        self.nodes.append(node)  # (its clock follows the test clock; close() destroys it)
+        self._set_clock(node)
+        executor = SingleThreadedExecutor(context=self.context)
+        executor.add_node(node)
+        recorder = Recorder(node, BagWriter(output, **writer_options), selection)
+        if not hasattr(self, "_recorders"):
+            self._recorders: list[tuple[Any, Any]] = []
+            self._pump = self.node("harness_recorders").create_timer(1e-3, self._pump_recorders)
+        self._recorders.append((recorder, executor))
+        return recorder
+
+    def _pump_recorders(self) -> None:
+        for recorder, executor in getattr(self, "_recorders", ()):
+            _pump(recorder, executor)
+
+    def finish_recorder(self, recorder: Any) -> str:
+        """What hp-record does when stopped: its last status, a drain, the accounting into the
+        bag, the bag finished; returns the accounting line ("nothing lost" or what is
+        missing). Call after :meth:`stop` (the publishers' final count reports)."""
+        executor = next(e for r, e in self._recorders if r is recorder)
+        self.settle()
+        _pump(recorder, executor)
+        line = recorder.finish(executor, limit_s=5.0)
+        recorder.close()
+        recorder.writer.finish()
+        self._recorders = [(r, e) for r, e in self._recorders if r is not recorder]
+        executor.remove_node(recorder.node)
+        executor.shutdown()
+        return line
+
     def drain(self) -> None:
         """Run every event already in the executor's queue (first in, first out), the test
         clock standing still: a marker message sent now is taken after them."""
@@ -279,3 +329,12 @@ def twin_harness(domain_id: int, start_s: float = 100.0) -> Iterator[TwinHarness
         yield harness
     finally:
         harness.close()
+
+
+def _pump(recorder: Any, executor: Any) -> None:
+    """Run a recorder's executor until it takes nothing more for a few turns."""
+    idle = 0
+    while idle < QUIET_WAITS:
+        before = sum(recorder.counts.values())
+        executor.spin_once(timeout_sec=0)
+        idle = idle + 1 if sum(recorder.counts.values()) == before else 0
