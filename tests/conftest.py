@@ -146,6 +146,16 @@ def twin(ros_env: dict[str, str], ros_domain_id: int) -> Iterator[Any]:
         yield harness
 
 
+@pytest.fixture
+def exact_twin(ros_env: dict[str, str], ros_domain_id: int) -> Iterator[Any]:
+    """``twin`` whose steps settle exactly (:class:`twin_harness.ExactTwinHarness`): timers fire
+    once per period of the test clock however long the callbacks run."""
+    from twin_harness import exact_twin_harness
+
+    with exact_twin_harness(ros_domain_id) as harness:
+        yield harness
+
+
 # ----------------------------------------------------------------------------- hp_msgs types
 HP_MSGS_SRC = REPO_ROOT / "hp_msgs"
 #: Part names of service and action types (rclpy: Interface.Request, ...; ros2msg: Name_Request).

@@ -36,6 +36,8 @@ WALL_LIMIT_S = 60.0
 QUIET_WAITS = 2
 #: ... each this long [s] (in-process DDS delivers within it).
 QUIET_WAIT_S = 0.001
+#: :meth:`TwinHarness.settle_exactly` is done after this many rounds in a row found the queue empty.
+EXACT_ROUNDS = 3
 
 
 class TwinHarness:
@@ -189,9 +191,10 @@ class TwinHarness:
         executor.shutdown()
         return line
 
-    def drain(self) -> None:
+    def drain(self) -> int:
         """Run every event already in the executor's queue (first in, first out), the test
-        clock standing still: a marker message sent now is taken after them."""
+        clock standing still: a marker message sent now is taken after them. Returns the
+        events run, the marker's included (1: the queue was empty)."""
         from std_msgs.msg import Empty
 
         if not hasattr(self, "_drain_pub"):
@@ -206,10 +209,34 @@ class TwinHarness:
             self.executor.spin_once(timeout_sec=QUIET_WAIT_S)
         seen = len(self._drained)
         self._drain_pub.publish(Empty())
+        ran = 0
         while len(self._drained) == seen:
             if time.monotonic() - start > WALL_LIMIT_S:
                 pytest.fail(f"the executor's queue did not drain within {WALL_LIMIT_S:g} s of wall time (a hang?)")
             self.executor.spin_once(timeout_sec=QUIET_WAIT_S)
+            ran += 1
+        return ran
+
+    def settle_exactly(self) -> None:
+        """:meth:`settle` that knows when the executor's queue is empty instead of inferring
+        it from short waits (a callback that runs longer than a wait looks like one, and what
+        is left queued then runs in the next step, where the EventsExecutor's timers manager
+        queues every ready timer once more: a timer fires twice, then skips periods). Runs
+        the queue (:meth:`drain`) until, a few times in a row, the marker is the only callback
+        run and no node is busy (the executor's own events, such as its timers manager's
+        update after a clock change, run without a callback of their own, and may queue one:
+        the next round runs it)."""
+        deadline = time.monotonic() + WALL_LIMIT_S
+        clean = 0
+        while clean < EXACT_ROUNDS:
+            if time.monotonic() > deadline:
+                pytest.fail(f"the nodes did not settle within {WALL_LIMIT_S:g} s of wall time at sim time "
+                            f"{self.now_s:.3f} s (a hang?)")
+            if any(n.busy() for n in self.twin_nodes):
+                clean = 0
+                self.executor.spin_once(timeout_sec=QUIET_WAIT_S)
+            else:
+                clean = clean + 1 if self.drain() == 1 else 0
 
     def release(self, node: Any) -> None:
         """Run ``node``'s callbacks again after :meth:`hold`."""
@@ -338,3 +365,19 @@ def _pump(recorder: Any, executor: Any) -> None:
         before = sum(recorder.counts.values())
         executor.spin_once(timeout_sec=0)
         idle = idle + 1 if sum(recorder.counts.values()) == before else 0
+
+
+class ExactTwinHarness(TwinHarness):
+    """A :class:`TwinHarness` whose every step settles with :meth:`TwinHarness.settle_exactly`."""
+
+    def settle(self) -> None:
+        self.settle_exactly()
+
+
+@contextmanager
+def exact_twin_harness(domain_id: int, start_s: float = 100.0) -> Iterator[TwinHarness]:
+    harness = ExactTwinHarness(domain_id, start_s)
+    try:
+        yield harness
+    finally:
+        harness.close()

@@ -1,9 +1,11 @@
 """The strut-monitor node on a virtual truck's telemetry, in one process on the test clock:
-two trucks, each in its namespace with its monitor: /truck_01's RL strut leaks 35 % of its
-charge in 60 s from t = 30 s, /truck_02 drives 5 minutes healthy. RL is flagged WARN then
-ERROR, first within 20 s of sim time of the charge crossing -15 % (the truth: the virtual
-truck's own /diagnostics), nothing else is ever flagged, the estimates hold the truth within
-their uncertainty, the road class is right. Delays are in sim seconds."""
+two trucks, each in its namespace with its monitor, 110 s each, sensors at 100 Hz:
+/truck_01's RL strut leaks 35 % of its charge in 60 s from t = 30 s, /truck_02 is healthy.
+RL is flagged WARN then ERROR, first within 20 s of sim time of the charge crossing -15 % and
+-30 % (the truth: the virtual truck's own /diagnostics), nothing else is ever flagged, the
+estimates hold the truth within their uncertainty, the road class is right (estimated every
+50 s on /truck_02). Delays are in sim seconds. Five healthy minutes without a flag are
+tests/unit/test_ident_monitor.py::test_a_healthy_truck_is_not_flagged_in_five_minutes."""
 
 from __future__ import annotations
 
@@ -15,9 +17,16 @@ import pytest
 
 pytestmark = pytest.mark.ros
 
+
+@pytest.fixture
+def twin(exact_twin: Any) -> Any:
+    """The harness whose steps settle exactly (timers once per period of the test clock)."""
+    return exact_twin
+
 CORNERS = ("fl", "fr", "rl", "rr")
 NOMINAL_PV_J = 5.0e6 * 4.5e-3  # the paper design's p_a V_a (every corner)
 LEAK_RATE = 0.35 / 60.0
+DRIVE_S = 110.0
 
 
 def _stamp_s(stamp: Any) -> float:
@@ -37,14 +46,16 @@ def test_a_leak_is_flagged_on_its_corner_and_a_healthy_truck_never(twin: Any) ->
     status: list[tuple[float, Any]] = []
     twin.node("watch").create_subscription(
         DiagnosticArray, "/diagnostics", lambda m: status.extend((_stamp_s(m.header.stamp), s) for s in m.status), 100)
-    for ns in ("/truck_01", "/truck_02"):
-        twin.add(StrutMonitorNode, namespace=ns, speed_m_s=10.0, stroke_noise_m=0.0001)
-    common = {"rate_hz": 250.0, "road_class": "D", "speed_m_s": 10.0, "wait_for_nodes": "strut_monitor"}
-    twin.add(VirtualTruckNode, namespace="/truck_01", duration_s=110.0, fault_corner="rl", fault_start_s=30.0,
+    # the road estimate (about 1.3 s of CPU each) on the healthy truck only, every 50 s
+    twin.add(StrutMonitorNode, namespace="/truck_01", stroke_noise_m=0.0001)
+    twin.add(StrutMonitorNode, namespace="/truck_02", speed_m_s=10.0, stroke_noise_m=0.0001, roughness_period_s=50.0)
+    common = {"rate_hz": 100.0, "road_class": "D", "speed_m_s": 10.0, "duration_s": DRIVE_S,
+              "wait_for_nodes": "strut_monitor"}
+    twin.add(VirtualTruckNode, namespace="/truck_01", fault_corner="rl", fault_start_s=30.0,
              fault_rate_per_s=LEAK_RATE, fault_floor=0.65, noise_seed=1, **common)
-    twin.add(VirtualTruckNode, namespace="/truck_02", duration_s=300.0, road_seed=5, noise_seed=2, **common)
-    twin.run_for(302.0, step_s=0.05)
-    print(f"\n302 s of sim time in {time.monotonic() - wall:.1f} s of wall time")
+    twin.add(VirtualTruckNode, namespace="/truck_02", road_seed=5, noise_seed=2, **common)
+    twin.run_for(DRIVE_S + 2.0, step_s=0.1)
+    print(f"\n{DRIVE_S + 2.0:g} s of sim time in {time.monotonic() - wall:.1f} s of wall time")
 
     def statuses(name: str) -> list[tuple[float, Any]]:
         return [(t, s) for t, s in status if s.name == name]
@@ -56,7 +67,7 @@ def test_a_leak_is_flagged_on_its_corner_and_a_healthy_truck_never(twin: Any) ->
     crossing_error = next(t for t, p in truth if p < 0.70 * 5.0e6)
     h1 = [m for m in health["/truck_01"] if m.fresh]
     h2 = [m for m in health["/truck_02"] if m.fresh]
-    assert len(h2) >= 280, f"{len(h2)} fresh estimates of the healthy truck in 5 minutes"
+    assert len(h2) >= DRIVE_S - 10.0, f"{len(h2)} fresh estimates of the healthy truck in {DRIVE_S:g} s"
     assert all(list(m.level) == [0, 0, 0, 0] and list(m.verdict) == ["OK"] * 4 for m in h2), "healthy truck flagged"
     for i in (0, 1, 3):
         assert all(m.level[i] == 0 for m in h1), f"{CORNERS[i]} of the leaky truck flagged"
@@ -92,3 +103,4 @@ def test_a_leak_is_flagged_on_its_corner_and_a_healthy_truck_never(twin: Any) ->
     assert road, "no road estimate"
     g = np.array([m.roughness_m3 for m in road[3:]])
     assert road[-1].road_class == "D" and np.all((g > 1024e-6 / 1.5) & (g < 1024e-6 * 1.5)), g
+    assert not [m for m in health["/truck_01"] if m.road_class]  # (its monitor has no speed: no road estimate)

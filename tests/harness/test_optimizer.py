@@ -31,6 +31,12 @@ import pytest
 
 pytestmark = pytest.mark.ros
 
+
+@pytest.fixture
+def twin(exact_twin: Any) -> Any:
+    """The harness whose steps settle exactly (timers once per period of the test clock)."""
+    return exact_twin
+
 POP, GENS, SEED, ROAD_SEED, WARMUP_S = 6, 3, 7, 2, 1.0
 #: Bound of the waits for a run to end [s of sim time].
 WAIT_SIM_S = 60.0

@@ -16,6 +16,12 @@ import pytest
 
 pytestmark = pytest.mark.ros
 
+
+@pytest.fixture
+def twin(exact_twin: Any) -> Any:
+    """The harness whose steps settle exactly (timers once per period of the test clock)."""
+    return exact_twin
+
 N_SAMPLES = 25
 
 

@@ -133,6 +133,8 @@ class StrutMonitorNode(TwinNode):
         started = self.now_s()
         self._heard = dict.fromkeys(by_topic, started)  # when each topic last delivered (or the start)
         self._subscribed_at = dict.fromkeys(by_topic, started)
+        # with sim time the clock reads 0 until its first time arrives: the start is then the first update
+        self._clock_unset = started == 0.0
         self._resubscribed: dict[str, int] = {}
         self._graph: dict[str, tuple[int, int]] = {}  # silent topic -> (publishers in the graph, matched)
         self._publisher_counts: dict[str, int] = {}  # topic -> publishers in the graph (executor thread writes)
@@ -171,6 +173,15 @@ class StrutMonitorNode(TwinNode):
 
         return on_message
 
+    def _start_clock(self, now: float) -> None:
+        """The node was made before its clock had a time (sim time): silences and the road's
+        schedule count from ``now``, the first update (executor thread)."""
+        self._clock_unset = False
+        with self._lock:  # (in place: the receivers hold this dict)
+            self._heard.update({t: now for t, heard in self._heard.items() if not heard})
+        self._subscribed_at.update({t: now for t, at in self._subscribed_at.items() if not at})
+        self._road_due = now + self._p["roughness_period_s"]
+
     def _check_silent_topics(self, now: float) -> None:
         """Note what the graph says of each silent topic; subscribe anew to one that has a
         publisher but delivered nothing for resubscribe_after_s (executor thread)."""
@@ -196,6 +207,8 @@ class StrutMonitorNode(TwinNode):
     def _on_update_timer(self) -> None:
         if self._stopped:
             return
+        if self._clock_unset:
+            self._start_clock(self.now_s())
         self._check_silent_topics(self.now_s())
         if self._update_job is not None and not self._update_job.done():
             self._skipped += 1  # the last update is still running: this one is skipped (counted)
