@@ -26,6 +26,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -113,23 +114,78 @@ class TwinHarness:
         which only a process boundary shows)."""
         import rclpy
         from rclpy.context import Context
-        from rclpy.parameter import Parameter
 
         context = Context()
         rclpy.init(context=context, domain_id=self.domain_id)
         self.context.on_shutdown(lambda: rclpy.try_shutdown(context=context))  # (close() shuts this one down)
+        cli = ["--ros-args", "-r", f"__node:={name}"] if name else []
+        return self._add_twin_node(node_class, context, namespace, cli, parameters)
+
+    def _add_twin_node(self, node_class: type, context: Any, namespace: str, cli: list[str],
+                       parameters: dict[str, Any]) -> Any:
+        """A twin node as :meth:`add` makes it, on ``context``, with command-line ``cli``."""
+        from rclpy.parameter import Parameter
+
         overrides = [Parameter("use_sim_time", value=True), Parameter("start_type_description_service", value=False)]
         overrides += [Parameter(k, value=v) for k, v in parameters.items()]
         if node_class.__name__ == "SimulatorNode":
-            overrides.append(Parameter("publish_clock", value=False))
-        cli = ["--ros-args", "-r", f"__node:={name}"] if name else None
-        node = node_class(context=context, namespace=namespace, parameter_overrides=overrides, cli_args=cli,
+            overrides.append(Parameter("publish_clock", value=False))  # the test clock is the time
+        node = node_class(context=context, namespace=namespace, parameter_overrides=overrides, cli_args=cli or None,
                           start_parameter_services=False)
         self.twin_nodes.append(node)
         self._spin(node)
         if node.worker is not None:
             self._spin(node.worker)
         return node
+
+    #: The twin node class of each console script a launch description may name.
+    NODE_CLASSES = {("hp_ros", "road"): "hp_ros.nodes.road_node:RoadNode",
+                    ("hp_ros", "simulator"): "hp_ros.nodes.simulator_node:SimulatorNode",
+                    ("hp_ros", "optimizer"): "hp_ros.nodes.optimizer_node:OptimizerNode",
+                    ("hp_ros", "virtual_truck"): "hp_ros.nodes.virtual_truck_node:VirtualTruckNode",
+                    ("hp_ros", "strut_monitor"): "hp_ros.nodes.strut_monitor_node:StrutMonitorNode"}
+
+    def launch(self, spec: Any, **parameters: Any) -> dict[str, Any]:
+        """The nodes of a launch description (:class:`hp_bringup.launch.LaunchSpec`) as
+        hp-launch starts them, in its order: each with its namespace, name, start-up
+        parameters (inline values, parameter files) and remappings; a twin node by the class
+        of its console script (:data:`NODE_CLASSES`), an ``hp-record`` entry as
+        :meth:`add_recorder` with hp-record's arguments. All on this harness's context (one
+        participant: discovery at once): the remappings are the node's own arguments, not
+        global ones as in its process, so a node it makes itself (a simulator's worker) does
+        not get them. ``parameters``: values that replace
+        the description's where a node has them (e.g. a shorter road). Returns
+        {fully qualified name: twin node or Recorder}."""
+        import importlib
+
+        from rclpy.parameter import Parameter, parameter_dict_from_yaml_file
+
+        from hp_bag.recorder import TopicSelection, _parser
+
+        made: dict[str, Any] = {}
+        for entry in spec.nodes:
+            fqn = entry.fully_qualified_name
+            namespace = "/" + entry.namespace.strip("/") if entry.namespace.strip("/") else ""
+            if (entry.package, entry.executable) == ("hp_bag", "hp-record"):
+                args = _parser().parse_args(list(entry.args))
+                selection = TopicSelection(tuple(args.topics), args.all, args.exclude, args.regex)
+                made[fqn] = self.add_recorder(args.output, selection, namespace=namespace, name=entry.name,
+                                              remappings=entry.remappings)
+                continue
+            module, _, cls = self.NODE_CLASSES[(entry.package, entry.executable)].partition(":")
+            values: dict[str, Any] = {}
+            for item in entry.parameters:
+                if isinstance(item, Path):
+                    values.update({k: Parameter.from_parameter_msg(m).value for k, m in parameter_dict_from_yaml_file(
+                        str(item), use_wildcard=True, target_nodes=[fqn]).items()})
+                else:
+                    values.update(item)
+            values.update({k: v for k, v in parameters.items() if k in values})
+            cli = ["--ros-args", "-r", f"__node:={entry.name}", *(a for src, dst in entry.remappings
+                                                                  for a in ("-r", f"{src}:={dst}"))]
+            made[fqn] = self._add_twin_node(getattr(importlib.import_module(module), cls), self.context, namespace,
+                                            cli, values)
+        return made
 
     def hold(self, node: Any) -> None:
         """Run none of ``node``'s callbacks until :meth:`release` (its process is busy with
