@@ -243,6 +243,8 @@ def test_a_replayed_log_gives_the_estimates_of_hp_identify(ros_env: dict[str, st
                                                             tmp_path: Path) -> None:
     """A 20 s log (FR 20 % low) replayed to a monitor on sim time (window longer than the log):
     its last fresh estimate equals hp-identify's on the log within their uncertainty."""
+    from twin_harness import exact_twin_harness
+
     from hp_bag.messages import message_class
     from hp_bag.reader import BagReader
     from hp_ident.cli import identify_main
@@ -250,7 +252,6 @@ def test_a_replayed_log_gives_the_estimates_of_hp_identify(ros_env: dict[str, st
     from hp_ros.nodes.strut_monitor_node import StrutMonitorNode
     from hp_ros.qos import stream_qos
     from hp_sim.config import TwinConfig
-    from twin_harness import exact_twin_harness
 
     cfg = truck_config(TwinConfig.default(), duration_s=20.0, charge_loss={"fr": 0.2})
     log = VirtualTruck(cfg, SensorModel(seed=3)).log()
