@@ -5,15 +5,15 @@ A small problem (population 6, 3 generations, 1.5 s of class C road) is run thro
 compared, bit for bit, with ``hp_optimizer.optimize.minimize`` on the library's
 ``SuspensionProblem`` with the same seed and road. (Short episodes: each recording is a new
 reader of its simulator's ``episode/ride_state``, and Fast DDS's intra-process delivery gives
-a reader that matches a writer after it has sent 5000 samples none of them.) Each simulator is added on a DDS
-participant of its own (:meth:`TwinHarness.add_apart`, as in its own process), so the
-optimiser watches its heartbeat's liveliness as between processes. A simulator's death is
-:meth:`TwinHarness.remove` (its writers deleted: the optimiser's event is "its heartbeat left
-the graph"; a SIGKILLed process is noticed as "died (liveliness lost)" one lease later, see
-tests/process/test_optimizer_failover.py); a simulator busy with a batch or an episode is its
-worker node held (:meth:`TwinHarness.hold`: what it is sent waits, unanswered). Times are sim
-seconds; ``request_timeout_s`` is the default (120 s) throughout, so nothing here is recovered
-by a timeout.
+a reader that matches a writer after the writer sent 5000 samples none of them.) Each
+simulator is added on a DDS participant of its own (:meth:`TwinHarness.add_apart`, as in its
+own process), so the optimiser watches its heartbeat's liveliness as between processes. A
+simulator's death is :meth:`TwinHarness.remove` (its writers deleted: the optimiser's event is
+"its heartbeat left the graph"; a SIGKILLed process is noticed as "died (liveliness lost)" one
+lease later: tests/process/test_optimizer_failover.py); a simulator busy with a batch or an
+episode is its worker node held (:meth:`TwinHarness.hold`: what it is sent waits,
+unanswered). Times are sim seconds; ``request_timeout_s`` is the default (120 s) throughout,
+so nothing here is recovered by a timeout.
 """
 
 from __future__ import annotations
