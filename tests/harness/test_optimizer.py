@@ -250,8 +250,7 @@ def test_a_simulator_destroyed_mid_batch_loses_its_shard_to_the_other(twin: Any,
 def test_restarted_simulator_is_readmitted(twin: Any, tmp_path: Path) -> None:
     """The only simulator goes while it holds a shard and is started again under its name: the
     optimiser says its shard waits (none alive) and that it is waiting for a simulator, and
-    uses the new one as soon as its heartbeat is alive (it used to be quarantined for
-    3 x request_timeout_s)."""
+    uses the new one as soon as its heartbeat is alive: no quarantine, no request_timeout_s."""
     from rclpy.parameter import Parameter
 
     duration_s = 1.5
