@@ -124,7 +124,9 @@ class OptimizerNode(TwinNode):
         self.create_timer(1.0, self._on_status_timer)
         self._recordings: list[EpisodeRecording] = []
         self._action_clients: dict[str, ActionClient] = {}
-        self._started = self._no_sim_since = self.now_s()
+        # the waits count from the first tick (sim time reads 0 before its first /clock)
+        self._started: float | None = None
+        self._no_sim_since: float | None = None
         self.get_logger().info(
             f"{p['algorithm']} population {pop}, {gens} generations (budget {self.run.optimizer.budget}), seed "
             f"{p['seed']}; {p['duration_s']:g} s class {p['road_class']} road seed {p['road_seed']}; waiting for "
@@ -140,6 +142,8 @@ class OptimizerNode(TwinNode):
         if self.finished:
             return
         now, run = self.now_s(), self.run
+        self._started = now if self._started is None else self._started
+        self._no_sim_since = now if self._no_sim_since is None else self._no_sim_since
         if self.sims.alive():
             self._no_sim_since = now
         elif 0 < self._p["wait_for_simulators_s"] < now - self._no_sim_since:
