@@ -22,7 +22,8 @@ import pytest
 import yaml
 from nodes_support import marked_processes
 
-from hp_bringup.launch import LaunchConfigError, Launcher, LaunchSpec, NodeSpec, parse_launch
+from hp_bringup.launch import LaunchConfigError, Launcher, LaunchSpec, NodeSpec
+from hp_bringup.launch_file import read_launch_file
 
 WAIT_S = 60.0
 
@@ -108,20 +109,20 @@ def test_the_stop_sequence_escalates_keeps_the_stop_order_and_leaves_no_orphans(
         time.sleep(300)
     """))
     _every_executable_runs(monkeypatch, script)
-    spec = parse_launch({"nodes": [
-        {"name": "recorder", "package": "x", "executable": "logger", "args": ["recorder"], "stop_order": 1},
-        {"name": "a", "package": "x", "executable": "logger", "args": ["a"]},
-        {"name": "b", "package": "x", "executable": "logger", "args": ["b"]},
-    ]}, tmp_path)
+    spec = LaunchSpec(nodes=(NodeSpec("recorder", "x", "logger", args=("recorder",), stop_order=1),
+                             NodeSpec("a", "x", "logger", args=("a",)), NodeSpec("b", "x", "logger", args=("b",))))
     out = io.StringIO()
     launcher = Launcher(spec, out=out, sigint_timeout_s=5.0, sigterm_timeout_s=1.0)
     _stop_when_ready(launcher, out, 3)
     assert launcher.run() == 0, out.getvalue()
     order = log.read_text().split()
     assert sorted(order[:2]) == ["a", "b"] and order[2] == "recorder", order
+    bad = tmp_path / "bad.launch.yaml"
+    bad.write_text("launch:\n  - let: {name: hp_launch, value: '{stop_order: {a: 10}}'}\n"
+                   "  - node: {pkg: x, exec: y, name: a}\n")
     with pytest.raises(LaunchConfigError) as err:
-        parse_launch({"nodes": [{"name": "a", "package": "x", "executable": "y", "stop_order": 10}]}, tmp_path)
-    assert err.value.field == "nodes[0].stop_order"
+        read_launch_file(bad)
+    assert err.value.field == "let hp_launch.stop_order"
 
 
 # ------------------------------------------------------------------------------ real nodes
@@ -149,13 +150,15 @@ def _collect(process: subprocess.Popen) -> tuple[list[str], threading.Thread]:
 def test_a_real_twin_starts_and_stops_cleanly_and_a_node_that_cannot_start_fails_the_launch(ros: Any,
                                                                                           tmp_path: Path) -> None:
     marker = uuid.uuid4().hex
-    description = tmp_path / "twin.yaml"
-    description.write_text(yaml.safe_dump({"description": "test twin", "nodes": [
-        {"name": "road", "namespace": "/lt", "package": "hp_ros", "executable": "road",
-         "parameters": [{"duration_s": 2.0, "loop": True, "rate_factor": 2.0}]},
-        {"name": "simulator", "namespace": "/lt", "package": "hp_ros", "executable": "simulator",
-         "parameters": [{"duration_s": 2.0, "warmup_s": 0.5, "publish_decimation": 20}],
-         "remappings": {"run_metrics": "/lt/metrics_remapped"}},
+    description = tmp_path / "twin.launch.yaml"
+    description.write_text(yaml.safe_dump({"launch": [
+        {"node": {"pkg": "hp_ros", "exec": "road", "name": "road", "namespace": "/lt",
+                  "param": [{"name": "duration_s", "value": 2.0}, {"name": "loop", "value": True},
+                            {"name": "rate_factor", "value": 2.0}]}},
+        {"node": {"pkg": "hp_ros", "exec": "simulator", "name": "simulator", "namespace": "/lt",
+                  "param": [{"name": "duration_s", "value": 2.0}, {"name": "warmup_s", "value": 0.5},
+                            {"name": "publish_decimation", "value": 20}],
+                  "remap": [{"from": "run_metrics", "to": "/lt/metrics_remapped"}]}},
     ]}))
     env = dict(ros.env, HP_LAUNCH_TEST=marker)
     process = _launch(description, env, tmp_path / "logs")
@@ -182,11 +185,11 @@ def test_a_real_twin_starts_and_stops_cleanly_and_a_node_that_cannot_start_fails
     assert _marked_processes(marker) == []
 
     marker = uuid.uuid4().hex
-    description = tmp_path / "broken.yaml"
-    description.write_text(yaml.safe_dump({"nodes": [
-        {"name": "road", "namespace": "/lf", "package": "hp_ros", "executable": "road"},
-        {"name": "simulator", "namespace": "/lf", "package": "hp_ros", "executable": "simulator",
-         "parameters": [{"duration_s": 2.0, "warmup_s": 3.0}]},  # warm-up longer than the run: refused
+    description = tmp_path / "broken.launch.yaml"
+    description.write_text(yaml.safe_dump({"launch": [
+        {"node": {"pkg": "hp_ros", "exec": "road", "name": "road", "namespace": "/lf"}},
+        {"node": {"pkg": "hp_ros", "exec": "simulator", "name": "simulator", "namespace": "/lf",  # warm-up longer
+                  "param": [{"name": "duration_s", "value": 2.0}, {"name": "warmup_s", "value": 3.0}]}},  # than the run
     ]}))
     process = _launch(description, dict(ros.env, HP_LAUNCH_TEST=marker), tmp_path / "logs")
     lines, reader = _collect(process)

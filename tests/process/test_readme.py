@@ -70,10 +70,10 @@ def _how(command: str) -> tuple[str, list[str]]:
         return "run", argv + ["--collect-only", "-q"]
     if any(re.search(r"tests/benchmarks/\w+\.py$", a) for a in argv):
         return "run", argv if "--help" in argv else argv + ["--help"]
-    if "--help" in argv or "--dry-run" in argv:
+    if "--help" in argv or "--print" in argv or "--show-args" in argv:
         return "run", argv
     if any(a in ("hp-launch", "hp-record") for a in argv) or argv[1:3] in (["run", "hp_ros"], ["run", "hp_live"]) \
-            or argv[1:2] == ["live"]:
+            or argv[1:2] in (["live"], ["launch"]) or argv[1:3] == ["bag", "record"]:
         return "for_a_while", argv
     return "run", argv
 

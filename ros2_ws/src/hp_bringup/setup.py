@@ -12,8 +12,10 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        # launch descriptions of hp-launch (hp_bringup/launch.py)
-        (f"share/{PACKAGE}/launch", sorted(glob("launch/*.yaml"))),
+        # ROS 2 YAML launch files (ros2 launch; hp-twin launch: hp_bringup/launch.py)
+        (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.yaml"))),
+        # diagnostic_aggregator analyzers (config/diagnostics_analyzers.yaml)
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

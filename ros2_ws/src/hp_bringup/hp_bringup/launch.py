@@ -1,40 +1,26 @@
-"""``hp-launch``: start a named set of ROS 2 nodes as separate processes from a YAML file.
+"""``hp-launch`` (``hp-twin launch``): run a ROS 2 YAML launch file, each node a process of its own.
 
-There is no ``ros2 launch`` in this environment (launch / launch_ros are not available as
-wheels), so this is the project's launcher::
+There is no ``ros2 launch`` in this environment (launch / launch_ros have no wheels); this runs
+the same files, with the same command line::
 
-    hp-launch live_twin                      # a configuration shipped in share/hp_bringup/launch/
-    hp-launch my_setup.yaml --log-dir runs/x # any description file; logs also written per node
+    hp-twin launch hp_bringup live_twin.launch.yaml                # a file of a package's share/
+    hp-twin launch hp_bringup fleet.launch.yaml trucks:=5 recording:=fleet
+    hp-twin launch my_setup.launch.yaml --log-dir runs/x           # any file; logs also per node
+    hp-twin launch hp_bringup fleet.launch.yaml --show-args        # the arguments it takes
 
-Description (YAML)::
+The subset of the format it reads, and the extension for what ros2 launch has no word for
+(stop order, optional nodes, a fleet of trucks), are in :mod:`hp_bringup.launch_file`.
 
-    description: what this configuration is
-    nodes:
-      - name: road                 # node name (``-r __node:=``); namespace/name is unique
-        package: hp_ros            # executable = <prefix of package>/lib/<package>/<executable>
-        executable: road
-        namespace: /truck1         # optional (``-r __ns:=``)
-        parameters:                # optional list: inline mappings and/or parameter files
-          - {seed: 3, rate_factor: 1.0}
-          - file: best.yaml        # relative to this description file
-        remappings: {road: /truck1/road}   # optional, from: to
-        args: []                   # optional, before --ros-args
-        ros_args: []               # optional, appended after --ros-args
-        env: {}                    # optional extra environment
-        required: true             # default: a non-zero exit stops everything (launcher exits 1)
-        exit_stops_all: false      # a clean exit (0) of this node ends the launch (e.g. an optimiser)
-        nice: 0                    # scheduling priority, 0..19 (higher = yields the CPU to the others)
-        stop_order: 0              # 0..9: stopped after every node of a lower order has exited
-                                   # (a recorder: 1, so that it holds what the others sent)
-
-Strings may use ``${VAR}`` environment variables. Every node runs in its own process
-group, its output lines are prefixed ``[namespace/name]`` and collected on the launcher's stdout
-(and in ``<log-dir>/<namespace>_<name>.log``). Ctrl-C (SIGINT) or SIGTERM stops every node, lowest ``stop_order`` first: SIGINT to
-each process group, then SIGTERM after ``--sigint-timeout``, then SIGABRT after
-``--sigterm-timeout`` to the node's process only (every node runs with ``PYTHONFAULTHANDLER=1``, so a Python node that hangs
-prints the stack of each of its threads into its log first; no core file), then SIGKILL (to the group) after
-2 s more; the launcher returns once every group is empty (no orphans).
-Exit code: 0 when every node ended cleanly, 1 when one failed, 2 for a bad description.
+Every node runs in its own process group, its output lines are prefixed ``[namespace/name]``
+and collected on the launcher's stdout (and in ``<log-dir>/<namespace>_<name>.log``). Ctrl-C
+(SIGINT) or SIGTERM stops every node, lowest stop order first: SIGINT to each process group,
+then SIGTERM after ``--sigint-timeout``, then SIGABRT after ``--sigterm-timeout`` to the node's
+process only (every node runs with ``PYTHONFAULTHANDLER=1``, so a Python node that hangs prints
+the stack of each of its threads into its log first; no core file), then SIGKILL (to the group)
+after 2 s more; the launcher returns once every group is empty (no orphans). A node that exits
+with an error stops every other node (unless the file names it optional); a node with
+``on_exit: shutdown`` that ends stops them too.
+Exit code: 0 when every node ended cleanly, 1 when one failed, 2 for a bad file or argument.
 """
 
 from __future__ import annotations
@@ -51,30 +37,21 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TextIO
+from typing import Any, TextIO
 
 import yaml
 
 from hp_bag.process import stop_signals
 
-if TYPE_CHECKING:
-    from .fleet import FleetOptions
+from .launch_file import LaunchConfigError, LaunchFile, parse_arguments, read_launch_file
 
-#: Where shipped descriptions live, relative to a package's share directory.
+#: Where shipped launch files live, relative to a package's share directory.
 SHARE_SUBDIR = "launch"
-
-
-class LaunchConfigError(ValueError):
-    """A launch description is invalid; names the field, the value and what is allowed."""
-
-    def __init__(self, field_name: str, value: Any, allowed: str) -> None:
-        self.field = field_name
-        super().__init__(f"{field_name} = {value!r} is invalid; allowed: {allowed}")
 
 
 @dataclass(frozen=True)
 class NodeSpec:
-    """One node process of a launch description."""
+    """One node process of a launch."""
 
     name: str
     package: str
@@ -103,142 +80,71 @@ class NodeSpec:
 
 @dataclass(frozen=True)
 class LaunchSpec:
-    """A launch description: its nodes, in start order."""
+    """A launch: its nodes, in start order."""
 
     nodes: tuple[NodeSpec, ...]
     description: str = ""
     source: Path | None = None
 
 
-def _expand(value: Any) -> Any:
-    if isinstance(value, str):
-        return os.path.expandvars(value)
-    if isinstance(value, list):
-        return [_expand(v) for v in value]
-    if isinstance(value, dict):
-        return {k: _expand(v) for k, v in value.items()}
-    return value
+def spec_of(launch: LaunchFile) -> LaunchSpec:
+    """The LaunchSpec of a read launch file (the extension's stop orders and optional nodes applied)."""
+    nodes = []
+    for entry in launch.nodes:
+        fqn = entry.fully_qualified_name
+        order = launch.stop_order.get(fqn, launch.stop_order.get(entry.name, 0))
+        optional = fqn in launch.optional or entry.name in launch.optional
+        nodes.append(NodeSpec(name=entry.name, package=entry.package, executable=entry.executable,
+                              namespace=entry.namespace, parameters=tuple(entry.parameters),
+                              remappings=tuple(entry.remappings), args=tuple(entry.args),
+                              ros_args=tuple(entry.ros_args), env=dict(entry.env), required=not optional,
+                              exit_stops_all=entry.exit_stops_all, nice=entry.nice, stop_order=order))
+    if not nodes:
+        raise LaunchConfigError(str(launch.path), "no node", "a launch file that starts at least one node")
+    return LaunchSpec(nodes=tuple(nodes), description=launch.description, source=launch.path)
 
 
-def _str_list(where: str, value: Any) -> tuple[str, ...]:
-    if value is None:
-        return ()
-    if not isinstance(value, list) or not all(isinstance(v, (str, int, float)) for v in value):
-        raise LaunchConfigError(where, value, "a list of strings")
-    return tuple(str(v) for v in value)
+def _source_share(package: str) -> Path | None:
+    """The source tree's stand-in for share/<package> (hp_bringup only: its launch/ folder)."""
+    here = Path(__file__).resolve().parents[1]
+    return here if package == "hp_bringup" else None
 
 
-def _node_spec(i: int, item: Any, base_dir: Path) -> NodeSpec:
-    where = f"nodes[{i}]"
-    if not isinstance(item, dict):
-        raise LaunchConfigError(where, item, "a mapping with name, package, executable")
-    known = {"name", "package", "executable", "namespace", "parameters", "remappings", "args", "ros_args", "env",
-             "required", "exit_stops_all", "nice", "stop_order"}
-    for key in item:
-        if key not in known:
-            raise LaunchConfigError(f"{where}.{key}", item[key], "one of " + ", ".join(sorted(known)))
-    for key in ("name", "package", "executable"):
-        if not isinstance(item.get(key), str) or not item[key]:
-            raise LaunchConfigError(f"{where}.{key}", item.get(key), "a non-empty string")
-    namespace = item.get("namespace", "") or ""
-    if not isinstance(namespace, str):
-        raise LaunchConfigError(f"{where}.namespace", namespace, "a string such as /truck1")
-    parameters: list[Mapping[str, Any] | Path] = []
-    raw = item.get("parameters") or []
-    if not isinstance(raw, list):
-        raise LaunchConfigError(f"{where}.parameters", raw, "a list of mappings and {file: path} entries")
-    for j, entry in enumerate(raw):
-        if isinstance(entry, dict) and set(entry) == {"file"} and isinstance(entry["file"], str):
-            path = Path(entry["file"])
-            path = path if path.is_absolute() else base_dir / path
-            parameters.append(path)
-        elif isinstance(entry, dict):
-            parameters.append(dict(entry))
-        else:
-            raise LaunchConfigError(f"{where}.parameters[{j}]", entry, "a mapping of parameter values or {file: path}")
-    remaps = item.get("remappings") or {}
-    if isinstance(remaps, dict):
-        remappings = tuple((str(k), str(v)) for k, v in remaps.items())
-    elif isinstance(remaps, list) and all(isinstance(r, str) and ":=" in r for r in remaps):
-        remappings = tuple((r.split(":=", 1)[0], r.split(":=", 1)[1]) for r in remaps)
-    else:
-        raise LaunchConfigError(f"{where}.remappings", remaps, "a mapping from: to, or a list of 'from:=to'")
-    env = item.get("env") or {}
-    if not isinstance(env, dict):
-        raise LaunchConfigError(f"{where}.env", env, "a mapping of variable names to values")
-    flags: dict[str, Any] = {}
-    for key, default in (("required", True), ("exit_stops_all", False)):
-        flags[key] = item.get(key, default)
-        if not isinstance(flags[key], bool):
-            raise LaunchConfigError(f"{where}.{key}", flags[key], "true or false")
-    nice = item.get("nice", 0)
-    if isinstance(nice, bool) or not isinstance(nice, int) or not 0 <= nice <= 19:
-        raise LaunchConfigError(f"{where}.nice", nice, "an integer in [0, 19]")
-    flags["nice"] = nice
-    stop_order = item.get("stop_order", 0)
-    if isinstance(stop_order, bool) or not isinstance(stop_order, int) or not 0 <= stop_order <= 9:
-        raise LaunchConfigError(f"{where}.stop_order", stop_order, "an integer in [0, 9]")
-    flags["stop_order"] = stop_order
-    return NodeSpec(
-        name=item["name"], package=item["package"], executable=item["executable"], namespace=namespace,
-        parameters=tuple(parameters), remappings=remappings, args=_str_list(f"{where}.args", item.get("args")),
-        ros_args=_str_list(f"{where}.ros_args", item.get("ros_args")),
-        env={str(k): str(v) for k, v in env.items()}, **flags,
-    )
-
-
-def parse_launch(data: Any, base_dir: Path, source: Path | None = None) -> LaunchSpec:
-    """A LaunchSpec from a loaded description; LaunchConfigError naming the bad field."""
-    if not isinstance(data, dict):
-        raise LaunchConfigError("description file", data, "a mapping with a 'nodes' list")
-    for key in data:
-        if key not in ("nodes", "description"):
-            raise LaunchConfigError(key, data[key], "top-level keys 'nodes' and 'description'")
-    nodes = data.get("nodes")
-    if not isinstance(nodes, list) or not nodes:
-        raise LaunchConfigError("nodes", nodes, "a non-empty list of node entries")
-    specs = tuple(_node_spec(i, _expand(item), base_dir) for i, item in enumerate(nodes))
-    seen: dict[str, int] = {}
-    for i, spec in enumerate(specs):
-        fqn = spec.fully_qualified_name
-        if fqn in seen:
-            raise LaunchConfigError(f"nodes[{i}]", fqn, f"a namespace/name not used before (nodes[{seen[fqn]}])")
-        seen[fqn] = i
-    return LaunchSpec(nodes=specs, description=str(data.get("description", "")), source=source)
-
-
-def find_description(name_or_path: str) -> Path:
-    """A description file: a path, or the name of one shipped with hp_bringup (share/hp_bringup/launch)."""
-    path = Path(name_or_path)
-    if path.suffix in (".yaml", ".yml") and path.exists():
-        return path
-    candidates = []
+def find_launch_file(package_or_path: str, file_name: str | None = None) -> Path:
+    """The launch file ``ros2 launch PACKAGE FILE`` (or ``ros2 launch PATH``) runs: FILE found
+    anywhere under the package's share directory (the source tree without an ament index)."""
+    if file_name is None:
+        path = Path(package_or_path)
+        if path.is_file():
+            return path
+        raise LaunchConfigError("launch file", package_or_path, "an existing file, or PACKAGE FILE")
+    shares: list[Path] = []
     try:
         from ament_index_python.packages import get_package_share_directory
 
-        candidates.append(Path(get_package_share_directory("hp_bringup")) / SHARE_SUBDIR / f"{path.stem}.yaml")
+        shares.append(Path(get_package_share_directory(package_or_path)))
     except (ImportError, LookupError, ValueError, OSError):  # OSError: AMENT_PREFIX_PATH unset
         pass
-    candidates.append(Path(__file__).resolve().parents[1] / SHARE_SUBDIR / f"{path.stem}.yaml")  # source tree
-    for candidate in candidates:
-        if candidate.exists():
-            return candidate
-    shipped = sorted(p.stem for c in candidates if c.parent.is_dir() for p in c.parent.glob("*.yaml"))
-    raise LaunchConfigError("description", name_or_path, "an existing .yaml file or a shipped name: " + ", ".join(shipped))
+    source = _source_share(package_or_path)
+    if source is not None:
+        shares.append(source)
+    if not shares:
+        raise LaunchConfigError("package", package_or_path, "a package in AMENT_PREFIX_PATH")
+    for share in shares:
+        found = sorted(p for p in share.rglob(file_name) if p.is_file() and ".venv" not in p.parts)
+        if len(found) > 1:
+            raise LaunchConfigError("launch file", file_name, f"a name found once in {share} (found: "
+                                    + ", ".join(str(p) for p in found) + ")")
+        if found:
+            return found[0]
+    shipped = sorted({p.name for s in shares for p in (s / SHARE_SUBDIR).glob("*.launch.yaml")})
+    raise LaunchConfigError("launch file", file_name, f"a launch file of {package_or_path}: " + ", ".join(shipped))
 
 
-def load_launch(name_or_path: str, fleet: FleetOptions | None = None) -> LaunchSpec:
-    """A description file's LaunchSpec, a ``fleet`` block expanded (see :mod:`hp_bringup.fleet`)."""
-    from .fleet import expand_fleet
-
-    path = find_description(name_or_path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise LaunchConfigError(str(path), "unparsable YAML", f"valid YAML ({err})") from None
-    if isinstance(data, dict):
-        data = expand_fleet(data, fleet)
-    return parse_launch(data, path.parent, path)
+def load_launch(package_or_path: str, file_name: str | None = None,
+                arguments: Mapping[str, str] | None = None) -> LaunchSpec:
+    """The LaunchSpec of a launch file with the given launch arguments."""
+    return spec_of(read_launch_file(find_launch_file(package_or_path, file_name), arguments))
 
 
 def executable_path(package: str, executable: str) -> Path:
@@ -443,28 +349,75 @@ class Launcher:
             r.reader.join(timeout=5.0)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="hp-launch", description=__doc__.splitlines()[0])
-    parser.add_argument("description", help="a launch description .yaml, or a shipped name (live_twin, optimization, two_trucks, fleet)")
-    parser.add_argument("--log-dir", type=Path, help="also write each node's output to LOG_DIR/<name>.log")
-    parser.add_argument("--sigint-timeout", type=float, default=10.0, help="seconds to wait after SIGINT (default 10)")
-    parser.add_argument("--sigterm-timeout", type=float, default=5.0, help="seconds to wait after SIGTERM (default 5)")
-    parser.add_argument("--dry-run", action="store_true", help="print the command of every node and exit")
-    fleet = parser.add_argument_group("fleets (descriptions with a 'fleet' block, e.g. 'fleet')")
-    fleet.add_argument("--trucks", type=int, help="number of trucks, /truck_01 ... (default: the file's)")
-    fleet.add_argument("--recording", choices=("per_truck", "fleet", "none"),
-                       help="a bag per truck, one bag for the fleet, or none (default: the file's)")
-    fleet.add_argument("--bag-dir", help="where the bags (and optimiser results) go (default: runs/fleet-<time>)")
-    fleet.add_argument("--optimize", metavar="TRUCK", help="also start the optimiser for this truck (truck_NN)")
-    args = parser.parse_args(argv)
-    try:
-        from .fleet import FleetOptions
+#: ros2 launch's options that hp-launch does not run: refused naming them.
+REFUSED_OPTIONS = {
+    ("-d", "--debug"): "the launch system's debug output",
+    ("--launch-prefix",): "a prefix command before every executable",
+    ("--launch-prefix-filter",): "which executables get the prefix",
+}
 
-        spec = load_launch(args.description, FleetOptions(args.trucks, args.recording, args.bag_dir, args.optimize))
-        if args.dry_run:
+
+def _parser() -> argparse.ArgumentParser:
+    from hp_bag.cli_support import ArgumentParser, refuse_options
+
+    ap = ArgumentParser(prog="hp-launch", description=__doc__.splitlines()[0],
+                                 epilog="Exit codes: 0 every node ended cleanly, 1 a node failed, 2 a bad file or "
+                                        "argument.")
+    ap.add_argument("-n", "--noninteractive", action="store_true",
+                    help="run without a terminal (always so here; accepted for ros2 launch's command lines)")
+    shown = ap.add_mutually_exclusive_group()
+    shown.add_argument("-p", "--print", "--print-description", action="store_true",
+                       help="print the command line of every node the file starts, and exit")
+    shown.add_argument("-s", "--show-args", "--show-arguments", action="store_true",
+                       help="show the arguments the launch file takes, and exit")
+    ap.add_argument("-a", "--show-all-subprocesses-output", action="store_true",
+                    help="show every node's output (always so here: prefixed [namespace/name])")
+    refuse_options(ap, REFUSED_OPTIONS, "hp-launch")
+    ap.add_argument("--log-dir", type=Path, help="hp-launch: also write each node's output to LOG_DIR/<name>.log")
+    ap.add_argument("--sigint-timeout", type=float, default=10.0,
+                    help="hp-launch: seconds to wait after SIGINT before SIGTERM (default 10)")
+    ap.add_argument("--sigterm-timeout", type=float, default=5.0,
+                    help="hp-launch: seconds to wait after SIGTERM before SIGABRT (default 5)")
+    ap.add_argument("package_name", help="the package whose share directory holds the file, or a launch file's path")
+    ap.add_argument("launch_file_name", nargs="?", help="the launch file (e.g. live_twin.launch.yaml)")
+    ap.add_argument("launch_arguments", nargs="*", help="arguments to the launch file: <name>:=<value>")
+    return ap
+
+
+def show_arguments(launch: LaunchFile) -> str:
+    """The arguments of a launch file, as ``ros2 launch --show-args`` prints them."""
+    lines = ["Arguments (pass arguments as '<name>:=<value>'):"]
+    for arg in launch.arguments:
+        text = f"\n    '{arg.name}':\n        {arg.description}"
+        if arg.choices:
+            text += "\n        Valid choices are: " + str(list(arg.choices))
+        if arg.default is not None:
+            text += f"\n        (default: '{arg.default}')"
+        lines.append(text)
+    if not launch.arguments:
+        lines.append("\n  No arguments.")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_intermixed_args(argv)
+    given = list(args.launch_arguments)
+    file_name = args.launch_file_name
+    if file_name is not None and ":=" in file_name:  # `hp-launch PATH name:=value ...`
+        given.insert(0, file_name)
+        file_name = None
+    try:
+        launch = read_launch_file(find_launch_file(args.package_name, file_name), parse_arguments(given))
+        if args.show_args:
+            print(show_arguments(launch))
+            return 0
+        spec = spec_of(launch)
+        if args.print:
             with tempfile.TemporaryDirectory() as tmp:
                 for node in spec.nodes:
-                    print(" ".join(node_command(node, Path(tmp))))
+                    extra = [f"(nice {node.nice})"] if node.nice else []
+                    extra += [f"(stop order {node.stop_order})"] if node.stop_order else []
+                    print(" ".join(node_command(node, Path(tmp)) + extra))
             return 0
     except LaunchConfigError as err:
         print(f"hp-launch: error: {err}", file=sys.stderr)

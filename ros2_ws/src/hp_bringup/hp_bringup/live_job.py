@@ -1,7 +1,8 @@
 """``hp-twin live``: the live twin to watch, with the bag recorded and the URLs to open.
 
-Starts the ``live_view`` launch description (``share/hp_bringup/launch/live_view.yaml``):
-the recorder, the road node looping a class C road at real time, the simulator, the Foxglove
+Runs the launch file ``live_view.launch.yaml`` of hp_bringup (what ``hp-twin launch hp_bringup
+live_view.launch.yaml bag:=... port:=...`` runs): the recorder, the road node looping a class C
+road at real time, the simulator, a virtual truck with the strut monitor on it, the Foxglove
 WebSocket bridge (``hp_live foxglove_bridge``) and the strut-health page
 (``hp_live strut_health_page``). Prints where to look, then supervises the nodes like ``hp-launch``
 (Ctrl-C stops everything and finishes the bag)::
@@ -26,7 +27,7 @@ from .launch import LaunchConfigError, Launcher, load_launch
 
 __all__ = ["main", "urls"]
 
-DESCRIPTION = "live_view"
+LAUNCH_FILE = "live_view.launch.yaml"
 
 
 def layouts_dir() -> Path:
@@ -69,10 +70,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"hp-twin live: error: --out {out}: {out / 'bag'} exists already", file=sys.stderr)
         return 2
     out.mkdir(parents=True, exist_ok=True)
-    os.environ.update(HP_LIVE_BAG=str(out / "bag"), HP_LIVE_PORT=str(args.port), HP_LIVE_ADDRESS=args.address,
-                      HP_LIVE_PAGE_PORT=str(args.page_port), HP_LIVE_PAGE_DATA_PORT=str(args.page_port + 1))
+    arguments = {"bag": str(out / "bag"), "port": str(args.port), "address": args.address,
+                 "page_port": str(args.page_port), "page_data_port": str(args.page_port + 1)}
     try:
-        spec = load_launch(DESCRIPTION)
+        spec = load_launch("hp_bringup", LAUNCH_FILE, arguments)
     except LaunchConfigError as err:
         print(f"hp-twin live: error: {err}", file=sys.stderr)
         return 2
