@@ -38,7 +38,6 @@ from typing import Any
 
 import pytest
 import yaml
-
 from nodes_support import REPO
 
 LAUNCH_DIR = REPO / "ros2_ws" / "src" / "hp_bringup" / "launch"

@@ -24,6 +24,8 @@ setup(
             "hp-record = hp_bag.recorder:main",
             "hp-play = hp_bag.player:main",
             "hp-recover = hp_bag.recover:main",
+            # `ros2 bag` (record, play, info, reindex): hp-twin bag
+            "hp-bag = hp_bag.cli:main",
         ],
     },
 )

@@ -7,7 +7,7 @@ costs ~2 us; everything else (reading, validation in the tests) uses the ``mcap`
 and ``rosbags``, which are independent checks of this file layout.
 
 What it writes: magic, Header; Schema and Channel records in the data section (outside
-chunks, before the first message that uses them); zstd Chunks, each followed by its Message
+chunks, before the first message that uses them); zstd (or uncompressed) Chunks, each followed by its Message
 Index records; Metadata records; Data End with the CRC of the whole data section; a summary
 (schemas, channels, chunk indexes, metadata indexes, statistics, summary offsets); Footer
 with the summary CRC; magic. Each chunk (with its indexes) reaches the file in one write.
@@ -59,12 +59,15 @@ class McapFileWriter:
     """
 
     def __init__(self, path: str | os.PathLike[str], *, profile: str, library: str,
-                 chunk_size: int = 256 * 1024, zstd_level: int = 3) -> None:
+                 chunk_size: int = 256 * 1024, compression: str = "zstd", zstd_level: int = 3) -> None:
+        if compression not in ("zstd", ""):
+            raise ValueError(f"compression = {compression!r}: expected 'zstd' or '' (none)")
         self.path = Path(path)
         self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         self._pos = 0
         self._crc = 0
         self._chunk_size = chunk_size
+        self._compression = compression
         self._zstd = zstandard.ZstdCompressor(level=zstd_level)
         self._schemas: dict[int, bytes] = {}
         self._channels: dict[int, bytes] = {}
@@ -161,9 +164,9 @@ class McapFileWriter:
         if not self._chunk:
             return
         raw = bytes(self._chunk)
-        compressed = self._zstd.compress(raw)
+        compressed = self._zstd.compress(raw) if self._compression else raw
         body = (struct.pack("<QQQI", self._chunk_start, self._chunk_end, len(raw), zlib.crc32(raw))
-                + _str("zstd") + struct.pack("<Q", len(compressed)) + compressed)
+                + _str(self._compression) + struct.pack("<Q", len(compressed)) + compressed)
         chunk_record = _record(_OP_CHUNK, body)
         chunk_offset = self._pos
         parts = [chunk_record]
@@ -183,7 +186,7 @@ class McapFileWriter:
         self._chunk_indexes.append(
             struct.pack("<QQQQ", self._chunk_start, self._chunk_end, chunk_offset, len(chunk_record))
             + struct.pack("<I", len(offsets)) + offsets + struct.pack("<Q", index_length)
-            + _str("zstd") + struct.pack("<QQ", len(compressed), len(raw))
+            + _str(self._compression) + struct.pack("<QQ", len(compressed), len(raw))
         )
         if len(self._chunk_indexes) == 1:
             self._start, self._end = self._chunk_start, self._chunk_end

@@ -28,6 +28,9 @@ __all__ = [
     "qos_to_yaml",
     "parse_offered_qos",
     "adapt_to_offers",
+    "OVERRIDE_KEYS",
+    "parse_qos_overrides",
+    "apply_override",
 ]
 
 #: rmw's "infinite duration" in nanoseconds (RMW_DURATION_INFINITE).
@@ -196,3 +199,56 @@ def adapt_to_offers(offers: Sequence[QosProfile], depth: int) -> QosProfile:
         reliability="reliable" if reliable else "best_effort",
         durability="transient_local" if transient else "volatile",
     )
+
+
+#: The policies a QoS override may set (``--qos-profile-overrides-path``): those the
+#: subscriptions and publishers of the recorder and the player are made with.
+OVERRIDE_KEYS = ("history", "depth", "reliability", "durability")
+
+
+def parse_qos_overrides(text: str, source: str = "QoS overrides") -> dict[str, dict[str, Any]]:
+    """A ``--qos-profile-overrides-path`` file (rosbag2's format: topic -> profile fields):
+    topic -> the policies it sets (a subset of :data:`OVERRIDE_KEYS`, checked). Raises QosError
+    naming the topic, the key and the value."""
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise QosError(f"{source}: not valid YAML ({' '.join(str(exc).split())})") from None
+    if data is None:
+        return {}
+    if not isinstance(data, Mapping):
+        raise QosError(f"{source}: expected a mapping of topic names to QoS profiles, got {data!r}")
+    out: dict[str, dict[str, Any]] = {}
+    for topic, profile in data.items():
+        if not isinstance(topic, str) or not topic.startswith("/"):
+            raise QosError(f"{source}: topic {topic!r}: expected an absolute topic name")
+        if not isinstance(profile, Mapping) or not profile:
+            raise QosError(f"{source}: {topic}: expected a mapping of QoS policies, got {profile!r}")
+        fields: dict[str, Any] = {}
+        for key, value in profile.items():
+            if key not in OVERRIDE_KEYS:
+                raise QosError(f"{source}: {topic}: {key} = {value!r} is not supported here; allowed: "
+                               + ", ".join(OVERRIDE_KEYS))
+            if key == "depth":
+                if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                    raise QosError(f"{source}: {topic}: depth = {value!r}: expected an integer >= 1")
+                fields[key] = value
+            else:
+                names = {"history": _HISTORY, "reliability": _RELIABILITY, "durability": _DURABILITY}[key]
+                allowed = {"history": ("keep_last", "keep_all"), "reliability": ("reliable", "best_effort"),
+                           "durability": ("volatile", "transient_local")}[key]
+                policy = _policy(key, value, names)
+                if policy not in allowed:
+                    raise QosError(f"{source}: {topic}: {key} = {value!r}: expected one of {', '.join(allowed)}")
+                fields[key] = policy
+        out[topic] = fields
+    return out
+
+
+def apply_override(profile: QosProfile, override: Mapping[str, Any] | None) -> QosProfile:
+    """``profile`` with the policies an override sets."""
+    if not override:
+        return profile
+    import dataclasses
+
+    return dataclasses.replace(profile, **dict(override))

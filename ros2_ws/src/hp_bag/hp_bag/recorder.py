@@ -3,22 +3,25 @@
 * Topics: by default every topic whose type is ``hp_msgs/*``, one of the telemetry
   convention's ``sensor_msgs`` types (``Imu``, ``FluidPressure``, ``JointState``,
   ``Temperature``), ``diagnostic_msgs/msg/DiagnosticArray`` or ``rosgraph_msgs/msg/Clock``,
-  and ``/clock`` whatever its type; or the topics named; or all; ``--regex`` keeps only matching names. They
+  and ``/clock`` whatever its type; or the topics named; or all (``-a``); ``-e/--regex`` keeps
+  only matching names, ``-x/--exclude-regex`` drops matching ones. They
   are discovered at run time (a topic that appears later is picked up within one discovery
   period) and subscribed with ``raw=True``: the CDR bytes go to the file as received, never
   deserialised.
 * QoS: the subscription adapts to what the topic's publishers offer (reliable only if all
   are, transient-local only if all are; see :func:`hp_bag.qos.adapt_to_offers`), and the
-  offered profiles are stored in the channel metadata.
+  offered profiles are stored in the channel metadata; ``--qos-profile-overrides-path`` sets a
+  topic's subscription QoS instead.
 * Times: log time = receive time (when the recorder takes the message, in the node's clock:
   sim time when ``use_sim_time`` is set; kept non-decreasing, so log-time order is arrival
-  order); publish time = when the publisher sent it (the DDS source timestamp, as rosbag2
+  order; with sim time, messages that come before the first ``/clock`` are written at its
+  first time, where rosbag2 drops them); publish time = when the publisher sent it (the DDS source timestamp, as rosbag2
   stores it; with sim time, where the sender's clock is not known, the receive time).
 * Accounting (:mod:`hp_bag.accounting`): the recorder follows every writer's sequence
   numbers (a gap is a lost sample) and the publishers' count reports on ``/diagnostics``
-  (statuses named ``<node>: published messages``). It reports what it holds against what was
-  sent on ``/diagnostics`` (``<recorder>: recorded messages``, WARN while messages are
-  outstanding) and, when it finishes, in the bag's ``custom_data``
+  (statuses named ``.../<node>/published_messages``). It reports what it holds against what
+  was sent on ``/diagnostics`` (``hp_twin/<ns>/<recorder>/recorded_messages``, WARN while
+  messages are outstanding) and, when it finishes, in the bag's ``custom_data``
   (:data:`hp_bag.accounting.CUSTOM_DATA_KEY`) and in its last line: "nothing lost" or the
   topics and counts.
 * The bag is finished on every exit path: SIGINT, SIGTERM, ``--duration-s`` elapsed, or an
@@ -28,11 +31,12 @@
   finished (drained and accounted; only the ROS teardown hung), else 3
   (:data:`hp_bag.process.STUCK_EXIT_CODE`).
 
-Usage::
+Usage (``ros2 bag record``'s options, ``hp-twin bag record`` runs it; ``--help`` lists them all)::
 
-    hp-record -o runs/my_bag [--topics /ride_state /road ...] [--all]
-              [--metadata NAME=FILE.yaml] [--meta NAME:KEY=VALUE] [--max-file-size-mb 512] [--max-file-duration-s 60]
-              [--ros-args -p use_sim_time:=true]
+    hp-record -o runs/my_bag [TOPIC ... | --topics TOPIC ... | -a] [-e REGEX] [-x REGEX]
+              [-s mcap] [--storage-preset-profile none|fastwrite|zstd_fast|zstd_small]
+              [-b BYTES] [-d SECONDS] [--max-cache-size BYTES] [--qos-profile-overrides-path FILE]
+              [--use-sim-time] [--metadata NAME=FILE.yaml] [--meta NAME:KEY=VALUE]
 
 :class:`Recorder` is the same logic attached to an existing node (for in-process use).
 """
@@ -45,7 +49,7 @@ import re
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -54,9 +58,9 @@ from .accounting import CUSTOM_DATA_KEY, Accounting
 from .discovery import TopicDiscovery, rclpy_qos
 from .messages import message_class
 from .process import ros_process, split_ros_args
-from .qos import QosProfile, adapt_to_offers
+from .qos import QosError, QosProfile, adapt_to_offers, apply_override, parse_qos_overrides
 from .schema import SchemaError, ros2msg_schema
-from .writer import BagWriter
+from .writer import ZSTD_MIN_LEVEL, BagWriter
 
 __all__ = [
     "DEFAULT_TYPE_PREFIXES",
@@ -138,7 +142,8 @@ class Recorder:
     subscribes to new matching topics and closes chunks that have been open too long; the
     node's executor must spin. ``queue_depth``: history depth of best-effort subscriptions
     (reliable ones keep all, so a slow recorder slows the publisher instead of losing
-    messages). ``close()`` removes the subscriptions (it does not finish the writer).
+    messages). ``qos_overrides``: topic -> the QoS policies its subscription is made with
+    instead (:func:`hp_bag.qos.parse_qos_overrides`). ``close()`` removes the subscriptions (it does not finish the writer).
     Every use of ``writer`` holds ``writer_lock``, so another thread may finish the bag.
     """
 
@@ -150,6 +155,7 @@ class Recorder:
     log: Callable[[str], None] | None = None
     status_period_s: float = 1.0
     writer_lock: threading.Lock = field(default_factory=threading.Lock)
+    qos_overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not 0.01 <= self.discovery_period_s <= 60.0:
@@ -157,6 +163,7 @@ class Recorder:
         if not 1 <= self.queue_depth <= 1_000_000:
             raise ValueError(f"queue_depth = {self.queue_depth}: expected 1 .. 1000000")
         self._recorded: dict[str, _Recorded] = {}
+        self._waiting: list[tuple[_Recorded, bytes, Any]] = []  # with sim time, before the clock runs
         self._discovery = TopicDiscovery(self.node, self.selection.wants, self._warn_skip)
         self._last_log_ns = [0]  # latest log time written (shared by all topics)
         self._clock = self.node.get_clock()
@@ -210,7 +217,7 @@ class Recorder:
         with self.writer_lock:
             tid = self.writer.add_topic(topic, type_name, offers, schema_text=schema)
         rec = _Recorded(topic, type_name, tid)
-        qos = adapt_to_offers(offers, self.queue_depth)
+        qos = apply_override(adapt_to_offers(offers, self.queue_depth), self.qos_overrides.get(topic))
         rec.subscription = self.node.create_subscription(
             msg_class, topic, self._callback(rec), rclpy_qos(qos), raw=True
         )
@@ -227,14 +234,21 @@ class Recorder:
         see = self.accounting.sequences.see
         reports = self._read_reports if rec.type_name == DIAGNOSTICS_TYPE else None
 
+        waiting = self._waiting
+
         def store(data: bytes, info: Any, sim: bool) -> int:
-            """Write one message; 1 when written, 0 when skipped."""
+            """Write one message; 1 when written, 0 when skipped (or held until the sim clock runs)."""
             if reports is not None and not reports(data):
                 return 0  # this recorder's own status: reported live, not recorded
             # receive time = when the recorder takes the message, in the node's clock, kept
             # non-decreasing so that log-time order is arrival order (DDS's own reception
             # stamps are not: a resent sample is delivered in order but stamped late)
             log_ns = clock.now().nanoseconds if sim else time.time_ns()
+            if sim and log_ns == 0:  # no /clock yet: held, written at the clock's first time
+                waiting.append((rec, data, info))
+                return 0
+            if waiting:
+                self._write_waiting(log_ns)
             if log_ns < last[0]:
                 log_ns = last[0]
             last[0] = log_ns
@@ -278,6 +292,19 @@ class Recorder:
             rec.count += written
 
         return on_message
+
+    def _write_waiting(self, log_ns: int) -> None:
+        """Write the messages that came before the sim clock ran, at ``log_ns``."""
+        held, self._waiting[:] = list(self._waiting), []
+        log_ns = max(log_ns, self._last_log_ns[0])
+        self._last_log_ns[0] = log_ns
+        for rec, data, info in held:
+            with self.writer_lock:
+                self.writer.write(rec.topic_id, data, log_ns, log_ns)
+            rec.count += 1
+            seq, gid = info.get("publication_sequence_number"), info.get("publisher_gid")
+            if seq is not None and gid:
+                self.accounting.sequences.see(rec.topic, bytes(gid["data"]), int(seq))
 
     def _read_reports(self, data: bytes) -> bool:
         """Publishers' count reports in a /diagnostics message (low rate: deserialised);
@@ -339,6 +366,8 @@ class Recorder:
         the bag's custom_data; returns the accounting line. The writer is not finished here."""
         self.publish_status()
         self.drain(executor, limit_s=limit_s)
+        if self._waiting:  # the sim clock never ran: they keep the time it had
+            self._write_waiting(self._clock.now().nanoseconds)
         outstanding = self.outstanding()
         if outstanding:
             self.node.get_logger().warning(f"still outstanding after {limit_s:g} s: {outstanding}")
@@ -363,31 +392,166 @@ class Recorder:
 
 
 # --------------------------------------------------------------------------- CLI
+#: ``--storage-preset-profile``: rosbag2's MCAP presets as this writer's chunk settings. rosbag2:
+#: none = its defaults (uncompressed chunks), fastwrite = no chunks and no CRCs, zstd_fast = zstd
+#: at mcap's Fastest level (ZSTD_minCLevel), zstd_small = zstd at Slowest (ZSTD_maxCLevel) with
+#: 4 MiB chunks. Here the chunks stay (hp-recover saves them from a killed recorder) with CRCs.
+PRESET_PROFILES: dict[str, dict[str, Any]] = {
+    "none": {"compression": "zstd", "zstd_level": 3},
+    "fastwrite": {"compression": ""},
+    "zstd_fast": {"compression": "zstd", "zstd_level": ZSTD_MIN_LEVEL},
+    "zstd_small": {"compression": "zstd", "zstd_level": 22, "chunk_size_bytes": 4 * 2**20},
+}
+#: ``ros2 bag record``'s options that this recorder does not run: refused naming them.
+REFUSED_OPTIONS: dict[tuple[str, ...], str] = {
+    ("--services",): "recording services",
+    ("--all-services",): "recording every service",
+    ("--topic-types",): "recording topics by type",
+    ("--exclude-topic-types",): "excluding topics by type",
+    ("--exclude-topics",): "excluding topics by name (use -x/--exclude-regex)",
+    ("--exclude-services",): "excluding services",
+    ("--include-unpublished-topics",): "recording topics without a publisher",
+    ("--include-hidden-topics",): "recording every hidden topic (name them with --topics)",
+    ("--no-discovery",): "recording only the topics present at start-up",
+    ("--ignore-leaf-topics",): "ignoring topics without a subscription",
+    ("-f", "--serialization-format"): "another serialization than cdr",
+    ("--start-paused",): "starting paused",
+    ("--snapshot-mode",): "snapshot mode",
+    ("--log-level",): "the recorder's log level",
+    ("--storage-config-file",): "the MCAP writer's own options (use --storage-preset-profile)",
+    ("--compression-mode",): "file or message compression (chunks are zstd-compressed: --storage-preset-profile)",
+    ("--compression-format",): "file or message compression (chunks are zstd-compressed: --storage-preset-profile)",
+    ("--compression-queue-size",): "file or message compression",
+    ("--compression-threads",): "file or message compression",
+    ("--compression-threads-priority",): "file or message compression",
+}
+
+
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="hp-record", description="Record ROS 2 topics into a rosbag2 MCAP bag directory.")
+    from .cli_support import ArgumentParser, refuse_options
+
+    ap = ArgumentParser(prog="hp-record",
+                                 description="Record ROS 2 topics into a rosbag2 MCAP bag directory (ros2 bag record's "
+                                             "options; the ones marked hp: are this recorder's own).")
     ap.add_argument("-o", "--output", help="bag directory to create (default: rosbag2_<date>-<time>)")
-    ap.add_argument("--topics", nargs="+", default=(), metavar="TOPIC", help="record only these topics")
-    ap.add_argument("--all", action="store_true", help="record every topic (except /rosout, /parameter_events)")
-    ap.add_argument("--exclude", help="regular expression: do not record matching topic names")
-    ap.add_argument("-e", "--regex", help="regular expression: record only matching topic names (of those selected)")
-    ap.add_argument("--metadata", action="append", default=[], metavar="NAME=FILE",
+    ap.add_argument("-s", "--storage", default="mcap", choices=("mcap",), help="storage plugin: mcap only")
+    ap.add_argument("topics_positional", nargs="*", default=[], metavar="TOPIC", help="topics to record")
+    ap.add_argument("--topics", nargs="+", default=[], metavar="TOPIC", help="topics to record")
+    ap.add_argument("-a", "--all", action="store_true",
+                    help="record every topic (not /rosout, /parameter_events, hidden ones; services are not recorded)")
+    ap.add_argument("--all-topics", action="store_true", help="the same as --all")
+    ap.add_argument("-e", "--regex", help="record only topics whose name contains a match of this regular expression")
+    ap.add_argument("-x", "--exclude-regex", help="do not record topics whose name contains a match")
+    ap.add_argument("--qos-profile-overrides-path", metavar="FILE",
+                    help="YAML: topic -> QoS (history, depth, reliability, durability) of its subscription")
+    ap.add_argument("-b", "--max-bag-size", type=int, default=0, metavar="BYTES",
+                    help="split the bag into a new file at this size [bytes] (0: no split)")
+    ap.add_argument("-d", "--max-bag-duration", type=int, default=0, metavar="SECONDS",
+                    help="split the bag into a new file after this much log time [s] (0: no split)")
+    ap.add_argument("--max-cache-size", type=int, default=256 * 1024, metavar="BYTES",
+                    help="messages held in memory before they are written [bytes]: the open chunk, written when it "
+                         "reaches this size or after --chunk-interval-s (default 262144; at least 1024)")
+    ap.add_argument("--storage-preset-profile", default="none", choices=tuple(PRESET_PROFILES),
+                    help="none: zstd level 3; fastwrite: uncompressed chunks; zstd_fast: zstd fastest; "
+                         "zstd_small: zstd slowest, 4 MiB chunks")
+    ap.add_argument("--use-sim-time", action="store_true", help="log times in the /clock time (use_sim_time)")
+    ap.add_argument("--node-name", default="hp_recorder", help="the recorder node's name (default hp_recorder)")
+    ap.add_argument("--custom-data", nargs="+", default=[], metavar="KEY=VALUE",
+                    help="store KEY=VALUE in the bag's custom_data (metadata.yaml)")
+    ap.add_argument("-p", "--polling-interval", type=int, default=200, metavar="MS",
+                    help="how often to look for new topics [ms] (default 200)")
+    ap.add_argument("--disable-keyboard-controls", action="store_true",
+                    help="(there are none here: accepted for ros2 bag's command lines)")
+    refuse_options(ap, REFUSED_OPTIONS, "hp-record")
+    hp = ap.add_argument_group("hp: this recorder's own options")
+    hp.add_argument("--metadata", action="append", default=[], metavar="NAME=FILE",
                     help="store the mapping in FILE (YAML or JSON; non-text values JSON-encoded) as the MCAP "
                          "metadata record NAME of every file")
-    ap.add_argument("--meta", action="append", default=[], metavar="NAME:KEY=VALUE",
+    hp.add_argument("--meta", action="append", default=[], metavar="NAME:KEY=VALUE",
                     help="add one entry KEY=VALUE to the metadata record NAME (e.g. hp_twin.run_config:seed=3)")
-    ap.add_argument("--max-file-size-mb", type=float, default=0.0, help="split files at this size (0: no limit)")
-    ap.add_argument("--max-file-duration-s", type=float, default=0.0, help="split files at this log-time span (0: no limit)")
-    ap.add_argument("--chunk-size-kb", type=int, default=256, help="uncompressed chunk size (KiB)")
-    ap.add_argument("--chunk-interval-s", type=float, default=1.0, help="close a chunk after this wall time")
-    ap.add_argument("--discovery-period-s", type=float, default=0.2, help="how often to look for new topics")
-    ap.add_argument("--queue-depth", type=int, default=10000, help="history depth of best-effort subscriptions")
-    ap.add_argument("--duration-s", type=float, default=0.0, help="stop after this wall time (0: until SIGINT/SIGTERM)")
-    ap.add_argument("--drain-timeout-s", type=float, default=5.0,
-                    help="when stopping, wait this long at most for messages still in flight")
-    ap.add_argument("--stuck-after-s", type=float, default=4.0,
+    hp.add_argument("--chunk-interval-s", type=float, default=1.0,
+                    help="write the open chunk after this much wall time [s] (a killed recorder loses at most this)")
+    hp.add_argument("--queue-depth", type=int, default=10000, help="history depth of best-effort subscriptions")
+    hp.add_argument("--duration-s", type=float, default=0.0, help="stop after this wall time [s] (0: until SIGINT/SIGTERM)")
+    hp.add_argument("--drain-timeout-s", type=float, default=5.0,
+                    help="when stopping, wait this long at most for messages still in flight [s]")
+    hp.add_argument("--stuck-after-s", type=float, default=4.0,
                     help="when the ROS shutdown hangs this long after the drain, finish the bag without it and exit "
-                         "(0 if the drain and the accounting were done, else 3)")
+                         "(0 if the drain and the accounting were done, else 3) [s]")
     return ap
+
+
+@dataclass(frozen=True)
+class RecordSettings:
+    """What a ``hp-twin bag record`` command line asks for, checked (see :func:`record_settings`)."""
+
+    output: Path
+    selection: TopicSelection
+    writer_options: dict[str, Any]
+    qos_overrides: dict[str, dict[str, Any]]
+    custom_data: dict[str, str]
+    metadata: dict[str, dict[str, str]]
+    node_name: str
+    use_sim_time: bool
+    discovery_period_s: float
+    queue_depth: int
+    duration_s: float
+    drain_timeout_s: float
+    stuck_after_s: float
+
+    def writer(self) -> BagWriter:
+        """The bag's writer (the custom data stored)."""
+        writer = BagWriter(self.output, metadata=self.metadata, **self.writer_options)
+        for key, value in self.custom_data.items():
+            writer.set_custom_data(key, value)
+        return writer
+
+
+def record_settings(argv: Sequence[str]) -> RecordSettings:
+    """The settings of a record command line (without ``--ros-args``). ValueError: one line
+    naming the option, the value and what is allowed (argparse's own errors exit 2)."""
+    args = _parser().parse_args(list(argv))
+    topics = tuple(args.topics_positional) + tuple(args.topics)
+    if args.max_bag_size < 0:
+        raise ValueError(f"-b/--max-bag-size {args.max_bag_size}: expected bytes >= 0 (0: no split)")
+    if args.max_bag_duration < 0:
+        raise ValueError(f"-d/--max-bag-duration {args.max_bag_duration}: expected seconds >= 0 (0: no split)")
+    if not 1024 <= args.max_cache_size <= 2**30:
+        raise ValueError(f"--max-cache-size {args.max_cache_size}: expected bytes in [1024, 1073741824] (the open "
+                         "chunk is the cache, written whole)")
+    if not 10 <= args.polling_interval <= 60000:
+        raise ValueError(f"-p/--polling-interval {args.polling_interval}: expected milliseconds in [10, 60000]")
+    if not 0.0 < args.chunk_interval_s <= 3600.0:
+        raise ValueError(f"--chunk-interval-s {args.chunk_interval_s}: expected seconds in (0, 3600]")
+    custom: dict[str, str] = {}
+    for item in args.custom_data:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--custom-data {item!r}: expected KEY=VALUE")
+        custom[key] = value
+    overrides: dict[str, dict[str, Any]] = {}
+    if args.qos_profile_overrides_path:
+        path = Path(args.qos_profile_overrides_path)
+        try:
+            overrides = parse_qos_overrides(path.read_text(encoding="utf-8"), f"--qos-profile-overrides-path {path}")
+        except OSError as exc:
+            raise ValueError(f"--qos-profile-overrides-path {path}: cannot read it ({exc.strerror})") from None
+        except QosError as exc:
+            raise ValueError(str(exc)) from None
+    try:
+        selection = TopicSelection(topics, args.all or args.all_topics, args.exclude_regex, args.regex)
+    except ValueError as exc:
+        raise ValueError(str(exc).replace("exclude = ", "-x/--exclude-regex ").replace("regex = ", "-e/--regex ")) \
+            from None
+    writer_options = {"chunk_size_bytes": args.max_cache_size, "chunk_interval_s": args.chunk_interval_s,
+                      "max_file_bytes": args.max_bag_size, "max_file_duration_s": float(args.max_bag_duration),
+                      **PRESET_PROFILES[args.storage_preset_profile]}
+    return RecordSettings(
+        output=Path(args.output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S")), selection=selection,
+        writer_options=writer_options, qos_overrides=overrides, custom_data=custom,
+        metadata=metadata_records(args.metadata, args.meta), node_name=args.node_name, use_sim_time=args.use_sim_time,
+        discovery_period_s=args.polling_interval / 1000.0, queue_depth=args.queue_depth, duration_s=args.duration_s,
+        drain_timeout_s=args.drain_timeout_s, stuck_after_s=args.stuck_after_s)
 
 
 def metadata_records(files: Sequence[str], entries: Sequence[str]) -> dict[str, dict[str, str]]:
@@ -431,19 +595,16 @@ class _Run:
 def main(argv: Sequence[str] | None = None) -> int:
     from rclpy.executors import SingleThreadedExecutor
     args_in = list(sys.argv if argv is None else ["hp-record", *argv])
-    args = _parser().parse_args(split_ros_args(args_in)[0][1:])
-    output = Path(args.output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
+    ours = split_ros_args(args_in)[0][1:]
     try:
-        metadata = metadata_records(args.metadata, args.meta)
-        selection = TopicSelection(tuple(args.topics), args.all, args.exclude, args.regex)
-        writer = BagWriter(
-            output, chunk_size_bytes=args.chunk_size_kb * 1024, chunk_interval_s=args.chunk_interval_s,
-            max_file_bytes=int(args.max_file_size_mb * 2**20), max_file_duration_s=args.max_file_duration_s,
-            metadata=metadata,
-        )
+        settings = record_settings(ours)
+        writer = settings.writer()
     except ValueError as exc:
         print(f"hp-record: error: {exc}", file=sys.stderr)
         return 2
+    if settings.use_sim_time:
+        args_in += ["--ros-args", "-p", "use_sim_time:=true"]
+    output = settings.output
     run = _Run()
     lock = threading.Lock()
 
@@ -468,21 +629,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0 if drained else None
 
     try:
-        with ros_process(args_in, "hp_recorder", on_stuck=finish_without_ros,
-                         stuck_after_s=args.drain_timeout_s + args.stuck_after_s) as (node, stop):
+        with ros_process(args_in, settings.node_name, on_stuck=finish_without_ros,
+                         stuck_after_s=settings.drain_timeout_s + settings.stuck_after_s) as (node, stop):
             run.stop = stop
             executor = SingleThreadedExecutor()
             executor.add_node(node)
-            run.recorder = recorder = Recorder(node, writer, selection, args.discovery_period_s, args.queue_depth,
-                                               writer_lock=lock)
+            run.recorder = recorder = Recorder(node, writer, settings.selection, settings.discovery_period_s,
+                                               settings.queue_depth, writer_lock=lock,
+                                               qos_overrides=settings.qos_overrides)
             try:
                 node.get_logger().info(f"recording into {output}")
-                deadline = time.monotonic() + args.duration_s if args.duration_s > 0 else None
+                deadline = time.monotonic() + settings.duration_s if settings.duration_s > 0 else None
                 while not stop.is_set():
                     executor.spin_once(timeout_sec=0.05)
                     if deadline is not None and time.monotonic() >= deadline:
                         stop.set_because("duration")
-                run.accounting = recorder.finish(executor, limit_s=args.drain_timeout_s)
+                run.accounting = recorder.finish(executor, limit_s=settings.drain_timeout_s)
                 run.stop_reason = stop.reason
             finally:
                 recorder.close()

@@ -8,7 +8,7 @@ the ``mcap`` tools open it as a directory or file by file. Every file has
   with its dependencies (:func:`hp_bag.schema.ros2msg_schema`);
 * channels with message encoding ``cdr`` and the metadata ``offered_qos_profiles`` (the
   rosbag2 YAML string) and ``topic_type_hash`` (``RIHS01_...``);
-* messages in zstd-compressed chunks of modest size; a chunk is also closed once it has been
+* messages in zstd-compressed (or uncompressed) chunks of modest size; a chunk is also closed once it has been
   open for ``chunk_interval_s`` of wall time, so a killed writer loses at most that much;
 * a data-section CRC and a summary, and MCAP metadata records: the caller's records
   (``metadata``: name -> str mapping, e.g. the twin's run configuration) at the start of
@@ -58,6 +58,8 @@ METADATA_VERSION = 9
 #: for zstd to compress well.
 DEFAULT_CHUNK_SIZE_BYTES = 256 * 1024
 LIBRARY = "hp-twin hp_bag.writer"
+#: zstd's lowest (fastest) compression level (ZSTD_minCLevel).
+ZSTD_MIN_LEVEL = -131072
 
 
 class BagWriterError(ValueError):
@@ -173,7 +175,9 @@ class BagWriter:
     ``path``: the bag directory to create (must not exist, or be empty); files are
     ``<name>_<i>.mcap`` with ``name`` its base name. ``max_file_bytes`` /
     ``max_file_duration_s`` (0 = unlimited) start a new file once the current one has grown
-    past that size on disk, or once a message's log time is that far past the file's first.
+    past that size on disk, or once a message's log time is that far past the file's first
+    (log times are the recorder's clock: sim time when it runs on one). ``compression``:
+    ``"zstd"`` (at ``zstd_level``, :data:`ZSTD_MIN_LEVEL` .. 22) or ``""`` for uncompressed chunks.
     ``metadata``: MCAP metadata records (name -> str -> str mapping) written at the start of
     every file. ``prefixes``: ament prefixes for
     the message definitions (default ``AMENT_PREFIX_PATH``). ``clock``: monotonic wall clock
@@ -188,6 +192,8 @@ class BagWriter:
         chunk_interval_s: float = 1.0,
         max_file_bytes: int = 0,
         max_file_duration_s: float = 0.0,
+        compression: str = "zstd",
+        zstd_level: int = 3,
         metadata: Mapping[str, Mapping[str, str]] | None = None,
         ros_distro: str | None = None,
         prefixes: Sequence[str | os.PathLike[str]] | None = None,
@@ -201,12 +207,18 @@ class BagWriter:
             raise BagWriterError(f"max_file_bytes = {max_file_bytes!r}: expected an integer >= 0 (0 = no limit)")
         if not (isinstance(max_file_duration_s, (int, float)) and 0.0 <= max_file_duration_s < 1e9):
             raise BagWriterError(f"max_file_duration_s = {max_file_duration_s!r}: expected a number >= 0 s (0 = no limit)")
+        if compression not in ("zstd", ""):
+            raise BagWriterError(f"compression = {compression!r}: expected 'zstd' or '' (uncompressed chunks)")
+        if isinstance(zstd_level, bool) or not isinstance(zstd_level, int) or not ZSTD_MIN_LEVEL <= zstd_level <= 22:
+            raise BagWriterError(f"zstd_level = {zstd_level!r}: expected an integer in [{ZSTD_MIN_LEVEL}, 22]")
         self.path = Path(path)
         if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
             raise BagWriterError(f"bag path {str(self.path)!r} already exists (choose a new directory)")
         self.path.mkdir(parents=True, exist_ok=True)
         self._name = self.path.resolve().name
         self._chunk_size = chunk_size_bytes
+        self._compression = compression
+        self._zstd_level = zstd_level
         self._chunk_interval = float(chunk_interval_s)
         self._max_bytes = max_file_bytes
         self._max_duration_ns = int(round(max_file_duration_s * 1e9))
@@ -377,7 +389,8 @@ class BagWriter:
     def _open_file(self) -> None:
         index = len(self._done)
         path = self.path / f"{self._name}_{index}.mcap"
-        mcap = McapFileWriter(path, profile="ros2", library=LIBRARY, chunk_size=self._chunk_size)
+        mcap = McapFileWriter(path, profile="ros2", library=LIBRARY, chunk_size=self._chunk_size,
+                              compression=self._compression, zstd_level=self._zstd_level)
         f = _OpenFile(path, mcap)
         self._file = f
         for name, record in self._metadata.items():

@@ -350,7 +350,7 @@ class Launcher:
 
 
 #: ros2 launch's options that hp-launch does not run: refused naming them.
-REFUSED_OPTIONS = {
+REFUSED_OPTIONS: dict[tuple[str, ...], str] = {
     ("-d", "--debug"): "the launch system's debug output",
     ("--launch-prefix",): "a prefix command before every executable",
     ("--launch-prefix-filter",): "which executables get the prefix",
