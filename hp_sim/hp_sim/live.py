@@ -250,12 +250,14 @@ class LiveTwin:
     # ------------------------------------------------------------------ diagnostics
 
     def statuses(self, name: str, wall_s: float) -> list[Status]:
-        """The live diagnostics of the last ``wall_s`` seconds (resets the period counters)."""
+        """The live diagnostics of the last ``wall_s`` seconds (resets the period counters);
+        ``name``: the node's status path (``hp_twin/twin/simulator``), each check a part below it
+        (``live_run``, ``bump_stops``, ``struts/fl`` ... ``struts/rr``, ``constraints``)."""
         c, self.counters = self.counters, LiveCounters()
         step = self.step_s
         # an event of this period raises the level even if a new stream has reset the status since
         live_level = max(self.level, ERROR if c.lost or c.errors else WARN if c.warnings else OK)
-        out = [Status(f"{name}: live run", live_level, self.status, {
+        out = [Status(f"{name}/live_run", live_level, self.status, {
             "samples_in_period": c.samples,
             "lost_or_reordered_in_period": c.lost,
             "lost_or_reordered_total": self.total_lost,
@@ -275,8 +277,8 @@ class LiveTwin:
         values.update({f"rebound_stop_samples_stream_{k}": int(v) for k, v in zip(CORNERS, self.stream_contact[1])})
         message = (f"{total} corner-samples on a stop in this stream, {contact} in the last {wall_s:.2f} s" if total
                    else "no stop contact in this stream")
-        out.append(Status(f"{name}: bump stops", WARN if total else OK, message, values))
-        out.append(strut_status(name, self.design_in_run, self.base))
+        out.append(Status(f"{name}/bump_stops", WARN if total else OK, message, values))
+        out.extend(strut_statuses(name, self.design_in_run, self.base))
         out.append(self._constraint_status(name))
         return out
 
@@ -293,19 +295,21 @@ class LiveTwin:
             "last scored run meets every constraint" if rows else "no run scored yet")
         if over:
             message += "; this stream exceeds the " + " and ".join(over) + " limit"
-        return Status(f"{name}: constraints", WARN if broken or over else OK, message, values)
+        return Status(f"{name}/constraints", WARN if broken or over else OK, message, values)
 
 
-def strut_status(name: str, design: AnyDesign, config: TwinConfig) -> Status:
-    """Each strut's precharge against its static gas pressure (ERROR when one is topped
-    out): values ``fl_charge_pressure_pa``, ``fl_static_pressure_pa``, ... per corner."""
+def strut_statuses(name: str, design: AnyDesign, config: TwinConfig) -> list[Status]:
+    """One status per strut, ``<name>/struts/<corner>`` with hardware_id ``strut_<corner>``: its
+    precharge against its static gas pressure (ERROR when it is topped out); values
+    ``charge_pressure_pa``, ``static_pressure_pa``."""
     pb = static_gas_pressure_pa(config.vehicle, config.strut)
     pa = corner_designs(design)[0, :, 0]
     top = topped_out(design, config.vehicle, config.strut)[0]
-    message = ("topped out: " + ", ".join(k for k, t in zip(CORNERS, top) if t)) if top.any() else \
-        "precharge below static pressure on every strut"
-    values: dict[str, Any] = {}
+    out = []
     for c, key in enumerate(CORNER_KEYS):
-        values[f"{key}_charge_pressure_pa"] = float(pa[c])
-        values[f"{key}_static_pressure_pa"] = float(pb[c])
-    return Status(f"{name}: struts", ERROR if top.any() else OK, message, values)
+        message = (f"topped out: precharge {pa[c] / 1e6:.3g} MPa >= static pressure {pb[c] / 1e6:.3g} MPa" if top[c]
+                   else f"precharge {pa[c] / 1e6:.3g} MPa below the static pressure {pb[c] / 1e6:.3g} MPa")
+        out.append(Status(f"{name}/struts/{key}", ERROR if top[c] else OK, message,
+                          {"charge_pressure_pa": float(pa[c]), "static_pressure_pa": float(pb[c])},
+                          hardware_id=f"strut_{key}"))
+    return out

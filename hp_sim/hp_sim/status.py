@@ -17,14 +17,16 @@ LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE: "STALE"}
 
 @dataclass(frozen=True)
 class Status:
-    """One check: ``name`` (e.g. ``/twin/simulator: live run``), ``level`` (OK .. STALE),
-    ``message`` (one line) and ``values`` (the evidence; floats keep 9 significant digits
-    when shown)."""
+    """One check: ``name`` (a path, e.g. ``hp_twin/twin/simulator/live_run``), ``level``
+    (OK .. STALE), ``message`` (one line), ``values`` (the evidence, each key with its unit as
+    a suffix, ``_pa``, ``_m``, ``_s``; floats keep 9 significant digits when shown) and
+    ``hardware_id`` (what the check is about, e.g. ``strut_fl``; empty: the reporter's own)."""
 
     name: str
     level: int
     message: str
     values: dict[str, Any] = field(default_factory=dict)
+    hardware_id: str = ""
 
     def __post_init__(self) -> None:
         if self.level not in LEVEL_NAMES:

@@ -24,7 +24,7 @@ from hp_sim.config import (
 from hp_sim.constraints import CONSTRAINT_NAMES, PRECHARGE_NAMES, constraint_rows, precharge_rows, topped_out_fitness
 from hp_sim.episode import Episode
 from hp_sim.integrator import simulate
-from hp_sim.live import LiveTwin, strut_status
+from hp_sim.live import LiveTwin, strut_statuses
 from hp_sim.metrics import evaluate_designs, ride_metrics
 from hp_sim.model import (
     InfeasibleDesignError,
@@ -196,11 +196,13 @@ def test_topped_out_is_per_corner_and_names_the_corner():
     assert rows[2].limit == pb and rows[0].limit == PAPER.static_strut_load_n()[0] / SMALL_PISTON.piston_area_m2
     assert [r.satisfied for r in precharge_rows(SuspensionDesign(), PAPER, SMALL_PISTON)] == [True] * 4
     # the live diagnostics show each strut against its own static pressure
-    s = strut_status("sim", over, TwinConfig(strut=SMALL_PISTON))
-    assert s.level == ERROR and s.message == "topped out: RL"
-    assert s.values["rl_charge_pressure_pa"] == 7e6 and s.values["fl_charge_pressure_pa"] == 5e6
-    assert s.values["rl_static_pressure_pa"] == rows[2].limit
-    assert strut_status("sim", AXLE, TwinConfig()).level == OK
+    s = strut_statuses("hp_twin/twin/simulator", over, TwinConfig(strut=SMALL_PISTON))
+    assert [x.name for x in s] == [f"hp_twin/twin/simulator/struts/{k}" for k in CORNER_KEYS]
+    assert [x.hardware_id for x in s] == [f"strut_{k}" for k in CORNER_KEYS]
+    assert [x.level for x in s] == [OK, OK, ERROR, OK] and s[2].message.startswith("topped out: precharge 7 MPa")
+    assert s[2].values["charge_pressure_pa"] == 7e6 and s[0].values["charge_pressure_pa"] == 5e6
+    assert s[2].values["static_pressure_pa"] == rows[2].limit
+    assert {x.level for x in strut_statuses("sim", AXLE, TwinConfig())} == {OK}
 
 
 def test_scoring_accepts_either_form_and_tops_out_per_corner():
@@ -259,4 +261,4 @@ def test_axle_design_equals_its_corner_design_bit_for_bit():
         scores.append(next(o.score for o in out if o.score is not None))
     assert scores[0].metrics.row(0) == scores[1].metrics.row(0) and scores[0].objective == scores[1].objective
     assert scores[0].constraints == scores[1].constraints
-    assert strut_status("s", d6, cfg) == strut_status("s", d12, cfg)
+    assert strut_statuses("s", d6, cfg) == strut_statuses("s", d12, cfg)

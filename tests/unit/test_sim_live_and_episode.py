@@ -59,8 +59,8 @@ def test_a_lost_sample_stops_the_run_is_counted_and_the_next_stream_starts_afres
     assert step.event is not None and step.event[0] == ERROR and "expected 10" in step.event[1]
     assert not live.running and live.total_lost == 1
     assert live.feed(13, CFG.run.step_s, z[13]).sample is None  # waiting for a new stream
-    statuses = {s.name.split(": ")[1]: s for s in live.statuses("/sim", 1.0)}
-    assert statuses["live run"].level == ERROR and statuses["live run"].values["lost_or_reordered_total"] == 1
+    statuses = {s.name.removeprefix("hp_twin/twin/simulator/"): s for s in live.statuses("hp_twin/twin/simulator", 1.0)}
+    assert statuses["live_run"].level == ERROR and statuses["live_run"].values["lost_or_reordered_total"] == 1
     assert live.statuses("/sim", 1.0)[0].values["lost_or_reordered_in_period"] == 0  # period counters reset
     restart = _stream(live, z)  # a new stream from sample 0: its clock continues after the old one
     first = next(s.sample for s in restart if s.sample is not None)
@@ -109,17 +109,19 @@ def test_diagnostics_name_stop_contact_topped_out_struts_and_constraints(road) -
     soft = dataclasses.replace(CFG, strut=StrutGeometry(limit_travel_m=0.005))  # 5 mm: the stops are hit
     live = LiveTwin(soft, DESIGN, Scorer())
     _stream(live, road.elevation_m * 4.0)
-    by_name = {s.name.split(": ")[1]: s for s in live.statuses("/sim", 2.0)}
-    assert by_name["bump stops"].level == WARN
-    assert sum(v for k, v in by_name["bump stops"].values.items() if k.startswith("bump_stop_samples_stream_")) > 0
-    again = next(s for s in live.statuses("/sim", 1.0) if s.name.endswith("bump stops"))  # no contact since
+    by_name = {s.name.removeprefix("sim/"): s for s in live.statuses("sim", 2.0)}
+    assert list(by_name) == ["live_run", "bump_stops", "struts/fl", "struts/fr", "struts/rl", "struts/rr", "constraints"]
+    assert by_name["bump_stops"].level == WARN
+    assert sum(v for k, v in by_name["bump_stops"].values.items() if k.startswith("bump_stop_samples_stream_")) > 0
+    again = next(s for s in live.statuses("sim", 1.0) if s.name.endswith("bump_stops"))  # no contact since
     assert again.level == WARN and "in this stream" in again.message  # latched over the stream
     assert sum(v for k, v in again.values.items() if k.startswith("bump_stop_samples_") and "stream" not in k) == 0
-    assert by_name["struts"].level == OK
+    assert {by_name[f"struts/{c}"].level for c in ("fl", "fr", "rl", "rr")} == {OK}
+    assert by_name["struts/rl"].hardware_id == "strut_rl"
     assert by_name["constraints"].level == WARN and "rms_deflection" in by_name["constraints"].message
     topped = LiveTwin(CFG, SuspensionDesign(StrutDesign(1.3e7), StrutDesign()), Scorer())
-    struts = next(s for s in topped.statuses("/sim", 1.0) if s.name.endswith("struts"))
-    assert struts.level == ERROR and "FL, FR" in struts.message
+    struts = {s.name: s.level for s in topped.statuses("sim", 1.0) if "/struts/" in s.name}
+    assert struts == {"sim/struts/fl": ERROR, "sim/struts/fr": ERROR, "sim/struts/rl": OK, "sim/struts/rr": OK}
 
 
 def test_an_episode_in_chunks_equals_one_call_and_its_metrics(road) -> None:

@@ -9,7 +9,8 @@ independent sources say what was sent:
   (:class:`SequenceTracker`);
 * publishers that count what they send report it on ``/diagnostics``: a
   ``diagnostic_msgs/DiagnosticStatus`` whose name ends with :data:`PUBLISHED_SUFFIX`
-  (``"/twin/simulator: published messages"``) and whose values are topic -> count. The last
+  (``"hp_twin/twin/simulator/published_messages"``: :func:`node_status_path` of the node, then
+  the suffix) and whose values are topic -> count. The last
   report of every publisher, summed over publishers, is what was sent; the difference to
   what the bag holds is what was lost, the tail included (:class:`Accounting`).
 
@@ -23,10 +24,28 @@ import json
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
-__all__ = ["PUBLISHED_SUFFIX", "CUSTOM_DATA_KEY", "TopicAccount", "SequenceTracker", "Accounting", "read_summary"]
+__all__ = ["PUBLISHED_SUFFIX", "RECORDED_SUFFIX", "CUSTOM_DATA_KEY", "STATUS_ROOT", "ROOT_TRUCK", "truck_name",
+           "node_status_path", "TopicAccount", "SequenceTracker", "Accounting", "read_summary"]
 
-#: Name suffix of a publisher's count report on /diagnostics.
-PUBLISHED_SUFFIX = ": published messages"
+#: First part of every status name on /diagnostics: ``hp_twin/<truck>/<node>/<check>``.
+STATUS_ROOT = "hp_twin"
+#: The truck of a node in the root namespace.
+ROOT_TRUCK = "truck"
+#: Name suffix of a publisher's count report on /diagnostics ...
+PUBLISHED_SUFFIX = "/published_messages"
+#: ... and of a recorder's report of what it holds against what was sent.
+RECORDED_SUFFIX = "/recorded_messages"
+
+
+def truck_name(namespace: str) -> str:
+    """The truck a node's namespace stands for: the namespace without its slashes
+    (``/truck_01`` -> ``truck_01``; nested parts joined by ``_``), :data:`ROOT_TRUCK` at the root."""
+    return namespace.strip("/").replace("/", "_") or ROOT_TRUCK
+
+
+def node_status_path(namespace: str, node_name: str) -> str:
+    """``hp_twin/<truck>/<node>``: where a node's own statuses go on /diagnostics."""
+    return f"{STATUS_ROOT}/{truck_name(namespace)}/{node_name}"
 #: rosbag2 custom_data key of the accounting summary (JSON: topic -> TopicAccount fields).
 CUSTOM_DATA_KEY = "hp_bag.message_accounting"
 
@@ -102,7 +121,7 @@ class Accounting:
     reports: dict[str, dict[str, int]] = field(default_factory=dict)  # status name -> topic -> count
 
     def report(self, status_name: str, values: Iterable[tuple[str, str]]) -> None:
-        """A publisher's count report (a status named ``<node>: published messages``)."""
+        """A publisher's count report (a status named ``hp_twin/<truck>/<node>/published_messages``)."""
         counts = {}
         for key, value in values:
             try:

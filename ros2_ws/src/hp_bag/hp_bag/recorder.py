@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .accounting import CUSTOM_DATA_KEY, Accounting
+from .accounting import CUSTOM_DATA_KEY, RECORDED_SUFFIX, Accounting, node_status_path, truck_name
 from .discovery import TopicDiscovery, rclpy_qos
 from .messages import message_class
 from .process import ros_process, split_ros_args
@@ -174,7 +174,8 @@ class Recorder:
 
         self.accounting = Accounting()
         self._diagnostics_class = DiagnosticArray
-        self._own_prefix = f"{self.node.get_fully_qualified_name()}: "
+        self._path = node_status_path(self.node.get_namespace(), self.node.get_name())
+        self._own_prefix = f"{self._path}/"
         # transient local (depth 1): a late subscriber gets the last report; and the offer does
         # not downgrade the QoS this recorder adapts to on /diagnostics
         self._status_pub = self.node.create_publisher(
@@ -330,10 +331,10 @@ class Recorder:
         """This recorder's report on /diagnostics: recorded against sent, and its own count."""
         from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
-        name = self.node.get_fully_qualified_name()
         summary = self.summary()
         outstanding = {t: a.lost for t, a in summary.items() if a.lost}
-        recorded = DiagnosticStatus(name=f"{name}: recorded messages", hardware_id="hp_bag")
+        recorded = DiagnosticStatus(name=f"{self._path}{RECORDED_SUFFIX}",
+                                    hardware_id=truck_name(self.node.get_namespace()))
         recorded.level = DiagnosticStatus.WARN if outstanding else DiagnosticStatus.OK
         recorded.message = Accounting.describe(summary) if outstanding else (
             f"{sum(self.counts.values())} messages on {len(summary)} topics; none outstanding")

@@ -28,7 +28,9 @@ package's WebSocket server:
   as their receive time; otherwise the wall-clock receive time.
 
 The server binds to ``address`` (default 127.0.0.1: this computer only; ``0.0.0.0`` opens it to
-the network, without authentication).
+the network, without authentication). Once a second the bridge reports on ``/diagnostics``
+(``hp_twin/<truck>/<node>/server``: the clients watching, topics advertised and subscribed,
+messages forwarded; and its count report).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
@@ -45,9 +48,11 @@ from hp_bag.discovery import TopicDiscovery, rclpy_qos
 from hp_bag.messages import message_class
 from hp_bag.qos import QosProfile, adapt_to_offers
 from hp_bag.schema import SchemaError, ros2msg_schema
+from hp_ros.diagnostics import PublishCounter, status_path
 from hp_ros.params import ParameterSpec, declare, refuse_unknown
 from hp_ros.runtime import run_node
 from hp_ros.twin_node import TwinNode
+from hp_sim.status import OK, Status
 
 from .bridge import Demand, Listener
 from .selection import TopicFilter
@@ -121,6 +126,9 @@ class BridgeNode(TwinNode):
         if self._sim_time:
             self.create_subscription(Clock, "/clock", self._on_clock,
                                      QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.counter = PublishCounter()
+        self._diag_pub = self.counter.create(self, DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(1.0, self._on_diagnostics_timer)
         self.get_logger().info(f"Foxglove WebSocket server on {self.url} (open it in Foxglove or Lichtblick)")
         self.discover()
 
@@ -197,6 +205,22 @@ class BridgeNode(TwinNode):
         if self._last_time_ns < 0 or ns < self._last_time_ns or ns - self._last_time_ns >= self._p["time_period_s"] * 1e9:
             self._server.broadcast_time(ns)
             self._last_time_ns = ns
+
+    def status(self) -> Status:
+        """The server's status: clients watching, topics advertised and subscribed, messages forwarded."""
+        clients = set().union(*(self.demand.clients(f.channel.id()) for f in self._forwarded.values()))
+        subscribed = sum(1 for f in self._forwarded.values() if f.subscription is not None)
+        forwarded = sum(self.forwarded.values())
+        return Status(f"{status_path(self)}/server", OK,
+                      f"{self.url}: {len(clients)} client(s) watching {subscribed} of {len(self._forwarded)} topics",
+                      {"url": self.url, "clients_watching": len(clients), "topics_advertised": len(self._forwarded),
+                       "topics_subscribed": subscribed, "messages_forwarded": forwarded})
+
+    def _on_diagnostics_timer(self) -> None:
+        self.counter.report(self, self._diag_pub, [self.status()])
+
+    def final_report(self) -> None:
+        self.counter.final_report(self, self._diag_pub)
 
     def close(self) -> None:
         """Stop the server (called by run_node on every exit path)."""

@@ -32,10 +32,11 @@ class WriteGuard:
                 "read_only:=true; it mirrors a real truck)")
 
     def status(self, name: str) -> Status:
-        """The ``<name>: writes`` status: the node's mode and the writes refused so far."""
+        """The ``<name>/writes`` status (``name``: the node's status path): the node's mode and the
+        writes refused so far."""
         total = sum(self.refused.values())
         mode = "read-only" if self.read_only else "writable"
         message = f"{mode}; {total} write(s) refused" if self.read_only else "writable"
         values = {"read_only": self.read_only, "refused_total": total,
                   **{f"refused_{k}": v for k, v in sorted(self.refused.items())}}
-        return Status(f"{name}: writes", WARN if total else OK, message, values)
+        return Status(f"{name}/writes", WARN if total else OK, message, values)

@@ -1,6 +1,13 @@
 """``/diagnostics`` from the cores' plain status reports (:class:`hp_sim.status.Status`), and
 the count of what a node publishes (:class:`PublishCounter`), which every node reports there
-so that a recorder can show that nothing went missing."""
+so that a recorder can show that nothing went missing.
+
+Names are paths (what diagnostic_aggregator's analyzers and Foxglove's diagnostics panels
+group by): ``hp_twin/<truck>/<node>/<check>`` for a node's own checks (:func:`status_path`;
+the truck is the node's namespace without its slashes, ``truck`` at the root), and, for what
+the strut monitor says of the truck itself, ``hp_twin/<truck>/struts/<corner>`` (one status per
+strut, hardware_id ``strut_<corner>``) and ``hp_twin/<truck>/telemetry/<check>``. hardware_id
+is the strut a status is about, else the truck."""
 
 from __future__ import annotations
 
@@ -11,28 +18,43 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from hp_bag.accounting import PUBLISHED_SUFFIX
+from hp_bag.accounting import PUBLISHED_SUFFIX, STATUS_ROOT, node_status_path, truck_name
 from hp_sim.status import OK, Status
 
-__all__ = ["HARDWARE_ID", "diagnostic_status", "diagnostic_array", "CountedPublisher", "PublishCounter"]
-
-#: hardware_id of every status the twin reports.
-HARDWARE_ID = "hp_twin"
+__all__ = ["STATUS_ROOT", "status_path", "truck_path", "strut_hardware_id", "diagnostic_status", "diagnostic_array",
+           "CountedPublisher", "PublishCounter"]
 
 
-def diagnostic_status(status: Status) -> DiagnosticStatus:
+def status_path(node: Any) -> str:
+    """``hp_twin/<truck>/<node name>``: the first part of a node's own status names."""
+    return node_status_path(node.get_namespace(), node.get_name())
+
+
+def truck_path(node: Any) -> str:
+    """``hp_twin/<truck>``: where the statuses about the truck itself go (struts, telemetry)."""
+    return f"{STATUS_ROOT}/{truck_name(node.get_namespace())}"
+
+
+def strut_hardware_id(corner: str) -> str:
+    """The hardware_id of a strut's statuses (``strut_fl`` ...)."""
+    return f"strut_{corner}"
+
+
+def diagnostic_status(status: Status, hardware_id: str = "") -> DiagnosticStatus:
+    """The message of one status; its own hardware_id, else ``hardware_id``."""
     msg = DiagnosticStatus()
     msg.level = bytes([status.level])
-    msg.name, msg.message, msg.hardware_id = status.name, status.message, HARDWARE_ID
+    msg.name, msg.message, msg.hardware_id = status.name, status.message, status.hardware_id or hardware_id
     msg.values = [KeyValue(key=k, value=v) for k, v in status.text_values()]
     return msg
 
 
-def diagnostic_array(statuses: Sequence[Status], stamp: Any) -> DiagnosticArray:
-    """A DiagnosticArray of ``statuses`` stamped ``stamp`` (builtin_interfaces/Time)."""
+def diagnostic_array(statuses: Sequence[Status], stamp: Any, hardware_id: str = "") -> DiagnosticArray:
+    """A DiagnosticArray of ``statuses`` stamped ``stamp`` (builtin_interfaces/Time); a status
+    without a hardware_id of its own gets ``hardware_id``."""
     array = DiagnosticArray()
     array.header.stamp = stamp
-    array.status = [diagnostic_status(s) for s in statuses]
+    array.status = [diagnostic_status(s, hardware_id) for s in statuses]
     return array
 
 
@@ -61,8 +83,8 @@ class CountedPublisher:
 
 class PublishCounter:
     """What one node (and its worker) published, per topic; reported on /diagnostics as a
-    status named ``<node>: published messages`` (:data:`hp_bag.accounting.PUBLISHED_SUFFIX`),
-    which the recorder compares with what it holds."""
+    status named ``hp_twin/<truck>/<node>/published_messages``
+    (:data:`hp_bag.accounting.PUBLISHED_SUFFIX`), which the recorder compares with what it holds."""
 
     def __init__(self) -> None:
         self.counts: dict[str, int] = {}
@@ -73,32 +95,36 @@ class PublishCounter:
         self._publishers.append(pub)
         return pub
 
-    def status(self, name: str, extra: dict[str, int] | None = None) -> Status:
+    def status(self, path: str, extra: dict[str, int] | None = None) -> Status:
+        """The count report of the node whose statuses go under ``path`` (topic -> messages)."""
         counts = dict(self.counts)
         for topic, n in (extra or {}).items():
             counts[topic] = counts.get(topic, 0) + n
-        return Status(f"{name}{PUBLISHED_SUFFIX}", OK, f"{sum(counts.values())} messages on {len(counts)} topics",
+        return Status(f"{path}{PUBLISHED_SUFFIX}", OK, f"{sum(counts.values())} messages on {len(counts)} topics",
                       {topic: n for topic, n in sorted(counts.items())})
 
-    def publish_diagnostics(self, diagnostics: CountedPublisher, name: str, statuses: Sequence[Status], stamp: Any) -> None:
-        """``statuses`` and this node's count report (which counts the message carrying it).
+    def publish_diagnostics(self, diagnostics: CountedPublisher, path: str, statuses: Sequence[Status], stamp: Any,
+                            hardware_id: str = "") -> None:
+        """``statuses`` and this node's count report (which counts the message carrying it);
+        ``path``: the node's :func:`status_path`, ``hardware_id``: the truck's name.
 
         Nothing is sent while nobody subscribes to /diagnostics: a report to nobody is no
         report, and a recorder that subscribes later then misses none of them."""
         if diagnostics.get_subscription_count() == 0:
             return
-        report = self.status(name, {diagnostics.topic: 1})
-        diagnostics.publish(diagnostic_array([*statuses, report], stamp))
+        report = self.status(path, {diagnostics.topic: 1})
+        diagnostics.publish(diagnostic_array([*statuses, report], stamp, hardware_id))
 
     def report(self, node: Any, diagnostics: CountedPublisher, statuses: Sequence[Status], stamp: Any = None) -> None:
-        """:meth:`publish_diagnostics` as ``node`` (its name; ``stamp``, default its clock's
-        now), from a callback: a context that went down meanwhile (SIGINT/SIGTERM) ends it
-        quietly, anything else is raised."""
+        """:meth:`publish_diagnostics` as ``node`` (its path and truck; ``stamp``, default its
+        clock's now), from a callback: a context that went down meanwhile (SIGINT/SIGTERM) ends
+        it quietly, anything else is raised."""
         import rclpy
 
         try:
-            self.publish_diagnostics(diagnostics, node.get_fully_qualified_name(), statuses,
-                                     stamp if stamp is not None else node.get_clock().now().to_msg())
+            self.publish_diagnostics(diagnostics, status_path(node), statuses,
+                                     stamp if stamp is not None else node.get_clock().now().to_msg(),
+                                     truck_name(node.get_namespace()))
         except RuntimeError:
             if rclpy.ok(context=node.context):
                 raise
@@ -106,7 +132,8 @@ class PublishCounter:
     def final_report(self, node: Any, diagnostics: CountedPublisher, timeout_s: float = 5.0) -> None:
         """At shutdown: the last count report, then wait (bounded) until every reliable
         subscriber acknowledged everything this node sent, so a recorder holds all of it."""
-        self.publish_diagnostics(diagnostics, node.get_fully_qualified_name(), [], node.get_clock().now().to_msg())
+        self.publish_diagnostics(diagnostics, status_path(node), [], node.get_clock().now().to_msg(),
+                                 truck_name(node.get_namespace()))
         late = self.wait_acked(timeout_s)
         if late:
             node.get_logger().warning(f"not acknowledged by every subscriber within {timeout_s:g} s: {', '.join(late)}")

@@ -49,7 +49,7 @@ from hp_sim.config import VEHICLE_PRESETS, RoadConfig, RunConfig, SuspensionDesi
 from hp_sim.status import ERROR, OK, WARN, Status
 
 from ..convert import config_to_settings, design_to_msg, is_simulated, metrics_from_msgs, metrics_to_dict
-from ..diagnostics import PublishCounter
+from ..diagnostics import PublishCounter, status_path
 from ..params import CONFIG_SPEC, ParameterSpec, check_parameters, declare, refuse_unknown, truck_config, values_of
 from ..qos import latched_qos
 from ..runtime import run_node
@@ -243,7 +243,7 @@ class OptimizerNode(TwinNode):
         self.finished = True
 
     def _status_name(self) -> str:
-        return f"{self.get_fully_qualified_name()}: simulators"
+        return f"{status_path(self)}/simulators"
 
     def _on_status_timer(self) -> None:
         self._publish_status()
@@ -259,8 +259,7 @@ class OptimizerNode(TwinNode):
                               "alive": len(self.sims.alive()), "ready": len(self.sims.ready()),
                               "designs_in_batch": run.pending_rows, "resubmitted_shards": run.resubmitted,
                               "evaluations": run.optimizer.evaluations})
-        self.counter.publish_diagnostics(self._diag_pub, self.get_fully_qualified_name(), [status],
-                                         self.get_clock().now().to_msg())
+        self.counter.report(self, self._diag_pub, [status])
 
     def final_report(self) -> None:
         self.counter.final_report(self, self._diag_pub)

@@ -66,7 +66,7 @@ from ..convert import (
     fill_imu,
     metrics_to_msg,
 )
-from ..diagnostics import PublishCounter
+from ..diagnostics import PublishCounter, status_path
 from ..heartbeat import Heartbeat
 from ..params import CONFIG_SPEC, ParameterSpec, check_parameters, clash_reason, declare, refuse_unknown, truck_config, values_of
 from ..qos import latched_qos, stream_qos
@@ -271,8 +271,8 @@ class SimulatorNode(TwinNode):
 
     def _on_diagnostics_timer(self) -> None:
         now = self.now_s()
-        statuses = [*self.live.statuses(self.get_fully_qualified_name(), now - self._last_diag),
-                    self.writes.status(self.get_fully_qualified_name())]
+        path = status_path(self)
+        statuses = [*self.live.statuses(path, now - self._last_diag), self.writes.status(path)]
         self._last_diag = now
         self.counter.report(self, self._diag_pub, statuses)
 

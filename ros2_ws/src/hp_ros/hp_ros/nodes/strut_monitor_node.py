@@ -13,10 +13,12 @@ never in the executor's; with ``speed_m_s`` > 0 the road's ISO 8608 roughness is
 every ``roughness_period_s`` in a second one.
 
 Publishes ``strut_health`` (hp_msgs/StrutHealth, latched) and ``/diagnostics``: one status per
-strut (OK / WARN / ERROR with the estimates as evidence, STALE while no fresh estimate
-exists), ``telemetry`` (WARN naming each silent topic and its age; the counts of dropped,
-non-finite, out-of-range samples and clock jumps; for a silent topic also how many publishers
-the graph lists and how many this monitor's subscription matched) and ``road``. A topic that
+strut, ``hp_twin/<truck>/struts/<corner>`` with hardware_id ``strut_<corner>`` (OK / WARN / ERROR
+with the estimates as evidence, STALE while no fresh estimate exists),
+``hp_twin/<truck>/telemetry/signals`` (WARN naming each silent topic and its age; the counts of
+dropped, non-finite, out-of-range samples and clock jumps; for a silent topic also how many
+publishers the graph lists and how many this monitor's subscription matched) and
+``hp_twin/<truck>/telemetry/road_roughness``. A topic that
 the graph gives a publisher but that sent nothing for ``resubscribe_after_s`` is subscribed
 anew (counted, logged): a subscription can stay deaf to a publisher that other subscriptions
 of the same topic hear. Every
@@ -49,7 +51,7 @@ from hp_sim.roughness import RoughnessEstimate
 from hp_sim.status import OK, STALE, WARN, Status
 
 from ..convert import design_from_parameters, strut_health_msg
-from ..diagnostics import PublishCounter
+from ..diagnostics import PublishCounter, strut_hardware_id, truck_path
 from ..params import CONFIG_SPEC, ParameterSpec, declare, refuse_unknown, truck_config
 from ..qos import latched_qos, stream_qos
 from ..runtime import run_node
@@ -258,18 +260,18 @@ class StrutMonitorNode(TwinNode):
         road = self._road
         road_age = now - self._road_received if road is not None else math.inf
         self._health_pub.publish(strut_health_msg(est, self.monitor.corner_names, road, road_age, stamp))
-        name = self.get_fully_qualified_name()
+        truck = truck_path(self)
         statuses = []
         for i, c in enumerate(self.monitor.corner_names):
             corner = est.corners[i] if est.corners is not None else None
+            strut, hw = f"{truck}/struts/{c}", strut_hardware_id(c)
             if corner is None or corner.charge_state == "none":
-                statuses.append(Status(f"{name}: strut {c}", STALE, f"no estimate yet: {est.reason}"))
+                statuses.append(Status(strut, STALE, f"no estimate yet: {est.reason}", hardware_id=hw))
             elif not corner.fresh:
-                statuses.append(Status(f"{name}: strut {c}", STALE,
-                                       f"no fresh estimate for {corner.data_age_s:.1f} s: {est.reason}",
-                                       {"last_verdict": corner.verdict} | corner.evidence()))
+                statuses.append(Status(strut, STALE, f"no fresh estimate for {corner.data_age_s:.1f} s: {est.reason}",
+                                       {"last_verdict": corner.verdict} | corner.evidence(), hardware_id=hw))
             else:
-                statuses.append(Status(f"{name}: strut {c}", corner.level, corner.verdict, corner.evidence()))
+                statuses.append(Status(strut, corner.level, corner.verdict, corner.evidence(), hardware_id=hw))
         stale_values = {f"{t} age_s": f"{now - self.monitor.last_received(t):.1f}" for t in est.stale}
         graph = dict(self._graph)  # (updated by the executor's thread)
         for t in est.stale:
@@ -277,16 +279,17 @@ class StrutMonitorNode(TwinNode):
                 stale_values[f"{t} publishers"], stale_values[f"{t} matched"] = map(str, graph[t])
         events = dict(est.events) | ({"updates skipped (last still running)": self._skipped} if self._skipped else {})
         events |= {f"{t}: subscribed anew (silent with a publisher)": n for t, n in dict(self._resubscribed).items()}
-        statuses.append(Status(f"{name}: telemetry", WARN if est.stale else OK,
+        statuses.append(Status(f"{truck}/telemetry/signals", WARN if est.stale else OK,
                                ("silent: " + ", ".join(est.stale)) if est.stale else
                                (est.reason or f"window {est.window_end_s - est.window_start_s:.1f} s"),
                                stale_values | {k: str(v) for k, v in sorted(events.items())}))
         if road is not None:
-            statuses.append(Status(f"{name}: road", OK, f"ISO 8608 class {road.road_class}",
+            statuses.append(Status(f"{truck}/telemetry/road_roughness", OK, f"ISO 8608 class {road.road_class}",
                                    {"roughness_m3": road.roughness_m3, "roughness_low_m3": road.interval_m3[0],
                                     "roughness_high_m3": road.interval_m3[1], "age_s": road_age}))
         else:
-            statuses.append(Status(f"{name}: road", OK if self._p["speed_m_s"] <= 0 else STALE, self._road_reason))
+            statuses.append(Status(f"{truck}/telemetry/road_roughness", OK if self._p["speed_m_s"] <= 0 else STALE,
+                                   self._road_reason))
         self.counter.report(self, self._diag_pub, statuses, stamp)
 
     def busy(self) -> bool:

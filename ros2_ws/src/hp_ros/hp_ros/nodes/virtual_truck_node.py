@@ -38,7 +38,7 @@ from hp_sim.status import OK, Status
 from hp_sim.virtual_truck import STROKE_REFERENCES, TRUCK_SIGNALS, SensorNoise, TruckStream
 
 from ..convert import design_from_parameters
-from ..diagnostics import PublishCounter
+from ..diagnostics import PublishCounter, status_path
 from ..params import CONFIG_SPEC, ParameterSpec, declare, refuse_unknown, truck_config
 from ..qos import stream_qos
 from ..runtime import run_node
@@ -171,7 +171,7 @@ class VirtualTruckNode(TwinNode):
         drive_s = s.sample * s.config.run.step_s
         state = ("road ended" if s.sample >= s.samples else "driving") if self._t0_ns is not None else \
             "waiting for subscribers"
-        status = Status(f"{self.get_fully_qualified_name()}: truck", OK, f"{state} at {drive_s:.1f} s", values)
+        status = Status(f"{status_path(self)}/drive", OK, f"{state} at {drive_s:.1f} s", values)
         self.counter.report(self, self._diag_pub, [status])
 
     def final_report(self) -> None:
