@@ -95,13 +95,13 @@ def test_the_stop_sequence_escalates_keeps_the_stop_order_and_leaves_no_orphans(
     assert time.monotonic() - start < WAIT_S
     assert _marked_processes(marker) == []  # grandchildren included
 
-    log = tmp_path / "stops.log"
+    stops = tmp_path / "stops.log"
     script = tmp_path / "logger.py"
     script.write_text(textwrap.dedent(f"""
         import signal, sys, time
         def stop(*_):
             time.sleep(0.3)  # a node that takes a moment to stop
-            with open({str(log)!r}, "a") as f:
+            with open({str(stops)!r}, "a") as f:
                 f.write(sys.argv[1] + "\\n")
             sys.exit(0)
         signal.signal(signal.SIGINT, stop)
@@ -115,7 +115,7 @@ def test_the_stop_sequence_escalates_keeps_the_stop_order_and_leaves_no_orphans(
     launcher = Launcher(spec, out=out, sigint_timeout_s=5.0, sigterm_timeout_s=1.0)
     _stop_when_ready(launcher, out, 3)
     assert launcher.run() == 0, out.getvalue()
-    order = log.read_text().split()
+    order = stops.read_text().split()
     assert sorted(order[:2]) == ["a", "b"] and order[2] == "recorder", order
     bad = tmp_path / "bad.launch.yaml"
     bad.write_text("launch:\n  - let: {name: hp_launch, value: '{stop_order: {a: 10}}'}\n"

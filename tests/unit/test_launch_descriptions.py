@@ -24,6 +24,7 @@ from hp_bringup.launch import (
 )
 from hp_bringup.launch_file import read_launch_file
 
+
 def _inline(node: Any) -> dict[str, Any]:
     """A node's first parameter entry: its inline values."""
     values = node.parameters[0]

@@ -50,7 +50,7 @@ from typing import Any
 
 import yaml
 
-from hp_bag.cli_support import refuse_options
+from hp_bag.cli_support import ArgumentParser, refuse_options
 from hp_bag.discovery import qos_from_rclpy, rclpy_qos
 from hp_bag.messages import message_class
 from hp_bag.qos import QosProfile, adapt_to_offers
@@ -192,7 +192,7 @@ def prepare(a: argparse.Namespace) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="hp-ros2", description="ros2cli stand-ins: topic, service, param, node, interface.")
+    ap = ArgumentParser(prog="hp-ros2", description="ros2cli stand-ins: topic, service, param, node, interface.")
     ap.add_argument("--spin-time", type=float, default=2.0, help="seconds to discover the graph before listing")
     sub = ap.add_subparsers(dest="command", required=True)
     topic = sub.add_parser("topic").add_subparsers(dest="verb", required=True)
