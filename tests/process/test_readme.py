@@ -1,11 +1,12 @@
-"""Every command the README gives runs as written.
+"""Every command the README and the pages of docs/ give runs as written.
 
-The commands are every line of the README's fenced ``bash`` blocks and every inline
-``ros2_ws/hp-twin ...`` code span that is a command (not a syntax line with ``...``, ``[``
-or placeholders such as ``CMD``). They run from a scratch folder that links ``ros2_ws`` and
-``tests`` of this checkout (so the files they write land there), in this module's ROS domain,
-the main job first (so that ``runs/latest`` exists for the commands that read its bag). How
-each is run, when running it in full would not fit a test:
+The commands are every line of the fenced ``bash`` blocks of README.md and docs/*.md (not
+docs/reference/, generated) and every inline ``ros2_ws/hp-twin ...`` code span that is a
+command (not a syntax line with ``...``, ``[`` or placeholders such as ``CMD``), each distinct
+command once, in the order of the README, then the pages by name. They run from a scratch
+folder that links ``ros2_ws`` and ``tests`` of this checkout (so the files they write land
+there), in this module's ROS domain, the main jobs first (so that ``runs/latest`` exists for
+the commands that read its bag). How each is run, when running it in full would not fit a test:
 
 * ``hp-twin main`` with the README's options plus a short budget (4 s runs, no robustness
   seeds; 6 x 3 generations unless the README gives a budget);
@@ -16,8 +17,8 @@ each is run, when running it in full would not fit a test:
   cleanly (with ``--help``, to their end).
 
 A command fails the test on a non-zero exit code, "not found", "No such file" or a traceback.
-The one block for a full ROS 2 install (``source /opt/ros/...``) cannot run here and is only
-checked to be that block.
+The one block for a full ROS 2 install (``source /opt/ros/...``, in docs/full-ros2-install.md)
+cannot run here and is only checked to be that block.
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ from nodes_support import REPO
 pytestmark = pytest.mark.ros
 
 README = REPO / "README.md"
+#: The pages whose commands run: the README, then docs/*.md by name.
+PAGES = [README, *sorted((REPO / "docs").glob("*.md"))]
 SHORT_JOB = ["--duration-s", "4", "--robustness-seeds", "0"]
 TINY_BUDGET = ["--population-size", "6", "--generations", "3"]
 #: Longest wait for a long-running command to say it is up [s].
@@ -43,8 +46,8 @@ UP_WITHIN_S = 60.0
 FAILURE_SIGNS = ("not found", "No such file", "Traceback (most recent call last)")
 
 
-def readme_commands() -> list[str]:
-    text = README.read_text()
+def page_commands(page: Path) -> list[str]:
+    text = page.read_text()
     commands: list[str] = []
     for block in re.findall(r"```bash\n(.*?)```", text, re.S):
         if "source /opt/ros/" in block:
@@ -56,6 +59,14 @@ def readme_commands() -> list[str]:
     for inline in re.findall(r"`(ros2_ws/hp-twin [^`]+)`", text):
         if inline not in commands and not re.search(r"\.\.\.|\[|\b[A-Z]{3,}\b", inline):  # not a syntax line
             commands.append(inline)
+    return commands
+
+
+def readme_commands() -> list[str]:
+    """Every distinct command of the README and the docs pages, in their order."""
+    commands: list[str] = []
+    for page in PAGES:
+        commands += [c for c in page_commands(page) if c not in commands]
     return commands
 
 
@@ -121,11 +132,15 @@ def _is_up(output: str) -> bool:
     return "recording into" in output or re.search(r"^\[(INFO|WARN)\] \[\d", output, re.M) is not None
 
 
-def test_the_readme_lists_its_two_commands_first() -> None:
-    commands = readme_commands()
+def test_the_readme_lists_its_two_commands_first_and_stays_short() -> None:
+    commands = page_commands(README)
     assert commands[:2] == ["ros2_ws/hp-twin main", "ros2_ws/hp-twin test"]
-    full = [b for b in re.findall(r"```bash\n(.*?)```", README.read_text(), re.S) if "source /opt/ros/" in b]
+    assert len(README.read_text().splitlines()) <= 150
+    full = [b for p in PAGES for b in re.findall(r"```bash\n(.*?)```", p.read_text(), re.S) if "source /opt/ros/" in b]
     assert len(full) == 1 and "colcon build" in full[0]
+    for page in PAGES:  # every page a link leads to exists
+        for target in re.findall(r"\]\(([^)#:]+)(?:#[^)]*)?\)", page.read_text()):
+            assert (page.parent / target).exists(), f"{page.name}: a link to {target}, which does not exist"
 
 
 def test_every_readme_command_runs(scratch: Path, ros_env: dict[str, str]) -> None:

@@ -229,9 +229,13 @@ class BridgeNode(TwinNode):
         self._server.stop()
 
 
+#: Every parameter of the node (its --help; the generated reference, docs/reference/parameters.md).
+NODE_PARAMETERS = PARAMETERS
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Console script ``foxglove_bridge``."""
-    return run_node(BridgeNode, args, "foxglove_bridge", parameters=PARAMETERS)
+    return run_node(BridgeNode, args, "foxglove_bridge", parameters=NODE_PARAMETERS)
 
 
 if __name__ == "__main__":

@@ -173,9 +173,13 @@ class PageNode(TwinNode):
         self._ws.stop()
 
 
+#: Every parameter of the node (its --help; the generated reference, docs/reference/parameters.md).
+NODE_PARAMETERS = PARAMETERS
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Console script ``strut_health_page``."""
-    return run_node(PageNode, args, "strut_health_page", parameters=PARAMETERS)
+    return run_node(PageNode, args, "strut_health_page", parameters=NODE_PARAMETERS)
 
 
 if __name__ == "__main__":

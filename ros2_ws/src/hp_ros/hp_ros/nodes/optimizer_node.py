@@ -269,9 +269,13 @@ class OptimizerNode(TwinNode):
             rec.close()
 
 
+#: Every parameter of the node (its --help; the generated reference, docs/reference/parameters.md).
+NODE_PARAMETERS = PARAMETERS
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Console script ``optimizer`` (``ros2 run hp_ros optimizer``)."""
-    return run_node(OptimizerNode, args, "optimizer", parameters=PARAMETERS)
+    return run_node(OptimizerNode, args, "optimizer", parameters=NODE_PARAMETERS)
 
 
 if __name__ == "__main__":

@@ -254,9 +254,13 @@ class RoadNode(TwinNode):
                 self._start_ns = self.get_clock().now().nanoseconds - int(self._next * self._step / self._p["rate_factor"] * 1e9)
 
 
+#: Every parameter of the node (its --help; the generated reference, docs/reference/parameters.md).
+NODE_PARAMETERS = PARAMETERS
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Console script ``road`` (``ros2 run hp_sim road``)."""
-    return run_node(RoadNode, args, "road", parameters=PARAMETERS)
+    return run_node(RoadNode, args, "road", parameters=NODE_PARAMETERS)
 
 
 if __name__ == "__main__":

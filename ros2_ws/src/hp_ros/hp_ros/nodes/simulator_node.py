@@ -299,10 +299,14 @@ class SimulatorNode(TwinNode):
         self.worker.close()
 
 
+#: Every parameter of the node (its --help; the generated reference, docs/reference/parameters.md).
+NODE_PARAMETERS = COMMON + design_specs(True)
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Console script ``simulator`` (``ros2 run hp_ros simulator``); returns the exit code."""
     numba.set_num_threads(1)  # the live path steps one design: a parallel launch only adds overhead
-    return run_node(SimulatorNode, args, "simulator", workers=3, parameters=COMMON + design_specs(True))
+    return run_node(SimulatorNode, args, "simulator", workers=3, parameters=NODE_PARAMETERS)
 
 
 if __name__ == "__main__":

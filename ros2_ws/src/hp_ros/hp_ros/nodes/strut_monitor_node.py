@@ -309,9 +309,13 @@ def _deserialize(data: bytes, cls: Any) -> Any:
     return deserialize_message(data, cls)
 
 
+#: Every parameter of the node (its --help; the generated reference, docs/reference/parameters.md).
+NODE_PARAMETERS = PARAMETERS + design_specs(False)
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Console script ``strut_monitor`` (``ros2 run hp_ros strut_monitor``)."""
-    return run_node(StrutMonitorNode, args, "strut_monitor", parameters=PARAMETERS + design_specs(False))
+    return run_node(StrutMonitorNode, args, "strut_monitor", parameters=NODE_PARAMETERS)
 
 
 if __name__ == "__main__":

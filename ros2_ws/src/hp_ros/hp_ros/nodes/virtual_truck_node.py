@@ -178,9 +178,13 @@ class VirtualTruckNode(TwinNode):
         self.counter.final_report(self, self._diag_pub)
 
 
+#: Every parameter of the node (its --help; the generated reference, docs/reference/parameters.md).
+NODE_PARAMETERS = PARAMETERS + design_specs(False)
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Console script ``virtual_truck`` (``ros2 run hp_ros virtual_truck``)."""
-    return run_node(VirtualTruckNode, args, "virtual_truck", parameters=PARAMETERS + design_specs(False))
+    return run_node(VirtualTruckNode, args, "virtual_truck", parameters=NODE_PARAMETERS)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,43 @@
+"""The reference pages of docs/reference/ are what the code says now: regenerated
+(``python -m hp_bringup.docs``), each is the file on disk, byte for byte; and they cover every
+node, every hp_msgs interface and every command."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from nodes_support import REPO
+
+pytestmark = pytest.mark.ros
+
+
+def test_the_reference_pages_are_generated_from_the_code_and_up_to_date() -> None:
+    from hp_bringup.docs import REFERENCE_DIR, main, pages
+
+    generated = pages()
+    assert sorted(generated) == sorted(p.name for p in REFERENCE_DIR.glob("*.md"))
+    stale = [name for name, text in generated.items() if (REFERENCE_DIR / name).read_text() != text]
+    assert not stale, f"docs/reference/{stale}: out of date; run ros2_ws/hp-twin exec python -m hp_bringup.docs"
+    assert main(["--check"]) == 0
+    parameters, messages, cli = generated["parameters.md"], generated["messages.md"], generated["cli.md"]
+    for package, node in (("hp_ros", "road"), ("hp_ros", "simulator"), ("hp_ros", "optimizer"),
+                          ("hp_ros", "virtual_truck"), ("hp_ros", "strut_monitor"), ("hp_live", "foxglove_bridge"),
+                          ("hp_live", "strut_health_page")):
+        assert f"### `{node}` ({package})" in parameters and f"## `hp-twin run {package} {node}`" in cli
+    assert "| `fl.charge_pressure_pa` | `5e+06` | Pa |" in parameters
+    for kind in ("msg", "srv", "action"):
+        for path in (REPO / "hp_msgs" / kind).glob(f"*.{kind}"):
+            assert f"## `hp_msgs/{kind}/{path.stem}`" in messages
+    for command in ("hp-twin main", "hp-twin launch", "hp-twin bag record", "hp-twin topic pub", "hp-identify"):
+        assert f"## `{command}" in cli
+
+
+def test_a_stale_page_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from hp_bringup.docs import main
+
+    assert main(["--out", str(tmp_path)]) == 0
+    (tmp_path / "messages.md").write_text("old\n")
+    assert main(["--check", "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert "out of date in" in err and "messages.md" in err and "cli.md" not in err
