@@ -13,6 +13,7 @@
   <exec_depend>hp_sim</exec_depend>
   <exec_depend>hp_optimizer</exec_depend>
   <exec_depend>hp_live</exec_depend>
+  <exec_depend>hp_ident</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

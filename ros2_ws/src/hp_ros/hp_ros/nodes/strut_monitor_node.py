@@ -283,13 +283,11 @@ class StrutMonitorNode(TwinNode):
                                ("silent: " + ", ".join(est.stale)) if est.stale else
                                (est.reason or f"window {est.window_end_s - est.window_start_s:.1f} s"),
                                stale_values | {k: str(v) for k, v in sorted(events.items())}))
-        if road is not None:
-            statuses.append(Status(f"{truck}/telemetry/road_roughness", OK, f"ISO 8608 class {road.road_class}",
-                                   {"roughness_m3": road.roughness_m3, "roughness_low_m3": road.interval_m3[0],
-                                    "roughness_high_m3": road.interval_m3[1], "age_s": road_age}))
-        else:
-            statuses.append(Status(f"{truck}/telemetry/road_roughness", OK if self._p["speed_m_s"] <= 0 else STALE,
-                                   self._road_reason))
+        roughness = f"{truck}/telemetry/road_roughness"
+        statuses.append(Status(roughness, OK, f"ISO 8608 class {road.road_class}", {
+            "roughness_m3": road.roughness_m3, "roughness_low_m3": road.interval_m3[0],
+            "roughness_high_m3": road.interval_m3[1], "age_s": road_age}) if road is not None else
+            Status(roughness, OK if self._p["speed_m_s"] <= 0 else STALE, self._road_reason))
         self.counter.report(self, self._diag_pub, statuses, stamp)
 
     def busy(self) -> bool:
