@@ -1,7 +1,8 @@
 """The twin's /diagnostics as diagnostic_aggregator and Foxglove group it, on the test clock: a
 live twin in /twin (road, simulator, a virtual truck with the strut monitor on it, the Foxglove
-bridge) recorded by the recorder for 12 s of sim time. Grouped by the shipped analyzers
-(hp_bringup/config/diagnostics_analyzers.yaml, with the aggregator's rules: aggregator_support),
+bridge) recorded by the recorder until the monitor's first estimate, and 2 s more. Grouped by
+the shipped analyzers (hp_bringup/config/diagnostics_analyzers.yaml, with the aggregator's
+rules: aggregator_support),
 every status falls into exactly one of the truck's three groups: ``struts`` holds one status per
 strut (hardware_id ``strut_fl`` ...) with the estimates as key-values whose keys carry their
 units, ``telemetry`` the monitor's view of the telemetry, ``twin`` every node's own statuses,
@@ -34,12 +35,15 @@ def test_a_recorded_diagnostics_groups_per_truck_into_struts_telemetry_and_twin(
     from hp_bag.recorder import Recorder, TopicSelection
     from hp_bag.writer import BagWriter
     from hp_live.bridge_node import BridgeNode
+    from hp_msgs.msg import StrutHealth
     from hp_ros.nodes.road_node import RoadNode
     from hp_ros.nodes.simulator_node import SimulatorNode
     from hp_ros.nodes.strut_monitor_node import StrutMonitorNode
     from hp_ros.nodes.virtual_truck_node import VirtualTruckNode
+    from hp_ros.qos import latched_qos
 
     live: list[Any] = twin.collect(DiagnosticArray, "/diagnostics", 100)
+    health: list[Any] = twin.collect(StrutHealth, "/twin/strut_health", latched_qos(10))
     recorder_node = Node("recorder", namespace="/twin", context=twin.context, start_parameter_services=False,
                          parameter_overrides=[Parameter("use_sim_time", value=True)])
     twin.nodes.append(recorder_node)
@@ -62,7 +66,9 @@ def test_a_recorded_diagnostics_groups_per_truck_into_struts_telemetry_and_twin(
         twin.add(StrutMonitorNode, namespace="/twin")
         twin.add(VirtualTruckNode, namespace="/twin", rate_hz=100.0, duration_s=60.0, wait_for_nodes="strut_monitor")
         twin.add(BridgeNode, port=0)
-        twin.run_for(12.0, step_s=0.02)
+        twin.until(lambda: any(m.fresh for m in health), sim_s=60.0, what="the strut monitor's first estimate",
+                   step_s=0.02)
+        twin.run_for(2.0, step_s=0.02)  # (a report of it on /diagnostics)
         twin.stop()
     finally:
         done.set()
