@@ -3,7 +3,7 @@ road (4 s, looping), simulator and recorder; after a SIGINT each truck's bag hol
 truck's topics, whole (the recorder's accounting: nothing lost), and no topic crossed from one
 truck to another. The fleet description's expansion is tests/unit/test_fleet_expansion.py;
 the fleet's nodes in several namespaces, one bag for the fleet and the shadow fleet's
-monitors are on the harness: tests/harness/test_fleet.py."""
+monitors are on the harness: tests/harness/test_fleet_namespaces.py."""
 
 from __future__ import annotations
 
@@ -16,10 +16,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import yaml
 from nodes_support import executable, marked_processes
 
-from hp_bringup.launch import find_description
+from hp_bringup.launch import find_launch_file
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
 
@@ -42,14 +41,13 @@ def test_two_trucks_started_by_hp_launch_each_record_their_own_topics_whole(ros:
 
     marker = uuid.uuid4().hex
     bags = tmp_path / "fleet"
-    data = yaml.safe_load(find_description("fleet").read_text())
-    for node in data["fleet"]["truck"]:
-        if node["name"] in ("road", "simulator"):
-            node["parameters"][0]["duration_s"] = ROAD_S  # a short road (looping), scored as long
-    description = tmp_path / "fleet.yaml"
-    description.write_text(yaml.safe_dump(data))
-    process = subprocess.Popen([executable("hp_bringup", "hp-launch"), str(description), "--trucks", str(len(TRUCKS)),
-                                "--recording", "per_truck", "--bag-dir", str(bags), "--log-dir", str(tmp_path / "logs"),
+    text = find_launch_file("hp_bringup", "fleet.launch.yaml").read_text()
+    short = text.replace("{name: duration_s, value: 20.0}", f"{{name: duration_s, value: {ROAD_S}}}")
+    assert short.count(f"value: {ROAD_S}}}") == 3  # road, simulator, optimiser: a short road (looping), scored as long
+    description = tmp_path / "fleet.launch.yaml"
+    description.write_text(short)
+    process = subprocess.Popen([executable("hp_bringup", "hp-launch"), str(description), f"trucks:={len(TRUCKS)}",
+                                "recording:=per_truck", f"bag_dir:={bags}", "--log-dir", str(tmp_path / "logs"),
                                 "--sigint-timeout", "20"],
                                env=dict(ros.env, HP_LAUNCH_TEST=marker), stdout=subprocess.PIPE,
                                stderr=subprocess.STDOUT, text=True, start_new_session=True)

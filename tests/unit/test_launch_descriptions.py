@@ -185,6 +185,16 @@ def test_the_shipped_fleet_expands_into_namespaced_trucks_their_recorders_and_on
         assert err.value.field == field
 
 
+def test_the_shipped_shadow_fleet_expands_into_telemetry_monitor_and_recorder_per_truck(tmp_path: Path) -> None:
+    spec = load_launch("hp_bringup", "shadow_fleet.launch.yaml", {"bag_dir": str(tmp_path)})
+    by = {n.fully_qualified_name: n for n in spec.nodes}
+    trucks = ("truck_01", "truck_02", "truck_03")
+    assert sorted(by) == sorted(f"/{t}/{n}" for t in trucks for n in ("virtual_truck", "strut_monitor", "recorder"))
+    truck, monitor = _inline(by["/truck_02/virtual_truck"]), _inline(by["/truck_02/strut_monitor"])
+    assert truck["road_seed"] == 2 and truck["wait_for_nodes"] == "strut_monitor,recorder"  # its monitor and recorder
+    assert monitor["speed_m_s"] == truck["speed_m_s"]  # the road estimate needs the truck's speed
+
+
 @pytest.mark.ros
 @pytest.mark.parametrize("name", ["live_twin.launch.yaml", "live_view.launch.yaml", "optimization.launch.yaml",
                                   "two_trucks.launch.yaml", "fleet.launch.yaml", "shadow_fleet.launch.yaml"])
