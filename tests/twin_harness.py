@@ -202,16 +202,15 @@ class TwinHarness:
 
         from rclpy.parameter import Parameter, parameter_dict_from_yaml_file
 
-        from hp_bag.recorder import TopicSelection, _parser
+        from hp_bag.recorder import record_settings
 
         made: dict[str, Any] = {}
         for entry in spec.nodes:
             fqn = entry.fully_qualified_name
             namespace = "/" + entry.namespace.strip("/") if entry.namespace.strip("/") else ""
             if (entry.package, entry.executable) == ("hp_bag", "hp-record"):
-                args = _parser().parse_args(list(entry.args))
-                selection = TopicSelection(tuple(args.topics), args.all, args.exclude, args.regex)
-                made[fqn] = self.add_recorder(args.output, selection, namespace=namespace, name=entry.name,
+                settings = record_settings(list(entry.args))
+                made[fqn] = self.add_recorder(settings.output, settings.selection, namespace=namespace, name=entry.name,
                                               remappings=entry.remappings)
                 continue
             module, _, cls = self.NODE_CLASSES[(entry.package, entry.executable)].partition(":")

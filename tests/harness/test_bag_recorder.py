@@ -218,7 +218,7 @@ def test_hp_record_finishes_the_bag_when_writing_fails_and_stamps_by_the_wall_cl
     sent_until = time.time_ns()
     with pytest.raises(RuntimeError, match="injected fault"):
         recorder_module.main(["-o", str(tmp_path / "bag"), "--topics", "/ride_state", "--duration-s", "30",
-                              "--discovery-period-s", "0.05"])
+                              "-p", "50"])
     done = time.time_ns()
     got = by_topic(tmp_path / "bag")  # finished: footer, summary, metadata.yaml
     assert [p for _, _, p in got["/ride_state"]] == payloads[:50]

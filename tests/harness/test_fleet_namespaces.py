@@ -75,12 +75,12 @@ def _bag_topics(bag: Path) -> dict[str, int]:
 
 def test_three_trucks_keep_to_their_namespaces_and_one_bag_for_the_fleet_holds_every_truck_apart(
         twin: Any, tmp_path: Path) -> None:
-    from hp_bringup.fleet import FleetOptions
     from hp_bringup.launch import load_launch
     from hp_msgs.msg import RideState
     from hp_ros.qos import stream_qos
 
-    nodes = twin.launch(load_launch("fleet", FleetOptions(recording="fleet", bag_dir=str(tmp_path))), duration_s=4.0)
+    nodes = twin.launch(load_launch("hp_bringup", "fleet.launch.yaml", {"recording": "fleet", "bag_dir": str(tmp_path)}),
+                        duration_s=4.0)
     states = {t: twin.collect(RideState, f"/{t}/ride_state", stream_qos()) for t in TRUCKS}
     recorder = nodes["/fleet_recorder"]
     twin.until(lambda: min(len(v) for v in states.values()) >= 200, sim_s=10.0,
@@ -95,12 +95,11 @@ def test_three_trucks_keep_to_their_namespaces_and_one_bag_for_the_fleet_holds_e
 
 
 def test_a_shadow_fleet_monitors_each_truck_in_its_namespace_and_records_it_whole(twin: Any, tmp_path: Path) -> None:
-    from hp_bringup.fleet import FleetOptions
     from hp_bringup.launch import load_launch
     from hp_msgs.msg import StrutHealth
     from hp_ros.qos import latched_qos
 
-    nodes = twin.launch(load_launch("shadow_fleet", FleetOptions(recording="per_truck", bag_dir=str(tmp_path))),
+    nodes = twin.launch(load_launch("hp_bringup", "shadow_fleet.launch.yaml", {"recording": "per_truck", "bag_dir": str(tmp_path)}),
                         duration_s=60.0)
     health = {t: twin.collect(StrutHealth, f"/{t}/strut_health", latched_qos()) for t in TRUCKS}
     twin.until(lambda: all(sum(m.fresh for m in health[t]) >= 3 for t in TRUCKS), sim_s=20.0,

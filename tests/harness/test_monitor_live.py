@@ -56,7 +56,7 @@ def test_a_leak_is_flagged_on_its_corner_and_a_healthy_truck_never(twin: Any) ->
         return [(t, s) for t, s in status if s.name == name]
 
     truth = [(t, float(dict((kv.key, kv.value) for kv in s.values)["rl.charge_pressure_pa"]))
-             for t, s in statuses("/truck_01/virtual_truck: truck")]
+             for t, s in statuses("hp_twin/truck_01/virtual_truck/drive")]
     assert truth, "the virtual truck reports its charge"
     crossing = next(t for t, p in truth if p < 0.85 * 5.0e6)
     crossing_error = next(t for t, p in truth if p < 0.70 * 5.0e6)
@@ -76,10 +76,10 @@ def test_a_leak_is_flagged_on_its_corner_and_a_healthy_truck_never(twin: Any) ->
     levels = [lv for _, lv, _ in rl]
     assert all(b >= a for a, b in zip(levels, levels[1:])), f"RL's level went down while it leaked: {levels}"
     assert rl[-1][2].startswith("ERROR: low gas charge"), rl[-1]
-    diag = [s.level[0] for _, s in statuses("/truck_01/strut_monitor: strut rl")]
+    diag = [s.level[0] for _, s in statuses("hp_twin/truck_01/struts/rl")]
     assert 1 in diag and 2 in diag and diag.index(1) < diag.index(2)
     for c in ("fl", "fr", "rr"):
-        assert {s.level[0] for _, s in statuses(f"/truck_01/strut_monitor: strut {c}")} <= {0, 3}
+        assert {s.level[0] for _, s in statuses(f"hp_twin/truck_01/struts/{c}")} <= {0, 3}
 
     def share_inside(rows: list[Any], i: int, truth_pv: float) -> float:
         z = np.array([(m.charge_pv_j[i] - truth_pv) / m.charge_pv_std_j[i] for m in rows])

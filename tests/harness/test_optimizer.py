@@ -95,7 +95,7 @@ class Watch:
 
     def warned(self, text: str) -> list[Any]:
         return [st for a in self.diagnostics for st in a.status
-                if st.name == "/optimizer: simulators" and st.level == b"\x01" and text in st.message]
+                if st.name == "hp_twin/truck/optimizer/simulators" and st.level == b"\x01" and text in st.message]
 
 
 def _ready(twin: Any, opt: Any, *services: str) -> None:
@@ -262,7 +262,7 @@ def test_restarted_simulator_is_readmitted(twin: Any, tmp_path: Path) -> None:
     assert waits and waits[0].endswith("in flight; its shard waits for a simulator (none alive)"), waits
     # with none alive the optimiser waits and says so
     watch.diagnostics.clear()  # (it said "waiting" before the first simulator came, too)
-    twin.until(lambda: any(st.name == "/optimizer: simulators" and "waiting for a simulator" in st.message
+    twin.until(lambda: any(st.name == "hp_twin/truck/optimizer/simulators" and "waiting for a simulator" in st.message
                            for a in watch.diagnostics for st in a.status), sim_s=3.0,
                what="the optimiser to report it is waiting (every 1 s)", step_s=0.05)
     # the same name again, before the optimiser looks at the graph again (a killed process's

@@ -56,7 +56,7 @@ def cli(twin: Any, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixtur
 
         count = 0
 
-        def __init__(self, spin_time_s: float) -> None:
+        def __init__(self, spin_time_s: float, context: Any = None, node_name: str | None = None) -> None:
             HarnessGraph.count += 1
             self.node = twin.node(f"hp_ros2_{HarnessGraph.count}")
             self.executor = Stepper()  # type: ignore[assignment]

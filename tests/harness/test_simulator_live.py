@@ -84,7 +84,8 @@ def test_live_topics_have_the_right_types_and_plausible_values(twin: Any) -> Non
     expected = list(range(0, N_STEPS, DECIMATION))
     twin.until(lambda: len(listener.states) >= len(expected) and len(listener.imu) >= len(expected), SIM_WAIT_S,
                "every decimated ride state and Imu sample of the run")
-    twin.until(lambda: any(st.message != "no run scored yet" for st in statuses(listener.diagnostics, "/twin/simulator: constraints")),
+    twin.until(lambda: any(st.message != "no run scored yet"
+                           for st in statuses(listener.diagnostics, "hp_twin/twin/simulator/constraints")),
                SIM_WAIT_S, "diagnostics after the run", step_s=0.05)
 
     types = dict(twin.node("types").get_topic_names_and_types())
@@ -130,13 +131,15 @@ def test_live_topics_have_the_right_types_and_plausible_values(twin: Any) -> Non
 
     # /diagnostics: the four statuses of the simulator
     last = {st.name: st for a in listener.diagnostics for st in a.status}
-    for part in ("live run", "bump stops", "struts", "constraints"):
-        assert f"/twin/simulator: {part}" in last, sorted(last)
-    struts = last["/twin/simulator: struts"]
-    assert struts.level == b"\x00"  # OK: precharge below static pressure
-    strut_values = {k: float(v) for k, v in values(struts).items()}
-    assert all(strut_values[f"{k}_charge_pressure_pa"] < strut_values[f"{k}_static_pressure_pa"] for k in ("fl", "fr", "rl", "rr"))
-    assert metrics.feasible == last["/twin/simulator: constraints"].message.startswith("last scored run meets")
+    corners = ("fl", "fr", "rl", "rr")
+    for part in ("live_run", "bump_stops", "constraints", *(f"struts/{k}" for k in corners)):
+        assert f"hp_twin/twin/simulator/{part}" in last, sorted(last)
+    for k in corners:  # one status per strut, keyed as the diagnostics tools group them
+        strut = last[f"hp_twin/twin/simulator/struts/{k}"]
+        assert strut.level == b"\x00" and strut.hardware_id == f"strut_{k}"  # OK: precharge below static pressure
+        strut_values = {name: float(v) for name, v in values(strut).items()}
+        assert strut_values["charge_pressure_pa"] < strut_values["static_pressure_pa"]
+    assert metrics.feasible == last["hp_twin/twin/simulator/constraints"].message.startswith("last scored run meets")
 
     # the road node's samples are the library's ISO 8608 road for its seed, bit for bit
     road = iso8608_road(RoadConfig(road_seed=SEED), VehicleParams(), RunConfig(duration_s=DURATION_S, warmup_s=0.0))
@@ -298,7 +301,7 @@ def test_a_road_from_csv_drives_the_simulator(twin: Any, tmp_path: Any) -> None:
     assert sum(live.bump_stop_contact_time_s) > 0.0  # the block put struts on their stops ...
 
     def warned() -> list[Any]:
-        return [st for st in statuses(listener.diagnostics, "/csv/simulator: bump stops") if st.level == b"\x01"]
+        return [st for st in statuses(listener.diagnostics, "hp_twin/csv/simulator/bump_stops") if st.level == b"\x01"]
 
     twin.until(lambda: warned(), SIM_WAIT_S, "a bump-stop WARN on /diagnostics", step_s=0.05)
     assert sum(int(v) for v in values(warned()[0]).values()) > 0  # ... and that was reported
@@ -351,7 +354,7 @@ def test_a_lost_road_sample_stops_the_live_run_and_is_reported(twin: Any, capfd:
         pub.publish(msg)
 
     def errors() -> list[Any]:
-        return [st for st in statuses(diagnostics, "/twin/simulator: live run") if st.level == b"\x02"]
+        return [st for st in statuses(diagnostics, "hp_twin/twin/simulator/live_run") if st.level == b"\x02"]
 
     twin.until(lambda: errors(), SIM_WAIT_S, "an ERROR status naming the lost sample", step_s=0.05)
     status = values(errors()[0])

@@ -180,7 +180,7 @@ def test_a_nan_road_elevation_is_refused_on_diagnostics_and_the_simulator_lives(
 
     def errors(text: str) -> list[Any]:
         """ERROR reports of the live run whose newest event holds ``text``."""
-        return [st for st in statuses(diagnostics, "/refuse/simulator: live run")
+        return [st for st in statuses(diagnostics, "hp_twin/refuse/simulator/live_run")
                 if st.level == b"\x02" and text in values(st)["last_event"]]
 
     first = road_samples(1)[0]
@@ -225,7 +225,7 @@ def test_a_read_only_twin_refuses_every_write_and_counts_them(twin: Any) -> None
     assert clients.batch([design], _settings()).success
 
     def writes() -> Any:
-        found = statuses(diagnostics, "/shadow/simulator: writes")
+        found = statuses(diagnostics, "hp_twin/shadow/simulator/writes")
         return found[-1] if found else None
 
     twin.until(lambda: (w := writes()) is not None and "4 write(s) refused" in w.message, SIM_WAIT_S,

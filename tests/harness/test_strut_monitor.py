@@ -170,7 +170,7 @@ def test_the_monitor_survives_silence_restarts_bursts_and_clock_jumps(twin: Any)
     assert all("/truck/suspension/rl/pressure" in m.reason for m in silent)
     ages = [m.data_age_s for m in silent]
     assert ages == sorted(ages) and ages[-1] > 5.0
-    telemetry = [s for t, s in watch.statuses("/strut_monitor: telemetry") if marks["silent"] + 3 <= t < marks["resumed"]]
+    telemetry = [s for t, s in watch.statuses("hp_twin/truck/telemetry/signals") if marks["silent"] + 3 <= t < marks["resumed"]]
     assert telemetry and all(s.level[0] == 1 and "/truck/suspension/rl/pressure" in s.message for s in telemetry)
     assert any(kv.key == "/truck/suspension/rl/pressure age_s" for kv in telemetry[-1].values)
     # and back as soon as a window of data exists again (5 s), and after each later fault
@@ -189,7 +189,7 @@ def test_the_monitor_survives_silence_restarts_bursts_and_clock_jumps(twin: Any)
     for _, m in fresh:
         assert list(m.level) == [0, 0, 0, 0], m.verdict
         assert np.all(np.abs(np.array(m.charge_pv_j) / NOMINAL_PV_J - 1.0) < 0.02)
-    final = [s for _, s in watch.statuses("/strut_monitor: telemetry")][-1]
+    final = [s for _, s in watch.statuses("hp_twin/truck/telemetry/signals")][-1]
     events = {kv.key: kv.value for kv in final.values}
     assert any("clock jumped back" in k for k in events), events
     assert not watch.said("strut monitor update failed")
@@ -212,7 +212,7 @@ def test_a_silent_topic_with_a_publisher_is_reported_with_the_graph_and_subscrib
     key = f"{fl}: subscribed anew (silent with a publisher)"
 
     def latest() -> dict[str, str]:
-        found = watch.statuses("/deaf/strut_monitor: telemetry")
+        found = watch.statuses("hp_twin/deaf/telemetry/signals")
         return {kv.key: kv.value for kv in found[-1][1].values} if found else {}
 
     twin.add(StrutMonitorNode, namespace="/deaf", resubscribe_after_s=3.0)

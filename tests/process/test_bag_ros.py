@@ -84,7 +84,7 @@ def test_hp_record_stops_on_signals_with_its_accounting_and_a_killed_ones_chunks
     # the road starts once the simulator and every recorder read it
     twin.add(RoadNode, namespace="/twin", duration_s=1.0,
              wait_for_nodes="simulator,/rec_int,/rec_kill,/rec_drain")
-    common = ["--discovery-period-s", "0.1"]
+    common = ["-p", "100"]
     two = ["--topics", "/twin/ride_state", "/twin/road", *common]
     # the recorder of the default topics first: it adapts its QoS on /diagnostics to the twin's publishers
     # (volatile); another recorder's status publisher (transient local), found first, would make it
@@ -93,7 +93,7 @@ def test_hp_record_stops_on_signals_with_its_accounting_and_a_killed_ones_chunks
     twin.until(lambda: "rec_int" in {i.node_name for i in test.get_subscriptions_info_by_topic("/diagnostics")},
                sim_s=300.0, what="rec_int to subscribe to /diagnostics", step_s=0.05)
     recorders |= {
-        "rec_kill": RecorderProcess(ros_env, tmp_path, "rec_kill", [*two, "--chunk-size-kb", "16", "--chunk-interval-s", "0.2",
+        "rec_kill": RecorderProcess(ros_env, tmp_path, "rec_kill", [*two, "--max-cache-size", "16384", "--chunk-interval-s", "0.2",
                                                               "--meta", "hp_twin.run_config:seed=4"]),
         # its drain never ends: the watchdog finishes the bag 1 + 2 s after the signal
         "rec_drain": RecorderProcess(ros_env, tmp_path, "rec_drain", [*two, "--drain-timeout-s", "1", "--stuck-after-s", "2"],

@@ -91,5 +91,5 @@ def test_a_killed_simulator_process_is_noticed_by_liveliness_and_the_run_ends_as
     assert any(e["event"] == "lost" and e["simulator"] == "/ka/evaluate_batch" and "died (liveliness lost)" in e["detail"]
                for e in result["simulator_events"])
     warned = [st for a in diagnostics for st in a.status
-              if st.name == "/optimizer: simulators" and st.level == b"\x01" and died in st.message]
+              if st.name == "hp_twin/truck/optimizer/simulators" and st.level == b"\x01" and died in st.message]
     assert warned, "the optimiser did not report the dead simulator on /diagnostics"

@@ -27,6 +27,8 @@ def test_the_truck_is_the_namespace_without_slashes(namespace: str, truck: str) 
 
 
 def test_count_reports_are_what_the_accounting_reads() -> None:
+    from builtin_interfaces.msg import Time
+
     from hp_ros.diagnostics import PublishCounter, diagnostic_array, status_path, strut_hardware_id, truck_path
 
     node = SimpleNamespace(get_namespace=lambda: "/truck_01", get_name=lambda: "road")
@@ -37,7 +39,7 @@ def test_count_reports_are_what_the_accounting_reads() -> None:
     report = counter.status(status_path(node), {"/truck_01/diagnostics": 1})
     assert report.name == "hp_twin/truck_01/road/published_messages" and report.name.endswith(PUBLISHED_SUFFIX)
     assert report.values == {"/truck_01/diagnostics": 1, "/truck_01/road": 7}
-    array = diagnostic_array([report], stamp=diagnostic_array([], None).header.stamp, hardware_id="truck_01")
+    array = diagnostic_array([report], stamp=Time(), hardware_id="truck_01")
     assert array.status[0].hardware_id == "truck_01"
     accounting = Accounting()
     assert Accounting.is_report(report.name) and not Accounting.is_report("hp_twin/truck_01/recorder/recorded_messages")

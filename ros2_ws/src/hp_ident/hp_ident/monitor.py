@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -45,7 +46,7 @@ import numpy as np
 
 from hp_sim.config import CORNER_KEYS, ConfigError, TwinConfig
 from hp_sim.roughness import RoughnessEstimate
-from hp_sim.status import ERROR, LEVEL_NAMES, OK, STALE, WARN
+from hp_sim.status import ERROR, LEVEL_NAMES, OK, STALE, WARN, Status
 
 from .align import AlignedLog, AlignOptions, align
 from .fits import Estimate, StrutFit, fit_strut
@@ -55,7 +56,7 @@ from .quality import CANNOT_TELL, NOT_ASSESSED, FitCheck
 from .telemetry_map import SIGNAL_RANGES, TelemetryMap
 
 __all__ = ["OK", "WARN", "ERROR", "STALE", "LEVEL_NAMES", "MonitorOptions", "HealthTracker", "CornerHealth",
-           "MonitorEstimate", "StrutMonitor"]
+           "MonitorEstimate", "StrutMonitor", "strut_statuses"]
 
 #: The signals every estimate needs (the IMU adds the orifices).
 REQUIRED = tuple(f"{k}_{c}" for k in ("pressure", "stroke") for c in CORNER_KEYS)
@@ -539,6 +540,23 @@ class StrutMonitor:
             return roughness_of(got[0], got[1], speed_m_s, stroke_noise_m)
         except ValueError as exc:
             return f"no road estimate: {exc}"
+
+
+def strut_statuses(est: MonitorEstimate, prefix: str, hardware_id: Callable[[str], str]) -> list[Status]:
+    """One status per corner, ``<prefix>/<corner>`` with ``hardware_id(corner)``: its verdict and
+    evidence while fresh, STALE with its last verdict and the data's age once not."""
+    out = []
+    for i, c in enumerate(CORNER_KEYS):
+        corner = est.corners[i] if est.corners is not None else None
+        name, hw = f"{prefix}/{c}", hardware_id(c)
+        if corner is None or corner.charge_state == "none":
+            out.append(Status(name, STALE, f"no estimate yet: {est.reason}", hardware_id=hw))
+        elif not corner.fresh:
+            out.append(Status(name, STALE, f"no fresh estimate for {corner.data_age_s:.1f} s: {est.reason}",
+                              {"last_verdict": corner.verdict} | corner.evidence(), hardware_id=hw))
+        else:
+            out.append(Status(name, corner.level, corner.verdict, corner.evidence(), hardware_id=hw))
+    return out
 
 
 def _with_verdict(corner: CornerHealth, charge_level: int, orifice_level: int | None, orifice_why: str) -> CornerHealth:

@@ -18,11 +18,10 @@ with the estimates as evidence, STALE while no fresh estimate exists),
 ``hp_twin/<truck>/telemetry/signals`` (WARN naming each silent topic and its age; the counts of
 dropped, non-finite, out-of-range samples and clock jumps; for a silent topic also how many
 publishers the graph lists and how many this monitor's subscription matched) and
-``hp_twin/<truck>/telemetry/road_roughness``. A topic that
-the graph gives a publisher but that sent nothing for ``resubscribe_after_s`` is subscribed
-anew (counted, logged): a subscription can stay deaf to a publisher that other subscriptions
-of the same topic hear. Every
-parameter is read-only: a monitor is restarted to be changed.
+``hp_twin/<truck>/telemetry/road_roughness``. A topic that the graph gives a publisher but that
+sent nothing for ``resubscribe_after_s`` is subscribed anew (counted, logged): a subscription
+can stay deaf to a publisher that other subscriptions of the same topic hear. Every parameter
+is read-only: a monitor is restarted to be changed.
 """
 
 from __future__ import annotations
@@ -42,7 +41,7 @@ from rclpy.serialization import deserialize_message
 from hp_bag.messages import message_class
 from hp_ident.identify import roughness_of
 from hp_ident.logs import signal_columns
-from hp_ident.monitor import MonitorEstimate, MonitorOptions, StrutMonitor
+from hp_ident.monitor import MonitorEstimate, MonitorOptions, StrutMonitor, strut_statuses
 from hp_ident.telemetry_map import SignalSpec, TelemetryMap
 from hp_msgs.msg import StrutHealth
 from hp_sim.config import VEHICLE_PRESETS
@@ -265,17 +264,7 @@ class StrutMonitorNode(TwinNode):
         road_age = now - self._road_received if road is not None else math.inf
         self._health_pub.publish(strut_health_msg(est, self.monitor.corner_names, road, road_age, stamp))
         truck = truck_path(self)
-        statuses = []
-        for i, c in enumerate(self.monitor.corner_names):
-            corner = est.corners[i] if est.corners is not None else None
-            strut, hw = f"{truck}/struts/{c}", strut_hardware_id(c)
-            if corner is None or corner.charge_state == "none":
-                statuses.append(Status(strut, STALE, f"no estimate yet: {est.reason}", hardware_id=hw))
-            elif not corner.fresh:
-                statuses.append(Status(strut, STALE, f"no fresh estimate for {corner.data_age_s:.1f} s: {est.reason}",
-                                       {"last_verdict": corner.verdict} | corner.evidence(), hardware_id=hw))
-            else:
-                statuses.append(Status(strut, corner.level, corner.verdict, corner.evidence(), hardware_id=hw))
+        statuses = strut_statuses(est, f"{truck}/struts", strut_hardware_id)
         stale_values = {f"{t} age_s": f"{now - self.monitor.last_received(t):.1f}" for t in est.stale}
         graph = dict(self._graph)  # (updated by the executor's thread)
         for t in est.stale:
