@@ -13,7 +13,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/maps", glob("maps/*.yaml")),
+        (f"share/{PACKAGE}/maps", glob("maps/*.yaml") + glob("maps/*.dbc")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -21,10 +21,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .can_decode import BusIssue
 from .logs import MIN_RATE_HZ, LogError, RawSeries, slow_log_error
 from .telemetry_map import SIGNAL_RANGES
 
-__all__ = ["AlignOptions", "Issue", "AlignedLog", "align"]
+__all__ = ["AlignOptions", "Issue", "AlignedLog", "align", "bus_issues"]
 
 
 @dataclass(frozen=True)
@@ -53,9 +54,21 @@ class Issue:
     detail: str = ""
 
     def line(self) -> str:
+        if self.first_time_s != self.first_time_s:  # (NaN) no single first occurrence
+            return f"{self.severity}: {self.where} [{self.signal}]: {self.count} {self.kind}{' ' + self.detail if self.detail else ''}"
         what = (f"interval {self.first_value:.4f} s" if self.kind in ("gap", "dropped") else f"value {self.first_value:.6g}")
         return (f"{self.severity}: {self.where} [{self.signal}]: {self.count} {self.kind} "
                 f"(first at t = {self.first_time_s:.4f} s, {what}){' ' + self.detail if self.detail else ''}")
+
+
+def bus_issues(issues: list[BusIssue], origin_s: float) -> list[Issue]:
+    """What a CAN bus had wrong (:class:`hp_ident.can_decode.BusReport`) as issues of the report,
+    times from the log's origin ``origin_s``."""
+    out = []
+    for b in issues:
+        kind = f"{b.kind} in {b.of} {b.unit}" if b.unit else b.kind
+        out.append(Issue("can", b.where, kind, b.count, b.first_time_s - origin_s, b.first_value, b.severity, b.detail))
+    return out
 
 
 @dataclass

@@ -55,9 +55,13 @@ def _output(option: str, path: str, *, folder: bool = False) -> Path:
 
 def identify_main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="hp-identify", description="Identify a truck's struts from its log (README, Identification).")
-    ap.add_argument("log", help="rosbag2 directory, bare .mcap file, or .csv (the CSV form)")
+    ap.add_argument("log", help="rosbag2 directory, bare .mcap file, .csv (the CSV form), or a CAN log (.blf, .asc, "
+                                ".log candump -L, .mf4; or an .mcap of can_msgs/msg/Frame) with --dbc")
     ap.add_argument("--road", help="road CSV under the wheels (time_s from the log's first stamp): enables the output-error fit")
-    ap.add_argument("--map", dest="map_path", help="telemetry map YAML (default: the default convention)")
+    ap.add_argument("--map", dest="map_path", help="telemetry map YAML (default: the default convention; of a CAN log "
+                                                   "the project's strut ECU, maps/can_strut_ecu.yaml)")
+    ap.add_argument("--dbc", action="append", default=[], metavar="FILE.dbc",
+                    help="DBC file of the CAN bus (repeatable; default: the map's dbc list)")
     ap.add_argument("--namespace", help="the namespace of the map's relative topics in the bag, e.g. /truck_01 "
                                         "(default: the one namespace that holds them all)")
     ap.add_argument("--config", help="TwinConfig YAML of the truck's nominal design and geometry (default: Table 1, Table 2 level 2)")
@@ -88,7 +92,7 @@ def identify_main(argv: Sequence[str] | None = None) -> int:
                                align=AlignOptions(rate_hz=args.rate_hz), fit_index=args.fit_polytropic_index,
                                algorithm=args.algorithm, budget=args.budget, seed=args.seed,
                                empty_sprung_mass_kg=args.empty_sprung_mass_kg, speed_m_s=args.speed_m_s,
-                               namespace=args.namespace)
+                               namespace=args.namespace, dbc=tuple(args.dbc))
         ident = identify(args.log, road=args.road, telemetry=telemetry, config=_config(args.config), options=opts)
         paths = write_outputs(ident, args.out, figures=not args.no_figures)
     except (ConfigError, LogError, OSError) as exc:
@@ -156,14 +160,24 @@ def virtual_truck_main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--map", dest="map_path", help="write the MCAP in this telemetry map's convention")
     ap.add_argument("--mcap", help="write a bare .mcap here")
     ap.add_argument("--csv", help="write the CSV form here")
+    ap.add_argument("--can", help="write what the truck's ECU sends on its CAN bus here: .blf, .asc, .log (candump -L), "
+                                  ".mf4, or .mcap (can_msgs/msg/Frame); with --dbc and a CAN --map")
+    ap.add_argument("--dbc", action="append", default=[], metavar="FILE.dbc",
+                    help="DBC file(s) of the ECU for --can (default: the map's dbc list)")
+    ap.add_argument("--source-address", type=lambda v: int(v, 0), default=None,
+                    help="J1939 source address of the ECU for --can (default: the DBC's), e.g. 0x2F")
     ap.add_argument("--road-csv", help="write the road under the wheels here")
     args = ap.parse_args(argv)
     from .synth import SensorModel, VirtualTruck, truck_config, write_csv, write_mcap, write_road_csv
 
     try:
-        if not (args.mcap or args.csv):
-            raise ConfigError("--mcap/--csv", "none", "at least one output")
-        for option, p in (("--mcap", args.mcap), ("--csv", args.csv), ("--road-csv", args.road_csv)):
+        if not (args.mcap or args.csv or args.can):
+            raise ConfigError("--mcap/--csv/--can", "none", "at least one output")
+        if args.can and Path(args.can).suffix.lower() not in (".blf", ".asc", ".log", ".mf4", ".mcap"):
+            raise ConfigError("--can", args.can, "a file ending in .blf, .asc, .log, .mf4 or .mcap")
+        if args.source_address is not None and not 0 <= args.source_address <= 0xFD:
+            raise ConfigError("--source-address", args.source_address, "a J1939 source address in [0, 0xFD]")
+        for option, p in (("--mcap", args.mcap), ("--csv", args.csv), ("--can", args.can), ("--road-csv", args.road_csv)):
             if p and Path(p).is_dir():
                 raise ConfigError(option, p, "a file path, not a directory")
             if p:
@@ -173,6 +187,13 @@ def virtual_truck_main(argv: Sequence[str] | None = None) -> int:
         if args.noise_seed < 0:
             raise ConfigError("--noise-seed", args.noise_seed, "an integer >= 0")
         telemetry = TelemetryMap.load(args.map_path) if args.map_path else TelemetryMap.default()
+        decoder = None
+        if args.can:
+            from .logs import can_decoder
+
+            decoder = can_decoder(telemetry if telemetry.is_can else None, args.dbc)
+            if telemetry.is_can:
+                telemetry = TelemetryMap.default()  # the topics the truck's samples are drawn per (one per message)
         cfg = truck_config(_config(args.config), duration_s=args.duration_s, sprung_mass_kg=args.sprung_mass_kg,
                            charge_loss=_corner_values("--charge-loss", args.charge_loss, 1.0, "FRACTION",
                                                       "the share of p_a V_a lost", 0.0, 1.0, hi_open=True),
@@ -181,7 +202,7 @@ def virtual_truck_main(argv: Sequence[str] | None = None) -> int:
                            road_class=args.road_class, road_seed=args.road_seed)
         sensors = SensorModel.ideal(args.rate_hz) if args.ideal else SensorModel(rate_hz=args.rate_hz, seed=args.noise_seed)
         log = VirtualTruck(cfg, sensors).log(telemetry)
-        for p in (args.mcap, args.csv, args.road_csv):  # generated files: written afresh
+        for p in (args.mcap, args.csv, args.can, args.road_csv):  # generated files: written afresh
             if p:
                 Path(p).parent.mkdir(exist_ok=True)  # checked above: its parent exists
                 Path(p).unlink(missing_ok=True)
@@ -191,7 +212,12 @@ def virtual_truck_main(argv: Sequence[str] | None = None) -> int:
             write_csv(log, args.csv)
         if args.road_csv:
             write_road_csv(log, args.road_csv)
+        if args.can and decoder is not None:
+            from .synth import write_can
+
+            write_can(log, args.can, decoder.db, decoder.telemetry, args.source_address)
     except (ConfigError, ValueError, OSError) as exc:
         return _fail("hp-virtual-truck", str(exc))
-    print(f"wrote {', '.join(p for p in (args.mcap, args.csv, args.road_csv) if p)}: {args.duration_s:g} s at {args.rate_hz:g} Hz")
+    outputs = ", ".join(p for p in (args.mcap, args.csv, args.can, args.road_csv) if p)
+    print(f"wrote {outputs}: {args.duration_s:g} s at {args.rate_hz:g} Hz")
     return 0

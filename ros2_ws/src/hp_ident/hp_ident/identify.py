@@ -30,10 +30,10 @@ from hp_sim.csvtable import read_csv_table
 from hp_sim.road import ROAD_CSV_COLUMNS
 from hp_sim.roughness import RoughnessEstimate, RoughnessEstimator
 
-from .align import AlignedLog, AlignOptions, align
+from .align import AlignedLog, AlignOptions, align, bus_issues
 from .fits import DampingFit, Estimate, NoMotion, StrutFit, fit_damping, fit_strut, static_pressure
 from .health import Thresholds, Verdict, verdicts
-from .logs import LogError, read_log
+from .logs import LogError, read_log_report
 from .output_error import CHANNELS, OutputErrorFit, fit_output_error
 from .quality import FitCheck, fit_checks, scale_mix, swap_suggestion
 from .telemetry_map import TelemetryMap
@@ -67,6 +67,8 @@ class IdentifyOptions:
     speed_m_s: float | None = None
     #: where the map's relative topics are in a bag (default: found in it)
     namespace: str | None = None
+    #: DBC files of a CAN log (default: the map's)
+    dbc: tuple[str, ...] = ()
 
 
 @dataclass
@@ -279,8 +281,9 @@ def identify(log_path: str | Path, *, road: str | Path | None = None, telemetry:
     telemetry = telemetry or TelemetryMap.default()
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    raw = read_log(log_path, telemetry, options.namespace)
+    raw, bus = read_log_report(log_path, telemetry, options.namespace, options.dbc)
     al = align(raw, options.align)
+    al.issues[:0] = bus_issues(bus, al.origin_s)
     timings["read_and_align"] = time.perf_counter() - t0
     lag = lag_samples(al.rate_hz)
     notes = [IDENTIFIABILITY]

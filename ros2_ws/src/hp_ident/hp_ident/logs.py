@@ -15,6 +15,12 @@ do: a fleet's bag). Absolute names are looked up as they are.
 CSV form (one row per sample, header line first, ``#`` comments): :data:`CSV_COLUMNS`; an
 empty field or ``nan`` is a missing sample. A file without data rows, or with stamps too far
 apart for a truck's telemetry (:data:`MIN_RATE_HZ`; a ``time_s`` in milliseconds), is refused.
+
+CAN logs (:mod:`hp_ident.can_logs`: ``.blf``, ``.asc``, ``.log`` candump, ``.mf4``, and bags
+with ``can_msgs/msg/Frame`` topics) are decoded through a DBC (:mod:`hp_ident.can_decode`) with a
+map's CAN entries (default: the project's strut ECU, ``maps/can_strut_ecu.yaml``); a signal's
+stamps are its frames' receive times. :func:`read_log_report` also returns what the bus had
+wrong; an error among it is a LogError.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ from __future__ import annotations
 import os
 import re
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -32,10 +38,11 @@ from hp_bag.reader import BagError, BagReader
 from hp_sim.config import CORNER_KEYS, ConfigError
 from hp_sim.csvtable import read_csv_table
 
+from .can_decode import BusIssue, CanDecoder, load_dbc
 from .sensor_cdr import FAST_TYPES, CdrError, decode_columns
-from .telemetry_map import SignalSpec, TelemetryMap, check_namespace
+from .telemetry_map import CAN_DEFAULT_MAP, SignalSpec, TelemetryMap, check_namespace
 
-__all__ = ["LogError", "RawSeries", "read_log", "CSV_COLUMNS", "csv_column", "field_value", "signal_columns",
+__all__ = ["LogError", "RawSeries", "read_log", "read_log_report", "can_decoder", "CSV_COLUMNS", "csv_column", "field_value", "signal_columns",
            "resolve_topics", "MIN_RATE_HZ", "slow_log_error"]
 
 #: A truck's telemetry is sampled at least this often [Hz]; a log whose samples lie further
@@ -75,9 +82,38 @@ CSV_COLUMNS = ("time_s", *(f"p_{c}_pa" for c in CORNER_KEYS), *(f"y_{c}_m" for c
 
 
 def read_log(path: str | os.PathLike[str], telemetry: TelemetryMap | None = None,
-             namespace: str | None = None) -> dict[str, RawSeries]:
-    """Every mapped signal of the log at ``path`` (bag directory, ``.mcap`` file or ``.csv``);
-    ``namespace``: where the map's relative topics are (default: found in the log)."""
+             namespace: str | None = None, dbc: Sequence[str] = ()) -> dict[str, RawSeries]:
+    """Every mapped signal of the log at ``path`` (bag directory, ``.mcap`` file, ``.csv`` or
+    a CAN log with ``dbc``); ``namespace``: where the map's relative topics are (default:
+    found in the log)."""
+    return read_log_report(path, telemetry, namespace, dbc)[0]
+
+
+def can_decoder(telemetry: TelemetryMap | None, dbc: Sequence[str] = ()) -> CanDecoder:
+    """The decoder of a CAN log: ``telemetry`` if it has CAN entries, else the project's strut
+    ECU map; the DBC files ``dbc``, else the map's. ConfigError when a signal the
+    identification needs has no CAN entry."""
+    if telemetry is None or not telemetry.is_can:
+        telemetry = TelemetryMap.load(CAN_DEFAULT_MAP)
+    files = list(dbc) or list(telemetry.dbc)
+    missing = [sid for sid, spec in telemetry.specs.items() if not spec.is_can and spec.kind != "temperature"]
+    if missing:
+        raise ConfigError(f"{telemetry.source}: {missing[0]}", "no can entry",
+                          "a CAN entry for every signal (a CAN log carries them all)"
+                          + (f"; also without one: {', '.join(missing[1:])}" if missing[1:] else ""))
+    return CanDecoder(load_dbc(files), telemetry)
+
+
+def read_log_report(path: str | os.PathLike[str], telemetry: TelemetryMap | None = None, namespace: str | None = None,
+                    dbc: Sequence[str] = ()) -> tuple[dict[str, RawSeries], list[BusIssue]]:
+    """:func:`read_log`, and what a CAN bus had wrong (warnings; [] for other logs)."""
+    p = Path(path)
+    from .can_logs import is_can_log
+
+    if is_can_log(p) or dbc or (telemetry is not None and telemetry.is_can):
+        if not p.exists():
+            raise LogError(f"{p}: no such log")
+        return _read_can(p, can_decoder(telemetry, dbc))
     telemetry = telemetry or TelemetryMap.default()
     if namespace is not None:
         try:
@@ -91,9 +127,86 @@ def read_log(path: str | os.PathLike[str], telemetry: TelemetryMap | None = None
         return _read_csv(p, telemetry)
     try:
         with BagReader(p) as bag:
-            return _read_bag(bag, telemetry, namespace)
+            return _read_bag(bag, telemetry, namespace), []
     except BagError as exc:
         raise LogError(str(exc)) from None
+
+
+def _frames_of(path: Path) -> Any:
+    """The frames of a CAN log file, or of a bag's can_msgs/msg/Frame topics, in chunks."""
+    from .can_logs import FRAME_TYPE, decode_frame_cdr, is_can_log, iter_frames
+
+    if is_can_log(path):
+        yield from iter_frames(path)
+        return
+    try:
+        with BagReader(path) as bag:
+            topics = bag.topics_of_type(FRAME_TYPE)
+            if not topics:
+                raise LogError(f"{path}: no {FRAME_TYPE} topic for the DBC to decode (recorded: "
+                               f"{', '.join(f'{t} ({i.type_name})' for t, i in sorted(bag.topics.items())) or 'none'})")
+            pending: list[bytes] = []
+            for msg in bag.messages(topics):
+                pending.append(msg.data)
+                if len(pending) >= 200_000:
+                    yield _frame_batch(path, pending, decode_frame_cdr)
+                    pending = []
+            if pending:
+                yield _frame_batch(path, pending, decode_frame_cdr)
+    except BagError as exc:
+        raise LogError(str(exc)) from None
+
+
+def _frame_batch(path: Path, datas: list[bytes], decode: Callable[[list[bytes]], Any]) -> Any:
+    try:
+        return decode(datas)[1]
+    except ValueError as exc:
+        raise LogError(f"{path}: can_msgs/msg/Frame: {exc}") from None
+
+
+def _read_can(path: Path, decoder: CanDecoder) -> tuple[dict[str, RawSeries], list[BusIssue]]:
+    parts: dict[str, tuple[list[np.ndarray], list[np.ndarray]]] = {}
+    try:
+        for batch in _frames_of(path):
+            for sid, (t, v) in decoder.decode(batch).items():
+                acc = parts.setdefault(sid, ([], []))
+                acc[0].append(t)
+                acc[1].append(v)
+    except LogError:
+        raise
+    except Exception as exc:
+        if not _damage(exc):
+            raise
+        raise LogError(f"{path}: not a readable CAN log ({type(exc).__name__}: {exc})") from None
+    report = decoder.report
+    issues = report.issues()
+    errors = [i for i in issues if i.severity == "error"]
+    origin = report.first_time_s
+    if errors:
+        raise LogError(f"{path.name}: " + errors[0].line(origin).removeprefix("error: "))
+    if not report.frames:
+        raise LogError(f"{path}: no CAN frames")
+    out = {}
+    for sid, spec in decoder.telemetry.specs.items():
+        if not spec.is_can:
+            continue
+        where = decoder.where[sid]
+        got = parts.get(sid)
+        if got is None:
+            seen = ", ".join(f"0x{i:X}" for i in sorted(report.unknown_ids)[:6]) or "none"
+            raise LogError(f"{path.name}: no samples of {sid} ({where}; {report.frames} frames read, identifiers "
+                           f"the DBC does not know: {seen})")
+        out[sid] = RawSeries(replace(spec, topic=where), np.concatenate(got[0]), np.concatenate(got[1]))
+    return out, issues
+
+
+def _damage(exc: Exception) -> bool:
+    """Whether ``exc`` is what a damaged or foreign file makes the readers raise."""
+    import struct
+    import zlib
+
+    module = type(exc).__module__.split(".")[0]
+    return isinstance(exc, (OSError, ValueError, EOFError, struct.error, zlib.error)) or module in ("can", "asammdf")
 
 
 def resolve_topics(telemetry: TelemetryMap, recorded: Sequence[str], namespace: str | None = None,
@@ -192,7 +305,7 @@ def signal_columns(type_name: str, datas: Sequence[bytes], specs: Sequence[Signa
                     pass
             return (*signal_columns(type_name, good, specs, deserialize)[:2], len(datas) - len(good))
         n = cols["header.stamp_ns"].size
-        values = {s.id: cols[s.column] * s.factor + s.offset if s.column in cols else np.full(n, np.nan) for s in specs}
+        values = {s.id: cols[s.column] * s.factor + s.si_offset if s.column in cols else np.full(n, np.nan) for s in specs}
         return cols["header.stamp_ns"] * 1e-9, values, 0
     stamps: list[float] = []
     rows: dict[str, list[float]] = {s.id: [] for s in specs}
@@ -201,7 +314,7 @@ def signal_columns(type_name: str, datas: Sequence[bytes], specs: Sequence[Signa
         try:
             obj = deserialize(d)
             stamp = obj.header.stamp
-            vals = [field_value(obj, s) * s.factor + s.offset for s in specs]
+            vals = [field_value(obj, s) * s.factor + s.si_offset for s in specs]
         except Exception:  # noqa: BLE001 (untrusted bytes: whatever fails to decode is dropped and counted)
             bad += 1
             continue
@@ -270,7 +383,7 @@ def _read_bag(bag: BagReader, mapped: TelemetryMap, namespace: str | None) -> di
         t = cols["header.stamp_ns"].astype(np.int64)
         t_s = t * 1e-9
         for s in specs:
-            out[s.id] = RawSeries(s, t_s, cols[s.column] * s.factor + s.offset)
+            out[s.id] = RawSeries(s, t_s, cols[s.column] * s.factor + s.si_offset)
     return out
 
 

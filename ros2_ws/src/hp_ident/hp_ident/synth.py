@@ -19,6 +19,7 @@ import shutil
 import tempfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -32,7 +33,8 @@ from .logs import CSV_COLUMNS, RawSeries
 from .sensor_cdr import encode_fluid_pressure, encode_imu, encode_joint_state
 from .telemetry_map import SignalSpec, TelemetryMap
 
-__all__ = ["SensorModel", "TruckLog", "VirtualTruck", "raw_series", "write_mcap", "write_csv", "write_road_csv", "ORIGIN_NS"]
+__all__ = ["SensorModel", "TruckLog", "VirtualTruck", "raw_series", "write_mcap", "write_csv", "write_road_csv", "ORIGIN_NS",
+           "can_frames", "write_can"]
 
 #: Stamp of the first sample (2025-06-15 15:06:40 UTC): a plausible wall-clock time.
 ORIGIN_NS = 1_750_000_000 * 1_000_000_000
@@ -52,10 +54,13 @@ class SensorModel:
     seed: int = 0
     #: an outage: (signal id, start [s], length [s]): that signal's topic sends nothing meanwhile
     outage: tuple[str, float, float] | None = None
+    #: the struts' gas temperature (what a strut ECU reports beside the pressure) [K], and its noise
+    gas_temperature_k: float = 293.15
+    temperature_noise_k: float = 0.05
 
     @staticmethod
     def ideal(rate_hz: float = 500.0) -> SensorModel:
-        return SensorModel(rate_hz, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return SensorModel(rate_hz, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, temperature_noise_k=0.0)
 
 
 @dataclass
@@ -70,6 +75,10 @@ class TruckLog:
     #: index of each sample on the nominal grid (k / rate_hz from the origin)
     index: dict[str, np.ndarray] = field(default_factory=dict)
     rate_hz: float = 500.0
+    #: the gas temperature the struts' ECU reports with each pressure [K] (and its noise, and the seed of that noise)
+    gas_temperature_k: float = 293.15
+    temperature_noise_k: float = 0.0
+    seed: int = 0
 
 
 class VirtualTruck:
@@ -103,7 +112,8 @@ class VirtualTruck:
         rng = np.random.default_rng(s.seed)
         noise = [s.pressure_noise_pa] * 4 + [s.stroke_noise_m] * 4 + [s.accel_noise_m_s2] + [s.gyro_noise_rad_s] * 2
         order = [f"pressure_{c}" for c in CORNER_KEYS] + [f"stroke_{c}" for c in CORNER_KEYS] + ["accel_z", "roll_rate", "pitch_rate"]
-        log = TruckLog(self.config, road, rate_hz=s.rate_hz)
+        log = TruckLog(self.config, road, rate_hz=s.rate_hz, gas_temperature_k=s.gas_temperature_k,
+                       temperature_noise_k=s.temperature_noise_k, seed=s.seed)
         topics: dict[str, list[str]] = {}
         for sid in order:
             topics.setdefault(telemetry.specs[sid].topic, []).append(sid)
@@ -134,7 +144,7 @@ def raw_series(log: TruckLog, telemetry: TelemetryMap | None = None) -> dict[str
 
 def _raw(spec: SignalSpec, value: np.ndarray) -> np.ndarray:
     """SI -> what the map's sensor reports (inverse of the map's conversion)."""
-    return (value - spec.offset) / spec.factor
+    return (value - spec.si_offset) / spec.factor
 
 
 def write_mcap(log: TruckLog, path: str | os.PathLike[str], telemetry: TelemetryMap | None = None) -> Path:
@@ -215,6 +225,38 @@ def write_csv(log: TruckLog, path: str | os.PathLike[str]) -> Path:
         for k in range(n):
             fh.write(f"{k / log.rate_hz:.9f}," + ",".join("" if math.isnan(x) else repr(float(x)) for x in cols[k]) + "\n")
     return out
+
+
+def can_frames(log: TruckLog, db: Any, telemetry: TelemetryMap, source_address: int | None = None) -> Any:
+    """The frames the truck's ECU sends (:class:`hp_ident.can_decode.FrameBatch`, in time
+    order): per message of the map's CAN entries one frame per sample, stamped when the
+    sample was taken (the log's stamps, jitter included); a dropped sample is a frame lost
+    (its counter value skipped). The gas temperature rides with each corner's pressure."""
+    from .can_decode import CanEncoder
+
+    times = {sid: log.time_ns[sid] * 1e-9 for sid in log.value}
+    values = dict(log.value)
+    index = dict(log.index)
+    rng = np.random.default_rng(log.seed + 7919)
+    for c in CORNER_KEYS:
+        sid, p = f"temperature_{c}", f"pressure_{c}"
+        if sid in telemetry.specs and telemetry.specs[sid].is_can:
+            times[sid], index[sid] = times[p], index[p]
+            values[sid] = log.gas_temperature_k + log.temperature_noise_k * rng.standard_normal(times[p].size)
+    return CanEncoder(db, telemetry, source_address).encode(times, values, index)
+
+
+def write_can(log: TruckLog, path: str | os.PathLike[str], db: Any, telemetry: TelemetryMap,
+              source_address: int | None = None) -> Path:
+    """``log`` as a CAN log at ``path`` (``.blf``, ``.asc``, ``.log`` candump -L, ``.mf4``, or
+    ``.mcap`` with can_msgs/msg/Frame): what the ECU described by the DBC ``db`` and the map
+    sends (:func:`can_frames`)."""
+    from .can_logs import write_frames
+
+    out = Path(path)
+    if out.exists():
+        raise FileExistsError(f"{out} exists")
+    return write_frames(can_frames(log, db, telemetry, source_address), out)
 
 
 def write_road_csv(log: TruckLog, path: str | os.PathLike[str]) -> Path:

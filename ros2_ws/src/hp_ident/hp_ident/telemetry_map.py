@@ -17,6 +17,15 @@ value_SI = raw * unit_factor * scale + offset. ``field`` is a path of attributes
 (``linear_acceleration.z``, ``data[2]``); ``key`` picks the element of an array field whose
 entry in the array ``key_field`` (default ``name``) equals it (JointState). Signals the file
 leaves out keep the default convention's entry. Errors name the file, the entry and the value.
+``temperature`` (per corner, gas temperature [K]; units C, K, F) is read only where a map names it.
+
+CAN entries name a DBC message and signal instead of a field (:mod:`hp_ident.can_decode` decodes
+them); the DBC gives the scaling and, unless the entry's ``unit`` says otherwise, the unit;
+``source_address`` picks one ECU of several sending the same J1939 PGN::
+
+      - {signal: pressure, corner: fl, can: {message: HPS_StrutFL, signal: StrutPressFL}}
+      - {signal: stroke, corner: fl, can: {message: ASC3, signal: RelLevelFrontAxleLeft, source_address: 0x2F},
+         scale: -1}
 
 Topic names are ROS names: absolute (``/ins/imu``) or relative (``truck/imu``, as the default
 convention's are). :meth:`TelemetryMap.in_namespace` resolves the relative ones in a namespace,
@@ -33,25 +42,34 @@ from typing import Any
 
 from hp_sim.config import CORNER_KEYS, ConfigError, read_yaml
 
-__all__ = ["SignalSpec", "TelemetryMap", "SIGNALS", "UNITS", "signal_id", "SIGNAL_RANGES", "in_namespace", "check_namespace"]
+__all__ = ["SignalSpec", "TelemetryMap", "SIGNALS", "UNITS", "UNIT_OFFSETS", "signal_id", "SIGNAL_RANGES", "in_namespace",
+           "check_namespace"]
 
 #: Signal kinds: (per corner?, SI unit).
 SIGNALS = {"pressure": (True, "Pa"), "stroke": (True, "m"), "accel_z": (False, "m/s^2"),
-           "roll_rate": (False, "rad/s"), "pitch_rate": (False, "rad/s")}
+           "roll_rate": (False, "rad/s"), "pitch_rate": (False, "rad/s"), "temperature": (True, "K")}
 #: Plausible SI range of each kind: a value outside is a sensor fault (counted, or an error).
 SIGNAL_RANGES = {"pressure": (1.0e3, 1.0e8), "stroke": (-1.0, 1.0), "accel_z": (-200.0, 200.0),
-                 "roll_rate": (-50.0, 50.0), "pitch_rate": (-50.0, 50.0)}
+                 "roll_rate": (-50.0, 50.0), "pitch_rate": (-50.0, 50.0), "temperature": (173.15, 473.15)}
 #: Unit names a map may give, and their SI factor.
 UNITS = {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6, "bar": 1e5, "mbar": 1e2, "psi": 6894.757293168,
-         "m": 1.0, "cm": 1e-2, "mm": 1e-3, "m/s^2": 1.0, "g": 9.80665, "rad/s": 1.0, "deg/s": 0.017453292519943295}
+         "m": 1.0, "cm": 1e-2, "mm": 1e-3, "m/s^2": 1.0, "g": 9.80665, "rad/s": 1.0, "deg/s": 0.017453292519943295,
+         "C": 1.0, "K": 1.0, "F": 5.0 / 9.0}
+#: Units whose zero is not SI's: SI = raw * UNITS[unit] + UNIT_OFFSETS[unit] (C: x + 273.15; F: (x - 32) * 5/9 + 273.15).
+UNIT_OFFSETS = {"C": 273.15, "F": 273.15 - 32.0 * 5.0 / 9.0}
 _UNIT_KIND = {"Pa": "pressure", "kPa": "pressure", "MPa": "pressure", "bar": "pressure", "mbar": "pressure",
               "psi": "pressure", "m": "stroke", "cm": "stroke", "mm": "stroke", "m/s^2": "accel_z", "g": "accel_z",
-              "rad/s": "rate", "deg/s": "rate"}
+              "rad/s": "rate", "deg/s": "rate", "C": "temperature", "K": "temperature", "F": "temperature"}
 _PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?)*$")
 #: A ROS topic name without substitutions: tokens of letters, digits and underscores, not
 #: starting with a digit, joined by '/'; a leading '/' makes it absolute.
 _TOPIC = re.compile(r"^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
-_KEYS = {"signal", "corner", "topic", "type", "field", "key", "key_field", "unit", "scale", "offset"}
+#: The shipped maps and DBC files.
+MAPS_DIR = Path(__file__).resolve().parent.parent / "maps"
+#: The map of the project's strut ECU over CAN (the default of a CAN log).
+CAN_DEFAULT_MAP = MAPS_DIR / "can_strut_ecu.yaml"
+_KEYS = {"signal", "corner", "topic", "type", "field", "key", "key_field", "unit", "scale", "offset", "can"}
+_CAN_KEYS = {"message", "signal", "source_address"}
 
 
 def signal_id(kind: str, corner: str | None) -> str:
@@ -87,6 +105,11 @@ class SignalSpec:
     unit: str | None = None
     scale: float = 1.0
     offset: float = 0.0
+    #: a CAN entry: the DBC message and signal (then ``field`` is unused), and the J1939
+    #: source address of the ECU to read (None: any)
+    can_message: str | None = None
+    can_signal: str | None = None
+    source_address: int | None = None
 
     @property
     def id(self) -> str:
@@ -100,6 +123,15 @@ class SignalSpec:
     @property
     def factor(self) -> float:
         return UNITS[self.unit] * self.scale if self.unit else self.scale
+
+    @property
+    def si_offset(self) -> float:
+        """SI = raw * :attr:`factor` + this (the map's offset, and the unit's own zero: C, F)."""
+        return self.offset + UNIT_OFFSETS.get(self.unit or "", 0.0)
+
+    @property
+    def is_can(self) -> bool:
+        return self.can_message is not None
 
 
 def _default_specs() -> dict[str, SignalSpec]:
@@ -115,12 +147,21 @@ def _default_specs() -> dict[str, SignalSpec]:
     return specs
 
 
+def _optional_spec(kind: str, corner: str | None) -> SignalSpec:
+    """The convention's entry of a signal that is read only where a map names it (the gas
+    temperature per corner, sensor_msgs/Temperature in degrees C)."""
+    return SignalSpec(kind, corner, f"truck/suspension/{corner}/temperature", "sensor_msgs/msg/Temperature", "temperature",
+                      unit="C")
+
+
 @dataclass(frozen=True)
 class TelemetryMap:
     """Every signal's :class:`SignalSpec`, keyed by signal id (``pressure_fl`` ... ``pitch_rate``)."""
 
     specs: dict[str, SignalSpec]
     source: str = "default convention"
+    #: DBC files the map's CAN entries refer to (the map's ``dbc`` list, relative to the map file)
+    dbc: tuple[str, ...] = ()
 
     @staticmethod
     def default() -> TelemetryMap:
@@ -136,13 +177,16 @@ class TelemetryMap:
         for i, entry in enumerate(data["signals"]):
             spec = _parse_entry(f"{where}: signals[{i}]", entry, specs)
             specs[spec.id] = spec
-        return TelemetryMap(specs, where)
+        dbc = data.get("dbc", [])
+        if not isinstance(dbc, list) or not all(isinstance(d, str) and d for d in dbc):
+            raise ConfigError(f"{where}: dbc", dbc, "a list of DBC file names (relative to the map file)")
+        return TelemetryMap(specs, where, tuple(str(Path(path).parent / d) for d in dbc))
 
     def in_namespace(self, namespace: str) -> TelemetryMap:
         """The map with its relative topics resolved in ``namespace`` (absolute ones kept)."""
         check_namespace("namespace", namespace)
         return TelemetryMap({k: replace(s, topic=in_namespace(s.topic, namespace)) for k, s in self.specs.items()},
-                            self.source)
+                            self.source, self.dbc)
 
     def relative_topics(self) -> list[str]:
         """The map's relative topic names, sorted."""
@@ -151,6 +195,11 @@ class TelemetryMap:
     def topics(self) -> dict[str, str]:
         """topic -> type, of every signal."""
         return {s.topic: s.type_name for s in self.specs.values()}
+
+    @property
+    def is_can(self) -> bool:
+        """Whether the map reads a CAN bus (any CAN entry)."""
+        return any(s.is_can for s in self.specs.values())
 
 
 def _parse_entry(where: str, entry: Any, defaults: dict[str, SignalSpec]) -> SignalSpec:
@@ -168,7 +217,8 @@ def _parse_entry(where: str, entry: Any, defaults: dict[str, SignalSpec]) -> Sig
         raise ConfigError(f"{where}.corner", corner, f"one of {', '.join(CORNER_KEYS)} for a {kind} signal")
     if not per_corner and corner is not None:
         raise ConfigError(f"{where}.corner", corner, f"absent: {kind} is a body signal")
-    base = defaults[signal_id(kind, corner)]
+    sid = signal_id(kind, corner)
+    base = defaults[sid] if sid in defaults else _optional_spec(kind, corner)
     spec = replace(base, key=None, unit=None, scale=1.0, offset=0.0)
     topic = entry.get("topic", base.topic)
     if not isinstance(topic, str) or not _TOPIC.match(topic):
@@ -185,11 +235,7 @@ def _parse_entry(where: str, entry: Any, defaults: dict[str, SignalSpec]) -> Sig
         raise ConfigError(f"{where}.key", key, "a string (the element's name in key_field)")
     unit = entry.get("unit")
     if unit is not None:
-        if unit not in UNITS:
-            raise ConfigError(f"{where}.unit", unit, f"one of {', '.join(UNITS)}")
-        want = "rate" if kind.endswith("_rate") else kind
-        if _UNIT_KIND[unit] != want:
-            raise ConfigError(f"{where}.unit", unit, f"a unit of {kind} (SI: {SIGNALS[kind][1]})")
+        check_unit(f"{where}.unit", kind, unit)
     numbers = {}
     for name, default in (("scale", 1.0), ("offset", 0.0)):
         v = entry.get(name, default)
@@ -201,6 +247,38 @@ def _parse_entry(where: str, entry: Any, defaults: dict[str, SignalSpec]) -> Sig
     key_field = entry.get("key_field", "name")
     if not isinstance(key_field, str) or not _PATH.match(key_field):
         raise ConfigError(f"{where}.key_field", key_field, "a field name")
+    if unit is None and "unit" not in entry and "can" not in entry and base.unit is not None:
+        unit = base.unit  # the convention's unit of an optional signal (degrees C)
+    can = _can_entry(f"{where}.can", entry["can"]) if "can" in entry else (None, None, None)
+    if can[0] is not None:
+        for name in ("type", "field", "key", "key_field"):
+            if name in entry:
+                raise ConfigError(f"{where}.{name}", entry[name], "absent in a CAN entry (the DBC says where the signal is)")
     return replace(spec, topic=topic, type_name=type_name, field=field, key=key, key_field=key_field, unit=unit,
-                   scale=numbers["scale"], offset=numbers["offset"])
+                   scale=numbers["scale"], offset=numbers["offset"], can_message=can[0], can_signal=can[1],
+                   source_address=can[2])
+
+
+def check_unit(where: str, kind: str, unit: str) -> None:
+    """ConfigError naming ``where`` unless ``unit`` is one of :data:`UNITS` for a signal of ``kind``."""
+    if unit not in UNITS:
+        raise ConfigError(where, unit, f"one of {', '.join(UNITS)}")
+    want = "rate" if kind.endswith("_rate") else kind
+    if _UNIT_KIND[unit] != want:
+        raise ConfigError(where, unit, f"a unit of {kind} (SI: {SIGNALS[kind][1]})")
+
+
+def _can_entry(where: str, can: Any) -> tuple[str | None, str | None, int | None]:
+    if not isinstance(can, dict):
+        raise ConfigError(where, can, "a mapping {message: NAME, signal: NAME, source_address: 0x00-0xFD (optional)}")
+    unknown = sorted(set(can) - _CAN_KEYS)
+    if unknown:
+        raise ConfigError(f"{where}.{unknown[0]}", can[unknown[0]], f"one of the keys {', '.join(sorted(_CAN_KEYS))}")
+    for name in ("message", "signal"):
+        if not isinstance(can.get(name), str) or not can[name]:
+            raise ConfigError(f"{where}.{name}", can.get(name), "the name of a DBC message and of its signal")
+    sa = can.get("source_address")
+    if sa is not None and (isinstance(sa, bool) or not isinstance(sa, int) or not 0 <= sa <= 0xFD):
+        raise ConfigError(f"{where}.source_address", sa, "a J1939 source address, an integer in [0, 0xFD]")
+    return can["message"], can["signal"], sa
 
