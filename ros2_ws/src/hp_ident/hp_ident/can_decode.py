@@ -598,7 +598,14 @@ class CanEncoder:
             for sid, s, factor, offset in m.signals:
                 if sid not in values:
                     continue
-                phys = (np.asarray(values[sid], float) - offset) / factor
+                v = np.asarray(values[sid], float)
+                if v.size != t.size or (index is not None and not np.array_equal(index.get(sid), index.get(sids[0]))):
+                    if index is None or sid not in index or sids[0] not in index:
+                        raise ValueError(f"{m.name}: its signals {sids[0]} and {sid} have different samples")
+                    # signals sampled apart: the frame carries each one's latest sample
+                    k = np.searchsorted(index[sid], index[sids[0]], side="right") - 1
+                    v = v[np.clip(k, 0, v.size - 1)]
+                phys = (v - offset) / factor
                 raw = s.to_raw(phys, m.j1939).astype(np.uint64)
                 shift = np.uint64(s.lsb)
                 words = (words & ~np.uint64(s.mask << s.lsb)) | (raw << shift)

@@ -124,7 +124,7 @@ def read_log_report(path: str | os.PathLike[str], telemetry: TelemetryMap | None
     if not p.exists():
         raise LogError(f"{p}: no such log (a rosbag2 directory, an .mcap file or a .csv file)")
     if p.is_file() and p.suffix.lower() == ".csv":
-        return _read_csv(p, telemetry)
+        return _read_csv(p, telemetry), []
     try:
         with BagReader(p) as bag:
             return _read_bag(bag, telemetry, namespace), []
