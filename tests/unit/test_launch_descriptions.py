@@ -45,7 +45,7 @@ def test_the_same_name_in_two_namespaces_is_allowed_and_values_are_expanded(monk
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize("name", ["live_twin", "optimization", "two_trucks"])
+@pytest.mark.parametrize("name", ["live_twin", "optimization", "two_trucks", "can_shadow"])
 def test_shipped_configurations_resolve_to_commands(name: str, tmp_path: Path) -> None:
     spec = load_launch(name)
     assert spec.description

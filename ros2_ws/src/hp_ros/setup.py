@@ -26,6 +26,7 @@ setup(
             "optimizer = hp_ros.nodes.optimizer_node:main",
             "virtual_truck = hp_ros.nodes.virtual_truck_node:main",
             "strut_monitor = hp_ros.nodes.strut_monitor_node:main",
+            "can_bridge = hp_ros.nodes.can_bridge_node:main",
             # offline scoring of a recorded run (no ROS needed)
             "hp-score = hp_ros.telemetry.score:main",
         ],
