@@ -6,11 +6,24 @@ reading + alignment, the strut-level fit (target <= 5 s), the body-level fit and
 output-error fit with the road known (target <= 60 s), and prints the errors against the truth.
 
     python tests/benchmarks/bench_identify.py [--duration-s 60] [--rate-hz 500] [--budget 240] [--form mcap|csv]
+
+Shift-long logs (``--hours H``): a truck hauling (4 min loaded at 51.2 t sprung, 2:40 min dumped at
+31.2 t, class C road, its RL strut leaking 2 % of its charge an hour) is written for 10 min and
+for H hours at 500 Hz, each as an MCAP of the convention and as a BLF through the project's DBC
+(``hp_strut_ecu.dbc``: 3000 frames/s); then ``hp_ident.shift.identify_shift`` (60 s windows) runs
+on each in a process of its own, and its wall time and peak RSS are printed side by side
+(target for 1 h: <= 60 s and <= 1.5 GB).
+
+    python tests/benchmarks/bench_identify.py --hours 1
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import resource
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -28,7 +41,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--rate-hz", type=float, default=500.0)
     ap.add_argument("--budget", type=int, default=240)
     ap.add_argument("--form", choices=("mcap", "csv"), default="mcap")
+    ap.add_argument("--hours", type=float, default=None, help="the shift-long benchmark over this many hours")
+    ap.add_argument("--identify-shift", default=None, help=argparse.SUPPRESS)  # (the child process of --hours)
     args = ap.parse_args(argv)
+    if args.identify_shift:
+        return _identify_child(args.identify_shift)
+    if args.hours is not None:
+        return _shift_benchmark(args.hours, args.rate_hz)
     cfg = truck_config(TwinConfig.default(), duration_s=args.duration_s, charge_loss={"rl": 0.35},
                        orifice_m={"fr": 3.5e-3}, sprung_mass_kg=45_000.0, road_seed=3)
     with tempfile.TemporaryDirectory() as tmp:
@@ -59,6 +78,105 @@ def main(argv: list[str] | None = None) -> None:
           f"p_a V_a % {np.array2string((np.array([e.value for e in oe.charge_pv_j]) / pv - 1) * 100, precision=3)}; "
           f"D_d % {np.array2string((np.array([e.value for e in oe.orifice_m]) / dd - 1) * 100, precision=3)}")
     print("verdicts: " + "; ".join(f"{v.corner} {v.check}" for v in ident.verdicts if v.fault))
+
+
+def _write_shift_logs(duration_s: float, rate_hz: float, mcap: Path, blf: Path) -> int:
+    """A hauling truck's log (see the module docstring), written chunk by chunk; samples written."""
+    import can
+
+    from hp_bag.writer import BagWriter
+    from hp_ident.logs import can_decoder
+    from hp_ident.sensor_cdr import encode_fluid_pressure, encode_imu, encode_joint_state
+    from hp_ident.synth import ORIGIN_NS
+    from hp_sim.config import CORNER_KEYS
+    from hp_sim.faults import StrutFault
+    from hp_sim.virtual_truck import SensorNoise, TruckStream
+
+    dec = can_decoder(None)
+    from hp_ident.can_decode import CanEncoder
+
+    encoder = CanEncoder(dec.db, dec.telemetry)
+    names = [f"strut_{c}" for c in CORNER_KEYS]
+    leak = 0.02 / 3600.0
+    written = 0
+    with BagWriter(mcap.parent / "bag") as bag:
+        tids = [bag.add_topic(f"/truck/suspension/{c}/pressure", "sensor_msgs/msg/FluidPressure") for c in CORNER_KEYS]
+        tj = bag.add_topic("/truck/suspension/joint_states", "sensor_msgs/msg/JointState")
+        ti = bag.add_topic("/truck/imu", "sensor_msgs/msg/Imu")
+        blf_writer = can.BLFWriter(str(blf))
+        elapsed, k, seq = 0.0, 0, 0
+        while elapsed < duration_s - 1e-9:
+            loaded = k % 2 == 0
+            seg = min(240.0 if loaded else 160.0, duration_s - elapsed)
+            cfg = truck_config(TwinConfig.default(), duration_s=seg + 1.0, sprung_mass_kg=51_200.0 if loaded else 31_200.0,
+                               charge_loss={"rl": leak * elapsed}, road_class="C", road_seed=k)
+            stream = TruckStream(cfg, [StrutFault("rl", "leak", 0.0, leak, 0.5)], SensorNoise(), rate_hz, seed=k)
+            end = int(round(seg / cfg.run.step_s))
+            while stream.sample < end:
+                index, rows = stream.advance_to(min(stream.sample + 30_000, end))
+                t_ns = ORIGIN_NS + np.round((elapsed + index * cfg.run.step_s) * 1e9).astype(np.int64)
+                for stamp, row in zip(t_ns.tolist(), rows):
+                    s = int(stamp)
+                    for i, tid in enumerate(tids):
+                        bag.write(tid, encode_fluid_pressure(s, "strut", float(row[i])), s)
+                    bag.write(tj, encode_joint_state(s, "base_link", names, [float(v) for v in row[4:8]]), s)
+                    bag.write(ti, encode_imu(s, "imu_link", [float(row[9]), float(row[10]), 0.0], [0.0, 0.0, float(row[8])]), s)
+                sids = [f"pressure_{c}" for c in CORNER_KEYS] + [f"stroke_{c}" for c in CORNER_KEYS] + ["accel_z", "roll_rate",
+                                                                                                       "pitch_rate"]
+                t_s = t_ns * 1e-9
+                values = {sid: rows[:, j] for j, sid in enumerate(sids)}
+                values |= {f"temperature_{c}": np.full(t_s.size, 293.15) for c in CORNER_KEYS}
+                seqs = np.arange(seq, seq + t_s.size)
+                frames = encoder.encode({sid: t_s for sid in values}, values, {sid: seqs for sid in values})
+                for msg in frames.messages():
+                    blf_writer.on_message_received(msg)
+                seq += t_s.size
+                written += rows.size
+            elapsed += seg
+            k += 1
+        blf_writer.stop()
+    sorted((mcap.parent / "bag").glob("*.mcap"))[0].rename(mcap)
+    return written
+
+
+def _identify_child(spec: str) -> None:
+    from hp_ident.shift import identify_shift
+
+    path = Path(spec)
+    t0 = time.perf_counter()
+    report = identify_shift(path, window_s=60.0)
+    wall = time.perf_counter() - t0
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    charge = report.charge_drift.get("rl", {})
+    print(json.dumps({"wall_s": wall, "rss_mb": rss, "windows": len(report.windows), "cycles": len(report.cycles),
+                      "rl_percent_per_h": charge.get("percent_per_h"), "payloads_kg": [c["payload_kg"] for c in report.cycles]}))
+
+
+def _shift_benchmark(hours: float, rate_hz: float) -> None:
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for duration in (600.0, hours * 3600.0):
+            d = Path(tmp) / f"{duration:.0f}"
+            d.mkdir()
+            t0 = time.perf_counter()
+            n = _write_shift_logs(duration, rate_hz, d / "truck.mcap", d / "truck.blf")
+            sizes = {f: (d / f"truck.{f}").stat().st_size / 1e6 for f in ("mcap", "blf")}
+            print(f"log of {duration / 60:g} min at {rate_hz:g} Hz: {n / 1e6:.1f} M numbers, MCAP {sizes['mcap']:.0f} MB, "
+                  f"BLF {sizes['blf']:.0f} MB, written in {time.perf_counter() - t0:.0f} s (not timed below)", flush=True)
+            for form in ("mcap", "blf"):
+                proc = subprocess.run([sys.executable, __file__, "--identify-shift", str(d / f"truck.{form}")],
+                                      capture_output=True, text=True, check=True)
+                got = json.loads(proc.stdout.strip().splitlines()[-1])
+                rows.append((duration, form, got))
+                print(f"  {form}: {got}", flush=True)
+            for f in ("mcap", "blf"):
+                (d / f"truck.{f}").unlink()
+    print(f"\n{'log':>8} {'form':>5} {'wall s':>8} {'peak RSS MB':>12} {'windows':>8} {'cycles':>7} {'RL charge %/h':>14}")
+    for duration, form, got in rows:
+        drift = got["rl_percent_per_h"]
+        print(f"{duration / 60:>6g} m {form:>5} {got['wall_s']:>8.1f} {got['rss_mb']:>12.0f} {got['windows']:>8d} "
+              f"{got['cycles']:>7d} {drift if drift is None else round(drift, 2)!s:>14}")
+    print("targets for 1 h: <= 60 s, <= 1536 MB; the truth: RL charge -2 %/h, payload 20000 kg a cycle")
 
 
 if __name__ == "__main__":

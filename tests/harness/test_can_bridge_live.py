@@ -124,8 +124,8 @@ def test_a_recorded_blf_replayed_onto_the_bus_gives_hp_identifys_identification(
     from sensor_msgs.msg import FluidPressure, Imu, JointState
 
     from hp_ident.align import align
-    from hp_ident.can_logs import iter_frames, write_frames
     from hp_ident.can_decode import FrameBatch
+    from hp_ident.can_logs import iter_frames, write_frames
     from hp_ident.identify import body_level, identify, lag_samples, strut_level
     from hp_ident.logs import RawSeries
     from hp_ident.telemetry_map import TelemetryMap

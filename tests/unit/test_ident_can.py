@@ -9,6 +9,7 @@ from __future__ import annotations
 import re
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -237,7 +238,7 @@ def test_the_bulk_decoder_equals_cantools_also_for_motorola_and_signed_signals(t
                   .replace("{message: HPS_StrutFL, signal: StrutPressFL}", "{message: OEM_Strut, signal: OemPress}")
                   .replace("{message: HPS_Strokes, signal: StrokeFL}", "{message: OEM_Strut, signal: OemStroke}")
                   .replace("{message: HPS_StrutFL, signal: GasTempFL}", "{message: OEM_Strut, signal: OemTemp}"))
-    db = cantools.database.load_file(str(dbc))
+    db: Any = cantools.database.load_file(str(dbc))
     rng = np.random.default_rng(1)
     n = 400
     data = rng.integers(0, 256, (n, 8), dtype=np.uint8)
@@ -245,7 +246,7 @@ def test_the_bulk_decoder_equals_cantools_also_for_motorola_and_signed_signals(t
                        data, np.zeros(n, bool), np.zeros(n, bool))
     dec = CanDecoder(load_dbc([dbc]), TelemetryMap.load(mp))
     got = dec.decode(batch)
-    ref = [db.decode_message(1280, bytes(row), decode_choices=False) for row in data]
+    ref: list[Any] = [db.decode_message(1280, bytes(row), decode_choices=False) for row in data]
     for sid, name, si in (("pressure_fl", "OemPress", lambda x: x * 1e5), ("stroke_fl", "OemStroke", lambda x: x * 1e-3),
                           ("temperature_fl", "OemTemp", lambda x: x + 273.15)):
         t, v = got[sid]

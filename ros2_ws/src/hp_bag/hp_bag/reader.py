@@ -371,6 +371,28 @@ class BagReader:
                         continue
                     yield BagMessage(ch.topic, types[channel_id], log_time, publish_time, sequence, data)
 
+    def raw_messages(self, topics: Iterable[str]) -> Iterator[tuple[str, bytes]]:
+        """(topic, CDR bytes) of the messages of ``topics`` in recorded order: :meth:`messages`
+        without the per-message record (for bulk readers of long bags)."""
+        wanted = set(topics)
+        for f in self._files:
+            channels = f.summary.channels
+            names = {cid: ch.topic for cid, ch in channels.items()}
+            keep = {cid for cid, name in names.items() if name in wanted}
+            for index in sorted(f.summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+                if index.message_index_offsets and not keep & set(index.message_index_offsets):
+                    continue
+                try:
+                    f.stream.seek(index.chunk_start_offset + 1 + 8)
+                    records = _chunk_messages(Chunk.read(ReadDataStream(f.stream)))
+                except DAMAGE_ERRORS as exc:
+                    raise BagError(
+                        f"{f.path}: damaged chunk at byte {index.chunk_start_offset} ({type(exc).__name__}: {exc})"
+                    ) from None
+                for channel_id, _, _, _, data in records:
+                    if channel_id in keep:
+                        yield names[channel_id], data
+
     def decoded_messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[BagMessage, Any]]:
         """(message, decoded object) pairs; objects from the ``mcap_ros2`` decoder (attribute access)."""
         decoders: dict[str, Any] = {}

@@ -168,7 +168,7 @@ def load_dbc(paths: Sequence[str | Path]) -> Any:
             if db is None:
                 db = cantools.database.load_file(str(path), database_format="dbc", strict=False)
             else:
-                db.add_dbc_file(str(path))
+                db.add_dbc_file(str(path))  # type: ignore[union-attr]
         except Exception as exc:  # noqa: BLE001 (cantools' parser raises assorted types)
             raise ConfigError("--dbc", str(p), f"a DBC file that parses ({type(exc).__name__}: {exc})") from None
     return db
@@ -599,7 +599,8 @@ class CanEncoder:
                 if sid not in values:
                     continue
                 v = np.asarray(values[sid], float)
-                if v.size != t.size or (index is not None and not np.array_equal(index.get(sid), index.get(sids[0]))):
+                same = index is None or np.array_equal(np.asarray(index.get(sid)), np.asarray(index.get(sids[0])))
+                if v.size != t.size or not same:
                     if index is None or sid not in index or sids[0] not in index:
                         raise ValueError(f"{m.name}: its signals {sids[0]} and {sid} have different samples")
                     # signals sampled apart: the frame carries each one's latest sample

@@ -215,7 +215,8 @@ def _mf4_frames(path: Path, chunk: int, skipped: dict[str, int]) -> Iterator[Fra
     mdf = MDF(str(path))
     try:
         start = mdf.header.start_time.timestamp()
-        for gi, group in enumerate(mdf.groups):
+        groups: list[Any] = list(mdf.groups)
+        for gi, group in enumerate(groups):
             names = {ch.name for ch in group.channels}
             kind = "CAN_DataFrame" if "CAN_DataFrame" in names else "CAN_ErrorFrame" if "CAN_ErrorFrame" in names else None
             if kind is None:

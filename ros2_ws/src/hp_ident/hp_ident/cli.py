@@ -77,7 +77,12 @@ def identify_main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--speed-m-s", type=float, default=None,
                     help="the truck's speed over the log: estimate the road's ISO 8608 roughness too")
     ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--window-s", type=float, default=None,
+                    help="a shift-long log: read it in chunks, fit windows of this length and report the drift over the "
+                         "shift (charge at 20 C, static pressure, payload per haul cycle) in shift.json")
     args = ap.parse_args(argv)
+    if args.window_s is not None:
+        return _shift_main(args)
     from .identify import IdentifyOptions, identify
     from .outputs import write_outputs
 
@@ -115,6 +120,29 @@ def identify_main(argv: Sequence[str] | None = None) -> int:
     m = ident.sprung_mass
     wrote = ", ".join(str(paths[k]) for k in ("params", "json", "report") if k in paths)
     print(f"sprung mass {m.value:.1f} kg ± {1.96 * m.std:.1f}; wrote {wrote} ({ident.timings_s['total']:.1f} s)")
+    return 0
+
+
+def _shift_main(args: argparse.Namespace) -> int:
+    """``hp-identify --window-s``: the windowed identification of a long log (hp_ident.shift)."""
+    import json
+
+    from .shift import identify_shift
+
+    try:
+        if not 10.0 <= args.window_s <= 3600.0:
+            raise ConfigError("--window-s", args.window_s, "[10, 3600] s")
+        telemetry = TelemetryMap.load(args.map_path) if args.map_path else None
+        out = _output("--out", args.out, folder=True)
+        report = identify_shift(args.log, telemetry=telemetry, dbc=tuple(args.dbc), config=_config(args.config),
+                                window_s=args.window_s, namespace=args.namespace, rate_hz=args.rate_hz)
+        out.mkdir(exist_ok=True)
+        (out / "shift.json").write_text(json.dumps(report.as_dict(), indent=1, default=float))
+    except (ConfigError, LogError, OSError) as exc:
+        return _fail("hp-identify", str(exc))
+    for line in report.lines():
+        print(line)
+    print(f"wrote {out / 'shift.json'} ({report.timings_s['total']:.1f} s)")
     return 0
 
 

@@ -42,7 +42,8 @@ from .can_decode import BusIssue, CanDecoder, load_dbc
 from .sensor_cdr import FAST_TYPES, CdrError, decode_columns
 from .telemetry_map import CAN_DEFAULT_MAP, SignalSpec, TelemetryMap, check_namespace
 
-__all__ = ["LogError", "RawSeries", "read_log", "read_log_report", "can_decoder", "CSV_COLUMNS", "csv_column", "field_value", "signal_columns",
+__all__ = ["LogError", "RawSeries", "read_log", "read_log_report", "can_decoder", "CSV_COLUMNS", "csv_column", "field_value",
+           "signal_columns",
            "resolve_topics", "MIN_RATE_HZ", "slow_log_error"]
 
 #: A truck's telemetry is sampled at least this often [Hz]; a log whose samples lie further

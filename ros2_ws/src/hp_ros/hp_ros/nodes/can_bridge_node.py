@@ -81,7 +81,7 @@ class CanBridgeNode(TwinNode):
         c = self.counter = PublishCounter()
         qos = stream_qos()
         self._pubs: dict[str, Any] = {}
-        for sid, spec in specs.items():
+        for spec in specs.values():
             if not spec.is_can:
                 continue
             topic = _topic(spec.topic)
@@ -117,7 +117,7 @@ class CanBridgeNode(TwinNode):
     def _poll(self) -> None:
         import can
 
-        got = []
+        got: list[Any] = []
         try:
             while len(got) < self._p["max_frames_per_poll"]:
                 msg = self.bus.recv(timeout=0.0)

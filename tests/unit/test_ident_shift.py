@@ -1,0 +1,99 @@
+"""Shift-long logs in windows: a truck loaded, dumped and loaded again, its gas warmed by 20 K in
+the middle (the same gas mass: p_a V_a up by 313.15 / 293.15), written as BLF through the
+project's DBC (with the gas temperatures) and as the convention's MCAP (without): the windows
+find both haul cycles and their payloads, the charge at 20 C stays the truth through the
+warming where the log has the temperature, and ``hp-identify --window-s`` reports it."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hp_ident.can_decode import FrameBatch
+from hp_ident.can_logs import write_frames
+from hp_ident.cli import identify_main
+from hp_ident.logs import can_decoder
+from hp_ident.shift import identify_shift, iter_chunks, iter_windows
+from hp_ident.synth import ORIGIN_NS, SensorModel, TruckLog, VirtualTruck, can_frames, truck_config, write_mcap
+from hp_sim.config import CORNER_KEYS, TwinConfig
+
+SEGMENT_S = 40.0
+#: (sprung mass [kg], gas temperature [K]) of the three segments
+SEGMENTS = ((51_200.0, 293.15), (31_200.0, 313.15), (51_200.0, 293.15))
+NOMINAL_PV = 5.0e6 * 4.5e-3
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    tmp = tmp_path_factory.mktemp("shift")
+    dec = can_decoder(None)
+    parts: list[TruckLog] = []
+    frames = []
+    for k, (mass, temp) in enumerate(SEGMENTS):
+        base = TwinConfig.default()
+        warm = temp / 293.15  # the same gas, warmer: p_a V_a in proportion
+        design = type(base.design)(*(replace(s, charge_pressure_pa=s.charge_pressure_pa * warm) for s in base.design.struts))
+        cfg = truck_config(replace(base, design=design), duration_s=SEGMENT_S, sprung_mass_kg=mass, road_seed=k)
+        log = VirtualTruck(cfg, SensorModel(rate_hz=250.0, seed=k, drop_fraction=0.0, gas_temperature_k=temp)).log()
+        shift_ns = int(k * SEGMENT_S * 1e9)
+        log.time_ns = {sid: t + shift_ns for sid, t in log.time_ns.items()}
+        log.index = {sid: i + int(k * SEGMENT_S * 250) for sid, i in log.index.items()}
+        parts.append(log)
+        frames.append(can_frames(log, dec.db, dec.telemetry))
+    blf = write_frames(FrameBatch.concat(frames), tmp / "shift.blf")
+    whole = TruckLog(parts[0].config, parts[0].road, rate_hz=250.0)
+    for sid in parts[0].value:
+        whole.time_ns[sid] = np.concatenate([p.time_ns[sid] for p in parts])
+        whole.value[sid] = np.concatenate([p.value[sid] for p in parts])
+        whole.index[sid] = np.concatenate([p.index[sid] for p in parts])
+    assert whole.time_ns["accel_z"][0] == ORIGIN_NS
+    return blf, write_mcap(whole, tmp / "shift.mcap")
+
+
+def test_windows_find_the_haul_cycles_and_the_charge_at_20c_through_a_warming(logs: tuple[Path, Path]) -> None:
+    blf, mcap = logs
+    report = identify_shift(blf, window_s=20.0)
+    assert len(report.windows) == 6
+    assert [round(w.start_s) for w in report.windows] == [0, 20, 40, 60, 80, 100]
+    temps = [w.gas_temperature_k for w in report.windows]
+    assert all(t is not None for t in temps)
+    assert abs(temps[2][0] - 313.15) < 0.01 and abs(temps[0][0] - 293.15) < 0.01  # type: ignore[index]
+    for w in report.windows:
+        assert w.charge_pv_20c_j is not None
+        for e in w.charge_pv_20c_j:  # the truth at 20 C, within the interval, warm or not
+            assert abs(e.value - NOMINAL_PV) < 1.96 * e.std + 1e-3 * NOMINAL_PV, (w.start_s, e)
+    assert len(report.cycles) == 2
+    for cycle in report.cycles:
+        assert abs(cycle["payload_kg"] - 20_000.0) < 300.0, cycle
+    for c in CORNER_KEYS:  # no leak: no drift beyond the noise of six windows over two minutes
+        assert abs(report.charge_drift[c]["percent_per_h"]) < 10.0, report.charge_drift[c]
+    # the same log without temperatures: the charge of the warm windows is off by the warming, and it says so
+    plain = identify_shift(mcap, window_s=20.0)
+    assert any("assumes the gas at 20 C" in n for n in plain.notes)
+    warm = plain.windows[2].charge_pv_20c_j
+    assert warm is not None and abs(warm[0].value / NOMINAL_PV - 313.15 / 293.15) < 0.01
+    assert [c["payload_kg"] // 1000 for c in plain.cycles] == [c["payload_kg"] // 1000 for c in report.cycles]
+
+
+def test_windows_hold_a_bounded_share_of_the_log(logs: tuple[Path, Path]) -> None:
+    late: dict[str, int] = {}
+    sizes = [max(t.size for t, _ in w.values()) for _, w in iter_windows(iter_chunks(logs[1]), 20.0, late)]
+    assert len(sizes) == 6 and max(sizes) <= 20.0 * 250 + 5 and not late
+
+
+def test_hp_identify_with_windows_prints_the_drift_and_writes_shift_json(logs: tuple[Path, Path], tmp_path: Path,
+                                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    assert identify_main([str(logs[0]), "--window-s", "20", "--out", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert any(ln.startswith("shift: 6 windows of 20 s over 0.03 h") for ln in lines), lines
+    assert sum(ln.startswith("haul cycle ") for ln in lines) == 2
+    assert [ln.split()[0] for ln in lines if " charge at 20 C: " in ln] == list(CORNER_KEYS)
+    data = json.loads((out / "shift.json").read_text())
+    assert len(data["windows"]) == 6 and len(data["haul_cycles"]) == 2
+    assert identify_main([str(logs[0]), "--window-s", "5", "--out", str(out)]) == 2
+    assert "--window-s = 5.0 is invalid; allowed: [10, 3600] s" in capsys.readouterr().err
