@@ -197,7 +197,8 @@ def test_the_shipped_shadow_fleet_expands_into_telemetry_monitor_and_recorder_pe
 
 @pytest.mark.ros
 @pytest.mark.parametrize("name", ["live_twin.launch.yaml", "live_view.launch.yaml", "optimization.launch.yaml",
-                                  "two_trucks.launch.yaml", "fleet.launch.yaml", "shadow_fleet.launch.yaml"])
+                                  "two_trucks.launch.yaml", "fleet.launch.yaml", "shadow_fleet.launch.yaml",
+                                  "can_shadow.launch.yaml"])
 def test_shipped_launch_files_resolve_to_commands(name: str, tmp_path: Path) -> None:
     spec = load_launch("hp_bringup", name, SHIPPED_ARGS.get(name))
     assert spec.description
