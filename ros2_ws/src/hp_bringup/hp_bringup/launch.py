@@ -210,7 +210,7 @@ class Launcher:
     """Runs a LaunchSpec: start, supervise, stop (see the module docstring)."""
 
     def __init__(self, spec: LaunchSpec, out: TextIO = sys.stdout, log_dir: Path | None = None,
-                 sigint_timeout_s: float = 10.0, sigterm_timeout_s: float = 5.0,
+                 sigint_timeout_s: float = 10.0, sigterm_timeout_s: float = 8.0,
                  stop: threading.Event | None = None) -> None:
         self.spec = spec
         self.out = out
@@ -376,8 +376,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--log-dir", type=Path, help="hp-launch: also write each node's output to LOG_DIR/<name>.log")
     ap.add_argument("--sigint-timeout", type=float, default=10.0,
                     help="hp-launch: seconds to wait after SIGINT before SIGTERM (default 10)")
-    ap.add_argument("--sigterm-timeout", type=float, default=5.0,
-                    help="hp-launch: seconds to wait after SIGTERM before SIGABRT (default 5)")
+    ap.add_argument("--sigterm-timeout", type=float, default=8.0,
+                    help="hp-launch: seconds to wait after SIGTERM before SIGABRT (default 8: a node's own "
+                         "watchdog ends a hung node 14 s after the first signal, before it)")
     ap.add_argument("package_name", help="the package whose share directory holds the file, or a launch file's path")
     ap.add_argument("launch_file_name", nargs="?", help="the launch file (e.g. live_twin.launch.yaml)")
     ap.add_argument("launch_arguments", nargs="*", help="arguments to the launch file: <name>:=<value>")

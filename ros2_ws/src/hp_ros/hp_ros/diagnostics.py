@@ -21,6 +21,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hp_bag.accounting import PUBLISHED_SUFFIX, STATUS_ROOT, node_status_path, truck_name
 from hp_sim.status import OK, Status
 
+#: Longest single wait for acknowledgements [s] (see PublishCounter.wait_acked).
+SLICE_S = 0.1
+
 __all__ = ["STATUS_ROOT", "status_path", "truck_path", "strut_hardware_id", "diagnostic_status", "diagnostic_array",
            "CountedPublisher", "PublishCounter"]
 
@@ -153,15 +156,19 @@ class PublishCounter:
             deadline = time.monotonic() + timeout_s
             try:
                 for pub in self._publishers:
-                    left = max(0.0, deadline - time.monotonic())
-                    if pub.publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
-                        acked.append(pub.topic)
+                    while True:  # in short waits: each holds the publisher, which its destruction waits for
+                        left = min(SLICE_S, max(0.0, deadline - time.monotonic()))
+                        if pub.publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                            acked.append(pub.topic)
+                            break
+                        if left <= 0.0 or done.is_set():
+                            break
             except Exception:  # noqa: BLE001 (a publisher destroyed meanwhile: not acknowledged)
                 pass
-            finally:
-                done.set()
 
-        threading.Thread(target=wait_all, name="wait-acked", daemon=True).start()
-        done.wait(timeout_s + 0.5)
+        waiter = threading.Thread(target=wait_all, name="wait-acked", daemon=True)
+        waiter.start()
+        waiter.join(timeout_s + 0.5)
+        done.set()
         got = set(acked)
         return [pub.topic for pub in self._publishers if pub.topic not in got]

@@ -63,7 +63,7 @@ __all__ = ["STOP_GRACE_S", "STOP_WATCHDOG_S", "spin_once", "serve", "run_node"]
 STOP_GRACE_S = 5.0
 #: A node process still alive this long after its first stop signal is ended by its watchdog
 #: [s]: past the grace and the final report's acknowledgement wait (5 s each), before
-#: hp-launch's SIGABRT (15 s) and the tests' bound (20 s).
+#: hp-launch's SIGABRT (18 s) and the tests' bound (20 s).
 STOP_WATCHDOG_S = 14.0
 
 
