@@ -28,6 +28,12 @@ import yaml
 CORNERS = ("FL", "FR", "RL", "RR")
 #: The corners as design sections, vector names and flags (``rl.charge_pressure_pa``).
 CORNER_KEYS = ("fl", "fr", "rl", "rr")
+#: 0 degrees Celsius [K].
+ZERO_CELSIUS_K = 273.15
+#: The temperature a strut's gas charge p_a is specified at (20 C, as service manuals charge): at
+#: absolute temperature T the same gas holds p_a V_a T / REFERENCE_TEMPERATURE_K (the gas law at
+#: constant volume) [K].
+REFERENCE_TEMPERATURE_K = ZERO_CELSIUS_K + 20.0
 #: The axles, and the corners of each (the paper's design gives one strut set per axle).
 AXLES = ("front", "rear")
 AXLE_CORNERS = {"front": (0, 1), "rear": (2, 3)}
@@ -297,6 +303,8 @@ class StrutGeometry(_Config):
     damping_law: str = quantity("orifice", "Damper: the orifice law ('orifice') or a viscous one ('linear')",
                                 choices=("orifice", "linear"))
     linear_damping_n_s_m: float = quantity(0.0, "Viscous damping of damping_law 'linear'", "N s/m", 0.0, 1.0e8)
+    seal_friction_velocity_m_s: float = quantity(0.01, "Stroke rate over which the seal friction changes sign: "
+                                                 "F = F_s v / sqrt(v^2 + v_s^2)", "m/s", 1.0e-5, 1.0)
 
     def _check(self) -> None:
         if self.annulus_area_m2 >= self.piston_area_m2:
@@ -316,19 +324,24 @@ STRUT_FIELDS = tuple(TABLE2_BOUNDS)
 
 @dataclass(frozen=True)
 class StrutDesign(_Config):
-    """The three design variables of one strut (paper Table 2).
+    """The three design variables of one strut (paper Table 2), and its seals' friction.
 
     The ranges are what a hydro-pneumatic strut of a haul truck can physically be (a
-    precharge of 1 to 300 bar, 10 mL to 100 L of gas, a 0.1 to 50 mm orifice); the
-    paper's optimisation box is :data:`TABLE2_BOUNDS` (:meth:`check_table2`).
+    precharge of 1 to 300 bar at 20 C, 10 mL to 100 L of gas, a 0.1 to 50 mm orifice); the
+    paper's optimisation box is :data:`TABLE2_BOUNDS` (:meth:`check_table2`). The precharge is
+    the pressure at :data:`REFERENCE_TEMPERATURE_K`. ``seal_friction_n`` is not a design
+    variable (not in the vectors, :data:`STRUT_FIELDS`): the Coulomb friction of a real strut's
+    rod seals, which the paper's model has not (0: the paper's strut).
     """
 
-    charge_pressure_pa: float = quantity(5.0e6, "Gas precharge pressure p_a (absolute)", "Pa", 1.0e5, 3.0e7,
+    charge_pressure_pa: float = quantity(5.0e6, "Gas precharge pressure p_a (absolute, at 20 C)", "Pa", 1.0e5, 3.0e7,
                                          slips=((1e6, "MPa"), (1e5, "bar"), (1e3, "kPa")))
     gas_volume_m3: float = quantity(4.5e-3, "Gas volume V_a at precharge", "m^3", 1.0e-5, 0.1,
                                     slips=((1e-3, "L"), (1e-6, "mL")))
     orifice_diameter_m: float = quantity(5.0e-3, "Damping orifice diameter D_d", "m", 1.0e-4, 0.05,
                                          slips=((1e-3, "mm"),))
+    seal_friction_n: float = quantity(0.0, "Coulomb friction of the rod seals (opposes the stroke rate)", "N", 0.0,
+                                      1.0e5)
 
     def check_table2(self, prefix: str = "") -> None:
         """Raise unless every variable lies inside the paper's Table 2 box."""

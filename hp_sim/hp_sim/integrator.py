@@ -405,8 +405,10 @@ class BatchStepper:
     arithmetic is the same, only where the loop pauses differs.
     """
 
-    def __init__(self, designs, vehicle: VehicleParams, strut: StrutGeometry, step_s: float, full: bool = False):
-        self.params = pack_parameters(designs, vehicle, strut)
+    def __init__(self, designs, vehicle: VehicleParams, strut: StrutGeometry, step_s: float, full: bool = False, *,
+                 static_loads_n=None, seal_friction_n=None):
+        self.params = pack_parameters(designs, vehicle, strut, static_loads_n=static_loads_n,
+                                      seal_friction_n=seal_friction_n)
         self.step_s = float(step_s)
         self.full = bool(full)
         self.state = np.zeros((self.params.shape[0], N_STATE))
@@ -475,6 +477,9 @@ def simulate(
     run: RunConfig,
     full: bool = False,
     out: np.ndarray | None = None,
+    *,
+    static_loads_n=None,
+    seal_friction_n=None,
 ) -> RideSignals:
     """Simulate every design over one road from static equilibrium.
 
@@ -482,10 +487,12 @@ def simulate(
     (see :mod:`hp_sim.road`).  Returns telemetry for samples 0..n_steps-1.  Output
     memory is N * n_steps * channels * 8 bytes: score large batches with
     :func:`hp_sim.metrics.evaluate_designs`, which works through them in groups.
+    ``static_loads_n``, ``seal_friction_n``: see :func:`hp_sim.model.pack_parameters`.
     """
     road_m = np.asarray(road_m, dtype=float)
     n = run.n_steps
     if road_m.shape != (n + 1, 4):
         raise ValueError(f"road shape {road_m.shape}: expected ({n + 1}, 4) for {run.duration_s} s at {run.step_s} s")
-    stepper = BatchStepper(designs, vehicle, strut, run.step_s, full=full)
+    stepper = BatchStepper(designs, vehicle, strut, run.step_s, full=full, static_loads_n=static_loads_n,
+                           seal_friction_n=seal_friction_n)
     return RideSignals(np.arange(n) * run.step_s, stepper.advance(road_m, out))

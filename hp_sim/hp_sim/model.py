@@ -59,11 +59,13 @@ STATE_NAMES = (
 N_STATE = 14
 
 # ---- parameter row layout (one row per design) --------------------------------------
-P_MS, P_IP, P_IR, P_R, P_KSTOP, P_FD, P_LINK, P_LINC, P_CLIN, P_A2 = range(10)
-_CORNER_FIELDS = ("SL", "PV", "YB", "KC", "KE", "MU", "KT", "LS", "LT")
-_BASE = 10
+P_MS, P_IP, P_IR, P_R, P_KSTOP, P_FD, P_LINK, P_LINC, P_CLIN, P_A2, P_VF = range(11)
+# per corner: static load, charge, bump-stop travel, compression and rebound damper
+# coefficients, unsprung mass, tyre stiffness, pitch and roll levers, seal friction
+_CORNER_FIELDS = ("SL", "PV", "YB", "KC", "KE", "MU", "KT", "LS", "LT", "SF")
+_BASE = 11
 # corner field j of corner i lives at _BASE + 4*j + i
-C_SL, C_PV, C_YB, C_KC, C_KE, C_MU, C_KT, C_LS, C_LT = (_BASE + 4 * j for j in range(len(_CORNER_FIELDS)))
+C_SL, C_PV, C_YB, C_KC, C_KE, C_MU, C_KT, C_LS, C_LT, C_SF = (_BASE + 4 * j for j in range(len(_CORNER_FIELDS)))
 N_PARAM = _BASE + 4 * len(_CORNER_FIELDS)
 
 #: A design object of either form (what :func:`check_design` gives back as it came).
@@ -182,23 +184,59 @@ def check_design(design: D, vehicle: VehicleParams, strut: StrutGeometry, *, tab
     return design
 
 
-def pack_parameters(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np.ndarray:
+def seal_friction_of(designs) -> np.ndarray:
+    """(N, 4) seal friction of each corner [N]: from design objects (their struts'
+    ``seal_friction_n``); a design given as a vector of the design variables has
+    frictionless seals (the paper's strut)."""
+    if isinstance(designs, (SuspensionDesign, CornerDesign)):
+        designs = [designs]
+    if isinstance(designs, (list, tuple)) and designs and all(isinstance(d, (SuspensionDesign, CornerDesign)) for d in designs):
+        corners = [d.corners() if isinstance(d, SuspensionDesign) else d for d in designs]
+        return np.array([[s.seal_friction_n for s in c.struts] for c in corners], dtype=float)
+    return np.zeros((design_matrix(designs).shape[0], 4))
+
+
+def _corner_rows(name: str, values, n: int, lo: float, hi: float, unit: str) -> np.ndarray:
+    """``values`` ((4,) or (n, 4)) as (n, 4), every entry finite in [lo, hi], else ConfigError."""
+    a = np.asarray(values, dtype=float)
+    if a.shape not in ((4,), (n, 4)):
+        raise ConfigError(name, f"array of shape {a.shape}", f"shape (4,) or ({n}, 4): FL, FR, RL, RR")
+    a = np.broadcast_to(a, (n, 4))
+    bad = ~np.isfinite(a) | (a < lo) | (a > hi)
+    if bad.any():
+        i, c = map(int, np.argwhere(bad)[0])
+        raise ConfigError(f"{name}[{c}]", float(a[i, c]), f"a finite number in [{lo:g}, {hi:g}] {unit}")
+    return a
+
+
+def pack_parameters(designs, vehicle: VehicleParams, strut: StrutGeometry, *, static_loads_n=None,
+                    seal_friction_n=None) -> np.ndarray:
     """Flat kernel parameter rows (N, N_PARAM) for validated, feasible designs in either
     form (see :func:`design_matrix`); each corner's row entries come from its own strut.
+
+    ``static_loads_n`` ((4,) or (N, 4), FL FR RL RR [N]): the loads the struts carry at rest,
+    when they are not the vehicle's nominal split (:meth:`VehicleParams.static_strut_load_n`;
+    four struts under a rigid body share its weight by their charges too:
+    :func:`hp_sim.statics.static_equilibrium`). ``seal_friction_n`` (the same shapes): each
+    strut's seal friction instead of the designs' own (:func:`seal_friction_of`).
 
     Raises :class:`InfeasibleDesignError` for a topped-out strut (never simulated).
     """
     x = validate_designs(designs)
-    top = topped_out(x, vehicle, strut)
+    n = x.shape[0]
+    v = vehicle
+    loads = np.broadcast_to(np.asarray(v.static_strut_load_n()), (n, 4)) if static_loads_n is None else \
+        _corner_rows("static_loads_n", static_loads_n, n, 1.0, 1.0e8, "N")
+    pb_all = loads / strut.piston_area_m2
+    top = corner_designs(x)[:, :, 0] >= pb_all
     if top.any():
         i, c = map(int, np.argwhere(top)[0])
-        pb = static_gas_pressure_pa(vehicle, strut)[c]
         axle_form = bool(_design_rows(designs)[1][i])
         raise _topped_out_error(f"designs[{i}].{_variable_name(axle_form, c, 'charge_pressure_pa')}",
-                                float(corner_designs(x)[i, c, 0]), float(pb))
-    n = x.shape[0]
+                                float(corner_designs(x)[i, c, 0]), float(pb_all[i, c]))
+    friction = _corner_rows("seal_friction_n", seal_friction_of(designs) if seal_friction_n is None else seal_friction_n,
+                            n, 0.0, field_quantity(StrutDesign, "seal_friction_n").hi, "N")
     p = np.zeros((n, N_PARAM))
-    v = vehicle
     p[:, P_MS] = v.sprung_mass_kg
     p[:, P_IP] = v.pitch_inertia_kg_m2
     p[:, P_IR] = v.roll_inertia_kg_m2
@@ -209,8 +247,8 @@ def pack_parameters(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np
     p[:, P_LINC] = 1.0 if strut.damping_law == "linear" else 0.0
     p[:, P_CLIN] = strut.linear_damping_n_s_m
     p[:, P_A2] = strut.piston_area_m2
+    p[:, P_VF] = strut.seal_friction_velocity_m_s
     a, b, d = v.cg_to_front_axle_m, v.cg_to_rear_axle_m, v.half_track_m
-    sl = v.static_strut_load_n()
     a3 = strut.annulus_area_m2
     corners = corner_designs(x)
     for i in range(4):
@@ -220,10 +258,11 @@ def pack_parameters(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np
         area = strut.discharge_coefficient * math.pi / 4.0 * dd**2
         valve = strut.check_valve_coefficient * strut.check_valve_area_m2
         half = 0.5 * strut.oil_density_kg_m3 * a3**3
-        p[:, C_SL + i] = sl[i]
+        sl = loads[:, i]
+        p[:, C_SL + i] = sl
         p[:, C_PV + i] = pv
         if strut.spring_law == "gas":
-            p[:, C_YB + i] = np.minimum(strut.limit_travel_m, strut.gas_stop_fraction * pv / sl[i])
+            p[:, C_YB + i] = np.minimum(strut.limit_travel_m, strut.gas_stop_fraction * pv / sl)
         else:
             p[:, C_YB + i] = strut.limit_travel_m
         p[:, C_KC + i] = half / (area + valve) ** 2
@@ -232,6 +271,7 @@ def pack_parameters(designs, vehicle: VehicleParams, strut: StrutGeometry) -> np
         p[:, C_KT + i] = v.tyre_stiffness_front_n_m if front else v.tyre_stiffness_rear_n_m
         p[:, C_LS + i] = -a if front else b
         p[:, C_LT + i] = d if i in (0, 2) else -d
+        p[:, C_SF + i] = friction[:, i]
     return p
 
 
@@ -254,14 +294,25 @@ S_SIN_PITCH, S_COS_PITCH, S_SIN_ROLL, S_COS_ROLL = 35, 36, 37, 38
 STAGE_ROWS = 39
 
 
+#: The seal friction's smooth sign is evaluated for stroke rates within this many velocity
+#: scales (beyond, it is 1 to 1e-12); it keeps the sign finite for any rate, so a friction
+#: of 0.0 adds exactly 0.0.
+_FRICTION_RATE_LIMIT = 1.0e6
+
+
 @njit(cache=True, error_model="numpy", inline="always")
-def strut_law(y, v, sl, pv, yb, kc, ke, r, kstop, fd, lin_spring, lin_damp, clin):
+def strut_law(y, v, sl, pv, yb, kc, ke, r, kstop, fd, lin_spring, lin_damp, clin, sf, vf):
     """One strut: deflection y (m, + compression), rate v (m/s).
 
     Returns (F, dF/dy, dF/dv, gas force, contact): F is the dynamic strut force
     (total minus the static load, N, + pushes body up); gas force is the absolute
     gas-spring force, clamped at the bump stop (N); contact is 1.0 on a stop.
     Every regime is a select, so that a loop over designs stays one SIMD loop.
+
+    The rod seals' Coulomb friction sf opposes the rate with a smooth sign over the
+    velocity scale vf: sf q / sqrt(1 + q^2), q = v / vf. The sign is finite for every rate,
+    so with sf = 0.0 the term is a zero and F and dF/dv are the frictionless strut's bit
+    for bit (the sum it is added to is never -0.0).
     """
     # gas spring, paper eq. 7; beyond the bump stop it is continued along its tangent
     ye = min(y, yb)
@@ -283,7 +334,12 @@ def strut_law(y, v, sl, pv, yb, kc, ke, r, kstop, fd, lin_spring, lin_damp, clin
     coef = kc if v >= 0.0 else ke
     fc = clin * v if lin_damp != 0.0 else coef * v * abs(v)
     cc = clin if lin_damp != 0.0 else 2.0 * coef * abs(v)
-    return fk - sl + fs + fc, kk + ks, cc, fg, contact
+    # seal friction
+    q = min(max(v / vf, -_FRICTION_RATE_LIMIT), _FRICTION_RATE_LIMIT)
+    root = math.sqrt(1.0 + q * q)
+    ff = sf * (q / root)
+    cf = sf / (vf * root * root * root)
+    return fk - sl + fs + fc + ff, kk + ks, cc + cf, fg, contact
 
 
 @njit(cache=True, error_model="numpy")
@@ -313,7 +369,8 @@ def evaluate(b, u, z, p, s):
                 y, v, b[(p + C_SL + i) * LANES + ln], b[(p + C_PV + i) * LANES + ln], b[(p + C_YB + i) * LANES + ln],
                 b[(p + C_KC + i) * LANES + ln], b[(p + C_KE + i) * LANES + ln], b[(p + P_R) * LANES + ln],
                 b[(p + P_KSTOP) * LANES + ln], b[(p + P_FD) * LANES + ln], b[(p + P_LINK) * LANES + ln],
-                b[(p + P_LINC) * LANES + ln], b[(p + P_CLIN) * LANES + ln],
+                b[(p + P_LINC) * LANES + ln], b[(p + P_CLIN) * LANES + ln], b[(p + C_SF + i) * LANES + ln],
+                b[(p + P_VF) * LANES + ln],
             )
             b[(s + S_Y + i) * LANES + ln] = y
             b[(s + S_V + i) * LANES + ln] = v
@@ -385,7 +442,7 @@ def _strut_array(y, v, p, i, out):
     for k in range(y.shape[0]):
         res = strut_law(
             y[k], v[k], p[C_SL + i], p[C_PV + i], p[C_YB + i], p[C_KC + i], p[C_KE + i],
-            p[P_R], p[P_KSTOP], p[P_FD], p[P_LINK], p[P_LINC], p[P_CLIN],
+            p[P_R], p[P_KSTOP], p[P_FD], p[P_LINK], p[P_LINC], p[P_CLIN], p[C_SF + i], p[P_VF],
         )
         for j in range(5):
             out[j, k] = res[j]

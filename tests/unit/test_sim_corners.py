@@ -8,6 +8,7 @@ import pytest
 
 from hp_sim.config import (
     CORNER_KEYS,
+    STRUT_FIELDS,
     ConfigError,
     CornerDesign,
     RoadConfig,
@@ -65,7 +66,8 @@ def test_axle_form_maps_front_onto_fl_fr_and_rear_onto_rl_rr():
     assert CornerDesign.from_vector(LEAK.to_vector()) == LEAK
     assert as_corner_design(AXLE) == c and as_corner_design(LEAK) is LEAK
     np.testing.assert_array_equal(design_matrix(AXLE), design_matrix(np.array(AXLE.to_vector())))
-    np.testing.assert_array_equal(corner_designs(AXLE)[0], [list(FRONT.to_dict().values())] * 2 + [list(REAR.to_dict().values())] * 2)
+    np.testing.assert_array_equal(corner_designs(AXLE)[0], [[getattr(FRONT, n) for n in STRUT_FIELDS]] * 2
+                                  + [[getattr(REAR, n) for n in STRUT_FIELDS]] * 2)
 
 
 @pytest.mark.parametrize(
