@@ -61,17 +61,19 @@ def _unit_slip(name: str, header: tuple[str, ...]) -> str:
 
 
 def read_csv_table(path: str | os.PathLike[str], required: tuple[str, ...], field_name: str = "csv file", *,
-                   allow_missing: bool = False) -> CsvTable:
+                   allow_missing: bool = False, optional: tuple[str, ...] = ()) -> CsvTable:
     """The ``required`` columns of the CSV file ``path`` as float arrays (see the module
-    docstring); ``field_name``: what names the path in an error (a parameter, a flag).
-    ``allow_missing``: an empty field or ``nan`` is a missing sample (NaN in the column)
-    instead of an error (a logged signal may drop out; the caller counts them)."""
+    docstring), and those of the ``optional`` columns the file has; ``field_name``: what
+    names the path in an error (a parameter, a flag). ``allow_missing``: an empty field or
+    ``nan`` is a missing sample (NaN in the column) instead of an error (a logged signal may
+    drop out; the caller counts them)."""
     p = check_readable_file(field_name, path, "CSV file")
     expected = ",".join(required)
     header: tuple[str, ...] | None = None
     rows: list[list[float]] = []
     lines: list[int] = []
     index: list[int] = []
+    wanted: tuple[str, ...] = required
     try:
         with p.open(newline="") as fh:
             for lineno, row in enumerate(csv.reader(fh), start=1):
@@ -79,12 +81,13 @@ def read_csv_table(path: str | os.PathLike[str], required: tuple[str, ...], fiel
                     continue
                 if header is None:
                     header = _header(p, lineno, row, required, expected)
-                    index = [header.index(name) for name in required]
+                    wanted = required + tuple(name for name in optional if name in header)
+                    index = [header.index(name) for name in wanted]
                     continue
                 if len(row) != len(header):
                     raise ConfigError(f"{p}:{lineno}", ",".join(row), f"{len(header)} comma-separated fields ({','.join(header)})")
                 values = []
-                for name, i in zip(required, index):
+                for name, i in zip(wanted, index):
                     if allow_missing and row[i].strip().lower() in ("", "nan"):
                         values.append(float("nan"))
                         continue
@@ -101,8 +104,8 @@ def read_csv_table(path: str | os.PathLike[str], required: tuple[str, ...], fiel
         raise ConfigError(str(p), f"bytes at offset {err.start}", "a UTF-8 text file") from None
     if header is None:
         raise ConfigError(str(p), "no header line", f"a header line naming the columns: {expected}")
-    data = np.array(rows, dtype=float).reshape(len(rows), len(required))
-    return CsvTable(p, header, {name: data[:, j].copy() for j, name in enumerate(required)}, np.array(lines, dtype=int))
+    data = np.array(rows, dtype=float).reshape(len(rows), len(wanted))
+    return CsvTable(p, header, {name: data[:, j].copy() for j, name in enumerate(wanted)}, np.array(lines, dtype=int))
 
 
 def _header(path: Path, lineno: int, row: list[str], required: tuple[str, ...], expected: str) -> tuple[str, ...]:

@@ -40,7 +40,7 @@ def test_messages_decode_alike_through_the_generic_ros2_decoder(small_log, tmp_p
         assert list(js.name) == [f"strut_{c}" for c in CORNER_KEYS] and len(js.velocity) == 0
         for sid, spec in TelemetryMap.default().in_namespace("/").specs.items():
             generic = _generic_columns(bag, spec.topic, [spec])
-            np.testing.assert_array_equal(generic[spec.column], fast[sid].value)
+            np.testing.assert_array_equal(generic[spec.column] * spec.factor + spec.si_offset, fast[sid].value)
             np.testing.assert_array_equal(generic["header.stamp_ns"] * 1e-9, fast[sid].time_s)
     # and what was written is what the truck measured
     np.testing.assert_array_equal(fast["pressure_rl"].value, small_log.value["pressure_rl"])
@@ -136,7 +136,8 @@ def test_the_direct_chunk_parse_equals_mcaps_own_and_still_checks_crcs(small_log
         ours = [(m.topic, m.log_time_ns, m.publish_time_ns, m.sequence, m.data) for m in bag.messages()]
     assert sorted(ours) == sorted(theirs) and len(ours) == sum(v.size for k, v in small_log.time_ns.items()
                                                              if k in ("pressure_fl", "pressure_fr", "pressure_rl",
-                                                                      "pressure_rr", "stroke_fl", "accel_z"))
+                                                                      "pressure_rr", "stroke_fl", "accel_z", "temperature_fl",
+                                                                      "temperature_fr", "temperature_rl", "temperature_rr"))
     with path.open("rb") as fh:
         first = min(make_reader(fh).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
     data = bytearray(path.read_bytes())

@@ -9,10 +9,15 @@ is an :class:`Issue` with a count; while the share of samples lost stays at most
 ``max_backstep_s``) a :class:`~hp_ident.logs.LogError` names the topic, the time and the value.
 
 The time base: uniform at ``rate_hz`` (default: the median rate of the stroke signals), time 0
-= the earliest stamp of any signal (the log's origin, to which a road CSV's ``time_s`` refers).
-Each signal is interpolated linearly onto it; a sample is valid for a signal only inside that
-signal's span and outside its gaps (nothing is interpolated across a gap). A signal with fewer
-than two samples, or sampled more slowly than ``min_rate_hz``, is a LogError.
+= the earliest stamp of any ride signal (the log's origin, to which a road CSV's ``time_s``
+refers). Each signal is interpolated linearly onto it; a sample is valid for a signal only inside
+that signal's span and outside its gaps (nothing is interpolated across a gap). A signal with
+fewer than two samples, or a ride signal sampled more slowly than ``min_rate_hz``, is a LogError.
+
+Slow signals (:data:`SLOW_KINDS`: the gas temperatures, which change over minutes and come at
+any rate) are cleaned and counted alike but do not set the time base, the origin or the span:
+each of their samples holds for ``gap_factor`` of their own periods either side (a 1 Hz
+temperature is valid up to 2.5 s beyond its newest sample).
 """
 
 from __future__ import annotations
@@ -24,7 +29,10 @@ import numpy as np
 from .logs import MIN_RATE_HZ, LogError, RawSeries, slow_log_error
 from .telemetry_map import SIGNAL_RANGES
 
-__all__ = ["AlignOptions", "Issue", "AlignedLog", "align"]
+__all__ = ["AlignOptions", "Issue", "AlignedLog", "align", "SLOW_KINDS"]
+
+#: Signal kinds that change slowly and may come at any rate (see the module docstring).
+SLOW_KINDS = ("temperature",)
 
 
 @dataclass(frozen=True)
@@ -143,26 +151,28 @@ def align(raw: dict[str, RawSeries], opts: AlignOptions | None = None) -> Aligne
     for r in raw.values():
         if np.asarray(r.time_s).size < 2:
             raise LogError(f"{r.where}: {np.asarray(r.time_s).size} samples of {r.spec.id} (need a recorded signal)")
-    origin = min(float(np.nanmin(r.time_s)) for r in raw.values())
+    ride = [sid for sid, r in raw.items() if r.spec.kind not in SLOW_KINDS]
+    origin = min(float(np.nanmin(raw[sid].time_s)) for sid in ride or list(raw))
     issues: list[Issue] = []
     cleaned = {sid: _clean(r, origin, opts, issues) for sid, r in raw.items()}
-    for sid, (_, _, period) in cleaned.items():
-        if period * opts.min_rate_hz > 1.0:
-            raise slow_log_error(raw[sid].where, period)
+    for sid in ride:
+        if cleaned[sid][2] * opts.min_rate_hz > 1.0:
+            raise slow_log_error(raw[sid].where, cleaned[sid][2])
     rates = {sid: 1.0 / c[2] for sid, c in cleaned.items()}
-    rate = opts.rate_hz or float(np.median([rates[s] for s in rates if s.startswith("stroke")] or list(rates.values())))
-    end = min(c[0][-1] for c in cleaned.values())
-    start = max(c[0][0] for c in cleaned.values())
+    rate = opts.rate_hz or float(np.median([rates[s] for s in ride if s.startswith("stroke")] or [rates[s] for s in ride]))
+    end = min(cleaned[s][0][-1] for s in ride)
+    start = max(cleaned[s][0][0] for s in ride)
     if end - start < opts.min_duration_s:
         raise LogError(f"the signals overlap for {max(end - start, 0.0):.3f} s only (from t = {start - origin:.3f} s "
                        f"to {end - origin:.3f} s); at least {opts.min_duration_s:g} s needed")
-    n = int(np.floor((max(c[0][-1] for c in cleaned.values()) - origin) * rate + 1e-6)) + 1
+    n = int(np.floor((max(cleaned[s][0][-1] for s in ride) - origin) * rate + 1e-6)) + 1
     grid_rel = np.arange(n) / rate
     grid = origin + grid_rel
     values, valid = {}, {}
     for sid, (t, v, period) in cleaned.items():
         values[sid] = np.interp(grid, t, v)
-        ok = (grid >= t[0] - 1e-9) & (grid <= t[-1] + 1e-9)
+        hold = opts.gap_factor * period if sid not in ride else 0.0  # a slow signal's sample holds about it
+        ok = (grid >= t[0] - hold - 1e-9) & (grid <= t[-1] + hold + 1e-9)
         dt = np.diff(t)
         short = np.flatnonzero((dt > 1.5 * period) & (dt <= opts.gap_factor * period))
         if short.size:  # a sample or two missing: interpolated over, but counted

@@ -12,9 +12,14 @@ namespace: ``truck/imu`` is ``/truck/imu`` in a log of a truck at the root and
 relative topic of the map is taken (``namespace`` names one instead, and must when several
 do: a fleet's bag). Absolute names are looked up as they are.
 
-CSV form (one row per sample, header line first, ``#`` comments): :data:`CSV_COLUMNS`; an
-empty field or ``nan`` is a missing sample. A file without data rows, or with stamps too far
-apart for a truck's telemetry (:data:`MIN_RATE_HZ`; a ``time_s`` in milliseconds), is refused.
+CSV form (one row per sample, header line first, ``#`` comments): :data:`CSV_COLUMNS`, and
+optionally the gas temperatures :data:`CSV_OPTIONAL_COLUMNS` (degrees Celsius); an empty field
+or ``nan`` is a missing sample. A file without data rows, or with stamps too far apart for a
+truck's telemetry (:data:`MIN_RATE_HZ`; a ``time_s`` in milliseconds), is refused.
+
+Signals of the map that a log may lack (:data:`~hp_ident.telemetry_map.OPTIONAL_KINDS`: the
+gas temperatures) are left out of what :func:`read_log` returns when their topic or column is
+not in the log (or holds no sample); the identification says what it then assumed.
 """
 
 from __future__ import annotations
@@ -35,8 +40,8 @@ from hp_sim.csvtable import read_csv_table
 from .sensor_cdr import FAST_TYPES, CdrError, decode_columns
 from .telemetry_map import SignalSpec, TelemetryMap, check_namespace
 
-__all__ = ["LogError", "RawSeries", "read_log", "CSV_COLUMNS", "csv_column", "field_value", "signal_columns",
-           "resolve_topics", "MIN_RATE_HZ", "slow_log_error"]
+__all__ = ["LogError", "RawSeries", "read_log", "CSV_COLUMNS", "CSV_OPTIONAL_COLUMNS", "csv_column", "field_value",
+           "signal_columns", "resolve_topics", "MIN_RATE_HZ", "slow_log_error"]
 
 #: A truck's telemetry is sampled at least this often [Hz]; a log whose samples lie further
 #: apart is not one the methods can use (or its time column is in another unit).
@@ -66,12 +71,16 @@ def csv_column(kind: str, corner: str | None) -> str:
         return f"p_{corner}_pa"
     if kind == "stroke":
         return f"y_{corner}_m"
+    if kind == "temperature":
+        return f"temp_{corner}_c"
     return {"accel_z": "imu_az_m_s2", "roll_rate": "imu_wx_rad_s", "pitch_rate": "imu_wy_rad_s"}[kind]
 
 
 #: The CSV form's columns.
 CSV_COLUMNS = ("time_s", *(f"p_{c}_pa" for c in CORNER_KEYS), *(f"y_{c}_m" for c in CORNER_KEYS),
                "imu_az_m_s2", "imu_wx_rad_s", "imu_wy_rad_s")
+#: The CSV form's optional columns: the gas temperatures [degrees Celsius].
+CSV_OPTIONAL_COLUMNS = tuple(f"temp_{c}_c" for c in CORNER_KEYS)
 
 
 def read_log(path: str | os.PathLike[str], telemetry: TelemetryMap | None = None,
@@ -102,7 +111,7 @@ def resolve_topics(telemetry: TelemetryMap, recorded: Sequence[str], namespace: 
     the namespace taken): ``namespace`` if given; else the one namespace under which every
     relative topic was recorded; else the one holding most of them, so that the missing ones
     are named; '/' when none is. LogError when several namespaces hold them all."""
-    relative = telemetry.relative_topics()
+    relative = telemetry.relative_topics(required=True)
     if namespace is not None or not relative:
         return telemetry.in_namespace(namespace or "/"), namespace or "/"
     found: dict[str, set[str]] = {}  # namespace -> relative topics recorded under it
@@ -132,7 +141,7 @@ def slow_log_error(where: str, period_s: float, time_name: str | None = None) ->
 
 def _read_csv(path: Path, telemetry: TelemetryMap) -> dict[str, RawSeries]:
     try:
-        table = read_csv_table(path, CSV_COLUMNS, "LOG", allow_missing=True)
+        table = read_csv_table(path, CSV_COLUMNS, "LOG", allow_missing=True, optional=CSV_OPTIONAL_COLUMNS)
     except ConfigError as exc:
         raise LogError(str(exc)) from None
     t = table.columns["time_s"]
@@ -145,9 +154,17 @@ def _read_csv(path: Path, telemetry: TelemetryMap) -> dict[str, RawSeries]:
         raise slow_log_error(f"{path.name}: time_s", period, "time_s")
     out = {}
     for sid, spec in telemetry.specs.items():
-        csv_spec = SignalSpec(spec.kind, spec.corner, f"{path.name}:{csv_column(spec.kind, spec.corner)}", "csv",
-                              csv_column(spec.kind, spec.corner))
-        out[sid] = RawSeries(csv_spec, t.copy(), table.columns[csv_spec.field].copy())
+        column = csv_column(spec.kind, spec.corner)
+        if spec.optional and (column not in table.columns or not np.isfinite(table.columns[column]).any()):
+            continue
+        csv_spec = SignalSpec(spec.kind, spec.corner, f"{path.name}:{column}", "csv", column,
+                              unit="C" if spec.kind == "temperature" else None)
+        values = table.columns[column] * csv_spec.factor + csv_spec.si_offset
+        if spec.optional:  # a slow signal on the table's clock: its empty fields are the rows between its samples
+            rows = np.isfinite(values)
+            out[sid] = RawSeries(csv_spec, t[rows], values[rows])
+            continue
+        out[sid] = RawSeries(csv_spec, t.copy(), values)
     return out
 
 
@@ -192,7 +209,7 @@ def signal_columns(type_name: str, datas: Sequence[bytes], specs: Sequence[Signa
                     pass
             return (*signal_columns(type_name, good, specs, deserialize)[:2], len(datas) - len(good))
         n = cols["header.stamp_ns"].size
-        values = {s.id: cols[s.column] * s.factor + s.offset if s.column in cols else np.full(n, np.nan) for s in specs}
+        values = {s.id: cols[s.column] * s.factor + s.si_offset if s.column in cols else np.full(n, np.nan) for s in specs}
         return cols["header.stamp_ns"] * 1e-9, values, 0
     stamps: list[float] = []
     rows: dict[str, list[float]] = {s.id: [] for s in specs}
@@ -201,7 +218,7 @@ def signal_columns(type_name: str, datas: Sequence[bytes], specs: Sequence[Signa
         try:
             obj = deserialize(d)
             stamp = obj.header.stamp
-            vals = [field_value(obj, s) * s.factor + s.offset for s in specs]
+            vals = [field_value(obj, s) * s.factor + s.si_offset for s in specs]
         except Exception:  # noqa: BLE001 (untrusted bytes: whatever fails to decode is dropped and counted)
             bad += 1
             continue
@@ -236,6 +253,8 @@ def _read_bag(bag: BagReader, mapped: TelemetryMap, namespace: str | None) -> di
     by_topic: dict[str, list[SignalSpec]] = {}
     for spec in telemetry.specs.values():
         info = bag.topics.get(spec.topic)
+        if info is None and spec.optional:
+            continue
         if info is None:
             recorded = ", ".join(sorted(bag.topics)) or "none"
             given = mapped.specs[spec.id].topic
@@ -270,7 +289,9 @@ def _read_bag(bag: BagReader, mapped: TelemetryMap, namespace: str | None) -> di
         t = cols["header.stamp_ns"].astype(np.int64)
         t_s = t * 1e-9
         for s in specs:
-            out[s.id] = RawSeries(s, t_s, cols[s.column] * s.factor + s.offset)
+            if s.optional and t_s.size < 2:  # a topic of an optional signal that holds (almost) nothing
+                continue
+            out[s.id] = RawSeries(s, t_s, cols[s.column] * s.factor + s.si_offset)
     return out
 
 

@@ -1,6 +1,6 @@
-"""CDR (little-endian XCDR1) encoding and fast decoding of the three standard sensor types
+"""CDR (little-endian XCDR1) encoding and fast decoding of the four standard sensor types
 of the telemetry convention, without rclpy: ``sensor_msgs/msg/FluidPressure``,
-``sensor_msgs/msg/Imu`` and ``sensor_msgs/msg/JointState``.
+``sensor_msgs/msg/Temperature``, ``sensor_msgs/msg/Imu`` and ``sensor_msgs/msg/JointState``.
 
 Decoding gives flat columns keyed by field path (``fluid_pressure``,
 ``linear_acceleration.z``, ``position`` ...) plus ``header.stamp_ns``; a message that does not
@@ -17,8 +17,8 @@ import numpy as np
 
 from hp_bag.cdr import decode_fixed
 
-__all__ = ["CdrError", "FAST_TYPES", "encode_fluid_pressure", "encode_imu", "encode_joint_state", "decode_columns",
-           "IMU_FIELDS"]
+__all__ = ["CdrError", "FAST_TYPES", "encode_fluid_pressure", "encode_temperature", "encode_imu", "encode_joint_state",
+           "decode_columns", "IMU_FIELDS"]
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"
 
@@ -45,6 +45,14 @@ def encode_fluid_pressure(stamp_ns: int, frame_id: str, pressure_pa: float, vari
     buf = _header(stamp_ns, frame_id)
     _pad(buf, 8)
     buf += struct.pack("<dd", pressure_pa, variance)
+    return bytes(buf)
+
+
+def encode_temperature(stamp_ns: int, frame_id: str, temperature_c: float, variance: float = 0.0) -> bytes:
+    """A sensor_msgs/Temperature (degrees Celsius, as the message defines)."""
+    buf = _header(stamp_ns, frame_id)
+    _pad(buf, 8)
+    buf += struct.pack("<dd", temperature_c, variance)
     return bytes(buf)
 
 
@@ -109,6 +117,13 @@ def _fluid_columns(datas: Sequence[bytes]) -> dict[str, np.ndarray]:
     cols = decode_fixed(datas, [("fluid_pressure", "<f8", 1), ("variance", "<f8", 1)])
     if cols is None:
         raise CdrError("FluidPressure messages that are not little-endian CDR of the standard layout")
+    return cols
+
+
+def _temperature_columns(datas: Sequence[bytes]) -> dict[str, np.ndarray]:
+    cols = decode_fixed(datas, [("temperature", "<f8", 1), ("variance", "<f8", 1)])
+    if cols is None:
+        raise CdrError("Temperature messages that are not little-endian CDR of the standard layout")
     return cols
 
 
@@ -205,6 +220,7 @@ def _joint_columns(datas: Sequence[bytes]) -> dict[str, np.ndarray]:
 #: Types decoded here (the rest go through the generic decoder).
 FAST_TYPES = {
     "sensor_msgs/msg/FluidPressure": _fluid_columns,
+    "sensor_msgs/msg/Temperature": _temperature_columns,
     "sensor_msgs/msg/Imu": _imu_columns,
     "sensor_msgs/msg/JointState": _joint_columns,
 }

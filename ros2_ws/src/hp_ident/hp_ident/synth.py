@@ -1,14 +1,18 @@
 """A virtual truck: telemetry of a truck whose struts are known, from the project's simulator.
 
-:class:`VirtualTruck` is a plain class (the next step publishes it live from a node): give it a
-:class:`~hp_sim.config.TwinConfig` (vehicle incl. payload, strut geometry, per-corner design,
-road) and a :class:`SensorModel`; :meth:`VirtualTruck.log` simulates the run (1 ms steps) and
-returns a :class:`TruckLog`: per signal the sensor samples at the log rate, with white noise,
-late stamps (jitter) and dropped messages. :func:`write_mcap` writes it as a bare ``.mcap`` in
-the default convention (or any :class:`~hp_ident.telemetry_map.TelemetryMap` whose signals sit
-in FluidPressure, JointState and Imu messages), :func:`write_csv` in the CSV form, and
-:func:`write_road_csv` the road under the wheels (the simulator's road format; time 0 = the
-log's first stamp, the run's start).
+:class:`VirtualTruck` is a plain class (the ``virtual_truck`` node publishes the same truck
+live): give it a :class:`~hp_sim.config.TwinConfig` (vehicle incl. payload, strut geometry,
+per-corner design with its seal friction, road), a :class:`SensorModel`, and optionally the
+struts' gas temperatures and the truck its stroke sensors were calibrated on;
+:meth:`VirtualTruck.log` simulates the run (1 ms steps, :class:`hp_sim.virtual_truck.TruckStream`:
+the static loads shared as four struts under a rigid body share them) and returns a
+:class:`TruckLog`: per signal the sensor samples at the log rate (the gas temperatures at
+``temperature_rate_hz``), with white noise, late stamps (jitter) and dropped messages.
+:func:`write_mcap` writes it as a bare ``.mcap`` in the default convention (or any
+:class:`~hp_ident.telemetry_map.TelemetryMap` whose signals sit in FluidPressure, Temperature,
+JointState and Imu messages), :func:`write_csv` in the CSV form, and :func:`write_road_csv` the
+road under the wheels (the simulator's road format; time 0 = the log's first stamp, the run's
+start).
 """
 
 from __future__ import annotations
@@ -23,13 +27,13 @@ from pathlib import Path
 import numpy as np
 
 from hp_bag.writer import BagWriter
-from hp_sim.config import CORNER_KEYS, RunConfig, TwinConfig
-from hp_sim.integrator import simulate
-from hp_sim.road import RoadProfile, iso8608_road, save_road_csv
-from hp_sim.virtual_truck import truck_signals
+from hp_sim.config import CORNER_KEYS, ZERO_CELSIUS_K, RunConfig, TwinConfig
+from hp_sim.faults import GasTemperature
+from hp_sim.road import RoadProfile, save_road_csv
+from hp_sim.virtual_truck import TRUCK_SIGNALS, SensorNoise, TruckStream
 
-from .logs import CSV_COLUMNS, RawSeries
-from .sensor_cdr import encode_fluid_pressure, encode_imu, encode_joint_state
+from .logs import CSV_COLUMNS, CSV_OPTIONAL_COLUMNS, RawSeries
+from .sensor_cdr import encode_fluid_pressure, encode_imu, encode_joint_state, encode_temperature
 from .telemetry_map import SignalSpec, TelemetryMap
 
 __all__ = ["SensorModel", "TruckLog", "VirtualTruck", "raw_series", "write_mcap", "write_csv", "write_road_csv", "ORIGIN_NS"]
@@ -40,7 +44,8 @@ ORIGIN_NS = 1_750_000_000 * 1_000_000_000
 
 @dataclass(frozen=True)
 class SensorModel:
-    """Noise (1 sigma, SI), stamp jitter (late by up to ``jitter_s``), message drop rate, rate."""
+    """Noise (1 sigma, SI), stamp jitter (late by up to ``jitter_s``), message drop rate, rate;
+    the gas temperatures at ``temperature_rate_hz`` (0: the truck has no temperature sensors)."""
 
     rate_hz: float = 500.0
     pressure_noise_pa: float = 20.0e3
@@ -52,10 +57,12 @@ class SensorModel:
     seed: int = 0
     #: an outage: (signal id, start [s], length [s]): that signal's topic sends nothing meanwhile
     outage: tuple[str, float, float] | None = None
+    temperature_rate_hz: float = 1.0
+    temperature_noise_k: float = 0.2
 
     @staticmethod
     def ideal(rate_hz: float = 500.0) -> SensorModel:
-        return SensorModel(rate_hz, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return SensorModel(rate_hz, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, temperature_noise_k=0.0)
 
 
 @dataclass
@@ -73,11 +80,19 @@ class TruckLog:
 
 
 class VirtualTruck:
-    """Simulate a known truck and sample its sensors (see the module docstring)."""
+    """Simulate a known truck and sample its sensors (see the module docstring).
 
-    def __init__(self, config: TwinConfig, sensors: SensorModel | None = None) -> None:
+    ``temperatures``: the struts' gas temperatures (20 C where none is given);
+    ``calibration``: the truck the stroke sensors were calibrated on (its ride height is their
+    zero; default ``config``: a truck whose struts are the nominal ones); ``stroke_reference``:
+    ``calibration`` or ``static`` (:data:`hp_sim.virtual_truck.STROKE_REFERENCES`)."""
+
+    def __init__(self, config: TwinConfig, sensors: SensorModel | None = None, *,
+                 temperatures: tuple[GasTemperature, ...] = (), calibration: TwinConfig | None = None,
+                 stroke_reference: str = "calibration") -> None:
         self.config = config
         self.sensors = sensors or SensorModel()
+        self.temperatures, self.calibration, self.stroke_reference = tuple(temperatures), calibration, stroke_reference
         step = config.run.step_s
         ratio = 1.0 / (self.sensors.rate_hz * step)
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
@@ -85,13 +100,19 @@ class VirtualTruck:
                              f"{1.0 / step:g} Hz (e.g. 500, 250, 1000)")
         self.decimation = int(round(ratio))
 
-    def truth(self) -> tuple[np.ndarray, RoadProfile, np.ndarray]:
-        """(times from the start [s], road, (n, 11) true signals: p x4, y x4, a_z incl. g, roll rate, pitch rate)."""
+    def stream(self) -> TruckStream:
+        """The noise-free :class:`~hp_sim.virtual_truck.TruckStream` of this truck at the log rate."""
         cfg = self.config
-        road = iso8608_road(cfg.road, cfg.vehicle, cfg.run)
-        sig = simulate(cfg.design, road.elevation_m, cfg.vehicle, cfg.strut, cfg.run, full=True)
-        out = truck_signals(sig.data[0, :: self.decimation], cfg.vehicle.gravity_m_s2)
-        return sig.time_s[:: self.decimation], road, out
+        return TruckStream(cfg, noise=SensorNoise(0.0, 0.0, 0.0, 0.0, 0.0), rate_hz=self.sensors.rate_hz,
+                           stroke_reference=self.stroke_reference, temperatures=self.temperatures,
+                           calibration=self.calibration)
+
+    def truth(self) -> tuple[np.ndarray, RoadProfile, np.ndarray]:
+        """(times from the start [s], road, (n, 15) true signals: p x4, y x4, a_z incl. g, roll
+        rate, pitch rate, gas temperature x4 [K])."""
+        stream = self.stream()
+        index, out = stream.advance_to(stream.samples)
+        return index * self.config.run.step_s, stream.road, out
 
     def log(self, telemetry: TelemetryMap | None = None, truth: tuple[np.ndarray, RoadProfile, np.ndarray] | None = None,
             sensors: SensorModel | None = None) -> TruckLog:
@@ -122,6 +143,15 @@ class VirtualTruck:
                 log.time_ns[sid] = stamps
                 log.index[sid] = np.flatnonzero(keep)
                 log.value[sid] = (true[:, j] + noise[j] * rng.standard_normal(n))[keep]
+        if s.temperature_rate_hz > 0:  # the gas temperatures: slow topics of their own (their own draws)
+            every = max(1, int(round(s.rate_hz / s.temperature_rate_hz)))
+            trng = np.random.default_rng([s.seed, 2])
+            k = np.arange(0, t.size, every)
+            for c in CORNER_KEYS:
+                sid = f"temperature_{c}"
+                log.time_ns[sid] = base_ns[k]
+                log.index[sid] = k
+                log.value[sid] = true[k, TRUCK_SIGNALS.index(sid)] + s.temperature_noise_k * trng.standard_normal(k.size)
         return log
 
 
@@ -134,7 +164,7 @@ def raw_series(log: TruckLog, telemetry: TelemetryMap | None = None) -> dict[str
 
 def _raw(spec: SignalSpec, value: np.ndarray) -> np.ndarray:
     """SI -> what the map's sensor reports (inverse of the map's conversion)."""
-    return (value - spec.offset) / spec.factor
+    return (value - spec.si_offset) / spec.factor
 
 
 def write_mcap(log: TruckLog, path: str | os.PathLike[str], telemetry: TelemetryMap | None = None) -> Path:
@@ -178,6 +208,10 @@ def _encoder(specs: list[SignalSpec]):
         if len(specs) != 1 or specs[0].field != "fluid_pressure":
             raise ValueError(f"{specs[0].topic}: one FluidPressure signal in field fluid_pressure per topic")
         return lambda stamp, v: encode_fluid_pressure(stamp, "strut", v[0])
+    if type_name == "sensor_msgs/msg/Temperature":
+        if len(specs) != 1 or specs[0].field != "temperature":
+            raise ValueError(f"{specs[0].topic}: one Temperature signal in field temperature per topic")
+        return lambda stamp, v: encode_temperature(stamp, "strut", v[0])
     if type_name == "sensor_msgs/msg/JointState":
         if any(s.field != "position" or s.key is None or s.key_field != "name" for s in specs):
             raise ValueError(f"{specs[0].topic}: JointState signals must be position selected by name")
@@ -198,20 +232,23 @@ def _encoder(specs: list[SignalSpec]):
                 vec[i] = x
             return encode_imu(stamp, "imu_link", vec[:3], vec[3:])
         return imu
-    raise ValueError(f"{specs[0].topic}: the virtual truck writes FluidPressure, JointState and Imu, not {type_name}")
+    raise ValueError(f"{specs[0].topic}: the virtual truck writes FluidPressure, Temperature, JointState and Imu, not "
+                     f"{type_name}")
 
 
 def write_csv(log: TruckLog, path: str | os.PathLike[str]) -> Path:
     """``log`` in the CSV form: one row per nominal sample time (what an exporter that puts all
     signals on one clock writes); a sample that was not received is an empty field."""
     ids = [f"pressure_{c}" for c in CORNER_KEYS] + [f"stroke_{c}" for c in CORNER_KEYS] + ["accel_z", "roll_rate", "pitch_rate"]
+    temps = [f"temperature_{c}" for c in CORNER_KEYS if f"temperature_{c}" in log.value]
     n = 1 + max(int(log.index[i].max()) for i in ids)
-    cols = np.full((n, len(ids)), np.nan)
-    for j, sid in enumerate(ids):
-        cols[log.index[sid], j] = log.value[sid]
+    cols = np.full((n, len(ids) + len(temps)), np.nan)
+    for j, sid in enumerate(ids + temps):
+        cols[log.index[sid], j] = log.value[sid] - (ZERO_CELSIUS_K if sid in temps else 0.0)  # temperatures in Celsius
+    header = list(CSV_COLUMNS) + [CSV_OPTIONAL_COLUMNS[CORNER_KEYS.index(sid.split("_")[1])] for sid in temps]
     out = Path(path)
     with out.open("w") as fh:
-        fh.write(",".join(CSV_COLUMNS) + "\n")
+        fh.write(",".join(header) + "\n")
         for k in range(n):
             fh.write(f"{k / log.rate_hz:.9f}," + ",".join("" if math.isnan(x) else repr(float(x)) for x in cols[k]) + "\n")
     return out
@@ -224,9 +261,10 @@ def write_road_csv(log: TruckLog, path: str | os.PathLike[str]) -> Path:
 
 def truck_config(base: TwinConfig, *, duration_s: float, sprung_mass_kg: float | None = None,
                  charge_loss: dict[str, float] | None = None, orifice_m: dict[str, float] | None = None,
-                 road_class: str | None = None, road_seed: int | None = None) -> TwinConfig:
+                 road_class: str | None = None, road_seed: int | None = None,
+                 seal_friction_n: dict[str, float] | None = None) -> TwinConfig:
     """``base`` with a payload (sprung mass), leaking struts (fraction of p_a V_a lost, taken
-    off p_a) and orifices of other diameters; the run lasts ``duration_s``."""
+    off p_a), orifices of other diameters and seal frictions; the run lasts ``duration_s``."""
     struts = list(base.design.struts)
     for corner, loss in (charge_loss or {}).items():
         i = CORNER_KEYS.index(corner)
@@ -234,6 +272,9 @@ def truck_config(base: TwinConfig, *, duration_s: float, sprung_mass_kg: float |
     for corner, d in (orifice_m or {}).items():
         i = CORNER_KEYS.index(corner)
         struts[i] = replace(struts[i], orifice_diameter_m=d)
+    for corner, f in (seal_friction_n or {}).items():
+        i = CORNER_KEYS.index(corner)
+        struts[i] = replace(struts[i], seal_friction_n=f)
     design = type(base.design)(*struts)
     vehicle = base.vehicle if sprung_mass_kg is None else replace(base.vehicle, sprung_mass_kg=sprung_mass_kg)
     road = base.road

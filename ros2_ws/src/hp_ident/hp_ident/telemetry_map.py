@@ -1,11 +1,13 @@
 """Which topic, type and field carries each signal the identification reads: the telemetry map.
 
-Signals (SI after the map's scale and offset): ``pressure`` and ``stroke`` per corner (fl, fr,
-rl, rr; gas pressure absolute [Pa], strut compression from the static ride height [m]),
-``accel_z`` (body vertical specific force at the CG, gravity included [m/s^2]), ``roll_rate``
-and ``pitch_rate`` (REP-103 body rates [rad/s]). :meth:`TelemetryMap.default` is the default convention
-(README, "Telemetry convention"); a YAML file adapts another stack without code::
+Signals (SI after the map's scale and offset): ``pressure``, ``stroke`` and ``temperature`` per
+corner (fl, fr, rl, rr; gas pressure absolute [Pa], strut compression [m], gas temperature [K],
+optional: a stack without temperature sensors leaves it out), ``accel_z`` (body vertical
+specific force at the CG, gravity included [m/s^2]), ``roll_rate`` and ``pitch_rate`` (REP-103
+body rates [rad/s]). :meth:`TelemetryMap.default` is the default convention (README, "Telemetry
+convention"); a YAML file adapts another stack without code::
 
+    stroke_zero: calibration          # or static (see below)
     signals:
       - {signal: pressure, corner: fl, topic: /hyd/fl, type: sensor_msgs/msg/FluidPressure,
          field: fluid_pressure, unit: bar}
@@ -13,10 +15,16 @@ and ``pitch_rate`` (REP-103 body rates [rad/s]). :meth:`TelemetryMap.default` is
          field: position, key: susp_fl, unit: mm, scale: -1}   # extension positive there
       - {signal: accel_z, topic: /ins/imu, type: sensor_msgs/msg/Imu, field: linear_acceleration.z}
 
-value_SI = raw * unit_factor * scale + offset. ``field`` is a path of attributes and indices
+value_SI = (raw * unit_factor + unit_offset) * scale + offset (the unit offset: Celsius and
+Fahrenheit to kelvin). ``field`` is a path of attributes and indices
 (``linear_acceleration.z``, ``data[2]``); ``key`` picks the element of an array field whose
 entry in the array ``key_field`` (default ``name``) equals it (JointState). Signals the file
 leaves out keep the default convention's entry. Errors name the file, the entry and the value.
+
+``stroke_zero``: where the stroke sensors read zero: ``calibration`` (the default: a fixed ride
+height, the nominal struts' under the configured load at 20 C; the identification estimates
+each strut's static point on it, its sag) or ``static`` (each strut's own static point: a stack
+that zeroes its sensors at rest).
 
 Topic names are ROS names: absolute (``/ins/imu``) or relative (``truck/imu``, as the default
 convention's are). :meth:`TelemetryMap.in_namespace` resolves the relative ones in a namespace,
@@ -33,25 +41,34 @@ from typing import Any
 
 from hp_sim.config import CORNER_KEYS, ConfigError, read_yaml
 
-__all__ = ["SignalSpec", "TelemetryMap", "SIGNALS", "UNITS", "signal_id", "SIGNAL_RANGES", "in_namespace", "check_namespace"]
+__all__ = ["SignalSpec", "TelemetryMap", "SIGNALS", "UNITS", "UNIT_OFFSETS", "signal_id", "SIGNAL_RANGES", "in_namespace",
+           "check_namespace", "OPTIONAL_KINDS", "STROKE_ZEROS"]
 
 #: Signal kinds: (per corner?, SI unit).
-SIGNALS = {"pressure": (True, "Pa"), "stroke": (True, "m"), "accel_z": (False, "m/s^2"),
+SIGNALS = {"pressure": (True, "Pa"), "stroke": (True, "m"), "temperature": (True, "K"), "accel_z": (False, "m/s^2"),
            "roll_rate": (False, "rad/s"), "pitch_rate": (False, "rad/s")}
+#: Kinds a log may lack (the identification then says what it could not correct for).
+OPTIONAL_KINDS = ("temperature",)
 #: Plausible SI range of each kind: a value outside is a sensor fault (counted, or an error).
-SIGNAL_RANGES = {"pressure": (1.0e3, 1.0e8), "stroke": (-1.0, 1.0), "accel_z": (-200.0, 200.0),
-                 "roll_rate": (-50.0, 50.0), "pitch_rate": (-50.0, 50.0)}
-#: Unit names a map may give, and their SI factor.
+SIGNAL_RANGES = {"pressure": (1.0e3, 1.0e8), "stroke": (-1.0, 1.0), "temperature": (173.15, 473.15),
+                 "accel_z": (-200.0, 200.0), "roll_rate": (-50.0, 50.0), "pitch_rate": (-50.0, 50.0)}
+#: Unit names a map may give, and their SI factor ...
 UNITS = {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6, "bar": 1e5, "mbar": 1e2, "psi": 6894.757293168,
-         "m": 1.0, "cm": 1e-2, "mm": 1e-3, "m/s^2": 1.0, "g": 9.80665, "rad/s": 1.0, "deg/s": 0.017453292519943295}
+         "m": 1.0, "cm": 1e-2, "mm": 1e-3, "m/s^2": 1.0, "g": 9.80665, "rad/s": 1.0, "deg/s": 0.017453292519943295,
+         "K": 1.0, "C": 1.0, "F": 5.0 / 9.0}
+#: ... and offset (SI = raw * factor + offset).
+UNIT_OFFSETS = {"C": 273.15, "F": 273.15 - 32.0 * 5.0 / 9.0}
 _UNIT_KIND = {"Pa": "pressure", "kPa": "pressure", "MPa": "pressure", "bar": "pressure", "mbar": "pressure",
               "psi": "pressure", "m": "stroke", "cm": "stroke", "mm": "stroke", "m/s^2": "accel_z", "g": "accel_z",
-              "rad/s": "rate", "deg/s": "rate"}
+              "rad/s": "rate", "deg/s": "rate", "K": "temperature", "C": "temperature", "F": "temperature"}
+#: Where the stroke sensors read zero (the module docstring).
+STROKE_ZEROS = ("calibration", "static")
 _PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?)*$")
 #: A ROS topic name without substitutions: tokens of letters, digits and underscores, not
 #: starting with a digit, joined by '/'; a leading '/' makes it absolute.
 _TOPIC = re.compile(r"^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
 _KEYS = {"signal", "corner", "topic", "type", "field", "key", "key_field", "unit", "scale", "offset"}
+_MAP_KEYS = {"signals", "stroke_zero"}
 
 
 def signal_id(kind: str, corner: str | None) -> str:
@@ -101,6 +118,16 @@ class SignalSpec:
     def factor(self) -> float:
         return UNITS[self.unit] * self.scale if self.unit else self.scale
 
+    @property
+    def si_offset(self) -> float:
+        """What is added after :attr:`factor`: the unit's offset (Celsius to kelvin) scaled, and the map's offset."""
+        return (UNIT_OFFSETS.get(self.unit, 0.0) if self.unit else 0.0) * self.scale + self.offset
+
+    @property
+    def optional(self) -> bool:
+        """A log may lack this signal (:data:`OPTIONAL_KINDS`)."""
+        return self.kind in OPTIONAL_KINDS
+
 
 def _default_specs() -> dict[str, SignalSpec]:
     specs = {}
@@ -109,6 +136,8 @@ def _default_specs() -> dict[str, SignalSpec]:
                                                      "sensor_msgs/msg/FluidPressure", "fluid_pressure")
         specs[signal_id("stroke", c)] = SignalSpec("stroke", c, "truck/suspension/joint_states",
                                                    "sensor_msgs/msg/JointState", "position", key=f"strut_{c}")
+        specs[signal_id("temperature", c)] = SignalSpec("temperature", c, f"truck/suspension/{c}/temperature",
+                                                        "sensor_msgs/msg/Temperature", "temperature", unit="C")
     specs["accel_z"] = SignalSpec("accel_z", None, "truck/imu", "sensor_msgs/msg/Imu", "linear_acceleration.z")
     specs["roll_rate"] = SignalSpec("roll_rate", None, "truck/imu", "sensor_msgs/msg/Imu", "angular_velocity.x")
     specs["pitch_rate"] = SignalSpec("pitch_rate", None, "truck/imu", "sensor_msgs/msg/Imu", "angular_velocity.y")
@@ -117,10 +146,12 @@ def _default_specs() -> dict[str, SignalSpec]:
 
 @dataclass(frozen=True)
 class TelemetryMap:
-    """Every signal's :class:`SignalSpec`, keyed by signal id (``pressure_fl`` ... ``pitch_rate``)."""
+    """Every signal's :class:`SignalSpec`, keyed by signal id (``pressure_fl`` ... ``pitch_rate``),
+    and where the strokes read zero (:data:`STROKE_ZEROS`)."""
 
     specs: dict[str, SignalSpec]
     source: str = "default convention"
+    stroke_zero: str = "calibration"
 
     @staticmethod
     def default() -> TelemetryMap:
@@ -132,21 +163,33 @@ class TelemetryMap:
         where = str(path)
         if not isinstance(data, dict) or not isinstance(data.get("signals"), list):
             raise ConfigError(where, type(data).__name__, "a YAML mapping with a list 'signals' of entries")
+        unknown = sorted(set(map(str, data)) - _MAP_KEYS)
+        if unknown:
+            raise ConfigError(f"{where}: {unknown[0]}", data[unknown[0]], f"one of the keys {', '.join(sorted(_MAP_KEYS))}")
+        zero = data.get("stroke_zero", "calibration")
+        if zero not in STROKE_ZEROS:
+            raise ConfigError(f"{where}: stroke_zero", zero, "one of " + ", ".join(STROKE_ZEROS))
         specs = _default_specs()
         for i, entry in enumerate(data["signals"]):
             spec = _parse_entry(f"{where}: signals[{i}]", entry, specs)
             specs[spec.id] = spec
-        return TelemetryMap(specs, where)
+        return TelemetryMap(specs, where, zero)
+
+    def with_stroke_zero(self, zero: str) -> TelemetryMap:
+        """The map with the strokes' zero ``zero`` (ConfigError naming ``stroke_zero`` for another value)."""
+        if zero not in STROKE_ZEROS:
+            raise ConfigError("stroke_zero", zero, "one of " + ", ".join(STROKE_ZEROS))
+        return replace(self, stroke_zero=zero)
 
     def in_namespace(self, namespace: str) -> TelemetryMap:
         """The map with its relative topics resolved in ``namespace`` (absolute ones kept)."""
         check_namespace("namespace", namespace)
         return TelemetryMap({k: replace(s, topic=in_namespace(s.topic, namespace)) for k, s in self.specs.items()},
-                            self.source)
+                            self.source, self.stroke_zero)
 
-    def relative_topics(self) -> list[str]:
-        """The map's relative topic names, sorted."""
-        return sorted({s.topic for s in self.specs.values() if not s.topic.startswith("/")})
+    def relative_topics(self, required: bool = False) -> list[str]:
+        """The map's relative topic names, sorted (``required``: those of signals a log must have)."""
+        return sorted({s.topic for s in self.specs.values() if not s.topic.startswith("/") and not (required and s.optional)})
 
     def topics(self) -> dict[str, str]:
         """topic -> type, of every signal."""
@@ -183,7 +226,8 @@ def _parse_entry(where: str, entry: Any, defaults: dict[str, SignalSpec]) -> Sig
     key = entry.get("key", base.key if field == base.field and type_name == base.type_name else None)
     if key is not None and not isinstance(key, str):
         raise ConfigError(f"{where}.key", key, "a string (the element's name in key_field)")
-    unit = entry.get("unit")
+    # a message of the convention's own type and field keeps its unit (sensor_msgs/Temperature: Celsius)
+    unit = entry.get("unit", base.unit if field == base.field and type_name == base.type_name else None)
     if unit is not None:
         if unit not in UNITS:
             raise ConfigError(f"{where}.unit", unit, f"one of {', '.join(UNITS)}")
