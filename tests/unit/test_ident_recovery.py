@@ -1,6 +1,7 @@
 """Identification recovers known struts from telemetry the simulator made: trucks with one
-strut leaking, one orifice partly blocked, a lighter payload, and a healthy one; sensor noise, late stamps and dropped messages; logs as a bare MCAP in the default
-convention, as CSV, and through a non-default telemetry map. Tolerances:
+strut leaking, one orifice partly blocked, a lighter payload, and a healthy one; sensor noise,
+late stamps and dropped messages; logs as a bare MCAP in the default convention, as CSV, and
+through a non-default telemetry map. Tolerances:
 sprung mass 2 %, p_b 1 %, p_a V_a 2 %, D_d 5 % (with the road known); every corner's verdict
 right, none on the healthy truck. ``-s`` prints the numbers."""
 

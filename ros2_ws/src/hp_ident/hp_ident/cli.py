@@ -9,17 +9,28 @@ its parent folder exists (and is not the filesystem root); otherwise that is a b
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from hp_sim.config import CORNER_KEYS, ROAD_CLASSES, ConfigError, StrutDesign, TwinConfig, field_quantity, load_yaml
+from hp_sim.config import (
+    CORNER_KEYS,
+    ROAD_CLASSES,
+    ZERO_CELSIUS_K,
+    ConfigError,
+    StrutDesign,
+    TwinConfig,
+    field_quantity,
+    load_yaml,
+)
+from hp_sim.faults import GAS_TEMPERATURE_RANGE_C
 
 from .align import AlignOptions
 from .health import Thresholds
 from .logs import LogError
-from .telemetry_map import TelemetryMap
+from .telemetry_map import STROKE_ZEROS, TelemetryMap
 
 __all__ = ["identify_main", "virtual_truck_main"]
 
@@ -72,6 +83,12 @@ def identify_main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--empty-sprung-mass-kg", type=float, default=None, help="unladen sprung mass: report the payload")
     ap.add_argument("--speed-m-s", type=float, default=None,
                     help="the truck's speed over the log: estimate the road's ISO 8608 roughness too")
+    ap.add_argument("--reference-temperature-c", type=float, default=20.0,
+                    help="the gas temperature the charges are referred to (default 20: the nominal design's)")
+    ap.add_argument("--stroke-zero", choices=STROKE_ZEROS, default=None,
+                    help="where the strokes read zero: the calibration ride height or each strut's static point "
+                         "(default: the telemetry map's stroke_zero, calibration)")
+    ap.add_argument("--no-friction", action="store_true", help="take the seals frictionless (no friction fit)")
     ap.add_argument("--no-figures", action="store_true")
     args = ap.parse_args(argv)
     from .identify import IdentifyOptions, identify
@@ -84,11 +101,15 @@ def identify_main(argv: Sequence[str] | None = None) -> int:
         if args.rate_hz is not None and not 1.0 <= args.rate_hz <= 10000.0:
             raise ConfigError("--rate-hz", args.rate_hz, "[1, 10000] Hz")
         _output("--out", args.out, folder=True)
+        if not (math.isfinite(args.reference_temperature_c) and -60.0 <= args.reference_temperature_c <= 150.0):
+            raise ConfigError("--reference-temperature-c", args.reference_temperature_c, "a temperature in [-60, 150] C")
         opts = IdentifyOptions(thresholds=Thresholds(args.low_charge_fraction, args.orifice_fraction),
                                align=AlignOptions(rate_hz=args.rate_hz), fit_index=args.fit_polytropic_index,
                                algorithm=args.algorithm, budget=args.budget, seed=args.seed,
                                empty_sprung_mass_kg=args.empty_sprung_mass_kg, speed_m_s=args.speed_m_s,
-                               namespace=args.namespace)
+                               namespace=args.namespace, stroke_zero=args.stroke_zero,
+                               reference_temperature_k=ZERO_CELSIUS_K + args.reference_temperature_c,
+                               fit_friction=not args.no_friction)
         ident = identify(args.log, road=args.road, telemetry=telemetry, config=_config(args.config), options=opts)
         paths = write_outputs(ident, args.out, figures=not args.no_figures)
     except (ConfigError, LogError, OSError) as exc:
@@ -148,6 +169,15 @@ def virtual_truck_main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--orifice-mm", nargs="*", default=[], metavar="CORNER=MM",
                     help=f"e.g. fr=3.5: a partly blocked orifice (the diameter, in [{orifice.lo * 1e3:g}, "
                          f"{orifice.hi * 1e3:g}] mm)")
+    lo, hi = GAS_TEMPERATURE_RANGE_C
+    ap.add_argument("--gas-temperature-c", type=float, default=20.0,
+                    help=f"the struts' gas temperature (default 20; in [{lo:g}, {hi:g}] C): the charges are at 20 C")
+    ap.add_argument("--seal-friction-n", nargs="*", default=[], metavar="CORNER=N",
+                    help="e.g. rl=3000: Coulomb friction of that strut's rod seals (in [0, 100000] N); all=N for every strut")
+    ap.add_argument("--stroke-reference", choices=("calibration", "static"), default="calibration",
+                    help="where the stroke sensors read zero: the configured truck's ride height (default; a leaking or "
+                         "cold strut shows its sag) or each strut's own static point")
+    ap.add_argument("--no-temperature", action="store_true", help="a truck without gas temperature sensors")
     ap.add_argument("--road-class", choices=ROAD_CLASSES, default=None)
     ap.add_argument("--road-seed", type=int, default=None)
     ap.add_argument("--rate-hz", type=float, default=500.0)
@@ -158,6 +188,8 @@ def virtual_truck_main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--csv", help="write the CSV form here")
     ap.add_argument("--road-csv", help="write the road under the wheels here")
     args = ap.parse_args(argv)
+    from hp_sim.faults import GasTemperature
+
     from .synth import SensorModel, VirtualTruck, truck_config, write_csv, write_mcap, write_road_csv
 
     try:
@@ -173,14 +205,26 @@ def virtual_truck_main(argv: Sequence[str] | None = None) -> int:
         if args.noise_seed < 0:
             raise ConfigError("--noise-seed", args.noise_seed, "an integer >= 0")
         telemetry = TelemetryMap.load(args.map_path) if args.map_path else TelemetryMap.default()
-        cfg = truck_config(_config(args.config), duration_s=args.duration_s, sprung_mass_kg=args.sprung_mass_kg,
+        if not (math.isfinite(args.gas_temperature_c) and lo <= args.gas_temperature_c <= hi):
+            raise ConfigError("--gas-temperature-c", args.gas_temperature_c, f"a temperature in [{lo:g}, {hi:g}] C")
+        friction = [f"{c}={item.partition('=')[2]}" for item in args.seal_friction_n if item.startswith("all=")
+                    for c in CORNER_KEYS] + [item for item in args.seal_friction_n if not item.startswith("all=")]
+        base = _config(args.config)
+        cfg = truck_config(base, duration_s=args.duration_s, sprung_mass_kg=args.sprung_mass_kg,
+                           seal_friction_n=_corner_values("--seal-friction-n", friction, 1.0, "N",
+                                                          "the seal friction in N", 0.0, 1.0e5),
                            charge_loss=_corner_values("--charge-loss", args.charge_loss, 1.0, "FRACTION",
                                                       "the share of p_a V_a lost", 0.0, 1.0, hi_open=True),
                            orifice_m=_corner_values("--orifice-mm", args.orifice_mm, 1e-3, "MM", "the orifice diameter in mm",
                                                     orifice.lo * 1e3, orifice.hi * 1e3),
                            road_class=args.road_class, road_seed=args.road_seed)
         sensors = SensorModel.ideal(args.rate_hz) if args.ideal else SensorModel(rate_hz=args.rate_hz, seed=args.noise_seed)
-        log = VirtualTruck(cfg, sensors).log(telemetry)
+        if args.no_temperature:
+            sensors = dataclasses.replace(sensors, temperature_rate_hz=0.0)
+        temperatures = (GasTemperature(args.gas_temperature_c),) if args.gas_temperature_c != 20.0 else ()
+        calibration = dataclasses.replace(base, run=cfg.run)
+        log = VirtualTruck(cfg, sensors, temperatures=temperatures, calibration=calibration,
+                           stroke_reference=args.stroke_reference).log(telemetry)
         for p in (args.mcap, args.csv, args.road_csv):  # generated files: written afresh
             if p:
                 Path(p).parent.mkdir(exist_ok=True)  # checked above: its parent exists

@@ -1,7 +1,9 @@
 """Health verdicts per corner, each with its evidence (estimate, 95 % interval, threshold).
 
-* **low gas charge**: p_a V_a more than ``low_charge_fraction`` (default 15 %) below the
-  nominal design's;
+* **low gas charge**: p_a V_a at the reference temperature (20 C, the nominal design's) more
+  than ``low_charge_fraction`` (default 15 %) below the nominal design's; the verdict says
+  what temperature the charge is referred from (``basis``: "at 20 C (gas at 61.2 C)", or
+  that it is not temperature-corrected);
 * **orifice out of spec**: D_d differs from nominal by more than ``orifice_fraction``
   (default 20 %).
 
@@ -9,11 +11,13 @@ The verdict goes by the estimate; ``confident`` says whether the whole 95 % inte
 beyond the threshold (else the data cannot rule the other side out). A check whose inputs are
 inconsistent (a corner whose pressure and stroke do not fit one gas spring, a pressure at two
 scales: :mod:`hp_ident.quality`) is neither ok nor a fault: its state is "cannot tell", with
-the reason (``cannot_tell``), and it is never counted as a fault.
+the reason (``cannot_tell``), and it is never counted as a fault. ``evidence`` is what else the
+check rests on (a strut's sag and the diagonal load skew; its seal friction).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -51,6 +55,12 @@ class Verdict:
     unit: str
     #: why this check cannot tell ('' when its verdict stands)
     cannot_tell: str = ""
+    #: the charge's temperature basis ('' for the orifice check)
+    basis: str = ""
+    #: what else the verdict rests on ('' if nothing)
+    evidence: str = ""
+    #: the gas temperature the charge was referred from [K] (NaN: not measured; the orifice check: NaN)
+    gas_temperature_k: float = math.nan
 
     @property
     def state(self) -> str:
@@ -58,10 +68,14 @@ class Verdict:
         return CANNOT_TELL if self.cannot_tell else ("fault" if self.fault else "ok")
 
     def as_dict(self) -> dict[str, Any]:
-        return {"corner": self.corner, "check": self.check, "state": self.state, "fault": self.fault,
-                "confident": self.confident, "cannot_tell": self.cannot_tell,
-                "estimate": self.estimate.as_dict(self.unit), "nominal": self.nominal, "threshold": self.threshold,
-                "method": self.method}
+        out = {"corner": self.corner, "check": self.check, "state": self.state, "fault": self.fault,
+               "confident": self.confident, "cannot_tell": self.cannot_tell,
+               "estimate": self.estimate.as_dict(self.unit), "nominal": self.nominal, "threshold": self.threshold,
+               "method": self.method, "evidence": self.evidence}
+        if self.basis:
+            out |= {"basis": self.basis, "temperature_corrected": math.isfinite(self.gas_temperature_k),
+                    "gas_temperature_k": self.gas_temperature_k if math.isfinite(self.gas_temperature_k) else None}
+        return out
 
     def line(self) -> str:
         lo, hi = self.estimate.ci95
@@ -69,17 +83,24 @@ class Verdict:
             state = f"CANNOT TELL ({self.cannot_tell});"
         else:
             state = ("FAULT" if self.fault else "ok") + ("" if self.confident or not self.fault else " (not certain)")
+        basis = f" {self.basis}" if self.basis else ""
         return (f"{self.corner} {self.check}: {state} "
-                f"estimate {self.estimate.value:.5g} {self.unit} [95 %: {lo:.5g}, {hi:.5g}], nominal {self.nominal:.5g}, "
-                f"fault if {self.threshold} ({self.method})")
+                f"estimate{basis} {self.estimate.value:.5g} {self.unit} [95 %: {lo:.5g}, {hi:.5g}], nominal {self.nominal:.5g}, "
+                f"fault if {self.threshold} ({self.method})" + (f"; {self.evidence}" if self.evidence else ""))
 
 
 def verdicts(pv: list[Estimate], pv_method: str, d: list[Estimate] | None, d_method: str, nominal: CornerDesign,
-             thresholds: Thresholds, cannot_tell: Mapping[str, str] | None = None) -> list[Verdict]:
-    """Both checks of every corner; ``cannot_tell``: corner -> why its inputs cannot be
-    trusted (both its checks then say so, and neither is a fault)."""
+             thresholds: Thresholds, cannot_tell: Mapping[str, str] | None = None, *,
+             charge_notes: Mapping[str, str] | None = None, evidence: Mapping[str, str] | None = None,
+             temperatures_k: Mapping[str, float] | None = None) -> list[Verdict]:
+    """Both checks of every corner; ``pv``: the charges at the reference temperature;
+    ``cannot_tell``: corner -> why its inputs cannot be trusted (both its checks then say so,
+    and neither is a fault); ``charge_notes``: corner -> its charge's temperature basis;
+    ``evidence``: corner (``corner:orifice`` for the orifice check) -> what else it rests on;
+    ``temperatures_k``: corner -> the gas temperature its charge was referred from (NaN: none)."""
     out = []
     doubt = cannot_tell or {}
+    notes, more, temps = charge_notes or {}, evidence or {}, temperatures_k or {}
     for i, c in enumerate(CORNER_KEYS):
         s = nominal.struts[i]
         why = doubt.get(c, "")
@@ -88,7 +109,7 @@ def verdicts(pv: list[Estimate], pv_method: str, d: list[Estimate] | None, d_met
         e = pv[i]
         out.append(Verdict(c, "low gas charge", e.value < limit and not why, e.ci95[1] < limit and not why, e, pv_nom,
                            f"p_a V_a < {limit:.5g} J ({thresholds.low_charge_fraction:.0%} below nominal)", pv_method, "J",
-                           why))
+                           why, notes.get(c, ""), more.get(c, ""), float(temps.get(c, math.nan))))
         if d is not None:
             dn = s.orifice_diameter_m
             lo, hi = dn * (1 - thresholds.orifice_fraction), dn * (1 + thresholds.orifice_fraction)
@@ -97,5 +118,5 @@ def verdicts(pv: list[Estimate], pv_method: str, d: list[Estimate] | None, d_met
             confident = (e.ci95[1] < lo or e.ci95[0] > hi) and not why
             out.append(Verdict(c, "orifice out of spec", fault, confident, e, dn,
                                f"D_d outside [{lo:.5g}, {hi:.5g}] m ({thresholds.orifice_fraction:.0%} of nominal)", d_method,
-                               "m", why))
+                               "m", why, "", more.get(f"{c}:orifice", "")))
     return out

@@ -120,14 +120,30 @@ def _report(ident: Identification, summary: dict, figures: list[tuple[str, str]]
     lines += ["", "## Truck", "",
               f"- sprung mass {v['sprung_mass_kg']['value']:.1f} kg ± {1.96 * v['sprung_mass_kg']['std']:.1f} (95 %); "
               f"configured {v['configured_sprung_mass_kg']:.1f} kg, payload change {v['payload_change_kg']['value']:+.1f} kg",
-              f"- CG to front axle {v['cg_to_front_axle_m']['value']:.4f} m ± {1.96 * v['cg_to_front_axle_m']['std']:.4f}", "",
-              "| corner | p_b [MPa] | static load [kN] | p_a V_a [J] | method | D_d [mm] | method |", "|---|---|---|---|---|---|---|"]
+              f"- CG to front axle {v['cg_to_front_axle_m']['value']:.4f} m ± {1.96 * v['cg_to_front_axle_m']['std']:.4f}"]
+    skew = v.get("diagonal_load_skew")
+    if skew is not None:
+        given = skew["from_identified_charges"]
+        lines.append(f"- diagonal load skew (L_FL + L_RR - L_FR - L_RL) / total {100 * skew['value']:+.2f} % ± "
+                     f"{196 * skew['std']:.2f}" + ("" if given is None else f"; the identified charges give {100 * given:+.2f} %"))
+    ref = summary["reference_temperature_c"]
+    zero = "the calibration ride height" if summary["stroke_zero"] == "calibration" else "each strut's static point"
+    lines += ["", f"Strokes read zero at {zero} (stroke_zero: {summary['stroke_zero']}); the charges at {ref:g} C are what "
+              "the verdicts compare with the nominal design.", "",
+              f"| corner | p_b [MPa] | static load [kN] | p_a V_a at {ref:g} C [J] | as measured [J] | gas [C] | method | "
+              "sag [mm] | D_d [mm] | method | seal friction [kN] |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for c, e in summary["corners"].items():
-        pb, load, pv = e["static_pressure_pa"], e["static_load_n"], e["charge_pv_j"]
+        pb, load, pv, pv20 = e["static_pressure_pa"], e["static_load_n"], e["charge_pv_j"], e["charge_pv_20c_j"]
         dd = e.get("orifice_diameter_m")
         dtxt = f"{dd['value'] * 1e3:.3f} ± {1.96 * dd['std'] * 1e3:.3f}" if dd else "-"
+        sag = e.get("static_stroke_m")
+        stxt = f"{sag['value'] * 1e3:+.1f} ± {1.96 * sag['std'] * 1e3:.1f}" if sag else "-"
+        ff = e.get("seal_friction_n")
+        ftxt = f"{ff['value'] * 1e-3:.2f} ± {1.96 * ff['std'] * 1e-3:.2f}" if ff else "-"
+        gas = f"{e['gas_temperature_c']:.1f}" if e["gas_temperature_c"] is not None else f"({ref:g}: assumed)"
         lines.append(f"| {c} | {pb['value'] * 1e-6:.4f} ± {1.96 * pb['std'] * 1e-6:.4f} | {load['value'] * 1e-3:.2f} | "
-                     f"{pv['value']:.1f} ± {1.96 * pv['std']:.1f} | {pv['method']} | {dtxt} | {dd['method'] if dd else '-'} |")
+                     f"{pv20['value']:.1f} ± {1.96 * pv20['std']:.1f} | {pv['value']:.1f} | {gas} | {pv['method']} | {stxt} | "
+                     f"{dtxt} | {dd['method'] if dd else '-'} | {ftxt} |")
     lines += ["", "Intervals are 95 % (± 1.96 standard errors from the fit's sandwich covariance).", ""]
     lines += [f"- {n}" for n in ident.notes]
     q = summary["fit_quality"]
@@ -137,6 +153,10 @@ def _report(ident: Identification, summary: dict, figures: list[tuple[str, str]]
         lines.append(f"Body level, heave-equation RMS: {q['body_level_heave_rms_n']:.0f} N")
     if "output_error_rms" in q:
         lines.append("Output error, RMS per channel (SI): " + ", ".join(f"{k} {r:.4g}" for k, r in q["output_error_rms"].items()))
+    lines += ["", "## Model assumptions", "", "What the model takes for granted that a real truck may break, and "
+              "whether this log allowed a check:", "", "| assumption | assumed | checked | how | found |", "|---|---|---|---|---|"]
+    lines += [f"| {a['assumption']} | {a['assumed']} | {'yes' if a['checked'] else 'no'} | {a['how']} | {a['finding']} |"
+              for a in summary["assumptions"]]
     lines += [""]
     for title, path in figures:
         lines += [f"![{title}]({path})", "", f"*{title}.*", ""]

@@ -119,7 +119,7 @@ def swap_suggestion(strokes: Mapping[str, np.ndarray], pressures: Mapping[str, n
             y, p = strokes[y_of], pressures[p_of]
             keep = np.isfinite(y) & np.isfinite(p)
             try:
-                fit = fit_strut(y_of, y[keep], p[keep], strut)
+                fit = fit_strut(y_of, y[keep], p[keep], strut, zero="calibration")  # the residual alone counts here
             except ValueError:
                 ok = False
                 break
