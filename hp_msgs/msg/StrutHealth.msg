@@ -83,3 +83,33 @@ float64 data_age_s
 bool fresh
 # Why the estimate is not fresh ("" when it is): a silent topic, too little data, ...
 string reason
+
+# Real struts: the gas temperature, the stroke sensors' fixed zero, the seals.
+# Gas charge p_a V_a referred to the reference temperature (reference_temperature_k, 20 C): what
+# the verdict compares with the nominal design's [J]; charge_pv_j above is the charge as
+# measured, at gas_temperature_k. Its standard error and 95 % interval.
+float64[4] charge_pv_20c_j
+float64[4] charge_pv_20c_std_j
+float64[4] charge_pv_20c_low_j
+float64[4] charge_pv_20c_high_j
+# The gas temperature the charge was referred from: the window's mean of the corner's
+# temperature topic, or the reference temperature when it has none (temperature_corrected
+# false: the charge is then not temperature-corrected, as the verdict says) [K].
+float64[4] gas_temperature_k
+bool[4] temperature_corrected
+# The temperature the charges are referred to [K] (293.15: 20 C, as the nominal charge is).
+float64 reference_temperature_k
+# With the stroke sensors' zero at the calibration ride height (the telemetry map's
+# stroke_zero): each strut's static point on its sensor, its sag from there [m]; NaN with the
+# zero at each strut's own static point.
+float64[4] static_stroke_m
+float64[4] static_stroke_std_m
+# Seal friction of each strut from the body's heave equation (needs the IMU; NaN without) [N].
+float64[4] seal_friction_n
+float64[4] seal_friction_std_n
+# Diagonal load skew of the static loads, (L_FL + L_RR - L_FR - L_RL) / their sum, with its
+# standard error, and the skew the identified charges give (a soft strut sheds load off its
+# diagonal); NaN until an estimate with all four corners.
+float64 diagonal_load_skew
+float64 diagonal_load_skew_std
+float64 diagonal_load_skew_predicted

@@ -17,7 +17,7 @@ from hp_ident.identify import IdentifyOptions, identify
 from hp_ident.monitor import ERROR, OK, WARN, HealthTracker, MonitorOptions, StrutMonitor
 from hp_ident.synth import TruckLog, write_mcap
 from hp_sim.config import CORNER_KEYS, RunConfig, TwinConfig
-from hp_sim.faults import StrutFault
+from hp_sim.faults import StrutFault, design_at
 from hp_sim.virtual_truck import TRUCK_SIGNALS, TruckStream
 
 #: A leak: 35 % of RL's charge lost in 60 s from t = 30 s (it stops there).
@@ -87,9 +87,13 @@ def test_the_estimates_hold_the_truth_within_their_stated_uncertainty(leak_run: 
         dz = np.array([(e.corners[i].orifice_diameter_m.value - cfg.design.struts[i].orifice_diameter_m)
                        / e.corners[i].orifice_diameter_m.std for _, e, _ in rows])
         assert np.mean(np.abs(dz) < 1.96) >= 0.75 and np.max(np.abs(dz)) < 4.5, (c, dz.round(2))
+    # the static loads: a 10 s window's mean strut forces (the strokes read from the calibration
+    # ride height, so the static points are not given): within 0.5 %, and within 3 of their std
     m = np.array([e.sprung_mass_kg.value for _, e, _ in fresh])
-    assert np.abs(m / cfg.vehicle.sprung_mass_kg - 1).max() < 1e-3
-    assert all(abs(e.payload_kg.value) < 100.0 for _, e, _ in fresh), "payload = change from the configured mass"
+    m_std = np.array([e.sprung_mass_kg.std for _, e, _ in fresh])
+    assert np.abs(m / cfg.vehicle.sprung_mass_kg - 1).max() < 5e-3
+    assert np.abs((m - cfg.vehicle.sprung_mass_kg) / m_std).max() < 3.0
+    assert all(abs(e.payload_kg.value) < 300.0 for _, e, _ in fresh), "payload = change from the configured mass"
 
 
 def test_a_healthy_truck_is_not_flagged_in_five_minutes() -> None:
@@ -198,7 +202,8 @@ def test_over_a_whole_log_the_monitor_equals_hp_identify(tmp_path: Path) -> None
     """The same methods on the same samples: a 20 s log through hp-identify (strut and body
     level) and through the monitor with a window longer than the log give the same numbers."""
     cfg = _truck(20.0)
-    stream = TruckStream(cfg, [StrutFault("fr", "leak", 0.0, 1.0, 0.8)], rate_hz=500, seed=5)
+    leaky = dataclasses.replace(cfg, design=design_at(cfg.design, [StrutFault("fr", "leak", 0.0, 1.0, 0.8)], 1.0))
+    stream = TruckStream(leaky, rate_hz=500, seed=5, calibration=cfg)
     index, rows = stream.advance_to(stream.samples)
     stamps_ns = 1_700_000_000 * 10**9 + index * 1_000_000
     log = TruckLog(cfg, stream.road, rate_hz=500.0)

@@ -20,7 +20,7 @@ HP_MSGS_SRC = Path(__file__).resolve().parents[2] / "hp_msgs"
 STAMPED = {"RoadExcitation", "RideState", "RunMetrics", "OptimizerProgress", "StrutHealth"}
 
 #: Suffixes that name a field's SI unit.
-UNIT_SUFFIXES = ("_pa", "_m3", "_m", "_m_s", "_m_s2", "_rad", "_rad_s", "_n", "_s", "_hz", "_j", "_kg")
+UNIT_SUFFIXES = ("_pa", "_m3", "_m", "_m_s", "_m_s2", "_rad", "_rad_s", "_n", "_s", "_hz", "_j", "_kg", "_k")
 
 #: Float fields that are dimensionless by design, or whose unit another field names.
 DIMENSIONLESS = {
@@ -28,6 +28,7 @@ DIMENSIONLESS = {
     "population_fitness_min", "population_fitness_mean",
     "population_fitness_max", "population_fitness_std",
     "value", "limit", "margin",  # ConstraintResult: the unit is in its 'unit' field
+    "diagonal_load_skew", "diagonal_load_skew_std", "diagonal_load_skew_predicted",  # StrutHealth: a load ratio
 }
 
 

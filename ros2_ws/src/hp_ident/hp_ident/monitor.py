@@ -15,15 +15,20 @@ what is wrong is counted in :attr:`StrutMonitor.events`, never silently used:
 
 Every :meth:`StrutMonitor.update` fits the newest ``window_s`` that all pressure and stroke
 signals share (at least ``min_window_s``) with the same methods ``hp-identify`` runs on a log
-(:func:`hp_ident.identify.strut_level`, and :func:`~hp_ident.identify.body_level` when the
-IMU is there): per corner the static pressure p_b and corner load, p_a V_a, the orifice
-diameter D_d, each with its standard error; the sprung mass and the payload. A topic whose
+(:func:`hp_ident.corners.fit_corner`, and :func:`~hp_ident.identify.body_level` when the
+IMU is there): per corner the static pressure p_b and corner load, p_a V_a at the reference
+temperature (20 C) and as measured, the orifice diameter D_d and the seal friction, each with
+its standard error, and with the strokes' zero at the calibration ride height (the telemetry
+map's ``stroke_zero``) the strut's sag; the sprung mass, the payload and the diagonal load
+skew. The gas temperatures (slow topics, any rate) are not part of the window's common span:
+their samples within ``temperature_hold_s`` of it are used; a corner without them is not
+temperature-corrected, and says so. A topic whose
 last sample arrived more than ``stale_after_s`` ago is stale: the update says so, and the
 estimate it returns carries its age (``data_age_s``, from the newest sample it used), never
 shown as fresh.
 
 Health per corner (:class:`HealthTracker`), from the estimates relative to the nominal design:
-low gas charge (p_a V_a below nominal by ``warn_fraction`` = WARN, by ``error_fraction`` =
+low gas charge (p_a V_a at the reference temperature below nominal by ``warn_fraction`` = WARN, by ``error_fraction`` =
 ERROR) and orifice out of spec (D_d off nominal by ``orifice_warn_fraction`` /
 ``orifice_error_fraction``). A level is raised after ``confirm_updates`` consecutive updates
 beyond its threshold and lowered only after as many updates back inside it by
@@ -43,13 +48,24 @@ from typing import Any
 
 import numpy as np
 
-from hp_sim.config import CORNER_KEYS, ConfigError, TwinConfig
+from hp_sim.config import CORNER_KEYS, REFERENCE_TEMPERATURE_K, ConfigError, TwinConfig
 from hp_sim.roughness import RoughnessEstimate
 from hp_sim.status import ERROR, LEVEL_NAMES, OK, STALE, WARN
 
 from .align import AlignedLog, AlignOptions, align
-from .fits import Estimate, StrutFit, fit_strut
-from .identify import body_level, identified_truck, lag_samples, mass_and_cg, review_corners, roughness_of
+from .corners import NOT_CORRECTED, corner_inputs, fit_corner
+from .fits import Estimate, StrutFit
+from .identify import (
+    body_level,
+    identified_truck,
+    lag_samples,
+    load_skew,
+    mass_and_cg,
+    place_static_loads,
+    predicted_skew,
+    review_corners,
+    roughness_of,
+)
 from .logs import LogError, RawSeries
 from .quality import CANNOT_TELL, NOT_ASSESSED, FitCheck
 from .telemetry_map import SIGNAL_RANGES, TelemetryMap
@@ -79,13 +95,18 @@ class MonitorOptions:
     roughness_window_s: float = 30.0
     #: sprung mass of the empty truck [kg]; None: the payload is the change from the configured sprung mass
     empty_sprung_mass_kg: float | None = None
+    #: the temperature the charges are referred to [K]
+    reference_temperature_k: float = REFERENCE_TEMPERATURE_K
+    #: a gas-temperature sample counts this long beyond a window's ends [s] (the topics are slow)
+    temperature_hold_s: float = 5.0
 
     def __post_init__(self) -> None:
         def need(name: str, ok: bool, allowed: str) -> None:
             if not ok:
                 raise ConfigError(name, getattr(self, name), allowed)
 
-        for name in ("window_s", "min_window_s", "stale_after_s", "gap_s", "max_backstep_s", "roughness_window_s"):
+        for name in ("window_s", "min_window_s", "stale_after_s", "gap_s", "max_backstep_s", "roughness_window_s",
+                     "temperature_hold_s"):
             v = getattr(self, name)
             need(name, isinstance(v, (int, float)) and math.isfinite(v) and v > 0, "a finite time > 0 s")
         need("min_window_s", 2.0 <= self.min_window_s <= self.window_s, f"[2, window_s = {self.window_s:g}] s")
@@ -100,6 +121,9 @@ class MonitorOptions:
         need("confirm_updates", isinstance(self.confirm_updates, int) and 1 <= self.confirm_updates <= 100, "[1, 100]")
         m = self.empty_sprung_mass_kg
         need("empty_sprung_mass_kg", m is None or (math.isfinite(m) and m > 0), "a mass > 0 kg, or not given")
+        t = self.reference_temperature_k
+        need("reference_temperature_k", isinstance(t, (int, float)) and math.isfinite(t) and 213.15 <= t <= 423.15,
+             "a temperature in [213.15, 423.15] K (-60 to 150 C)")
 
 
 class HealthTracker:
@@ -148,7 +172,12 @@ class CornerHealth:
     "ok", "warn", "error", :data:`~hp_ident.quality.CANNOT_TELL` (its inputs are inconsistent
     or fit badly) or :data:`~hp_ident.quality.NOT_ASSESSED` (an input it needs is missing);
     ``reason`` says why for those. ``fresh``: from this update's window; otherwise it is the
-    corner's last estimate and ``data_age_s`` (the age of its newest sample) grows."""
+    corner's last estimate and ``data_age_s`` (the age of its newest sample) grows.
+    ``charge_pv_ref_j``: the charge at the reference temperature (what the verdict compares;
+    ``charge_pv_j`` is it as measured, at ``gas_temperature_k``, NaN when not measured: then
+    both are the same and ``temperature_note`` says so); ``stroke_offset_m``: with the
+    calibration zero, the static point on the strut's sensor (its sag); ``seal_friction_n``:
+    from the body level."""
 
     corner: str
     level: int
@@ -165,10 +194,24 @@ class CornerHealth:
     fit: FitCheck | None = None
     fresh: bool = True
     data_age_s: float = 0.0
+    charge_pv_ref_j: Estimate | None = None
+    gas_temperature_k: float = math.nan
+    temperature_note: str = ""
+    stroke_offset_m: Estimate | None = None
+    seal_friction_n: Estimate | None = None
+
+    @property
+    def charge_ref(self) -> Estimate:
+        return self.charge_pv_ref_j if self.charge_pv_ref_j is not None else self.charge_pv_j
+
+    @property
+    def temperature_corrected(self) -> bool:
+        return math.isfinite(self.gas_temperature_k)
 
     @property
     def charge_deviation(self) -> float:
-        return self.charge_pv_j.value / self.charge_pv_nominal_j - 1.0
+        """The charge at the reference temperature relative to nominal, minus 1."""
+        return self.charge_ref.value / self.charge_pv_nominal_j - 1.0
 
     @property
     def orifice_deviation(self) -> float | None:
@@ -178,7 +221,10 @@ class CornerHealth:
     def evidence(self) -> dict[str, str]:
         """The key-values of this corner's diagnostic status."""
         e = self.charge_pv_j
+        ref = self.charge_ref
         out = {"charge_state": self.charge_state, "orifice_state": self.orifice_state,
+               "charge_pv_20c_j": f"{ref.value:.6g}", "charge_pv_20c_std_j": f"{ref.std:.3g}",
+               "gas_temperature_k": f"{self.gas_temperature_k:.2f}" if self.temperature_corrected else "not measured",
                "charge_pv_j": f"{e.value:.6g}", "charge_pv_std_j": f"{e.std:.3g}",
                "charge_pv_nominal_j": f"{self.charge_pv_nominal_j:.6g}",
                "charge_change_percent": f"{100 * self.charge_deviation:+.2f}",
@@ -190,6 +236,12 @@ class CornerHealth:
         if self.fit is not None:
             out |= {"samples": str(self.fit.samples), "pressure_fit_rms_pa": f"{self.fit.residual_pa:.4g}",
                     "pressure_noise_pa": f"{self.fit.noise_pa:.4g}", "pressure_fit_limit_pa": f"{self.fit.limit_pa:.4g}"}
+        if self.stroke_offset_m is not None:
+            out |= {"static_stroke_m": f"{self.stroke_offset_m.value:.5g}",
+                    "static_stroke_std_m": f"{self.stroke_offset_m.std:.3g}"}
+        if self.seal_friction_n is not None:
+            out |= {"seal_friction_n": f"{self.seal_friction_n.value:.5g}",
+                    "seal_friction_std_n": f"{self.seal_friction_n.std:.3g}"}
         if self.orifice_diameter_m is not None:
             out |= {"orifice_diameter_m": f"{self.orifice_diameter_m.value:.6g}",
                     "orifice_diameter_std_m": f"{self.orifice_diameter_m.std:.3g}",
@@ -215,6 +267,11 @@ class MonitorEstimate:
     stale: tuple[str, ...]
     reason: str
     events: dict[str, int]
+    #: the diagonal load skew of the static loads (None without a whole estimate), and what the
+    #: identified charges make it
+    load_skew: Estimate | None = None
+    predicted_skew: float | None = None
+    reference_temperature_k: float = REFERENCE_TEMPERATURE_K
 
 
 @dataclass
@@ -253,8 +310,10 @@ class StrutMonitor:
         self.telemetry = (telemetry or TelemetryMap.default()).in_namespace("/")
         self.options = options or MonitorOptions()
         o = self.options
-        #: the signals the monitor reads (pressures and strokes, and the IMU's vertical force when mapped)
-        self.signals = REQUIRED + (("accel_z",) if "accel_z" in self.telemetry.specs else ())
+        #: the signals the monitor reads (pressures and strokes, the IMU's vertical force and the
+        #: gas temperatures when mapped)
+        self.temperatures = tuple(f"temperature_{c}" for c in CORNER_KEYS if f"temperature_{c}" in self.telemetry.specs)
+        self.signals = REQUIRED + (("accel_z",) if "accel_z" in self.telemetry.specs else ()) + self.temperatures
         self._buffers = {sid: _Buffer() for sid in self.signals}
         self.events: dict[str, int] = {}
         self._charge = [HealthTracker(o.warn_fraction, o.error_fraction, o.clear_margin, o.confirm_updates, -1)
@@ -270,6 +329,7 @@ class StrutMonitor:
         self._last_used_received = -math.inf
         self._last_window_end = -math.inf
         self._required_topics = {self.telemetry.specs[s].topic for s in REQUIRED}
+        self._optional_topics = {self.telemetry.specs[s].topic for s in self.temperatures} - self._required_topics
 
     # ---- input -------------------------------------------------------------------------
     def count(self, key: str, n: int = 1) -> None:
@@ -348,9 +408,25 @@ class StrutMonitor:
 
     def stale_topics(self, now_s: float) -> tuple[str, ...]:
         """Topics of the map whose newest sample arrived more than ``stale_after_s`` before
-        monotonic time ``now_s`` (or never)."""
+        monotonic time ``now_s`` (or never; a gas-temperature topic only once it was heard: a
+        truck may have no temperature sensors)."""
         topics = sorted({self.telemetry.specs[s].topic for s in self.signals})
-        return tuple(t for t in topics if now_s - self._last_received.get(t, -math.inf) > self.options.stale_after_s)
+        return tuple(t for t in topics if now_s - self._last_received.get(t, -math.inf) > self.options.stale_after_s
+                     and not (t in self._optional_topics and t not in self._last_received))
+
+    def _temperature_series(self, start: float, end: float) -> dict[str, RawSeries]:
+        """The gas-temperature samples within ``temperature_hold_s`` of the window [start, end]."""
+        hold = self.options.temperature_hold_s
+        out = {}
+        for sid in self.temperatures:
+            t, v, _ = self._buffers[sid].arrays()
+            m = (t >= start - hold) & (t <= end + hold)
+            if np.count_nonzero(m) >= 1:
+                tt, vv = t[m], v[m]
+                if tt.size == 1:  # one sample holds for the window
+                    tt, vv = np.array([tt[0] - 1e-3, tt[0] + 1e-3]), np.repeat(vv, 2)
+                out[sid] = RawSeries(self.telemetry.specs[sid], tt, vv)
+        return out
 
     # ---- estimates ---------------------------------------------------------------------
     def note_publishers(self, topic: str, count: int) -> None:
@@ -388,42 +464,54 @@ class StrutMonitor:
         raw, start, end, received = win
         if end <= self._last_window_end + 1e-9:
             return self._no_estimate(now_s, stale, "no new samples since the last estimate")
+        raw |= self._temperature_series(start, end)
         try:
             al = self._align(raw)
         except (LogError, ValueError) as exc:
             self.count("window without an estimate")
             return self._no_estimate(now_s, stale, f"no estimate from the window {start:.3f}-{end:.3f} s: {exc}")
         lag = lag_samples(al.rate_hz)
+        o = self.options
+        topics = {c: self.telemetry.specs[f"temperature_{c}"].topic for c in CORNER_KEYS
+                  if f"temperature_{c}" in self.telemetry.specs}
+        inputs = corner_inputs(al, self.config, self.telemetry.stroke_zero, corners=live,
+                               reference_temperature_k=o.reference_temperature_k, topics=topics)
         fits: dict[str, StrutFit] = {}
         doubts: dict[str, str] = {}
         for c in live:
-            ok = al.valid[f"pressure_{c}"] & al.valid[f"stroke_{c}"]
             try:
-                fits[c] = fit_strut(c, al.values[f"stroke_{c}"][ok], al.values[f"pressure_{c}"][ok], self.config.strut,
-                                    lag=lag)
+                fits[c] = fit_corner(al, c, self.config, inputs, lag=lag)
             except ValueError as exc:
                 doubts[c] = f"no strut fit: {exc}"
         for c in live:
             many = [t for t in self._corner_topics(c) if self._publishers.get(t, 1) > 1]
             if many:
                 doubts[c] = "; ".join(f"{self._publishers[t]} publishers on {t} (two sources of one signal)" for t in many)
-        review = review_corners(al, fits, self.config, lag, doubts)
+        review = review_corners(al, fits, self.config, lag, doubts, inputs=inputs)
         fits, checks, doubts = review.fits, review.checks, review.doubts
         whole = len(fits) == len(CORNER_KEYS) and not doubts
         mass = cg = damping = None
         orifice_why = ""
+        skew: Estimate | None = None
+        skew_given: float | None = None
         if whole:
             struts = [fits[c] for c in CORNER_KEYS]
             mass, cg = mass_and_cg([s.static_pressure_pa for s in struts], self.config)
             if with_imu and "accel_z" in raw:
                 try:
                     damping = body_level(al, self.config, struts, mass, lag=lag)
+                    if inputs.zero == "calibration":  # the static loads again, with the damper and seal forces found
+                        struts, inputs = place_static_loads(al, self.config, struts, inputs, damping)
+                        fits = {s.corner: s for s in struts}
+                        mass, cg = mass_and_cg([s.static_pressure_pa for s in struts], self.config)
                 except ValueError as exc:
                     orifice_why = f"no heave fit: {exc}"
             elif imu_topic is None:
                 orifice_why = "no IMU in the telemetry map"
             else:
                 orifice_why = f"{imu_topic} silent" if imu_topic in stale else f"no IMU samples in the window ({imu_topic})"
+            skew = load_skew(struts, self.config.strut.piston_area_m2)
+            skew_given = predicted_skew([s.charge_pv_j.value for s in struts], self.config, mass, cg)
         else:
             missing = [c for c in CORNER_KEYS if c not in live]
             unsure = [c for c in CORNER_KEYS if c in doubts]
@@ -439,28 +527,37 @@ class StrutMonitor:
                 corners.append(self._stale_corner(i, now_s))
                 continue
             fit = fits.get(c)
-            pb = fit.static_pressure_pa if fit is not None else Estimate(math.nan, math.nan)
-            pv = fit.charge_pv_j if fit is not None else Estimate(math.nan, math.nan)
+            none = Estimate(math.nan, math.nan)
+            pb = fit.static_pressure_pa if fit is not None else none
+            pv = fit.charge_pv_j if fit is not None else none
             d = damping.orifice_m[i] if damping is not None else None
+            friction = damping.friction_n[i] if damping is not None and damping.friction_n is not None else None
             corner = CornerHealth(c, OK, "", pb, Estimate(pb.value * area, pb.std * area), pv, pv_nom, d,
                                   nominal.orifice_diameter_m, fit=checks.get(c), fresh=True,
-                                  data_age_s=max(0.0, now_s - received))
+                                  data_age_s=max(0.0, now_s - received),
+                                  charge_pv_ref_j=fit.charge_ref if fit is not None else none,
+                                  gas_temperature_k=fit.gas_temperature_k if fit is not None else math.nan,
+                                  temperature_note=inputs.temperature_note(c),
+                                  stroke_offset_m=fit.stroke_offset_m if fit is not None else None,
+                                  seal_friction_n=friction)
             if c in doubts:
                 corner = dataclasses.replace(corner, level=WARN, charge_state=CANNOT_TELL, orifice_state=CANNOT_TELL,
                                              reason=doubts[c], verdict=f"CANNOT TELL: {doubts[c]}")
             else:
-                charge = self._charge[i].update(pv.value / pv_nom - 1.0)
+                charge = self._charge[i].update(corner.charge_deviation)
                 orifice = self._orifice[i].update(d.value / nominal.orifice_diameter_m - 1.0) if d is not None else None
-                corner = _with_verdict(corner, charge, orifice, orifice_why)
-                if c in review.notes:
-                    corner = dataclasses.replace(corner, reason="; ".join(filter(None, (corner.reason, review.notes[c]))))
+                corner = _with_verdict(corner, charge, orifice, orifice_why, o.reference_temperature_k)
+                extra = [review.notes.get(c, ""), corner.temperature_note]
+                corner = dataclasses.replace(corner, reason="; ".join(filter(None, (corner.reason, *extra))))
             self._last_corner[i] = (corner, received)
             corners.append(corner)
         if mass is not None and cg is not None:
             empty = self.options.empty_sprung_mass_kg or self.config.vehicle.sprung_mass_kg
+            friction_n = None if damping is None else [min(f, 1.0e5) for f in damping.seal_friction_n]
             self._last_identified = identified_truck(self.config, mass.value, cg.value,
-                                                     [fits[c].charge_pv_j.value for c in CORNER_KEYS],
-                                                     None if damping is None else [e.value for e in damping.orifice_m])
+                                                     [fits[c].charge_ref.value for c in CORNER_KEYS],
+                                                     None if damping is None else [e.value for e in damping.orifice_m],
+                                                     seal_friction_n=friction_n)
             self._last_mass = (mass, Estimate(mass.value - empty, mass.std))
         self._last_used_received, self._last_window_end = received, end
         missing = [t for t in stale if t in self._required_topics]
@@ -469,7 +566,8 @@ class StrutMonitor:
         fresh = len(live) == len(CORNER_KEYS)
         payload = self._last_mass[1] if mass is not None and self._last_mass is not None else None
         est = MonitorEstimate(fresh, tuple(corners), mass, payload, start, end, max(c.data_age_s for c in corners), stale,
-                              "; ".join(reasons) if not fresh else "", dict(self.events))
+                              "; ".join(reasons) if not fresh else "", dict(self.events), skew, skew_given,
+                              o.reference_temperature_k)
         self.last = est
         return est
 
@@ -541,12 +639,15 @@ class StrutMonitor:
             return f"no road estimate: {exc}"
 
 
-def _with_verdict(corner: CornerHealth, charge_level: int, orifice_level: int | None, orifice_why: str) -> CornerHealth:
+def _with_verdict(corner: CornerHealth, charge_level: int, orifice_level: int | None, orifice_why: str,
+                  reference_temperature_k: float = REFERENCE_TEMPERATURE_K) -> CornerHealth:
     """The corner's verdict from its checks' levels (``orifice_level`` None: that check was
-    not assessed, ``orifice_why`` says why; the corner is then at least WARN)."""
+    not assessed, ``orifice_why`` says why; the corner is then at least WARN). The charge is
+    the one at the reference temperature; a charge that is not temperature-corrected says so."""
     parts = []
+    ref = f"{reference_temperature_k - 273.15:g} C"
     if charge_level > OK:
-        parts.append(f"{LEVEL_NAMES[charge_level]}: low gas charge ({100 * corner.charge_deviation:+.0f} %)")
+        parts.append(f"{LEVEL_NAMES[charge_level]}: low gas charge at {ref} ({100 * corner.charge_deviation:+.0f} %)")
     if orifice_level is not None and orifice_level > OK and corner.orifice_deviation is not None:
         parts.append(f"{LEVEL_NAMES[orifice_level]}: orifice out of spec ({100 * corner.orifice_deviation:+.0f} %)")
     level = max(charge_level, OK if orifice_level is None else orifice_level)
@@ -556,6 +657,8 @@ def _with_verdict(corner: CornerHealth, charge_level: int, orifice_level: int | 
     verdict = "; ".join(parts) if parts else "OK"
     if orifice_level is None and charge_level == OK:
         verdict = f"gas charge OK; {verdict}"
+    if not corner.temperature_corrected:
+        verdict = f"{verdict}; {NOT_CORRECTED}"
     return dataclasses.replace(corner, level=level, verdict=verdict, charge_state=LEVEL_NAMES[charge_level].lower(),
                                orifice_state=NOT_ASSESSED if orifice_level is None else LEVEL_NAMES[orifice_level].lower(),
                                reason="" if orifice_level is not None else f"orifice: {orifice_why}")

@@ -64,9 +64,26 @@ const STATE_WORDS = { ok: "OK", warn: "low", error: "low", "cannot tell": "canno
 function strutHealthRows(m, i) {
   const rows = [];
   const state = (s) => `<span class="state ${stateClass(s)}">${STATE_WORDS[s] ?? s}</span>`;
-  const pv = m.charge_pv_j[i], nom = m.charge_pv_nominal_j[i];
-  rows.push(["gas charge p<sub>a</sub>V<sub>a</sub>", `${fmt(pv / 1000, 2)} &plusmn; ${fmt(1.96 * m.charge_pv_std_j[i] / 1000, 2)} kJ `
+  const nom = m.charge_pv_nominal_j[i];
+  // the verdict's charge: referred to 20 C (the nominal charge's temperature) where the message has it
+  const at20 = Array.isArray(m.charge_pv_20c_j);
+  const pv = at20 ? m.charge_pv_20c_j[i] : m.charge_pv_j[i];
+  const pvStd = at20 ? m.charge_pv_20c_std_j[i] : m.charge_pv_std_j[i];
+  const ref = typeof m.reference_temperature_k === "number" && isFinite(m.reference_temperature_k) ? m.reference_temperature_k - 273.15 : 20;
+  const label = at20 ? `gas charge at ${fmt(ref, 0)} C` : "gas charge p<sub>a</sub>V<sub>a</sub>";
+  rows.push([label, `${fmt(pv / 1000, 2)} &plusmn; ${fmt(1.96 * pvStd / 1000, 2)} kJ `
     + `(nominal ${fmt(nom / 1000, 2)} kJ, ${isFinite(pv) ? pct(pv, nom) : "\u2013"}) ${state(m.charge_state[i])}`]);
+  if (at20) {
+    const corrected = m.temperature_corrected && m.temperature_corrected[i];
+    rows.push(["gas temperature", corrected ? `${fmt(m.gas_temperature_k[i] - 273.15, 1)} C; as measured ${fmt(m.charge_pv_j[i] / 1000, 2)} kJ`
+      : `not measured: not temperature-corrected (assumed ${fmt(ref, 0)} C)`]);
+  }
+  if (Array.isArray(m.static_stroke_m) && isFinite(m.static_stroke_m[i])) {
+    rows.push(["sag from the calibration height", `${fmt(m.static_stroke_m[i] * 1000, 1)} &plusmn; ${fmt(1.96 * m.static_stroke_std_m[i] * 1000, 1)} mm`]);
+  }
+  if (Array.isArray(m.seal_friction_n) && isFinite(m.seal_friction_n[i])) {
+    rows.push(["seal friction", `${fmt(m.seal_friction_n[i] / 1000, 2)} &plusmn; ${fmt(1.96 * m.seal_friction_std_n[i] / 1000, 2)} kN`]);
+  }
   const pb = m.static_pressure_pa[i];
   rows.push(["static gas pressure", `${fmt(pb / 1e6, 2)} MPa (${fmt(pb / 1e5, 1)} bar) &plusmn; ${fmt(1.96 * m.static_pressure_std_pa[i] / 1e6, 3)}`]);
   rows.push(["corner load", `${fmt(m.corner_load_n[i] / 1000, 1)} kN`]);
@@ -170,6 +187,13 @@ function render(snap) {
   const payload = m && typeof m.payload_kg === "number" ? m.payload_kg / 1000 : null;
   const payloadStd = m && typeof m.payload_std_kg === "number" ? ` \u00b1 ${fmt(m.payload_std_kg / 1000, 1)}` : "";
   $("payload").textContent = payload !== null ? `${fmt(payload, 1)}${payloadStd} t` : (m ? "not estimated" : "no monitor");
+  const skew = $("load-skew");
+  if (skew) {
+    skew.textContent = m && typeof m.diagonal_load_skew === "number" && isFinite(m.diagonal_load_skew)
+      ? `${m.diagonal_load_skew >= 0 ? "+" : ""}${fmt(100 * m.diagonal_load_skew, 1)} % \u00b1 ${fmt(196 * m.diagonal_load_skew_std, 1)}`
+        + (isFinite(m.diagonal_load_skew_predicted) ? ` (the charges give ${fmt(100 * m.diagonal_load_skew_predicted, 1)} %)` : "")
+      : (m ? "not estimated" : "no monitor");
+  }
   // the road: the monitor's estimate from the truck's response when it has one, else the road profile's
   const road = m && typeof m.road_class === "string" && m.road_class ? m : snap.road;
   $("road-class").textContent = road ? `class ${road.road_class} (G_q(n0) ${road.roughness_m3.toExponential(2)} m\u00b3)` : "estimating\u2026";

@@ -370,19 +370,23 @@ _HEALTH_ARRAYS = ("verdict", "level", "charge_state", "orifice_state", "corner_r
                   "static_pressure_std_pa", "corner_load_n", "corner_load_std_n", "charge_pv_j", "charge_pv_std_j",
                   "charge_pv_low_j", "charge_pv_high_j", "charge_pv_nominal_j", "orifice_diameter_m",
                   "orifice_diameter_std_m", "orifice_diameter_nominal_m", "samples", "pressure_fit_rms_pa",
-                  "pressure_noise_pa", "pressure_fit_limit_pa", "corner_data_age_s")
+                  "pressure_noise_pa", "pressure_fit_limit_pa", "corner_data_age_s", "charge_pv_20c_j",
+                  "charge_pv_20c_std_j", "charge_pv_20c_low_j", "charge_pv_20c_high_j", "gas_temperature_k",
+                  "temperature_corrected", "static_stroke_m", "static_stroke_std_m", "seal_friction_n",
+                  "seal_friction_std_n")
 
 
-def _corner_health_row(c: Any) -> dict[str, Any]:
+def _corner_health_row(c: Any, reference_temperature_k: float) -> dict[str, Any]:
     """One corner's StrutHealth entries from a :class:`hp_ident.monitor.CornerHealth` (None:
     no estimate yet); a corner that is not fresh is STALE with its last numbers."""
     nan = math.nan
     if c is None or c.charge_state == "none":
         return dict.fromkeys(_HEALTH_ARRAYS, nan) | {
             "verdict": "STALE: no estimate yet", "level": 3, "charge_state": "none", "orifice_state": "none",
-            "corner_reason": "", "samples": 0, "corner_data_age_s": math.inf}
+            "corner_reason": "", "samples": 0, "corner_data_age_s": math.inf, "temperature_corrected": False}
     stale = not c.fresh
     d, fit = c.orifice_diameter_m, c.fit
+    ref, sag, friction = c.charge_ref, c.stroke_offset_m, c.seal_friction_n
     return {
         "verdict": f"STALE (last: {c.verdict})" if stale else c.verdict, "level": 3 if stale else c.level,
         "charge_state": "stale" if stale else c.charge_state, "orifice_state": "stale" if stale else c.orifice_state,
@@ -395,7 +399,14 @@ def _corner_health_row(c: Any) -> dict[str, Any]:
         "samples": 0 if fit is None else fit.samples,
         "pressure_fit_rms_pa": nan if fit is None else fit.residual_pa,
         "pressure_noise_pa": nan if fit is None else fit.noise_pa,
-        "pressure_fit_limit_pa": nan if fit is None else fit.limit_pa, "corner_data_age_s": float(c.data_age_s)}
+        "pressure_fit_limit_pa": nan if fit is None else fit.limit_pa, "corner_data_age_s": float(c.data_age_s),
+        "charge_pv_20c_j": ref.value, "charge_pv_20c_std_j": ref.std, "charge_pv_20c_low_j": ref.ci95[0],
+        "charge_pv_20c_high_j": ref.ci95[1],
+        "gas_temperature_k": c.gas_temperature_k if c.temperature_corrected else reference_temperature_k,
+        "temperature_corrected": bool(c.temperature_corrected),
+        "static_stroke_m": nan if sag is None else sag.value, "static_stroke_std_m": nan if sag is None else sag.std,
+        "seal_friction_n": nan if friction is None else friction.value,
+        "seal_friction_std_n": nan if friction is None else friction.std}
 
 
 def strut_health_msg(est: Any, corner_names: Sequence[str], road: Any, road_age_s: float, stamp: Any) -> StrutHealth:
@@ -407,8 +418,9 @@ def strut_health_msg(est: Any, corner_names: Sequence[str], road: Any, road_age_
     msg.corner = list(corner_names)
     corners = est.corners if est.corners is not None else (None,) * len(corner_names)
     values: dict[str, list[Any]] = {name: [] for name in _HEALTH_ARRAYS}
+    reference = float(getattr(est, "reference_temperature_k", 293.15))
     for c in corners:
-        row = _corner_health_row(c)
+        row = _corner_health_row(c, reference)
         for name in _HEALTH_ARRAYS:
             values[name].append(row[name])
     for name, column in values.items():
@@ -422,6 +434,10 @@ def strut_health_msg(est: Any, corner_names: Sequence[str], road: Any, road_age_
     else:
         msg.roughness_m3 = msg.roughness_low_m3 = msg.roughness_high_m3 = nan
         msg.road_class, msg.roughness_age_s = "", math.inf
+    msg.reference_temperature_k = reference
+    skew, given = getattr(est, "load_skew", None), getattr(est, "predicted_skew", None)
+    msg.diagonal_load_skew, msg.diagonal_load_skew_std = (skew.value, skew.std) if skew is not None else (nan, nan)
+    msg.diagonal_load_skew_predicted = float(given) if given is not None else nan
     msg.window_start_s, msg.window_end_s = float(est.window_start_s), float(est.window_end_s)
     msg.data_age_s, msg.fresh, msg.reason = float(est.data_age_s), bool(est.fresh), est.reason
     return msg

@@ -133,6 +133,7 @@ class StrutMonitorNode(TwinNode):
         started = self.now_s()
         self._heard = dict.fromkeys(by_topic, started)  # when each topic last delivered (or the start)
         self._subscribed_at = dict.fromkeys(by_topic, started)
+        self._clock_seen = False  # the first update timer's time is the start (a sim clock may jump to it)
         self._resubscribed: dict[str, int] = {}
         self._graph: dict[str, tuple[int, int]] = {}  # silent topic -> (publishers in the graph, matched)
         self._publisher_counts: dict[str, int] = {}  # topic -> publishers in the graph (executor thread writes)
@@ -175,6 +176,12 @@ class StrutMonitorNode(TwinNode):
         """Note what the graph says of each silent topic; subscribe anew to one that has a
         publisher but delivered nothing for resubscribe_after_s (executor thread)."""
         after = self._p["resubscribe_after_s"]
+        if not self._clock_seen:  # with use_sim_time the clock read 0 at construction: count from now
+            self._clock_seen = True
+            with self._lock:
+                for topic in self._heard:
+                    self._heard[topic] = max(self._heard[topic], now)
+            self._subscribed_at = dict.fromkeys(self._subscribed_at, now)
         for topic, sub in list(self._telemetry_subs.items()):
             self._publisher_counts[topic] = self.count_publishers(sub.topic_name)
             with self._lock:

@@ -8,17 +8,23 @@ are the convention's): ``truck/suspension/{fl,fr,rl,rr}/pressure`` (sensor_msgs/
 absolute gas pressure [Pa]), ``truck/suspension/joint_states`` (sensor_msgs/JointState,
 ``strut_fl`` ... ``strut_rr`` compression [m]), ``truck/imu``
 (sensor_msgs/Imu at the CG, REP-103 body frame: linear_acceleration.z with gravity, roll and
-pitch rates; no orientation); the stroke reads zero at the strut's own static point, or with
-``stroke_reference`` ``nominal`` at the nominal truck's ride height (a leaking strut sags);
-all at ``rate_hz``, paced and stamped by the node's clock (sim time with ``use_sim_time``);
+pitch rates; no orientation), all at ``rate_hz``; ``truck/suspension/{fl,fr,rl,rr}/temperature``
+(sensor_msgs/Temperature, the gas temperature in degrees Celsius) at ``temperature_rate_hz``
+(0: none). The stroke reads zero at the calibration ride height (``stroke_reference``
+``calibration``: the configured truck's struts, ``config`` or ``vehicle_preset``, under its load
+at 20 C; a leaking, cold or overloaded strut shows its sag) or at the strut's own static point
+(``static``). Paced and stamped by the node's clock (sim time with ``use_sim_time``);
 the drive starts by the rule of :mod:`hp_ros.start_gate` (``wait_for_nodes``,
 ``wait_for_subscribers``); ``/diagnostics`` (the struts' charge and
 orifice in effect, the drive's position, and the publish counts).
 The physics and the sensors are :class:`hp_sim.virtual_truck.TruckStream`: the truck
 (``config`` or ``vehicle_preset``, the twelve corner design parameters), its ISO 8608 road
 (``road_class``, ``road_seed``, ``speed_m_s``, ``duration_s`` long: the stream ends there),
-white sensor noise, and one fault (``fault_corner`` '' = none) that develops from
-``fault_start_s``. Every parameter is read-only: a truck is restarted to be changed.
+white sensor noise, one fault (``fault_corner`` '' = none) that develops from
+``fault_start_s``, the gas temperature of every strut (``gas_temperature_c``, to
+``gas_temperature_end_c`` over ``gas_temperature_ramp_s`` from ``gas_temperature_ramp_start_s``)
+and each strut's seal friction (``fl.seal_friction_n`` ...). Every parameter is read-only: a
+truck is restarted to be changed.
 """
 
 from __future__ import annotations
@@ -29,11 +35,11 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from sensor_msgs.msg import FluidPressure, Imu, JointState
+from sensor_msgs.msg import FluidPressure, Imu, JointState, Temperature
 
 from hp_ident.telemetry_map import TelemetryMap
-from hp_sim.config import CORNER_KEYS, VEHICLE_PRESETS, RoadConfig, RunConfig
-from hp_sim.faults import FAULT_KINDS, StrutFault
+from hp_sim.config import CORNER_KEYS, VEHICLE_PRESETS, ZERO_CELSIUS_K, CornerDesign, RoadConfig, RunConfig, StrutDesign
+from hp_sim.faults import FAULT_KINDS, GAS_TEMPERATURE_RANGE_C, GasTemperature, StrutFault
 from hp_sim.status import OK, Status
 from hp_sim.virtual_truck import STROKE_REFERENCES, TRUCK_SIGNALS, SensorNoise, TruckStream
 
@@ -49,6 +55,14 @@ from .simulator_node import design_specs
 #: Most sensor samples one tick publishes (keeps the executor responsive when catching up).
 MAX_BURST = 500
 PERIOD_S = 0.02
+_TEMPERATURES = slice(TRUCK_SIGNALS.index("temperature_fl"), TRUCK_SIGNALS.index("temperature_rr") + 1)
+
+
+def friction_specs(design: CornerDesign) -> tuple[ParameterSpec, ...]:
+    """``fl.seal_friction_n`` ... ``rr.seal_friction_n`` (defaults from ``design``), read-only."""
+    return tuple(ParameterSpec.of(StrutDesign, "seal_friction_n", name=f"{c}.seal_friction_n",
+                                  default=float(strut.seal_friction_n), read_only=True)
+                 for c, strut in zip(CORNER_KEYS, design.struts))
 
 PARAMETERS = (
     ParameterSpec.local("vehicle_preset", "paper", "Vehicle preset", choices=VEHICLE_PRESETS, read_only=True),
@@ -64,9 +78,22 @@ PARAMETERS = (
     ParameterSpec.local("stroke_noise_m", 0.1e-3, "Stroke sensor noise (1 sigma)", "m", 0.0, 0.1, read_only=True),
     ParameterSpec.local("accel_noise_m_s2", 0.05, "Accelerometer noise (1 sigma)", "m/s^2", 0.0, 10.0, read_only=True),
     ParameterSpec.local("gyro_noise_rad_s", 0.002, "Gyro noise (1 sigma)", "rad/s", 0.0, 1.0, read_only=True),
-    ParameterSpec.local("stroke_reference", "static", "Where the stroke reads zero: the strut's own static point "
-                        "('static') or the nominal truck's ride height ('nominal': a leaking strut shows its sag)",
+    ParameterSpec.local("stroke_reference", "calibration", "Where the stroke reads zero: the calibration ride height "
+                        "('calibration': the configured truck's struts under its load at 20 C; a leaking, cold or "
+                        "overloaded strut shows its sag) or the strut's own static point ('static')",
                         choices=STROKE_REFERENCES, read_only=True),
+    ParameterSpec.local("gas_temperature_c", 20.0, "Gas temperature of every strut at the start (the charges are at "
+                        "20 C)", "C", *GAS_TEMPERATURE_RANGE_C, read_only=True),
+    ParameterSpec.local("gas_temperature_end_c", 20.0, "Gas temperature after the ramp (equal to gas_temperature_c: "
+                        "constant)", "C", *GAS_TEMPERATURE_RANGE_C, read_only=True),
+    ParameterSpec.local("gas_temperature_ramp_start_s", 0.0, "Drive time the gas temperature starts to change at", "s",
+                        0.0, 1.0e6, read_only=True),
+    ParameterSpec.local("gas_temperature_ramp_s", 0.0, "Time the gas temperature takes from start to end (0: a step)",
+                        "s", 0.0, 1.0e6, read_only=True),
+    ParameterSpec.local("temperature_rate_hz", 1.0, "Rate of the gas temperature topics (0: a truck without gas "
+                        "temperature sensors)", "Hz", 0.0, 1000.0, read_only=True),
+    ParameterSpec.local("temperature_noise_k", 0.2, "Gas temperature sensor noise (1 sigma)", "K", 0.0, 10.0,
+                        read_only=True),
     ParameterSpec.local("noise_seed", 0, "Seed of the sensor noise", "", 0, 2**31 - 1, read_only=True),
     ParameterSpec.local("wait_for_subscribers", 0, "Start driving once every telemetry topic has this many "
                         "subscriptions matched (0 = at once)", "", 0, 100, read_only=True),
@@ -93,19 +120,32 @@ class VirtualTruckNode(TwinNode):
         p = self._p = declare(self, PARAMETERS)
         truck = truck_config(self, p)
         design = design_from_parameters(declare(self, design_specs(False, truck.design)))
+        friction = declare(self, friction_specs(truck.design))
+        design = CornerDesign(*(dataclasses.replace(s, seal_friction_n=friction[f"{c}.seal_friction_n"])
+                                for c, s in zip(CORNER_KEYS, design.struts)))
         refuse_unknown(self)
         run = RunConfig(step_s=1.0e-3, duration_s=p["duration_s"], warmup_s=0.0)
         road = RoadConfig(road_class=p["road_class"], road_seed=p["road_seed"], speed_m_s=p["speed_m_s"])
         faults = [StrutFault(p["fault_corner"], p["fault_kind"], p["fault_start_s"], p["fault_rate_per_s"],
                              p["fault_floor"])] if p["fault_corner"] else []
-        noise = SensorNoise(p["pressure_noise_pa"], p["stroke_noise_m"], p["accel_noise_m_s2"], p["gyro_noise_rad_s"])
+        noise = SensorNoise(p["pressure_noise_pa"], p["stroke_noise_m"], p["accel_noise_m_s2"], p["gyro_noise_rad_s"],
+                            p["temperature_noise_k"])
+        temperature = GasTemperature(p["gas_temperature_c"], p["gas_temperature_end_c"], p["gas_temperature_ramp_start_s"],
+                                     p["gas_temperature_ramp_s"])
         self.stream = TruckStream(dataclasses.replace(truck, design=design, run=run, road=road), faults, noise, p["rate_hz"],
-                                  p["noise_seed"], stroke_reference=p["stroke_reference"])
+                                  p["noise_seed"], stroke_reference=p["stroke_reference"],
+                                  temperatures=[temperature] if p["gas_temperature_c"] != 20.0 or
+                                  p["gas_temperature_end_c"] != 20.0 else [],
+                                  calibration=dataclasses.replace(truck, run=run, road=road))
         self._variance = noise.sigmas() ** 2
+        self._temperature_every = 0 if p["temperature_rate_hz"] <= 0 else max(
+            1, int(round(1.0 / (p["temperature_rate_hz"] * run.step_s))))
         spec = TelemetryMap.default().specs
         c = self.counter = PublishCounter()
         qos = stream_qos()
         self._pressure = [c.create(self, FluidPressure, spec[f"pressure_{k}"].topic.lstrip("/"), qos) for k in CORNER_KEYS]
+        self._temperature = [c.create(self, Temperature, spec[f"temperature_{k}"].topic.lstrip("/"), qos)
+                             for k in CORNER_KEYS] if self._temperature_every else []
         self._joints = c.create(self, JointState, spec["stroke_fl"].topic.lstrip("/"), qos)
         self._imu = c.create(self, Imu, spec["accel_z"].topic.lstrip("/"), qos)
         self._diag_pub = c.create(self, DiagnosticArray, "/diagnostics", 10)
@@ -135,6 +175,8 @@ class VirtualTruckNode(TwinNode):
         step_ns = int(round(self.stream.config.run.step_s * 1e9))
         for k, row in zip(index, values):
             self._publish(self._t0_ns + int(k) * step_ns, row)
+            if self._temperature_every and int(k) % self._temperature_every == 0:
+                self._publish_temperature(self._t0_ns + int(k) * step_ns, row)
         if self.stream.sample >= self.stream.samples and not self._ended:
             self._ended = True
             self.get_logger().info(f"road ended after {self.stream.samples * self.stream.config.run.step_s:g} s")
@@ -163,11 +205,25 @@ class VirtualTruckNode(TwinNode):
         imu.angular_velocity_covariance[0] = imu.angular_velocity_covariance[4] = float(self._variance[9])
         self._imu.publish(imu)
 
+    def _publish_temperature(self, stamp_ns: int, row: np.ndarray) -> None:
+        sec, nsec = divmod(stamp_ns, 1_000_000_000)
+        for i, (pub, kelvin) in enumerate(zip(self._temperature, row[_TEMPERATURES])):
+            msg = Temperature()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
+            msg.header.frame_id = f"strut_{CORNER_KEYS[i]}"
+            msg.temperature = float(kelvin - ZERO_CELSIUS_K)  # the message is in degrees Celsius
+            msg.variance = float(self._variance[_TEMPERATURES][i])
+            pub.publish(msg)
+
     def _on_diagnostics_timer(self) -> None:
         s = self.stream
         design = s.design_now()
         values = {f"{k}.charge_pressure_pa": f"{d.charge_pressure_pa:.6g}" for k, d in zip(CORNER_KEYS, design.struts)}
         values |= {f"{k}.orifice_diameter_m": f"{d.orifice_diameter_m:.6g}" for k, d in zip(CORNER_KEYS, design.struts)}
+        values |= {f"{k}.gas_temperature_c": f"{t - ZERO_CELSIUS_K:.2f}" for k, t in zip(CORNER_KEYS, s.temperatures_now_k())}
+        static = s.static_now()
+        values |= {f"{k}.static_stroke_m": f"{y:.6g}" for k, y in zip(CORNER_KEYS, static.stroke_m)}
+        values |= {f"{k}.static_load_n": f"{f:.6g}" for k, f in zip(CORNER_KEYS, static.loads_n)}
         drive_s = s.sample * s.config.run.step_s
         state = ("road ended" if s.sample >= s.samples else "driving") if self._t0_ns is not None else \
             "waiting for subscribers"
@@ -180,7 +236,8 @@ class VirtualTruckNode(TwinNode):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Console script ``virtual_truck`` (``ros2 run hp_ros virtual_truck``)."""
-    return run_node(VirtualTruckNode, args, "virtual_truck", parameters=PARAMETERS + design_specs(False))
+    return run_node(VirtualTruckNode, args, "virtual_truck",
+                    parameters=PARAMETERS + design_specs(False) + friction_specs(CornerDesign()))
 
 
 if __name__ == "__main__":
