@@ -10,6 +10,13 @@ sees the same cases (common random numbers). The roads are ISO 8608 realisations
 truck's own estimated roughness G_q(n0) (:func:`hp_sim.road.road_at_roughness`), not the
 paper's class C.
 
+**Charges at 20 C.** A strut's precharge p_a is what a fitter sets with a charging kit, and
+service manuals give it at 20 C (:data:`hp_sim.config.REFERENCE_TEMPERATURE_K`; at another
+temperature T the same gas reads p_a T / 293.15 K). The problem's variables and its
+recommendation are those charges at 20 C; the ride is scored at the gas temperature the struts
+run at in service (``gas_temperature_k``, default 20 C), where each strut holds
+p_a V_a T / 293.15 K. The truck's seal frictions (its design's) are in every simulation.
+
 Cost: ``cases`` simulations per design. The problem runs at ``step_s`` (default 2 ms, twice
 the paper's step): the L-stable ROS2 integrator's terms of eq. 19 at 2 ms differ from 1 ms on
 the same road by under 0.7 % over a random Table 2 sample (tests/unit/test_optim_retune.py),
@@ -25,9 +32,20 @@ from typing import Any
 
 import numpy as np
 
-from hp_sim.config import CORNER_KEYS, ISO8608_GQ_M3, TABLE2_BOUNDS, ConfigError, CornerDesign, RunConfig, TwinConfig
+from hp_sim.config import (
+    CORNER_KEYS,
+    ISO8608_GQ_M3,
+    REFERENCE_TEMPERATURE_K,
+    TABLE2_BOUNDS,
+    ZERO_CELSIUS_K,
+    ConfigError,
+    CornerDesign,
+    RunConfig,
+    TwinConfig,
+)
 from hp_sim.constraints import INFEASIBLE_OFFSET
 from hp_sim.metrics import RideMetrics, evaluate_designs
+from hp_sim.model import seal_friction_of
 from hp_sim.road import RoadProfile, road_at_roughness
 from hp_sim.scoring import evaluate_batch
 
@@ -57,8 +75,9 @@ class Case:
 
 @dataclass
 class ChargeRetuneProblem:
-    """Four charge pressures of ``truck`` (its vehicle, strut geometry and current design)
-    over ``load_cases`` x ``roads`` realisations at ``roughness_m3``."""
+    """Four charge pressures at 20 C of ``truck`` (its vehicle, strut geometry and current
+    design) over ``load_cases`` x ``roads`` realisations at ``roughness_m3``, the gas at
+    ``gas_temperature_k`` in service."""
 
     truck: TwinConfig
     roughness_m3: float
@@ -68,6 +87,7 @@ class ChargeRetuneProblem:
     step_s: float = 2.0e-3
     duration_s: float = 20.0
     warmup_s: float = 2.0
+    gas_temperature_k: float = REFERENCE_TEMPERATURE_K
     cases: list[Case] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -75,6 +95,10 @@ class ChargeRetuneProblem:
             raise ConfigError("load_cases", self.load_cases, "at least one load case")
         if not 1 <= self.roads <= 100:
             raise ConfigError("roads", self.roads, "an integer in [1, 100]")
+        lo, hi = ZERO_CELSIUS_K - 60.0, ZERO_CELSIUS_K + 150.0
+        if not lo <= self.gas_temperature_k <= hi:
+            raise ConfigError("gas_temperature_k", self.gas_temperature_k, f"a temperature in [{lo:g}, {hi:g}] K (-60 to 150 C)")
+        self.friction = seal_friction_of(self.truck.design)[0]
         run = RunConfig(step_s=self.step_s, duration_s=self.duration_s, warmup_s=self.warmup_s)
         self.cases = []
         for load in self.load_cases:
@@ -84,7 +108,8 @@ class ChargeRetuneProblem:
                 cfg = dataclasses.replace(self.truck, vehicle=vehicle, run=run,
                                           road=dataclasses.replace(self.truck.road, road_seed=seed))
                 road = road_at_roughness(cfg.road, vehicle, run, self.roughness_m3)
-                base = evaluate_designs(self.truck.design, road.elevation_m, vehicle, cfg.strut, run)
+                base = evaluate_designs(self.in_service(np.asarray(self.truck.design.to_vector(), dtype=float)[None, :]),
+                                        road.elevation_m, vehicle, cfg.strut, run, seal_friction_n=self.friction)
                 self.cases.append(Case(load, seed, cfg, road, base))
 
     @property
@@ -96,7 +121,7 @@ class ChargeRetuneProblem:
         return np.array([TABLE2_BOUNDS["charge_pressure_pa"]] * 4, dtype=float)
 
     def designs(self, charges: Any) -> np.ndarray:
-        """(n, 12) per-corner design rows: the truck's struts with the given charges (n, 4)."""
+        """(n, 12) per-corner design rows: the truck's struts with the given charges at 20 C (n, 4)."""
         c = np.atleast_2d(np.asarray(charges, dtype=float))
         if c.shape[1] != 4:
             raise ValueError(f"charges shape {c.shape}: expected (n, 4), FL FR RL RR in Pa")
@@ -104,10 +129,18 @@ class ChargeRetuneProblem:
         rows[:, 0::3] = c  # CornerDesign.VECTOR_NAMES: (p_a, V_a, D_d) per corner
         return rows
 
+    def in_service(self, rows: np.ndarray) -> np.ndarray:
+        """Design rows with their charges at 20 C as they are in service: at the gas temperature."""
+        out = np.array(rows, dtype=float)
+        if self.gas_temperature_k != REFERENCE_TEMPERATURE_K:
+            out[:, 0::3] *= self.gas_temperature_k / REFERENCE_TEMPERATURE_K
+        return out
+
     def case_fitness(self, charges: Any) -> np.ndarray:
         """(cases, n) fitness of each design on each case."""
-        rows = self.designs(charges)
-        return np.stack([evaluate_batch(rows, case.road, case.config, case.baseline).fitness for case in self.cases])
+        rows = self.in_service(self.designs(charges))
+        return np.stack([evaluate_batch(rows, case.road, case.config, case.baseline, seal_friction_n=self.friction).fitness
+                         for case in self.cases])
 
     def evaluate(self, charges: Any) -> np.ndarray:
         """The robust fitness (n,): the mean over the cases (one infeasible case makes it large)."""
@@ -141,8 +174,9 @@ def retune(problem: ChargeRetuneProblem, algorithm: str = "koa", budget: int = 1
     by_case = {k: float(v[0]) for k, v in problem.load_case_means(best).items()}
     ref: dict[str, Any] = {}
     if reference is not None:
-        rows = np.asarray(reference.to_vector(), dtype=float)[None, :]
-        f = np.stack([evaluate_batch(rows, c.road, c.config, c.baseline).fitness for c in problem.cases])[:, 0]
+        rows = problem.in_service(np.asarray(reference.to_vector(), dtype=float)[None, :])
+        f = np.stack([evaluate_batch(rows, c.road, c.config, c.baseline, seal_friction_n=problem.friction).fitness
+                      for c in problem.cases])[:, 0]
         ref = {"fitness": float(f.mean()), "by_load_case": {
             load.name: float(f[[i for i, c in enumerate(problem.cases) if c.load == load]].mean())
             for load in problem.load_cases}}
@@ -162,14 +196,21 @@ def _report(result: RetuneResult, truck: TwinConfig, problem: ChargeRetuneProble
     from hp_sim.config import CORNER_KEYS as CORNERS
 
     current = [s.charge_pressure_pa for s in truck.design.struts]
+    service_c = problem.gas_temperature_k - ZERO_CELSIUS_K
+    k = problem.gas_temperature_k / REFERENCE_TEMPERATURE_K
     lines = [
         "# Re-tune of the struts' charge pressures", "",
+        "**The charge pressures are at 20 C**: what a fitter sets with a charging kit on a strut at 20 C. Charging at "
+        "another temperature T, set p x (T + 273.15) / 293.15 (the same gas); the ride was scored with the gas at "
+        f"{service_c:.1f} C in service, where a strut holds {k:.3f} x its 20 C charge.", "",
         f"{len(problem.cases)} cases ({', '.join(f'{c.name} {c.sprung_mass_kg:.0f} kg' for c in problem.load_cases)}; "
         f"{problem.roads} roads at G_q(n0) = {problem.roughness_m3:.4g} m^3), {budget} designs, step {problem.step_s:g} s.",
         "Fitness is eq. 19 against the truck's current struts on each case (1 = no change, lower is better), "
         "averaged over the cases.", "",
-        "| corner | current charge [MPa] | recommended [MPa] |", "|---|---|---|",
-        *(f"| {c.upper()} | {a / 1e6:.3f} | {b / 1e6:.3f} |" for c, a, b in zip(CORNERS, current, result.charges_pa)),
+        f"| corner | current charge at 20 C [MPa] | recommended at 20 C [MPa] | in service at {service_c:.0f} C [MPa] |",
+        "|---|---|---|---|",
+        *(f"| {c.upper()} | {a / 1e6:.3f} | {b / 1e6:.3f} | {b * k / 1e6:.3f} |"
+          for c, a, b in zip(CORNERS, current, result.charges_pa)),
         "", "| load case | recommended | the reference design |", "|---|---|---|",
         *(f"| {k} | {_fitness_text(v)} | {_fitness_text(result.reference['by_load_case'][k])} |"
           for k, v in result.by_load_case.items()),
@@ -183,6 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     """``hp-retune``: re-tune a truck's charge pressures for its roads and loads."""
     import argparse
     import json
+    import math
     import sys
     from pathlib import Path
 
@@ -202,6 +244,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="seed of the algorithm (default 0)")
     ap.add_argument("--algorithm", default="koa", help="koa (default), ga, pso, gwo")
     ap.add_argument("--step-s", type=float, default=2.0e-3, help="integrator step of the re-tune (default 0.002)")
+    ap.add_argument("--gas-temperature-c", type=float, default=20.0,
+                    help="the struts' gas temperature in service, where the ride is scored (default 20); the "
+                         "recommended charges are at 20 C whatever it is")
     ap.add_argument("--out", required=True, type=Path, help="folder for retune.json, retune.md, retuned.yaml")
     args = ap.parse_args(argv)
     try:
@@ -215,20 +260,26 @@ def main(argv: list[str] | None = None) -> int:
         loads = (LoadCase("loaded", loaded), LoadCase("empty", args.empty_sprung_mass_kg))
         if args.out.exists() and any(args.out.iterdir()):
             raise ConfigError("--out", str(args.out), "a new or empty folder")
-        problem = ChargeRetuneProblem(truck, roughness, loads, roads=args.roads, step_s=args.step_s)
+        if not (math.isfinite(args.gas_temperature_c) and -60.0 <= args.gas_temperature_c <= 150.0):
+            raise ConfigError("--gas-temperature-c", args.gas_temperature_c, "a temperature in [-60, 150] C")
+        problem = ChargeRetuneProblem(truck, roughness, loads, roads=args.roads, step_s=args.step_s,
+                                      gas_temperature_k=ZERO_CELSIUS_K + args.gas_temperature_c)
         result = retune(problem, args.algorithm, budget=args.budget, seed=args.seed,
                         reference=PAPER_KOA["design"].corners())
     except (ValueError, OSError) as err:  # ConfigError is a ValueError
         print(f"hp-retune: error: {err}", file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "retune.json").write_text(json.dumps(dataclasses.asdict(result), indent=2) + "\n")
+    summary = dataclasses.asdict(result) | {"charges_at_temperature_c": REFERENCE_TEMPERATURE_K - ZERO_CELSIUS_K,
+                                            "gas_temperature_in_service_c": args.gas_temperature_c}
+    (args.out / "retune.json").write_text(json.dumps(summary, indent=2) + "\n")
     (args.out / "retune.md").write_text(_report(result, truck, problem, args.budget))
     design = CornerDesign.from_vector(problem.designs([result.charges_pa])[0])
     (args.out / "retuned.yaml").write_text(params_file_text(
         design, {"config": str(Path(args.config).resolve())},
-        comment="Re-tuned charges by hp-retune.\nUse: ros2_ws/hp-twin run hp_ros simulator --ros-args --params-file retuned.yaml"))
-    print(f"hp-retune: recommended charges FL FR RL RR "
+        comment="Re-tuned charges by hp-retune (charge pressures at 20 C).\n"
+                "Use: ros2_ws/hp-twin run hp_ros simulator --ros-args --params-file retuned.yaml"))
+    print(f"hp-retune: recommended charges at 20 C (set with a charging kit at 20 C) FL FR RL RR "
           f"{', '.join(f'{c / 1e6:.3f}' for c in result.charges_pa)} MPa; fitness {_fitness_text(result.fitness)} "
           f"({', '.join(f'{k} {_fitness_text(v)}' for k, v in result.by_load_case.items())}); the paper's single-road "
           f"optimum: {_fitness_text(result.reference['fitness'])}; wrote {args.out}")

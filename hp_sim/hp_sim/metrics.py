@@ -259,8 +259,11 @@ def evaluate_designs(
     strut: StrutGeometry,
     run: RunConfig,
     max_bytes: int = 256 * 2**20,
+    *,
+    seal_friction_n=None,
 ) -> RideMetrics:
-    """Simulate and score many designs on one road, in groups of bounded memory."""
+    """Simulate and score many designs on one road, in groups of bounded memory
+    (``seal_friction_n`` (4,): every design's struts' seal friction, else frictionless)."""
     x = validate_designs(designs)
     group = min(x.shape[0], max(1, int(max_bytes // (run.n_steps * N_METRIC * 8))))
     buffer = np.empty((group, run.n_steps, N_METRIC))
@@ -268,7 +271,7 @@ def evaluate_designs(
     for i in range(0, x.shape[0], group):
         rows = x[i : i + group]
         try:
-            sig = simulate(rows, road_m, vehicle, strut, run, out=buffer[: rows.shape[0]])
+            sig = simulate(rows, road_m, vehicle, strut, run, out=buffer[: rows.shape[0]], seal_friction_n=seal_friction_n)
         except SimulationError as err:  # rows of this group -> rows of ``designs``
             raise SimulationError(tuple(i + r for r in err.rows), err.samples) from None
         parts.append(ride_metrics(sig, vehicle, strut, run))

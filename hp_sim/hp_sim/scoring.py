@@ -97,15 +97,18 @@ def assess(designs: Any, metrics: RideMetrics | None, baseline: RideMetrics, con
     return Assessment(fit, simulated, metrics, jay)
 
 
-def evaluate_batch(designs: Any, road: RoadProfile, config: TwinConfig, baseline: RideMetrics) -> Assessment:
+def evaluate_batch(designs: Any, road: RoadProfile, config: TwinConfig, baseline: RideMetrics, *,
+                   seal_friction_n: Any = None) -> Assessment:
     """Simulate every design of the batch (either form, see :func:`assess`) that is not
-    topped out on ``road`` and assess them."""
+    topped out on ``road`` and assess them (``seal_friction_n`` (4,): the struts' seal
+    friction, else frictionless)."""
     x = validate_designs(designs)
     simulated = ~topped_out(x, config.vehicle, config.strut).any(axis=1)
     metrics = None
     if simulated.any():
         try:
-            metrics = evaluate_designs(x[simulated], road.elevation_m, config.vehicle, config.strut, config.run)
+            metrics = evaluate_designs(x[simulated], road.elevation_m, config.vehicle, config.strut, config.run,
+                                       seal_friction_n=seal_friction_n)
         except SimulationError as err:  # rows of the simulated designs -> rows of the batch
             raise SimulationError(tuple(int(np.flatnonzero(simulated)[r]) for r in err.rows), err.samples) from None
     return assess(x, metrics, baseline, config)

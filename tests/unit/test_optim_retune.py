@@ -99,3 +99,35 @@ def test_the_retune_step_of_2_ms_keeps_the_objective_terms_within_2_percent_of_1
         rel = np.abs(b - a) / a
         print(f"{name}: 2 ms vs 1 ms, median {np.median(rel):.4f}, max {rel.max():.4f}")
         assert rel.max() < 0.02
+
+
+def test_the_charges_are_at_20_c_whatever_the_gas_temperature_in_service(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Scored with the gas at 60 C in service: the truck's own charges (at 20 C) still score
+    exactly 1 (its current struts run at 60 C too), a charge at 20 C is simulated as the gas
+    holds it at 60 C (x 333.15 / 293.15: the same as 20 C with that much more charge), and
+    hp-retune says the charges it recommends are at 20 C. The truck's seal frictions are in."""
+    hot = _problem(gas_temperature_k=333.15)
+    current = np.array([s.charge_pressure_pa for s in hot.truck.design.struts])
+    np.testing.assert_allclose(hot.case_fitness(current[None, :])[:, 0], 1.0, rtol=1e-12)
+    warm = ChargeRetuneProblem(TwinConfig.default(), 1.5 * ISO8608_GQ_M3["C"], LOADS, roads=2, duration_s=6.0,
+                               warmup_s=1.0)
+    k = 333.15 / 293.15
+    np.testing.assert_array_equal(hot.in_service(hot.designs([[4e6] * 4]))[0, 0::3], [4e6 * k] * 4)
+    np.testing.assert_array_equal(warm.in_service(warm.designs([[4e6] * 4])), warm.designs([[4e6] * 4]))
+    with pytest.raises(ConfigError, match="gas_temperature_k"):
+        _problem(gas_temperature_k=100.0)
+    cfg = tmp_path / "truck.yaml"
+    from hp_sim.config import dump_yaml
+
+    dump_yaml(TwinConfig.default(), cfg)
+    out = tmp_path / "out"
+    assert main(["--config", str(cfg), "--road-class", "C", "--empty-sprung-mass-kg", "30000", "--roads", "1",
+                 "--budget", "20", "--gas-temperature-c", "60", "--out", str(out)]) == 0
+    assert "recommended charges at 20 C" in capsys.readouterr().out
+    report = (out / "retune.md").read_text()
+    assert "**The charge pressures are at 20 C**" in report and "in service at 60 C [MPa]" in report
+    import json
+
+    summary = json.loads((out / "retune.json").read_text())
+    assert summary["charges_at_temperature_c"] == 20.0 and summary["gas_temperature_in_service_c"] == 60.0
+    assert "charge pressures at 20 C" in (out / "retuned.yaml").read_text()
