@@ -126,6 +126,7 @@ def test_a_recorded_blf_replayed_onto_the_bus_gives_hp_identifys_identification(
     from hp_ident.align import align
     from hp_ident.can_decode import FrameBatch
     from hp_ident.can_logs import iter_frames, write_frames
+    from hp_ident.corners import corner_inputs
     from hp_ident.identify import body_level, identify, lag_samples, strut_level
     from hp_ident.logs import RawSeries
     from hp_ident.telemetry_map import TelemetryMap
@@ -157,7 +158,7 @@ def test_a_recorded_blf_replayed_onto_the_bus_gives_hp_identifys_identification(
     assert len(imu) == log.time_ns["accel_z"].size, "every IMU frame bridged"
     al = align(raw)
     cfg = TwinConfig.default()
-    struts, mass, _ = strut_level(al, cfg, lag=lag_samples(al.rate_hz))
+    struts, mass, _ = strut_level(al, cfg, corner_inputs(al, cfg, TelemetryMap.default().stroke_zero), lag=lag_samples(al.rate_hz))
     damping = body_level(al, cfg, struts, mass, lag=lag_samples(al.rate_hz))
     assert offline.damping is not None
     for i, c in enumerate(CORNER_KEYS):  # the same numbers, to a small fraction of their intervals

@@ -7,7 +7,6 @@ warming where the log has the temperature, and ``hp-identify --window-s`` report
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +19,7 @@ from hp_ident.logs import can_decoder
 from hp_ident.shift import identify_shift, iter_chunks, iter_windows
 from hp_ident.synth import ORIGIN_NS, SensorModel, TruckLog, VirtualTruck, can_frames, truck_config, write_mcap
 from hp_sim.config import CORNER_KEYS, TwinConfig
+from hp_sim.faults import GasTemperature
 
 SEGMENT_S = 40.0
 #: (sprung mass [kg], gas temperature [K]) of the three segments
@@ -34,11 +34,9 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     parts: list[TruckLog] = []
     frames = []
     for k, (mass, temp) in enumerate(SEGMENTS):
-        base = TwinConfig.default()
-        warm = temp / 293.15  # the same gas, warmer: p_a V_a in proportion
-        design = type(base.design)(*(replace(s, charge_pressure_pa=s.charge_pressure_pa * warm) for s in base.design.struts))
-        cfg = truck_config(replace(base, design=design), duration_s=SEGMENT_S, sprung_mass_kg=mass, road_seed=k)
-        log = VirtualTruck(cfg, SensorModel(rate_hz=250.0, seed=k, drop_fraction=0.0, gas_temperature_k=temp)).log()
+        cfg = truck_config(TwinConfig.default(), duration_s=SEGMENT_S, sprung_mass_kg=mass, road_seed=k)
+        sensors = SensorModel(rate_hz=250.0, seed=k, drop_fraction=0.0, temperature_rate_hz=0.0, temperature_noise_k=0.05)
+        log = VirtualTruck(cfg, sensors, temperatures=(GasTemperature(temp - 273.15),)).log()  # the same gas, warmer
         shift_ns = int(k * SEGMENT_S * 1e9)
         log.time_ns = {sid: t + shift_ns for sid, t in log.time_ns.items()}
         log.index = {sid: i + int(k * SEGMENT_S * 250) for sid, i in log.index.items()}

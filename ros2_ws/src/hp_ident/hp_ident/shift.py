@@ -7,14 +7,14 @@ CAN log frame batch by frame batch); :func:`iter_windows` cuts them into consecu
 its end by ``LATE_S``, and a sample stamped later than that into a window already handed on is
 counted as late and dropped), so memory holds a window and a chunk, not the log. Each window is
 aligned (:func:`hp_ident.align.align`; its issues summed over the shift) and fitted at the strut
-level (:func:`hp_ident.identify.strut_level`); a window in which the truck stands (at the shovel,
+level (:func:`hp_ident.identify.strut_level`, the strokes' zero as the map says); a window in which the truck stands (at the shovel,
 at the dump) gives its static pressures alone.
 
 The drift report (:class:`ShiftReport`):
 
 * **charge at 20 C** per corner: p_a V_a of each window taken to 20 C by the gas law at constant
-  gas mass (p_a V_a is proportional to the gas temperature), with the window's mean gas
-  temperature when the log has one (else the gas is taken to be at 20 C, and the report says
+  gas mass (p_a V_a is proportional to the gas temperature), with the window's gas temperatures
+  when the log has them (else the gas is taken to be at 20 C, and the report says
   so); its trend over the shift (least squares over the windows, %/h with a 95 % interval);
 * **static pressure** per corner and window, and the **sprung mass** of each window;
 Windows are aligned at :data:`WINDOW_RATE_HZ` unless a rate is given.
@@ -38,17 +38,16 @@ import numpy as np
 from hp_sim.config import CORNER_KEYS, TwinConfig
 
 from .align import AlignOptions, Issue, align, bus_issues
+from .corners import corner_inputs
 from .fits import Estimate, static_pressure
 from .identify import NoMotionLog, lag_samples, mass_and_cg, strut_level
 from .logs import LogError, RawSeries, _read_csv, can_decoder, resolve_topics
 from .sensor_cdr import FAST_TYPES, CdrError, decode_columns
 from .telemetry_map import TelemetryMap
 
-__all__ = ["WindowEstimate", "ShiftReport", "iter_chunks", "iter_windows", "identify_shift", "REFERENCE_K",
+__all__ = ["WindowEstimate", "ShiftReport", "iter_chunks", "iter_windows", "identify_shift",
            "MIN_PAYLOAD_KG", "LATE_S", "WINDOW_RATE_HZ"]
 
-#: The reference temperature of "charge at 20 C" [K].
-REFERENCE_K = 293.15
 #: Two load levels at least this far apart are loaded and empty [kg].
 MIN_PAYLOAD_KG = 5000.0
 #: The windows' time base [Hz] (unless given): the strut-level fit relates pressure to stroke,
@@ -237,7 +236,8 @@ def identify_shift(path: str | Path, *, telemetry: TelemetryMap | None = None, d
     from .can_logs import is_can_log
 
     can = is_can_log(path) or bool(dbc) or (telemetry is not None and telemetry.is_can)
-    spec_of = (can_decoder(telemetry, dbc).telemetry if can else telemetry or TelemetryMap.default()).specs
+    mapped = can_decoder(telemetry, dbc).telemetry if can else telemetry or TelemetryMap.default()
+    spec_of = mapped.specs
     for start, sig in iter_windows(iter_chunks(path, telemetry, dbc, namespace, bus), window_s, late):
         origin = start if origin is None else origin
         raw = {sid: RawSeries(spec_of[sid], t, v) for sid, (t, v) in sig.items() if sid in spec_of and t.size > 1}
@@ -261,7 +261,7 @@ def identify_shift(path: str | Path, *, telemetry: TelemetryMap | None = None, d
         if all(f"temperature_{c}" in al.values for c in CORNER_KEYS):
             temps = [float(np.nanmean(al.values[f"temperature_{c}"])) for c in CORNER_KEYS]
             temperature = True
-        windows.append(_window(al, config, start - origin, temps))
+        windows.append(_window(al, config, start - origin, temps, mapped.stroke_zero))
     timings = {"read_align_fit": time.perf_counter() - t0}
     issues = (bus_issues(bus[0].issues(), bus[0].first_time_s) if bus else []) + list(counts.values())
     issues += [Issue(sid, sid, "late samples", n, math.nan, math.nan, detail="(stamped into a window already fitted; dropped)")
@@ -284,11 +284,11 @@ def _empty(start: float, window_s: float, note: str) -> WindowEstimate:
     return WindowEstimate(start, start + window_s, [nan] * 4, None, None, None, nan, note)
 
 
-def _window(al: Any, config: TwinConfig, start: float, temps: list[float] | None) -> WindowEstimate:
+def _window(al: Any, config: TwinConfig, start: float, temps: list[float] | None, zero: str) -> WindowEstimate:
     end = start + float(al.time_s[-1])
     lag = lag_samples(al.rate_hz)
     try:
-        struts, mass, _ = strut_level(al, config, lag=lag)
+        struts, mass, _ = strut_level(al, config, corner_inputs(al, config, zero), lag=lag)
     except NoMotionLog as exc:
         pressures = [static_pressure(al.values[f"pressure_{c}"][al.valid[f"pressure_{c}"]], lag) for c in CORNER_KEYS]
         return WindowEstimate(start, end, pressures, None, None, temps, mass_and_cg(pressures, config)[0],
@@ -296,8 +296,7 @@ def _window(al: Any, config: TwinConfig, start: float, temps: list[float] | None
     except LogError as exc:
         return _empty(start, end - start, str(exc))
     pv = [s.charge_pv_j for s in struts]
-    ratio = [REFERENCE_K / t for t in temps] if temps is not None else [1.0] * 4
-    pv20 = [Estimate(e.value * r, e.std * r) for e, r in zip(pv, ratio)]
+    pv20 = [s.charge_ref for s in struts]  # at 20 C where the window has the gas temperatures
     return WindowEstimate(start, end, [s.static_pressure_pa for s in struts], pv, pv20, temps, mass)
 
 
