@@ -15,7 +15,7 @@ from numba import njit
 
 from .config import RunConfig, StrutGeometry, VehicleParams
 from .integrator import SimulationError, simulate
-from .model import validate_designs
+from .model import seal_friction_of, validate_designs
 from .signals import N_METRIC, RideSignals, group_start
 
 #: Objective weights of eq. 19: acceleration, deflection, wheel load.
@@ -263,15 +263,19 @@ def evaluate_designs(
     seal_friction_n=None,
 ) -> RideMetrics:
     """Simulate and score many designs on one road, in groups of bounded memory
-    (``seal_friction_n`` (4,): every design's struts' seal friction, else frictionless)."""
+    (``seal_friction_n`` (4,) or (N, 4): the struts' seal friction; default: the design
+    objects' own, frictionless for design vectors)."""
     x = validate_designs(designs)
+    friction = np.asarray(seal_friction_of(designs) if seal_friction_n is None else seal_friction_n, dtype=float)
     group = min(x.shape[0], max(1, int(max_bytes // (run.n_steps * N_METRIC * 8))))
     buffer = np.empty((group, run.n_steps, N_METRIC))
     parts = []
     for i in range(0, x.shape[0], group):
         rows = x[i : i + group]
         try:
-            sig = simulate(rows, road_m, vehicle, strut, run, out=buffer[: rows.shape[0]], seal_friction_n=seal_friction_n)
+            f = friction if friction.ndim == 1 else friction[i : i + group]
+            sig = simulate(rows, road_m, vehicle, strut, run, out=buffer[: rows.shape[0]],
+                           seal_friction_n=f if f.any() else None)  # (frictionless: exactly the paper's strut)
         except SimulationError as err:  # rows of this group -> rows of ``designs``
             raise SimulationError(tuple(i + r for r in err.rows), err.samples) from None
         parts.append(ride_metrics(sig, vehicle, strut, run))

@@ -42,7 +42,7 @@ from .config import ConfigError, CornerDesign, RunConfig, StrutDesign, Suspensio
 from .constraints import INFEASIBLE_OFFSET, ranked_fitness, topped_out_fitness
 from .integrator import SimulationError
 from .metrics import RideMetrics, evaluate_designs, objective
-from .model import design_matrix, topped_out, validate_designs
+from .model import design_matrix, seal_friction_of, topped_out, validate_designs
 from .road import RoadProfile, iso8608_road, load_road_csv
 
 #: Baseline design of the objective (paper Table 2 level 2: 5 MPa, 4.5 L, 5 mm).
@@ -101,14 +101,15 @@ def evaluate_batch(designs: Any, road: RoadProfile, config: TwinConfig, baseline
                    seal_friction_n: Any = None) -> Assessment:
     """Simulate every design of the batch (either form, see :func:`assess`) that is not
     topped out on ``road`` and assess them (``seal_friction_n`` (4,): the struts' seal
-    friction, else frictionless)."""
+    friction; default: the design objects' own, frictionless for design vectors)."""
     x = validate_designs(designs)
+    friction = np.asarray(seal_friction_of(designs) if seal_friction_n is None else seal_friction_n, dtype=float)
     simulated = ~topped_out(x, config.vehicle, config.strut).any(axis=1)
     metrics = None
     if simulated.any():
         try:
             metrics = evaluate_designs(x[simulated], road.elevation_m, config.vehicle, config.strut, config.run,
-                                       seal_friction_n=seal_friction_n)
+                                       seal_friction_n=friction if friction.ndim == 1 else friction[simulated])
         except SimulationError as err:  # rows of the simulated designs -> rows of the batch
             raise SimulationError(tuple(int(np.flatnonzero(simulated)[r]) for r in err.rows), err.samples) from None
     return assess(x, metrics, baseline, config)

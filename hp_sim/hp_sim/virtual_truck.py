@@ -13,7 +13,7 @@ with less charge than its neighbours, leaking or colder, stands lower and sheds 
 other diagonal, so the static loads the twin runs about are the equilibrium's, refreshed with
 the faults and temperatures. The stroke sensor reads zero at the calibration ride height (the
 nominal struts under the configured load at 20 C: a fixed point, so a sagging strut shows its
-sag; ``stroke_reference`` ``calibration``) or at the strut's own static point in effect (a
+sag; ``stroke_zero`` ``calibration``) or at the strut's own static point in effect (a
 stack that zeroes its sensors at rest; ``static``).
 """
 
@@ -45,7 +45,7 @@ _WX, _WY = ALL_CHANNELS.index("roll_rate_rad_s"), ALL_CHANNELS.index("pitch_rate
 #: nominal struts under the configured load at 20 C; a fixed point: a leaking or cold strut
 #: shows its sag), or ``static``, the strut's own static point in effect (a stack that zeroes
 #: its sensors at rest under load).
-STROKE_REFERENCES = ("calibration", "static")
+STROKE_ZEROS = ("calibration", "static")
 #: How often the faults' and temperatures' design is refreshed while driving [s].
 FAULT_UPDATE_S = 0.1
 
@@ -87,21 +87,21 @@ class TruckStream:
     sensor samples due since the last call (every ``decimation``-th integrator sample).
 
     ``temperatures``: the struts' gas temperatures (:class:`~hp_sim.faults.GasTemperature`;
-    20 C where none is given); ``stroke_reference``: :data:`STROKE_REFERENCES`;
+    20 C where none is given); ``stroke_zero``: :data:`STROKE_ZEROS`;
     ``calibration``: the truck the stroke sensors were calibrated on (its design at 20 C under
     its vehicle; default ``config`` itself: a truck whose struts are its nominal ones)."""
 
     def __init__(self, config: TwinConfig, faults: Sequence[StrutFault] = (), noise: SensorNoise | None = None,
                  rate_hz: float = 500.0, seed: int = 0, road: RoadProfile | None = None,
-                 stroke_reference: str = "calibration", temperatures: Sequence[GasTemperature] = (),
+                 stroke_zero: str = "calibration", temperatures: Sequence[GasTemperature] = (),
                  calibration: TwinConfig | None = None) -> None:
         step = config.run.step_s
         ratio = 1.0 / (rate_hz * step)
         if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ConfigError("rate_hz", rate_hz, f"a rate that divides the integrator's {1.0 / step:g} Hz (e.g. 500, 250)")
-        if stroke_reference not in STROKE_REFERENCES:
-            raise ConfigError("stroke_reference", stroke_reference, "one of " + ", ".join(STROKE_REFERENCES))
-        self.config, self.faults, self.stroke_reference = config, tuple(faults), stroke_reference
+        if stroke_zero not in STROKE_ZEROS:
+            raise ConfigError("stroke_zero", stroke_zero, "one of " + ", ".join(STROKE_ZEROS))
+        self.config, self.faults, self.stroke_zero = config, tuple(faults), stroke_zero
         self.temperatures = tuple(temperatures)
         gas_temperatures_k(self.temperatures, 0.0)  # a corner given twice is refused here
         self.nominal = as_corner_design(config.design)
@@ -157,7 +157,7 @@ class TruckStream:
             k0 = self.sample
             out = self._stepper.advance(self.road.elevation_m[k0 : end + 1])[0]
             first = (-k0) % self.decimation
-            offset = self._static.stroke_m if self.stroke_reference == "calibration" else None
+            offset = self._static.stroke_m if self.stroke_zero == "calibration" else None
             rows.append(truck_signals(out[first :: self.decimation], self.config.vehicle.gravity_m_s2, offset,
                                       self._temperature_k))
             index.append(np.arange(k0 + first, end, self.decimation))

@@ -72,9 +72,13 @@ def test_a_client_that_comes_later_still_gets_the_latched_messages(twin: Any) ->
     twin.until(lambda: "/twin/heartbeat" in bridge.channels, sim_s=2.0, what="the heartbeat advertised")
     channel = bridge.channels["/twin/heartbeat"]
     bridge.demand.subscribe(1, channel)
-    twin.until(lambda: bridge.forwarded["/twin/heartbeat"] == 1, sim_s=1.0, what="the heartbeat for the first client")
+    # the bridge subscribes on its next discovery tick; the match and the history sent take the
+    # middleware's (wall) time meanwhile: a bound in sim time that is generous (only a hang fails it)
+    twin.until(lambda: bridge.forwarded["/twin/heartbeat"] == 1, sim_s=30.0, what="the heartbeat for the first client",
+               step_s=0.05)
     bridge.demand.subscribe(2, channel)
-    twin.until(lambda: bridge.forwarded["/twin/heartbeat"] == 2, sim_s=1.0, what="the heartbeat again for the second")
+    twin.until(lambda: bridge.forwarded["/twin/heartbeat"] == 2, sim_s=30.0, what="the heartbeat again for the second",
+               step_s=0.05)
     bridge.demand.unsubscribe(1, channel)
     twin.run_for(0.5, step_s=0.05)
     assert bridge.forwarded["/twin/heartbeat"] == 2

@@ -101,7 +101,8 @@ def test_a_truck_from_a_config_file_is_simulated_as_the_library_does(twin: Any, 
     truck = TwinConfig(vehicle=dataclasses.replace(VehicleParams.preset("paper"), sprung_mass_kg=38_000.0,
                                                    cg_to_front_axle_m=2.4, tyre_stiffness_rear_n_m=2.4e6),
                        strut=dataclasses.replace(StrutGeometry(), piston_area_m2=0.0095, discharge_coefficient=0.65),
-                       design=CornerDesign(StrutDesign(4.5e6), StrutDesign(4.5e6), StrutDesign(5.5e6), StrutDesign(5.5e6)))
+                       design=CornerDesign(StrutDesign(4.5e6), StrutDesign(4.5e6), StrutDesign(5.5e6, seal_friction_n=4000.0),
+                                          StrutDesign(5.5e6, seal_friction_n=4000.0)))
     path = tmp_path / "truck.yaml"
     dump_yaml(truck, path)
     for bad, text in (({"config": str(tmp_path / "nope.yaml")}, "config = "),
@@ -119,6 +120,9 @@ def test_a_truck_from_a_config_file_is_simulated_as_the_library_does(twin: Any, 
     assert corners(scored.metrics[0].params)[3][0] == 5.5e6  # the file's design is the default
     paper = Scorer().evaluate([config.design], dataclasses.replace(config, vehicle=VehicleParams.preset("paper")))
     assert abs(paper.fitness[0] - expected.fitness[0]) > 1e-3  # the file's truck, not the preset, was simulated
+    smooth = CornerDesign(*(dataclasses.replace(s, seal_friction_n=0.0) for s in config.design.struts))
+    frictionless = Scorer().evaluate([smooth], config)
+    assert abs(frictionless.fitness[0] - expected.fitness[0]) > 1e-3  # the file's seal friction was simulated too
 
 
 def test_identified_params_file_starts_the_simulator_on_the_identified_truck(
@@ -139,7 +143,7 @@ def test_identified_params_file_starts_the_simulator_on_the_identified_truck(
     params = yaml.safe_load((out / "identified.yaml").read_text())["/**"]["ros__parameters"]
     summary = json.loads((out / "identification.json").read_text())
     assert params["rl"]["charge_pressure_pa"] * params["rl"]["gas_volume_m3"] == pytest.approx(
-        summary["corners"]["rl"]["charge_pv_j"]["value"], rel=1e-12)
+        summary["corners"]["rl"]["charge_pv_20c_j"]["value"], rel=1e-12)  # the truck at 20 C
     truck = load_yaml(params["config"])
     assert truck.vehicle.sprung_mass_kg == pytest.approx(summary["vehicle"]["sprung_mass_kg"]["value"], rel=1e-12)
     assert truck.vehicle.sprung_mass_kg == pytest.approx(45_000.0, rel=0.02)

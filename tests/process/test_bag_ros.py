@@ -90,8 +90,9 @@ def test_hp_record_stops_on_signals_with_its_accounting_and_a_killed_ones_chunks
     # (volatile); another recorder's status publisher (transient local), found first, would make it
     # subscribe transient local, and the twin's volatile counts would not reach it
     recorders = {"rec_int": RecorderProcess(ros_env, tmp_path, "rec_int", common)}
-    twin.until(lambda: "rec_int" in {i.node_name for i in test.get_subscriptions_info_by_topic("/diagnostics")},
-               sim_s=300.0, what="rec_int to subscribe to /diagnostics", step_s=0.05)
+    # a process starting takes wall time: the test clock stands still meanwhile
+    twin.settle_until(lambda: "rec_int" in {i.node_name for i in test.get_subscriptions_info_by_topic("/diagnostics")},
+                      what="rec_int to subscribe to /diagnostics")
     recorders |= {
         "rec_kill": RecorderProcess(ros_env, tmp_path, "rec_kill", [*two, "--max-cache-size", "16384", "--chunk-interval-s", "0.2",
                                                               "--meta", "hp_twin.run_config:seed=4"]),
@@ -105,6 +106,8 @@ def test_hp_record_stops_on_signals_with_its_accounting_and_a_killed_ones_chunks
         assert not exited, f"exited early: {exited}; {[recorders[n].stderr for n in exited]}"
         return True
 
+    twin.settle_until(lambda: alive() and {"rec_kill", "rec_drain"} <= {
+        i.node_name for i in test.get_subscriptions_info_by_topic("/twin/ride_state")}, what="rec_kill and rec_drain to subscribe")
     started_ns = time.time_ns()
     twin.until(lambda: alive() and metrics, sim_s=300.0, what="the stream's run metrics", step_s=0.02)
     live = tmp_path / "rec_kill" / "rec_kill_0.mcap"

@@ -30,6 +30,8 @@ def _arguments(name: str, tmp: Path) -> list[str]:
         "optimization.launch.yaml": [f"output_dir:={tmp}/optimizer"],
         "fleet.launch.yaml": ["trucks:=1", f"bag_dir:={tmp}/fleet"],
         "shadow_fleet.launch.yaml": ["trucks:=1", f"bag_dir:={tmp}/shadow"],
+        # no CAN socket on a test machine: python-can's in-process bus
+        "can_shadow.launch.yaml": ["interface:=virtual", "channel:=hp_twin_test", "page_port:=0", "page_data_port:=0"],
     }.get(name, [])
 
 
@@ -39,7 +41,7 @@ def _up(text: str) -> bool:
 
 
 #: The files, in two lanes that run side by side (the heavier ones apart).
-LANES = (("two_trucks.launch.yaml", "live_twin.launch.yaml", "optimization.launch.yaml"),
+LANES = (("two_trucks.launch.yaml", "live_twin.launch.yaml", "optimization.launch.yaml", "can_shadow.launch.yaml"),
          ("live_view.launch.yaml", "shadow_fleet.launch.yaml", "fleet.launch.yaml"))
 
 
@@ -89,4 +91,4 @@ def test_every_shipped_launch_file_starts_every_node_and_stops_cleanly_on_ctrl_c
             t.join()
     print("\n" + "\n".join(f"{t:5.1f} s  {n}" for n, (t, _) in sorted(results.items())))
     failures = [why for _, why in results.values() if why]
-    assert len(results) == 6 and not failures, "\n\n".join(failures)
+    assert len(results) == 7 and not failures, "\n\n".join(failures)

@@ -31,7 +31,8 @@ FORMATS = ("blf", "asc", "log", "mf4", "mcap")
 @pytest.fixture(scope="module")
 def truck() -> TruckLog:
     cfg = truck_config(TwinConfig.default(), duration_s=12.0, charge_loss={"rl": 0.35}, orifice_m={"fr": 3.5e-3})
-    return VirtualTruck(cfg, SensorModel(rate_hz=250.0, seed=3)).log()
+    # the ROS log's gas temperatures as often as the ECU sends them (with each pressure)
+    return VirtualTruck(cfg, SensorModel(rate_hz=250.0, seed=3, temperature_rate_hz=250.0)).log()
 
 
 @pytest.fixture(scope="module")

@@ -194,7 +194,7 @@ def schema_problems(path: Path) -> list[str]:
 
 
 def test_every_description_is_a_launch_yaml_file_installed_to_share() -> None:
-    assert [p.name for p in SHIPPED] == ["fleet.launch.yaml", "live_twin.launch.yaml", "live_view.launch.yaml",
+    assert [p.name for p in SHIPPED] == ["can_shadow.launch.yaml", "fleet.launch.yaml", "live_twin.launch.yaml", "live_view.launch.yaml",
                                          "optimization.launch.yaml", "shadow_fleet.launch.yaml",
                                          "two_trucks.launch.yaml"]
     assert sorted(p.name for p in LAUNCH_DIR.iterdir()) == [p.name for p in SHIPPED]  # nothing in another format

@@ -57,7 +57,7 @@ def test_a_leak_sags_its_corner_and_sheds_load_onto_the_other_diagonal() -> None
     healthy = TruckStream(cfg, noise=QUIET).advance_to(10**9)[1]
     stream = TruckStream(cfg, [leak], noise=QUIET)
     leaking = stream.advance_to(10**9)[1]
-    zeroed = TruckStream(cfg, [leak], noise=QUIET, stroke_reference="static").advance_to(10**9)[1]
+    zeroed = TruckStream(cfg, [leak], noise=QUIET, stroke_zero="static").advance_to(10**9)[1]
     late = slice(-1000, None)  # the last 2 s, 45-50 % of the charge lost
     sag = leaking[late, 4:8].mean(axis=0) - healthy[late, 4:8].mean(axis=0)
     statics = static_equilibrium(_pv(design_at(cfg.design, [leak], 11.0)), cfg.vehicle, cfg.strut, _pv(cfg.design))
@@ -149,5 +149,5 @@ def test_sensor_noise_has_its_sigma_and_the_rate_must_divide_the_step() -> None:
     np.testing.assert_allclose((noisy - clean).std(axis=0), noise.sigmas(), rtol=0.1)
     with pytest.raises(ConfigError, match="rate_hz = 300"):
         TruckStream(cfg, rate_hz=300.0)
-    with pytest.raises(ConfigError, match="stroke_reference = 'nominal'"):
-        TruckStream(cfg, stroke_reference="nominal")
+    with pytest.raises(ConfigError, match="stroke_zero = 'nominal'"):
+        TruckStream(cfg, stroke_zero="nominal")

@@ -5,6 +5,9 @@
 launch:
   - arg: {name: interface, default: socketcan, description: "python-can interface (socketcan, virtual, ...)"}
   - arg: {name: channel, default: can0, description: "python-can channel (can0, vcan0, ...)"}
+  - arg: {name: page_port, default: "8080", description: "TCP port of the strut-health page (0: any free port)"}
+  - arg: {name: page_data_port, default: "8081", description: "TCP port of the page's data (0: any free port)"}
+  - arg: {name: address, default: 127.0.0.1, description: "address the page binds to (0.0.0.0: the network)"}
   - node:
       pkg: hp_ros
       exec: can_bridge
@@ -22,3 +25,7 @@ launch:
       exec: strut_health_page
       name: strut_health_page
       launch-prefix: nice -n 5
+      param:
+        - {name: http_port, value: $(var page_port)}
+        - {name: ws_port, value: $(var page_data_port)}
+        - {name: address, value: $(var address)}

@@ -309,7 +309,7 @@ def compile_messages(db: Any, telemetry: TelemetryMap) -> list[_Message]:
         s = _Signal.of(sig)
         unit = _dbc_unit(spec, s, where)
         factor = UNITS[unit] * spec.scale
-        m.signals.append((spec.id, s, factor, spec.offset + UNIT_OFFSETS.get(unit, 0.0)))
+        m.signals.append((spec.id, s, factor, UNIT_OFFSETS.get(unit, 0.0) * spec.scale + spec.offset))
     return list(by_name.values())
 
 

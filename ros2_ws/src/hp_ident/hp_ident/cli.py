@@ -206,7 +206,7 @@ def virtual_truck_main(argv: Sequence[str] | None = None) -> int:
                     help=f"the struts' gas temperature (default 20; in [{lo:g}, {hi:g}] C): the charges are at 20 C")
     ap.add_argument("--seal-friction-n", nargs="*", default=[], metavar="CORNER=N",
                     help="e.g. rl=3000: Coulomb friction of that strut's rod seals (in [0, 100000] N); all=N for every strut")
-    ap.add_argument("--stroke-reference", choices=("calibration", "static"), default="calibration",
+    ap.add_argument("--stroke-zero", choices=("calibration", "static"), default="calibration",
                     help="where the stroke sensors read zero: the configured truck's ride height (default; a leaking or "
                          "cold strut shows its sag) or each strut's own static point")
     ap.add_argument("--no-temperature", action="store_true", help="a truck without gas temperature sensors")
@@ -273,7 +273,7 @@ def virtual_truck_main(argv: Sequence[str] | None = None) -> int:
         temperatures = (GasTemperature(args.gas_temperature_c),) if args.gas_temperature_c != 20.0 else ()
         calibration = dataclasses.replace(base, run=cfg.run)
         log = VirtualTruck(cfg, sensors, temperatures=temperatures, calibration=calibration,
-                           stroke_reference=args.stroke_reference).log(telemetry)
+                           stroke_zero=args.stroke_zero).log(telemetry)
         for p in (args.mcap, args.csv, args.can, args.road_csv):  # generated files: written afresh
             if p:
                 Path(p).parent.mkdir(exist_ok=True)  # checked above: its parent exists

@@ -62,6 +62,7 @@ from scipy.optimize import least_squares
 from scipy.signal import savgol_filter
 
 from hp_sim.config import REFERENCE_TEMPERATURE_K, StrutGeometry
+from hp_sim.virtual_truck import STROKE_ZEROS  # where a stroke signal reads zero
 
 __all__ = ["Estimate", "StrutFit", "DampingFit", "fit_strut", "fit_damping", "hac_covariance", "Z95", "orifice_force",
            "white_noise", "NoMotion", "MIN_MOTION_R2", "static_pressure", "STROKE_ZEROS", "smooth_sign", "strut_rates",
@@ -76,8 +77,6 @@ MIN_MOTION_R2 = 0.1
 #: sandwich over this many times the fits' lag (2 s at the usual 0.1 s; conservative: about twice
 #: the spread of 10 s windows in tests).
 STATIC_LOAD_LAG = 20
-#: Where a stroke signal reads zero: at the calibration ride height, or at the strut's own static point.
-STROKE_ZEROS = ("calibration", "static")
 
 
 class NoMotion(ValueError):

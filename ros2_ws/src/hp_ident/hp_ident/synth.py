@@ -81,8 +81,8 @@ class TruckLog:
     #: index of each sample on the nominal grid (k / rate_hz from the origin)
     index: dict[str, np.ndarray] = field(default_factory=dict)
     rate_hz: float = 500.0
-    #: the struts' true gas temperature per corner on the nominal grid [K] (what a CAN strut ECU
-    #: reports with each pressure), the sensors' temperature noise [K] and the seed of that noise
+    #: the struts' true gas temperature per corner at each of its pressure samples [K] (what a CAN
+    #: strut ECU reports with each pressure), the sensors' temperature noise [K] and the seed of that noise
     gas_temperature_k: dict[str, np.ndarray] = field(default_factory=dict)
     temperature_noise_k: float = 0.0
     seed: int = 0
@@ -93,15 +93,15 @@ class VirtualTruck:
 
     ``temperatures``: the struts' gas temperatures (20 C where none is given);
     ``calibration``: the truck the stroke sensors were calibrated on (its ride height is their
-    zero; default ``config``: a truck whose struts are the nominal ones); ``stroke_reference``:
-    ``calibration`` or ``static`` (:data:`hp_sim.virtual_truck.STROKE_REFERENCES`)."""
+    zero; default ``config``: a truck whose struts are the nominal ones); ``stroke_zero``:
+    ``calibration`` or ``static`` (:data:`hp_sim.virtual_truck.STROKE_ZEROS`)."""
 
     def __init__(self, config: TwinConfig, sensors: SensorModel | None = None, *,
                  temperatures: tuple[GasTemperature, ...] = (), calibration: TwinConfig | None = None,
-                 stroke_reference: str = "calibration") -> None:
+                 stroke_zero: str = "calibration") -> None:
         self.config = config
         self.sensors = sensors or SensorModel()
-        self.temperatures, self.calibration, self.stroke_reference = tuple(temperatures), calibration, stroke_reference
+        self.temperatures, self.calibration, self.stroke_zero = tuple(temperatures), calibration, stroke_zero
         step = config.run.step_s
         ratio = 1.0 / (self.sensors.rate_hz * step)
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
@@ -113,7 +113,7 @@ class VirtualTruck:
         """The noise-free :class:`~hp_sim.virtual_truck.TruckStream` of this truck at the log rate."""
         cfg = self.config
         return TruckStream(cfg, noise=SensorNoise(0.0, 0.0, 0.0, 0.0, 0.0), rate_hz=self.sensors.rate_hz,
-                           stroke_reference=self.stroke_reference, temperatures=self.temperatures,
+                           stroke_zero=self.stroke_zero, temperatures=self.temperatures,
                            calibration=self.calibration)
 
     def truth(self) -> tuple[np.ndarray, RoadProfile, np.ndarray]:
@@ -133,8 +133,7 @@ class VirtualTruck:
         rng = np.random.default_rng(s.seed)
         noise = [s.pressure_noise_pa] * 4 + [s.stroke_noise_m] * 4 + [s.accel_noise_m_s2] + [s.gyro_noise_rad_s] * 2
         order = [f"pressure_{c}" for c in CORNER_KEYS] + [f"stroke_{c}" for c in CORNER_KEYS] + ["accel_z", "roll_rate", "pitch_rate"]
-        log = TruckLog(self.config, road, rate_hz=s.rate_hz, temperature_noise_k=s.temperature_noise_k, seed=s.seed,
-                       gas_temperature_k={c: true[:, TRUCK_SIGNALS.index(f"temperature_{c}")] for c in CORNER_KEYS})
+        log = TruckLog(self.config, road, rate_hz=s.rate_hz, temperature_noise_k=s.temperature_noise_k, seed=s.seed)
         topics: dict[str, list[str]] = {}
         for sid in order:
             topics.setdefault(telemetry.specs[sid].topic, []).append(sid)
@@ -153,6 +152,8 @@ class VirtualTruck:
                 log.time_ns[sid] = stamps
                 log.index[sid] = np.flatnonzero(keep)
                 log.value[sid] = (true[:, j] + noise[j] * rng.standard_normal(n))[keep]
+        for c in CORNER_KEYS:  # the true gas temperature with each pressure sample
+            log.gas_temperature_k[c] = true[log.index[f"pressure_{c}"], TRUCK_SIGNALS.index(f"temperature_{c}")]
         if s.temperature_rate_hz > 0:  # the gas temperatures: slow topics of their own (their own draws)
             every = max(1, int(round(s.rate_hz / s.temperature_rate_hz)))
             trng = np.random.default_rng([s.seed, 2])
@@ -279,7 +280,7 @@ def can_frames(log: TruckLog, db: Any, telemetry: TelemetryMap, source_address: 
         sid, p = f"temperature_{c}", f"pressure_{c}"
         if sid in telemetry.specs and telemetry.specs[sid].is_can:
             times[sid], index[sid] = times[p], index[p]
-            values[sid] = log.gas_temperature_k[c][index[p]] + log.temperature_noise_k * rng.standard_normal(times[p].size)
+            values[sid] = log.gas_temperature_k[c] + log.temperature_noise_k * rng.standard_normal(times[p].size)
     return CanEncoder(db, telemetry, source_address).encode(times, values, index)
 
 

@@ -48,6 +48,7 @@ from pathlib import Path
 from typing import Any
 
 from hp_sim.config import CORNER_KEYS, ConfigError, read_yaml
+from hp_sim.virtual_truck import STROKE_ZEROS  # where the stroke sensors read zero (the module docstring)
 
 __all__ = ["SignalSpec", "TelemetryMap", "SIGNALS", "UNITS", "UNIT_OFFSETS", "signal_id", "SIGNAL_RANGES", "in_namespace",
            "check_namespace", "OPTIONAL_KINDS", "STROKE_ZEROS"]
@@ -69,8 +70,6 @@ UNIT_OFFSETS = {"C": 273.15, "F": 273.15 - 32.0 * 5.0 / 9.0}
 _UNIT_KIND = {"Pa": "pressure", "kPa": "pressure", "MPa": "pressure", "bar": "pressure", "mbar": "pressure",
               "psi": "pressure", "m": "stroke", "cm": "stroke", "mm": "stroke", "m/s^2": "accel_z", "g": "accel_z",
               "rad/s": "rate", "deg/s": "rate", "K": "temperature", "C": "temperature", "F": "temperature"}
-#: Where the stroke sensors read zero (the module docstring).
-STROKE_ZEROS = ("calibration", "static")
 _PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?)*$")
 #: A ROS topic name without substitutions: tokens of letters, digits and underscores, not
 #: starting with a digit, joined by '/'; a leading '/' makes it absolute.
@@ -260,7 +259,9 @@ def _parse_entry(where: str, entry: Any, defaults: dict[str, SignalSpec]) -> Sig
     if key is not None and not isinstance(key, str):
         raise ConfigError(f"{where}.key", key, "a string (the element's name in key_field)")
     # a message of the convention's own type and field keeps its unit (sensor_msgs/Temperature: Celsius)
-    unit = entry.get("unit", base.unit if field == base.field and type_name == base.type_name else None)
+    # (a CAN entry's unit is the DBC's unless it gives one)
+    own = field == base.field and type_name == base.type_name and "can" not in entry
+    unit = entry.get("unit", base.unit if own else None)
     if unit is not None:
         check_unit(f"{where}.unit", kind, unit)
     numbers = {}

@@ -116,9 +116,14 @@ def params_unset(msg: SuspensionParams) -> bool:
     return not any(_set(getattr(msg, part)) for part in (*AXLES, *CORNER_KEYS))
 
 
-def design_from_parameters(values: dict[str, float]) -> CornerDesign:
-    """Design from the twelve parameter values keyed by :data:`DESIGN_PARAMETERS`."""
-    return CornerDesign.from_vector([values[name] for name in DESIGN_PARAMETERS])
+def design_from_parameters(values: dict[str, float], base: AnyDesign | None = None) -> CornerDesign:
+    """Design from the twelve parameter values keyed by :data:`DESIGN_PARAMETERS`; what is not
+    among them (each strut's seal friction) is ``base``'s (default: none)."""
+    design = CornerDesign.from_vector([values[name] for name in DESIGN_PARAMETERS])
+    if base is None:
+        return design
+    return CornerDesign(*(dataclasses.replace(new, seal_friction_n=old.seal_friction_n)
+                          for new, old in zip(design.struts, as_corner_design(base).struts)))
 
 
 def design_parameters(design: AnyDesign) -> dict[str, float]:

@@ -125,7 +125,7 @@ class SimulatorNode(TwinNode):
         self.table2 = bool(self.p["enforce_table2"])
         self.truck = truck_config(self, self.p)  # vehicle and strut geometry; its design is the default
         self._specs = COMMON + design_specs(self.table2, self.truck.design)
-        design = design_from_parameters(declare(self, self._specs[len(COMMON):]))
+        design = design_from_parameters(declare(self, self._specs[len(COMMON):]), self.truck.design)
         refuse_unknown(self)
         self.vehicle = self.truck.vehicle
         self.base = self._run_defaults(self.p)
@@ -179,7 +179,7 @@ class SimulatorNode(TwinNode):
         design = self.design
         if any(name in DESIGN_PARAMETERS for name in changed):
             design = design_from_parameters({**design_parameters(self.design),
-                                             **{k: v for k, v in changed.items() if k in DESIGN_PARAMETERS}})
+                                             **{k: v for k, v in changed.items() if k in DESIGN_PARAMETERS}}, self.design)
         return p, design
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:

@@ -107,7 +107,7 @@ class StrutMonitorNode(TwinNode):
         super().__init__("strut_monitor", **node_options)
         p = self._p = declare(self, PARAMETERS)
         truck = truck_config(self, p)
-        design = design_from_parameters(declare(self, design_specs(False, truck.design)))
+        design = design_from_parameters(declare(self, design_specs(False, truck.design)), truck.design)
         refuse_unknown(self)
         if p["telemetry_map"]:
             check_readable_file("telemetry_map", p["telemetry_map"], "telemetry map YAML file")

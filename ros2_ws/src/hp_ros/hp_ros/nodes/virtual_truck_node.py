@@ -10,7 +10,7 @@ absolute gas pressure [Pa]), ``truck/suspension/joint_states`` (sensor_msgs/Join
 (sensor_msgs/Imu at the CG, REP-103 body frame: linear_acceleration.z with gravity, roll and
 pitch rates; no orientation), all at ``rate_hz``; ``truck/suspension/{fl,fr,rl,rr}/temperature``
 (sensor_msgs/Temperature, the gas temperature in degrees Celsius) at ``temperature_rate_hz``
-(0: none). The stroke reads zero at the calibration ride height (``stroke_reference``
+(0: none). The stroke reads zero at the calibration ride height (``stroke_zero``
 ``calibration``: the configured truck's struts, ``config`` or ``vehicle_preset``, under its load
 at 20 C; a leaking, cold or overloaded strut shows its sag) or at the strut's own static point
 (``static``). Paced and stamped by the node's clock (sim time with ``use_sim_time``);
@@ -41,7 +41,7 @@ from hp_ident.telemetry_map import TelemetryMap
 from hp_sim.config import CORNER_KEYS, VEHICLE_PRESETS, ZERO_CELSIUS_K, CornerDesign, RoadConfig, RunConfig, StrutDesign
 from hp_sim.faults import FAULT_KINDS, GAS_TEMPERATURE_RANGE_C, GasTemperature, StrutFault
 from hp_sim.status import OK, Status
-from hp_sim.virtual_truck import STROKE_REFERENCES, TRUCK_SIGNALS, SensorNoise, TruckStream
+from hp_sim.virtual_truck import STROKE_ZEROS, TRUCK_SIGNALS, SensorNoise, TruckStream
 
 from ..convert import design_from_parameters
 from ..diagnostics import PublishCounter, status_path
@@ -78,10 +78,10 @@ PARAMETERS = (
     ParameterSpec.local("stroke_noise_m", 0.1e-3, "Stroke sensor noise (1 sigma)", "m", 0.0, 0.1, read_only=True),
     ParameterSpec.local("accel_noise_m_s2", 0.05, "Accelerometer noise (1 sigma)", "m/s^2", 0.0, 10.0, read_only=True),
     ParameterSpec.local("gyro_noise_rad_s", 0.002, "Gyro noise (1 sigma)", "rad/s", 0.0, 1.0, read_only=True),
-    ParameterSpec.local("stroke_reference", "calibration", "Where the stroke reads zero: the calibration ride height "
+    ParameterSpec.local("stroke_zero", "calibration", "Where the stroke reads zero: the calibration ride height "
                         "('calibration': the configured truck's struts under its load at 20 C; a leaking, cold or "
                         "overloaded strut shows its sag) or the strut's own static point ('static')",
-                        choices=STROKE_REFERENCES, read_only=True),
+                        choices=STROKE_ZEROS, read_only=True),
     ParameterSpec.local("gas_temperature_c", 20.0, "Gas temperature of every strut at the start (the charges are at "
                         "20 C)", "C", *GAS_TEMPERATURE_RANGE_C, read_only=True),
     ParameterSpec.local("gas_temperature_end_c", 20.0, "Gas temperature after the ramp (equal to gas_temperature_c: "
@@ -133,7 +133,7 @@ class VirtualTruckNode(TwinNode):
         temperature = GasTemperature(p["gas_temperature_c"], p["gas_temperature_end_c"], p["gas_temperature_ramp_start_s"],
                                      p["gas_temperature_ramp_s"])
         self.stream = TruckStream(dataclasses.replace(truck, design=design, run=run, road=road), faults, noise, p["rate_hz"],
-                                  p["noise_seed"], stroke_reference=p["stroke_reference"],
+                                  p["noise_seed"], stroke_zero=p["stroke_zero"],
                                   temperatures=[temperature] if p["gas_temperature_c"] != 20.0 or
                                   p["gas_temperature_end_c"] != 20.0 else [],
                                   calibration=dataclasses.replace(truck, run=run, road=road))
