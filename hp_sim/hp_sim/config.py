@@ -357,11 +357,12 @@ def design_bounds(table2: bool) -> dict[str, tuple[float, float]]:
     return {name: (field_quantity(StrutDesign, name).lo, field_quantity(StrutDesign, name).hi) for name in STRUT_FIELDS}
 
 
-def strut_design(part: str, charge_pressure_pa: Any, gas_volume_m3: Any, orifice_diameter_m: Any) -> StrutDesign:
+def strut_design(part: str, charge_pressure_pa: Any, gas_volume_m3: Any, orifice_diameter_m: Any,
+                 seal_friction_n: Any = 0.0) -> StrutDesign:
     """StrutDesign whose validation errors name the axle or corner ``part``
     (``front.gas_volume_m3``, ``rl.charge_pressure_pa``)."""
     try:
-        return StrutDesign(charge_pressure_pa, gas_volume_m3, orifice_diameter_m)
+        return StrutDesign(charge_pressure_pa, gas_volume_m3, orifice_diameter_m, seal_friction_n)
     except ConfigError as err:
         raise ConfigError(f"{part}.{err.field}", err.value, err.allowed) from None
 

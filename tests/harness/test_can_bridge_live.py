@@ -121,24 +121,23 @@ def test_the_bridge_feeds_the_monitor_which_flags_the_leak_as_from_ros_topics(tw
 
 
 def test_a_recorded_blf_replayed_onto_the_bus_gives_hp_identifys_identification(twin: Any, tmp_path: Path) -> None:
-    from sensor_msgs.msg import FluidPressure, Imu, JointState
+    from sensor_msgs.msg import FluidPressure, Imu, JointState, Temperature
 
-    from hp_ident.align import align
     from hp_ident.can_decode import FrameBatch
     from hp_ident.can_logs import iter_frames, write_frames
-    from hp_ident.corners import corner_inputs
-    from hp_ident.identify import body_level, identify, lag_samples, strut_level
+    from hp_ident.identify import identify, identify_series
     from hp_ident.logs import RawSeries
     from hp_ident.telemetry_map import TelemetryMap
     from hp_ros.nodes.can_bridge_node import CanBridgeNode
     from hp_ros.qos import stream_qos
-    from hp_sim.config import CORNER_KEYS, TwinConfig
+    from hp_sim.config import CORNER_KEYS
 
     log = _truck(10.0, charge_loss={"rl": 0.35}, orifice_m={"fr": 3.5e-3})
     blf = write_frames(_frames(log), tmp_path / "truck.blf")
     offline = identify(blf)
     channel = f"hp_twin_can_{next(_channels)}"
     got = {c: twin.collect(FluidPressure, f"/truck/suspension/{c}/pressure", stream_qos()) for c in CORNER_KEYS}
+    temps = {c: twin.collect(Temperature, f"/truck/suspension/{c}/temperature", stream_qos()) for c in CORNER_KEYS}
     joints = twin.collect(JointState, "/truck/suspension/joint_states", stream_qos())
     imu = twin.collect(Imu, "/truck/imu", stream_qos())
     twin.add(CanBridgeNode, interface="virtual", channel=channel)
@@ -153,20 +152,20 @@ def test_a_recorded_blf_replayed_onto_the_bus_gives_hp_identifys_identification(
     for c in CORNER_KEYS:
         raw[f"stroke_{c}"] = RawSeries(specs[f"stroke_{c}"], np.array([_stamp(m) for m in joints]),
                                        np.array([m.position[m.name.index(f"strut_{c}")] for m in joints]))
+        raw[f"temperature_{c}"] = RawSeries(specs[f"temperature_{c}"], np.array([_stamp(m) for m in temps[c]]),
+                                            np.array([m.temperature + 273.15 for m in temps[c]]))  # degrees C -> K
     raw["accel_z"] = RawSeries(specs["accel_z"], np.array([_stamp(m) for m in imu]),
                                np.array([m.linear_acceleration.z for m in imu]))
     assert len(imu) == log.time_ns["accel_z"].size, "every IMU frame bridged"
-    al = align(raw)
-    cfg = TwinConfig.default()
-    struts, mass, _ = strut_level(al, cfg, corner_inputs(al, cfg, TelemetryMap.default().stroke_zero), lag=lag_samples(al.rate_hz))
-    damping = body_level(al, cfg, struts, mass, lag=lag_samples(al.rate_hz))
-    assert offline.damping is not None
+    bridged = identify_series(raw)  # what hp-identify does with the file, on what the bridge published
+    assert offline.damping is not None and bridged.damping is not None
     for i, c in enumerate(CORNER_KEYS):  # the same numbers, to a small fraction of their intervals
-        a, b = struts[i].charge_pv_j, offline.struts[i].charge_pv_j
+        a, b = bridged.struts[i].charge_pv_j, offline.struts[i].charge_pv_j
         assert abs(a.value - b.value) < 0.01 * b.std, (c, a.value, b.value, b.std)
-        a, b = damping.orifice_m[i], offline.damping.orifice_m[i]
+        a, b = bridged.damping.orifice_m[i], offline.damping.orifice_m[i]
         assert abs(a.value - b.value) < 0.01 * b.std, (c, a.value, b.value, b.std)
-    assert abs(mass.value - offline.sprung_mass.value) < 0.01 * offline.sprung_mass.std
+    assert abs(bridged.sprung_mass.value - offline.sprung_mass.value) < 0.01 * offline.sprung_mass.std
+    assert [v.line() for v in bridged.verdicts] == [v.line() for v in offline.verdicts]
 
 
 def _vcan_unavailable() -> str:

@@ -93,7 +93,11 @@ def test_a_leak_is_flagged_on_its_corner_and_a_healthy_truck_never(twin: Any) ->
     assert len(late) >= 5
     assert share_inside(late, 2, 0.65 * NOMINAL_PV_J) >= 0.6
     m_s = np.array([m.sprung_mass_kg for m in h2])
-    assert np.abs(m_s / 51200.0 - 1.0).max() < 2e-3
+    z_m = (m_s - 51200.0) / np.array([m.sprung_mass_std_kg for m in h2])
+    # within its interval, and within 0.5 % (the strokes read zero at the calibration ride height:
+    # the static points are estimated too)
+    assert np.abs(z_m).max() < 4.5 and np.mean(np.abs(z_m) < 1.96) >= 0.75, z_m.round(2)
+    assert np.abs(m_s / 51200.0 - 1.0).max() < 5e-3
     road = [m for m in health["/truck_02"] if m.road_class]
     assert road, "no road estimate"
     g = np.array([m.roughness_m3 for m in road[3:]])

@@ -295,7 +295,8 @@ def test_a_maps_relative_topics_resolve_in_the_monitors_namespace(twin: Any, tmp
     stack = tmp_path / "stack.yaml"
     stack.write_text(STACK)
     expected = {"/truck_07/hyd/fl", "/truck_07/truck/suspension/fr/pressure", "/truck_07/truck/suspension/rl/pressure",
-                "/truck_07/truck/suspension/rr/pressure", "/truck_07/truck/suspension/joint_states", "/ins/imu"}
+                "/truck_07/truck/suspension/rr/pressure", "/truck_07/truck/suspension/joint_states", "/ins/imu",
+                *(f"/truck_07/truck/suspension/{c}/temperature" for c in ("fl", "fr", "rl", "rr"))}  # (optional)
     watch = Watch(twin, [])
     probe = twin.node("names_probe")
     twin.add(StrutMonitorNode, namespace="/truck_07", telemetry_map=str(stack))
@@ -306,4 +307,4 @@ def test_a_maps_relative_topics_resolve_in_the_monitors_namespace(twin: Any, tmp
     twin.settle_until(lambda: expected <= subscribed(), f"the monitor's subscriptions {sorted(expected)}")
     assert not any(t.startswith("/truck/") for t in subscribed()), sorted(subscribed())
     twin.settle_until(lambda: watch.said("strut monitor on"), "the monitor's first log line")
-    assert watch.said("strut monitor on 6 telemetry topics")
+    assert watch.said("strut monitor on 10 telemetry topics")

@@ -57,26 +57,28 @@ def test_a_leak_recorded_from_the_virtual_truck_is_found_by_hp_identify(twin: An
 
     bag = tmp_path / "bag"
     recorder = twin.add_recorder(bag, TopicSelection(all_topics=True, regex="^/truck/"))
-    # RL loses 40 % of its charge at once (from 0 s, 1/s down to the 0.6 floor); sensors at
-    # 250 Hz; the drive starts once the recorder subscribed to every telemetry topic
-    truck = twin.add(VirtualTruckNode, duration_s=14.0, fault_corner="rl", fault_rate_per_s=1.0, fault_floor=0.6,
-                     noise_seed=3, rate_hz=250.0, wait_for_subscribers=1)
+    # RL has lost 35 % of its charge (its strokes read zero at the nominal truck's ride height: it
+    # sags); sensors at 250 Hz; the drive starts once the recorder subscribed to every telemetry topic
+    truck = twin.add(VirtualTruckNode, duration_s=14.0, noise_seed=3, rate_hz=250.0, wait_for_subscribers=1,
+                     **{"rl.charge_pressure_pa": 0.65 * 5.0e6})
 
     def recording_all() -> bool:
         recorder.discover()
-        return len(recorder.topics) == 6
+        return len(recorder.topics) == 10  # pressure x4, joint states, IMU, gas temperature x4
 
-    twin.settle_until(recording_all, "the recorder on the six telemetry topics")
+    twin.settle_until(recording_all, "the recorder on the ten telemetry topics")
     wall = time.monotonic()
     twin.until(lambda: truck.stream.sample >= truck.stream.samples, sim_s=20.0, what="the end of the road", step_s=0.1)
     print(f"\n14 s drive recorded in {time.monotonic() - wall:.1f} s of wall time")
     twin.stop()
     assert twin.finish_recorder(recorder).startswith("nothing lost")  # (by sequence numbers)
-    assert min(recorder.counts.values()) == 14 * 250, recorder.counts
+    fast = {t: n for t, n in recorder.counts.items() if not t.endswith("/temperature")}
+    slow = {t: n for t, n in recorder.counts.items() if t.endswith("/temperature")}
+    assert set(fast.values()) == {14 * 250} and set(slow.values()) == {14}, recorder.counts  # 250 Hz; 1 Hz
     out = tmp_path / "identified"
     assert identify_main([str(bag), "--out", str(out), "--no-figures"]) == 0
     result = json.loads((out / "identification.json").read_text())
     faults = {(v["corner"], v["check"]) for v in result["verdicts"] if v["fault"]}
     assert faults == {("rl", "low gas charge")}, result["verdicts"]
     pv = result["corners"]["rl"]["charge_pv_j"]["value"]
-    assert pv == pytest.approx(0.6 * 5.0e6 * 4.5e-3, rel=0.03)  # 40 % of the nominal charge lost
+    assert pv == pytest.approx(0.65 * 5.0e6 * 4.5e-3, rel=0.03)  # 35 % of the nominal charge lost

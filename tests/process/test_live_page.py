@@ -134,12 +134,17 @@ def test_the_page_shows_the_monitors_verdicts_and_the_ride_state_in_words_and_un
     assert [float(shown[n]["monitor-static-pressure-pa"]) for n in CORNERS] == list(msg.static_pressure_pa)
     for i, name in enumerate(CORNERS):
         t = text[name]
-        charge = re.search(r"gas charge p a V a\s+(\S+) ± (\S+) kJ \(nominal (\S+) kJ, ([-+]\S+) %\)\s+(\S.*?)\s{2}", t)
+        # the verdict's charge: at 20 C (the nominal charge's temperature), as measured beside the gas temperature
+        charge = re.search(r"gas charge at 20 C\s+(\S+) ± (\S+) kJ \(nominal (\S+) kJ, ([-+]\S+) %\)\s+(\S.*?)\s{2}", t)
         assert charge, (name, t)
         kj, band, nominal, percent = (float(charge.group(k)) for k in range(1, 5))
-        assert abs(kj - msg.charge_pv_j[i] / 1000) <= 0.005 + 1e-9 and abs(nominal - msg.charge_pv_nominal_j[i] / 1000) <= 0.005
-        assert abs(band - 1.96 * msg.charge_pv_std_j[i] / 1000) <= 0.005 + 1e-9
-        assert abs(percent - 100 * (msg.charge_pv_j[i] / msg.charge_pv_nominal_j[i] - 1)) <= 0.05 + 1e-9
+        pv20, std20 = msg.charge_pv_20c_j[i], msg.charge_pv_20c_std_j[i]
+        assert abs(kj - pv20 / 1000) <= 0.005 + 1e-9 and abs(nominal - msg.charge_pv_nominal_j[i] / 1000) <= 0.005
+        assert abs(band - 1.96 * std20 / 1000) <= 0.005 + 1e-9
+        assert abs(percent - 100 * (pv20 / msg.charge_pv_nominal_j[i] - 1)) <= 0.05 + 1e-9
+        gas = re.search(r"gas temperature\s+(\S+) C; as measured (\S+) kJ", t)
+        assert gas and abs(float(gas.group(1)) - (msg.gas_temperature_k[i] - 273.15)) <= 0.05 + 1e-9, (name, t)
+        assert abs(float(gas.group(2)) - msg.charge_pv_j[i] / 1000) <= 0.005 + 1e-9
         assert charge.group(5) == STATE_WORDS[msg.charge_state[i]], (name, t)
         pressure = re.search(r"static gas pressure\s+(\S+) MPa \((\S+) bar\)", t)
         assert pressure, (name, t)

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -56,12 +56,12 @@ from .fits import (
     static_pressure,
 )
 from .health import Thresholds, Verdict, verdicts
-from .logs import LogError, read_log_report
+from .logs import LogError, RawSeries, read_log_report
 from .output_error import CHANNELS, OutputErrorFit, fit_output_error
 from .quality import FitCheck, fit_checks, scale_mix, swap_suggestion
 from .telemetry_map import STROKE_ZEROS, TelemetryMap
 
-__all__ = ["IdentifyOptions", "Identification", "identify", "strut_level", "body_level", "load_road",
+__all__ = ["IdentifyOptions", "Identification", "identify", "identify_series", "strut_level", "body_level", "load_road",
            "IDENTIFIABILITY", "lag_samples", "roughness_of", "identified_truck", "mass_and_cg", "CornerReview",
            "review_corners", "NoMotionLog", "load_skew", "predicted_skew", "place_static_loads", "model_assumptions",
            "temperature_topics"]
@@ -425,14 +425,28 @@ def temperature_topics(telemetry: TelemetryMap) -> dict[str, str]:
 
 def identify(log_path: str | Path, *, road: str | Path | None = None, telemetry: TelemetryMap | None = None,
              config: TwinConfig | None = None, options: IdentifyOptions | None = None) -> Identification:
+    """The identification of the log at ``log_path`` (see the module docstring)."""
+    options = options or IdentifyOptions()
+    telemetry = telemetry or TelemetryMap.default()
+    t0 = time.perf_counter()
+    raw, bus = read_log_report(log_path, telemetry, options.namespace, options.dbc)
+    return identify_series(raw, bus, log_path=str(log_path), road=road, telemetry=telemetry, config=config,
+                           options=options, started=t0)
+
+
+def identify_series(raw: Mapping[str, RawSeries], bus: Sequence[Any] = (), *, log_path: str = "(in memory)",
+                    road: str | Path | None = None, telemetry: TelemetryMap | None = None,
+                    config: TwinConfig | None = None, options: IdentifyOptions | None = None,
+                    started: float | None = None) -> Identification:
+    """:func:`identify` of signals already read (``raw``: by signal id, as the log readers give
+    them; ``bus``: what a CAN log's bus had wrong; ``telemetry``: the map they were read with)."""
     options = options or IdentifyOptions()
     config = config or TwinConfig.default()
     telemetry = telemetry or TelemetryMap.default()
     timings: dict[str, float] = {}
-    t0 = time.perf_counter()
-    raw, bus = read_log_report(log_path, telemetry, options.namespace, options.dbc)
-    al = align(raw, options.align)
-    al.issues[:0] = bus_issues(bus, al.origin_s)
+    t0 = time.perf_counter() if started is None else started
+    al = align(dict(raw), options.align)
+    al.issues[:0] = bus_issues(list(bus), al.origin_s)
     timings["read_and_align"] = time.perf_counter() - t0
     lag = lag_samples(al.rate_hz)
     notes = [IDENTIFIABILITY]
@@ -444,7 +458,7 @@ def identify(log_path: str | Path, *, road: str | Path | None = None, telemetry:
     try:
         struts, mass, cg = strut_level(al, config, inputs, fit_index=options.fit_index, lag=lag)
     except NoMotionLog as exc:
-        return _static_loads(al, config, str(exc), lag, str(log_path), telemetry.source,
+        return _static_loads(al, config, str(exc), lag, log_path, telemetry.source,
                              None if road is None else str(road), options, timings, t0, inputs)
     review = review_corners(al, {s.corner: s for s in struts}, config, lag, inputs=inputs)
     if review.notes:
@@ -496,7 +510,7 @@ def identify(log_path: str | Path, *, road: str | Path | None = None, telemetry:
             notes.append("the static pressures and sags are the output-error fit's: the twin's mean pressure and stroke "
                          "on the measured road against the measured ones")
         timings["output_error"] = time.perf_counter() - t3
-    ident = Identification(config, al, struts, mass, cg, damping, oe, [], timings, str(log_path), telemetry.source,
+    ident = Identification(config, al, struts, mass, cg, damping, oe, [], timings, log_path, telemetry.source,
                            None if road is None else str(road), options, notes, fit_checks=checks, doubts=doubts,
                            inputs=inputs)
     ident.load_skew = load_skew(struts, config.strut.piston_area_m2)

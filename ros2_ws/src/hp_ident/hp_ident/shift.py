@@ -87,6 +87,8 @@ def iter_chunks(path: str | Path, telemetry: TelemetryMap | None = None, dbc: Se
             mapped, _ = resolve_topics(telemetry, sorted(bag.topics), namespace, str(bag.path))
             by_topic: dict[str, list[Any]] = {}
             for spec in mapped.specs.values():
+                if spec.topic not in bag.topics and spec.optional:  # (a log without gas temperatures)
+                    continue
                 if spec.topic not in bag.topics:
                     raise LogError(f"{bag.path}: no topic {spec.topic!r} for signal {spec.id}")
                 if spec.type_name not in FAST_TYPES:
