@@ -35,8 +35,42 @@ def _ros_import_error() -> str | None:
     return None
 
 
+def _expected_s(item: pytest.Item) -> float:
+    """The seconds a ``slow`` test takes here (its ``seconds``; 10 if it does not say), else 0."""
+    mark = item.get_closest_marker("slow")
+    return 0.0 if mark is None else float(mark.kwargs.get("seconds", 10.0))
+
+
+def _longest_first(items: list[pytest.Item], workers: int) -> None:
+    """Order ``items`` for ``workers`` workers of pytest-xdist's worksteal scheduling, which
+    hands each worker a contiguous share of the collection and lets an idle one take the tail
+    of another's: the slow tests go to the front of the shares, longest first, each to the
+    share with the least slow time so far (so that no slow test is left for the end)."""
+    slow = sorted((i for i in items if _expected_s(i) > 0), key=lambda i: -_expected_s(i))
+    if workers < 2 or not slow:
+        return
+    rest = [i for i in items if _expected_s(i) == 0]
+    shares: list[list[pytest.Item]] = [[] for _ in range(workers)]
+    load = [0.0] * workers
+    for item in slow:
+        k = load.index(min(load))
+        shares[k].append(item)
+        load[k] += _expected_s(item)
+    ordered: list[pytest.Item] = []
+    for k in range(workers):
+        size = (len(items) - len(ordered)) // (workers - k)  # what the scheduler sends this worker
+        take = max(0, size - len(shares[k]))
+        ordered += shares[k] + rest[:take]
+        rest = rest[take:]
+    items[:] = ordered + rest
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Skip ros-marked tests when rclpy or hp_msgs is missing, unless HP_TWIN_REQUIRE_ROS=1."""
+    """Put the slow tests where two workers share them (:func:`_longest_first`); skip
+    ros-marked tests when rclpy or hp_msgs is missing, unless HP_TWIN_REQUIRE_ROS=1."""
+    workers = config.getoption("numprocesses", None) if config.pluginmanager.hasplugin("xdist") else None
+    if config.getoption("dist", "no") == "worksteal" and isinstance(workers, int):
+        _longest_first(items, workers)
     ros_items = [item for item in items if item.get_closest_marker("ros") is not None]
     if not ros_items or os.environ.get("HP_TWIN_REQUIRE_ROS") == "1":
         return  # required: a missing rclpy or hp_msgs then fails those tests at their import

@@ -96,11 +96,12 @@ def static_equilibrium(charge_pv_j: np.ndarray, vehicle: VehicleParams, strut: S
         dload = -area * load / (b + 2.0 * c * load)  # d L / d s
         return load, s, dload
 
+    g = np.stack([np.ones(4), ls, lt])  # heave, pitch, roll of each strut point
     x = np.zeros(3)
     for _ in range(50):
         load, s, dload = loads(x)
-        r = np.array([load.sum() - weight, (ls * load).sum(), (lt * load).sum()])
-        jac = np.array([[np.sum(dload * g * h) for h in (np.ones(4), ls, lt)] for g in (np.ones(4), ls, lt)])
+        r = g @ load - np.array([weight, 0.0, 0.0])
+        jac = (g * dload) @ g.T
         step = np.linalg.solve(jac, -r)
         x = x + step
         if np.max(np.abs(r)) < 1e-9 * weight and np.max(np.abs(step[0])) < 1e-12:

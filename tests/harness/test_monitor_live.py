@@ -28,6 +28,7 @@ def _stamp_s(stamp: Any) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+@pytest.mark.slow(seconds=35)
 def test_a_leak_is_flagged_on_its_corner_and_a_healthy_truck_never(twin: Any) -> None:
     from diagnostic_msgs.msg import DiagnosticArray
 

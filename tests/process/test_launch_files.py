@@ -71,6 +71,7 @@ def _run(name: str, env: dict[str, str], tmp: Path) -> tuple[float, str | None]:
     return time.monotonic() - began, None
 
 
+@pytest.mark.slow(seconds=45)
 @pytest.mark.timeout(240)
 def test_every_shipped_launch_file_starts_every_node_and_stops_cleanly_on_ctrl_c(ros: Any, tmp_path: Path) -> None:
     from hp_bringup.domain import TEST_DOMAINS, DomainLease

@@ -70,6 +70,7 @@ def _open_page(url: str, until: str, shot: Path) -> dict[str, Any]:
     return dict(json.loads(proc.stdout))
 
 
+@pytest.mark.slow(seconds=25)
 def test_hp_twin_live_records_every_topic_whole_and_its_page_shows_the_monitor(tmp_path: Path,
                                                                               ros_env: dict[str, Any]) -> None:
     from rclpy.serialization import deserialize_message

@@ -18,6 +18,7 @@ pytestmark = pytest.mark.ros
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow(seconds=30)
 def test_a_tiny_main_job_end_to_end(tmp_path, ros_domain_id):
     run_folder = _run_job(tmp_path / "main", ros_domain_id)
     bag_opens_in_rosbags_and_holds_the_twin_topics(run_folder)

@@ -79,6 +79,7 @@ def _env(ros_domain_id: int | None) -> dict[str, str]:
     return env
 
 
+@pytest.mark.slow(seconds=40)
 def test_two_jobs_keep_to_themselves_and_a_signal_stops_one_of_them_cleanly(tmp_path: Path) -> None:
     """Two main jobs started side by side pick different ROS domains. One is stopped by SIGINT
     in its optimiser phase: every node of it stops within seconds (none is left behind), its

@@ -143,6 +143,7 @@ def test_the_readme_lists_its_two_commands_first_and_stays_short() -> None:
             assert (page.parent / target).exists(), f"{page.name}: a link to {target}, which does not exist"
 
 
+@pytest.mark.slow(seconds=180)
 def test_every_readme_command_runs(scratch: Path, ros_env: dict[str, str]) -> None:
     env = dict(ros_env)
     commands = readme_commands()

@@ -96,6 +96,7 @@ def test_the_estimates_hold_the_truth_within_their_stated_uncertainty(leak_run: 
     assert all(abs(e.payload_kg.value) < 300.0 for _, e, _ in fresh), "payload = change from the configured mass"
 
 
+@pytest.mark.slow(seconds=75)
 def test_a_healthy_truck_is_not_flagged_in_five_minutes() -> None:
     cfg = _truck(300.0, road_class="D", road_seed=9)
     stream = TruckStream(cfg, rate_hz=500, seed=11)
@@ -105,6 +106,7 @@ def test_a_healthy_truck_is_not_flagged_in_five_minutes() -> None:
     assert all(c.level == OK and c.verdict == "OK" for e in fresh for c in e.corners)
 
 
+@pytest.mark.slow(seconds=20)
 def test_a_recharge_clears_the_alarm() -> None:
     """RL leaks to -35 % in 7 s (the charge drifting within the window is fitted as a drift),
     then the strut is recharged at once (the telemetry continues, the truck is healthy):

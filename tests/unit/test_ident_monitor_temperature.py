@@ -12,6 +12,7 @@ import dataclasses
 from typing import Any
 
 import numpy as np
+import pytest
 
 from hp_ident.monitor import OK, WARN, StrutMonitor
 from hp_sim.config import CORNER_KEYS, RunConfig, TwinConfig
@@ -49,6 +50,7 @@ def _drive(faults: tuple[StrutFault, ...], seed: int) -> list[tuple[int, Any]]:
     return out
 
 
+@pytest.mark.slow(seconds=55)
 def test_a_truck_whose_gas_warms_from_20_to_60_c_raises_no_flag() -> None:
     run = [(t, e) for t, e in _drive((), seed=21) if e.fresh]
     assert len(run) >= (DRIVE_S - 12) // UPDATE_S
@@ -64,6 +66,7 @@ def test_a_truck_whose_gas_warms_from_20_to_60_c_raises_no_flag() -> None:
     assert np.all(np.abs(temps - 333.15) < 0.6) and all(c.temperature_corrected for c in last)
 
 
+@pytest.mark.slow(seconds=30)
 def test_a_30_percent_leak_during_the_warm_up_is_flagged_in_time() -> None:
     run = [(t, e) for t, e in _drive((LEAK,), seed=22) if e.fresh]
     rl = [(t, e.corners[2]) for t, e in run]

@@ -193,7 +193,7 @@ def _long_runs(fn, seeds, variant="code"):
     return np.array(out)
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=15)
 def test_fidelity_sphere_long_budget():
     t0 = time.perf_counter()
     f = _long_runs(shifted_sphere(30), range(10))
@@ -202,7 +202,7 @@ def test_fidelity_sphere_long_budget():
     assert np.all(f < 1e-15)
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=23)
 def test_fidelity_ackley_long_budget():
     # The authors' figure (~4e-10 median, koa.md) is for Ackley centred at the origin,
     # the usual benchmark setting; KOA is not shift-invariant (eqs. 13a/13b mix absolute
