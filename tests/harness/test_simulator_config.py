@@ -84,6 +84,7 @@ def test_a_truck_from_a_config_file_is_simulated_as_the_library_does(twin: Any, 
     import dataclasses
 
     from hp_msgs.msg import SuspensionParams
+    from hp_ros.convert import design_to_msg
     from hp_ros.nodes.simulator_node import SimulatorNode
     from hp_sim.config import (
         CornerDesign,
@@ -111,12 +112,17 @@ def test_a_truck_from_a_config_file_is_simulated_as_the_library_does(twin: Any, 
             twin.add(SimulatorNode, namespace="/truck", **bad)
         assert text in str(refused.value), str(refused.value)
     twin.add(SimulatorNode, namespace="/truck", config=str(path))
-    scored = Clients(twin, twin.node("client"), "/truck").batch([SuspensionParams()], _settings(road_class="D", road_seed=2))
+    # the simulator's own design, and the same design variables sent in the request: both on
+    # this truck's seals (a message carries no friction; the truck's struts have it)
+    sent = design_to_msg(CornerDesign(*(dataclasses.replace(s, seal_friction_n=0.0) for s in truck.design.struts)))
+    scored = Clients(twin, twin.node("client"), "/truck").batch([SuspensionParams(), sent],
+                                                                _settings(road_class="D", road_seed=2))
     assert scored.success, scored.reason
+    assert scored.fitness[1] == scored.fitness[0]
     config = dataclasses.replace(load_yaml(path), run=RunConfig(duration_s=3.0, warmup_s=1.0),
                                  road=RoadConfig(road_class="D", road_seed=2))
     expected = Scorer().evaluate([config.design], config)
-    np.testing.assert_allclose(scored.fitness, expected.fitness, rtol=1e-12)
+    np.testing.assert_allclose(scored.fitness[:1], expected.fitness, rtol=1e-12)
     assert corners(scored.metrics[0].params)[3][0] == 5.5e6  # the file's design is the default
     paper = Scorer().evaluate([config.design], dataclasses.replace(config, vehicle=VehicleParams.preset("paper")))
     assert abs(paper.fitness[0] - expected.fitness[0]) > 1e-3  # the file's truck, not the preset, was simulated

@@ -116,14 +116,21 @@ def params_unset(msg: SuspensionParams) -> bool:
     return not any(_set(getattr(msg, part)) for part in (*AXLES, *CORNER_KEYS))
 
 
-def design_from_parameters(values: dict[str, float], base: AnyDesign | None = None) -> CornerDesign:
-    """Design from the twelve parameter values keyed by :data:`DESIGN_PARAMETERS`; what is not
-    among them (each strut's seal friction) is ``base``'s (default: none)."""
-    design = CornerDesign.from_vector([values[name] for name in DESIGN_PARAMETERS])
-    if base is None:
+def with_seal_friction(design: AnyDesign, truck: AnyDesign) -> AnyDesign:
+    """``design`` with the seal friction of ``truck``'s struts: a truck's property, which a
+    message or the twelve parameters (the design variables) do not carry; ``design`` itself
+    when that truck's seals are frictionless (the paper's strut)."""
+    friction = [s.seal_friction_n for s in as_corner_design(truck).struts]
+    if not any(friction):
         return design
-    return CornerDesign(*(dataclasses.replace(new, seal_friction_n=old.seal_friction_n)
-                          for new, old in zip(design.struts, as_corner_design(base).struts)))
+    return CornerDesign(*(dataclasses.replace(s, seal_friction_n=f) for s, f in zip(as_corner_design(design).struts, friction)))
+
+
+def design_from_parameters(values: dict[str, float], base: AnyDesign | None = None) -> CornerDesign:
+    """Design from the twelve parameter values keyed by :data:`DESIGN_PARAMETERS`; each
+    strut's seal friction is ``base``'s (default: none)."""
+    design = CornerDesign.from_vector([values[name] for name in DESIGN_PARAMETERS])
+    return design if base is None else as_corner_design(with_seal_friction(design, base))
 
 
 def design_parameters(design: AnyDesign) -> dict[str, float]:

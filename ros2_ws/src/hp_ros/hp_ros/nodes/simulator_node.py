@@ -65,6 +65,7 @@ from ..convert import (
     design_to_msg,
     fill_imu,
     metrics_to_msg,
+    with_seal_friction,
 )
 from ..diagnostics import PublishCounter, status_path
 from ..heartbeat import Heartbeat
@@ -169,9 +170,10 @@ class SimulatorNode(TwinNode):
         return CostLimits(p["max_run_samples"], p["max_batch_samples"])
 
     def checked(self, design: AnyDesign, prefix: str = "", topped_out_ok: bool = False) -> AnyDesign:
-        """``design`` if this simulator accepts it, else ConfigError naming field, value and range."""
-        return check_design(design, self.vehicle, self.base.strut, table2=self.table2, prefix=prefix,
-                            topped_out_ok=topped_out_ok)
+        """``design`` if this simulator accepts it (with this truck's seal friction), else
+        ConfigError naming field, value and range."""
+        return with_seal_friction(check_design(design, self.vehicle, self.base.strut, table2=self.table2, prefix=prefix,
+                                               topped_out_ok=topped_out_ok), self.truck.design)
 
     def _proposed(self, parameters: list[Parameter]) -> tuple[dict[str, Any], AnyDesign]:
         changed = values_of(self._specs, parameters)
