@@ -8,9 +8,10 @@ level) and D_d (body level), which are cheap enough to repeat 40 times. ``-s`` p
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from hp_ident.align import align
-from hp_ident.fits import Z95, fit_damping, fit_strut
+from hp_ident.fits import Z95, fit_damping, fit_strut, hac_covariance
 from hp_ident.synth import SensorModel, VirtualTruck, raw_series, truck_config
 from hp_sim.config import CORNER_KEYS, TwinConfig
 
@@ -57,3 +58,17 @@ def test_reported_standard_errors_match_the_spread_over_repeated_noisy_logs() ->
         assert np.all((ratio > low) & (ratio < 1.4)), ratio
         assert 0.88 <= coverage <= 1.0, coverage
         assert np.all(np.abs(np.mean(e, axis=0) - t) < 2.0 * np.mean(s, axis=0))  # no bias beyond the interval
+
+
+@pytest.mark.parametrize(("n", "k", "lag"), [(400, 3, 20), (30, 2, 50), (3, 2, 50), (50, 4, 0)])
+def test_the_sandwich_covariance_is_the_bartlett_double_sum(n: int, k: int, lag: int) -> None:
+    """hac_covariance against its definition: bread (sum over t, s of w(t - s) g_t g_s^T) bread
+    n / (n - k), w(l) = 1 - |l| / (lag + 1) for |l| <= lag, g_t = jac_t resid_t."""
+    rng = np.random.default_rng(n + k + lag)
+    jac, resid = rng.normal(size=(n, k)), np.cumsum(rng.normal(size=n))  # correlated residuals
+    g = jac * resid[:, None]
+    lags = np.subtract.outer(np.arange(n), np.arange(n))
+    w = np.where(np.abs(lags) <= lag, 1.0 - np.abs(lags) / (lag + 1.0), 0.0)
+    bread = np.linalg.inv(jac.T @ jac)
+    expected = bread @ (g.T @ w @ g) @ bread * (n / max(n - k, 1))
+    np.testing.assert_allclose(hac_covariance(jac, resid, lag), expected, rtol=1e-10, atol=1e-12 * np.abs(expected).max())

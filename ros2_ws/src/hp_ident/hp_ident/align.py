@@ -23,6 +23,7 @@ temperature is valid up to 2.5 s beyond its newest sample).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -90,6 +91,8 @@ class AlignedLog:
     valid: dict[str, np.ndarray]
     issues: list[Issue] = field(default_factory=list)
     rates_hz: dict[str, float] = field(default_factory=dict)
+    #: what was computed from the signals, by a key of its own (the signals do not change)
+    derived: dict[Any, Any] = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def rate_hz(self) -> float:

@@ -94,7 +94,7 @@ def corner_inputs(al: AlignedLog, config: TwinConfig, zero: str, *, corners: Seq
         if note:
             notes[c] = note
         if zero == "calibration" and ok.sum() > window:
-            v, whole = strut_rates(al.values[f"stroke_{c}"], ok, al.rate_hz, window)
+            v, whole = stroke_rates(al, c, ok, window)
             use = ok & whole
             d = nominal[i] if orifice_m is None else orifice_m[i]
             f = 0.0 if friction_n is None else max(0.0, friction_n[i])
@@ -106,6 +106,15 @@ def corner_inputs(al: AlignedLog, config: TwinConfig, zero: str, *, corners: Seq
     basis = ("the nominal orifices, no seal friction" if orifice_m is None else
              "the body-level orifices" + (" and seal frictions" if friction_n is not None else ""))
     return CornerInputs(zero, reference_temperature_k, temps, notes, forces, basis)
+
+
+def stroke_rates(al: AlignedLog, corner: str, ok: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`hp_ident.fits.strut_rates` of ``corner``'s stroke over the samples ``ok``, once
+    per aligned log, mask and window."""
+    key = ("stroke_rates", corner, window, ok.tobytes())
+    if key not in al.derived:
+        al.derived[key] = strut_rates(al.values[f"stroke_{corner}"], ok, al.rate_hz, window)
+    return al.derived[key]
 
 
 def fit_corner(al: AlignedLog, corner: str, config: TwinConfig, inputs: CornerInputs, *, lag: int,

@@ -108,11 +108,13 @@ def hac_covariance(jac: np.ndarray, resid: np.ndarray, lag: int) -> np.ndarray:
     n, k = jac.shape
     bread = np.linalg.pinv(jac.T @ jac)
     g = jac * resid[:, None]
-    meat = g.T @ g
-    for lag_k in range(1, min(lag, n - 1) + 1):
-        w = 1.0 - lag_k / (lag + 1.0)
-        c = g[lag_k:].T @ g[:-lag_k]
-        meat += w * (c + c.T)
+    # sum over t, s of w(t - s) g_t g_s^T, the Bartlett weights w(l) = 1 - |l| / (lag + 1) up to
+    # |l| = lag: each column of g convolved with the weights, then one product
+    top = min(lag, n - 1)
+    w = 1.0 - np.abs(np.arange(-top, top + 1)) / (lag + 1.0)
+    wg = np.stack([np.convolve(g[:, j], w)[top : top + n] for j in range(k)], axis=1)
+    meat = g.T @ wg
+    meat = 0.5 * (meat + meat.T)
     return bread @ meat @ bread * (n / max(n - k, 1))
 
 
@@ -465,8 +467,13 @@ def fit_damping(pressure: np.ndarray, stroke: np.ndarray, accel_z: np.ndarray, o
     w = max(5, int(round(window_s * rate_hz)) | 1)
     w_wide = int(1.6 * w) | 1
 
+    rates: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
     def fit(width: int, with_friction: bool) -> DampingFit:
-        return _fit_damping(pressure, stroke, accel_z, ok, rate_hz, sprung_mass_kg, strut, d0, lag, width, with_friction)
+        if width not in rates:
+            rates[width] = strut_rates(stroke, ok, rate_hz, width)
+        return _fit_damping(pressure, stroke, accel_z, ok, rate_hz, sprung_mass_kg, strut, d0, lag, width, with_friction,
+                            rates[width])
 
     first = fit(w, friction)
     fs = None
@@ -491,8 +498,8 @@ def fit_damping(pressure: np.ndarray, stroke: np.ndarray, accel_z: np.ndarray, o
 
 def _fit_damping(pressure: np.ndarray, stroke: np.ndarray, accel_z: np.ndarray, ok: np.ndarray, rate_hz: float,
                  sprung_mass_kg: float, strut: StrutGeometry, d0: np.ndarray, lag: int, w: int,
-                 friction: bool) -> DampingFit:
-    v, whole = strut_rates(stroke, ok, rate_hz, w)
+                 friction: bool, rates: tuple[np.ndarray, np.ndarray]) -> DampingFit:
+    v, whole = rates  # the strokes' rates over this window (strut_rates)
     # a sample is usable when its whole filter window was valid and no strut is near a stop
     # (about its median: with the calibration zero the static point is off the sensor's zero)
     centre = np.nanmedian(np.where(ok[:, None], stroke, np.nan), axis=0)

@@ -721,12 +721,12 @@ def _hysteresis(al: AlignedLog, fit: StrutFit, area: float, strut: StrutGeometry
     """The part of a corner's strut-level residual that follows the sign of its stroke rate [Pa]
     (a loop in pressure against stroke: heat passing between gas and cylinder, a lagging sensor;
     the gas law has none)."""
-    from .corners import rate_window
-    from .fits import hac_covariance, smooth_sign, strut_rates
+    from .corners import rate_window, stroke_rates
+    from .fits import hac_covariance, smooth_sign
 
     c = fit.corner
     ok = al.valid[f"pressure_{c}"] & al.valid[f"stroke_{c}"]
-    v, whole = strut_rates(al.values[f"stroke_{c}"], ok, al.rate_hz, rate_window(al.rate_hz))
+    v, whole = stroke_rates(al, c, ok, rate_window(al.rate_hz))
     use = ok & whole
     y, p = al.values[f"stroke_{c}"][use], al.values[f"pressure_{c}"][use]
     resid = p - fit.model(y, area)
