@@ -447,3 +447,38 @@ def _pump(recorder: Any, executor: Any) -> None:
         before = sum(recorder.counts.values())
         executor.spin_once(timeout_sec=0)
         idle = idle + 1 if sum(recorder.counts.values()) == before else 0
+
+
+# ---------------------------------------------------------------------------- twins the tests share
+
+
+def live_twin(twin: TwinHarness, duration_s: float = 2.0, **simulator: Any) -> Any:
+    """Simulator and road in /twin (a ``duration_s`` road, looping, at a quarter of the twin's
+    real time: 250 road samples a second of sim time); the simulator."""
+    from hp_ros.nodes.road_node import RoadNode
+    from hp_ros.nodes.simulator_node import SimulatorNode
+
+    sim = twin.add(SimulatorNode, namespace="/twin", parameter_services=True, duration_s=duration_s, warmup_s=0.5,
+                   **simulator)
+    twin.add(RoadNode, namespace="/twin", duration_s=duration_s, loop=True, rate_factor=0.25, wait_for_nodes="simulator")
+    return sim
+
+
+def made_up_ride_state(k: int, stamp_ns: int, contact: tuple[bool, bool, bool, bool] = (False,) * 4) -> Any:
+    """Ride state ``k`` of a smooth made-up ride at ``stamp_ns`` (for what shows whatever the
+    topic carries: the page)."""
+    import math
+
+    from hp_msgs.msg import RideState
+
+    t = stamp_ns * 1e-9
+    m = RideState()
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    m.sample_index = k
+    m.body_accel_cg_m_s2 = 0.8 * math.sin(2 * math.pi * 0.9 * t)
+    m.deflection_m = [0.02 * math.sin(2 * math.pi * 0.5 * t + i) for i in range(4)]
+    m.gas_pressure_pa = [5.0e6 + 1.0e6 * math.sin(2 * math.pi * 0.5 * t + i) for i in range(4)]
+    m.strut_force_n = [4.0e4 * math.sin(2 * math.pi * 0.5 * t + i) for i in range(4)]
+    m.wheel_dynamic_load_n = [3.0e4 * math.sin(2 * math.pi * 0.7 * t + i) for i in range(4)]
+    m.bump_stop_contact = list(contact)
+    return m

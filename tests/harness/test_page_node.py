@@ -14,27 +14,11 @@ import urllib.request
 from typing import Any
 
 import pytest
+from twin_harness import made_up_ride_state
 
 pytestmark = pytest.mark.ros
 
 CORNERS = ("FL", "FR", "RL", "RR")
-
-
-def ride_state(k: int, stamp_ns: int) -> Any:
-    """Ride state k of a smooth made-up ride."""
-    from hp_msgs.msg import RideState
-
-    t = stamp_ns * 1e-9
-    m = RideState()
-    m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-    m.sample_index = k
-    m.body_accel_cg_m_s2 = 0.8 * math.sin(2 * math.pi * 0.9 * t)
-    m.deflection_m = [0.02 * math.sin(2 * math.pi * 0.5 * t + i) for i in range(4)]
-    m.gas_pressure_pa = [5.0e6 + 1.0e6 * math.sin(2 * math.pi * 0.5 * t + i) for i in range(4)]
-    m.strut_force_n = [4.0e4 * math.sin(2 * math.pi * 0.5 * t + i) for i in range(4)]
-    m.wheel_dynamic_load_n = [3.0e4 * math.sin(2 * math.pi * 0.7 * t + i) for i in range(4)]
-    m.bump_stop_contact = [False, False, True, False]
-    return m
 
 
 def test_the_page_node_shows_the_ride_state_the_road_class_and_the_monitor_once_there_is_one(twin: Any) -> None:
@@ -52,7 +36,7 @@ def test_the_page_node_shows_the_ride_state_the_road_class_and_the_monitor_once_
 
     def publish_ride_state() -> None:  # 50 Hz of the test clock
         stamp_ns = node.get_clock().now().nanoseconds
-        sent[stamp_ns] = ride_state(len(sent), stamp_ns)
+        sent[stamp_ns] = made_up_ride_state(len(sent), stamp_ns, (False, False, True, False))
         rides.publish(sent[stamp_ns])
 
     node.create_timer(0.02, publish_ride_state)

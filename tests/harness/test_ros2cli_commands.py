@@ -16,6 +16,7 @@ from typing import Any
 
 import pytest
 import yaml
+from twin_harness import live_twin
 
 pytestmark = pytest.mark.ros
 
@@ -77,23 +78,11 @@ def cli(twin: Any, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixtur
     return run
 
 
-def live_twin(twin: Any, **simulator: Any) -> Any:
-    """Simulator and road in /twin (a 2 s road, looping, at a quarter of the twin's real time: 250
-    road samples a second of sim time); the simulator."""
-    from hp_ros.nodes.road_node import RoadNode
-    from hp_ros.nodes.simulator_node import SimulatorNode
-
-    sim = twin.add(SimulatorNode, namespace="/twin", parameter_services=True, duration_s=DURATION_S, warmup_s=0.5,
-                   **simulator)
-    twin.add(RoadNode, namespace="/twin", duration_s=DURATION_S, loop=True, rate_factor=0.25, wait_for_nodes="simulator")
-    return sim
-
-
 def test_topic_commands_list_inform_echo_and_count_the_live_twin(twin: Any, cli: Any) -> None:
     from hp_msgs.msg import RideState
     from hp_ros.qos import stream_qos
 
-    live_twin(twin, publish_decimation=10)  # ride states at 25 Hz of sim time
+    live_twin(twin, DURATION_S, publish_decimation=10)  # ride states at 25 Hz of sim time
     states: dict[tuple[int, int], list[Any]] = {}
     twin.node("cli_test").create_subscription(RideState, "/twin/ride_state", lambda m: states.setdefault(
         (m.header.stamp.sec, m.header.stamp.nanosec), []).append(m), stream_qos())
@@ -134,7 +123,7 @@ def test_topic_commands_list_inform_echo_and_count_the_live_twin(twin: Any, cli:
 def test_node_and_service_commands_list_and_call_the_live_twin(twin: Any, cli: Any) -> None:
     from hp_msgs.srv import GetSuspensionParams
 
-    live_twin(twin, publish_decimation=10)
+    live_twin(twin, DURATION_S, publish_decimation=10)
     code, out, _ = cli("node", "list")
     nodes = out.splitlines()
     assert code == 0 and {"/twin/simulator", "/twin/road"} <= set(nodes)
@@ -158,7 +147,7 @@ def test_node_and_service_commands_list_and_call_the_live_twin(twin: Any, cli: A
 
 
 def test_param_get_set_and_a_refused_value_prints_the_nodes_reason(twin: Any, cli: Any) -> None:
-    live_twin(twin, publish_decimation=10)
+    live_twin(twin, DURATION_S, publish_decimation=10)
     sim = "/twin/simulator"
     code, out, _ = cli("param", "list", sim)
     names = out.splitlines()

@@ -19,6 +19,7 @@ from typing import Any
 import pytest
 import yaml
 from nodes_support import executable
+from twin_harness import live_twin
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
 
@@ -34,18 +35,6 @@ def plain(value: Any) -> Any:
     if isinstance(value, (list, tuple, array.array)):
         return [plain(v) for v in value]
     return value
-
-
-def live_twin(twin: Any, **simulator: Any) -> Any:
-    """Simulator and road in /twin (a 2 s road, looping, at a quarter of the twin's real time: 250
-    road samples a second of sim time); the simulator."""
-    from hp_ros.nodes.road_node import RoadNode
-    from hp_ros.nodes.simulator_node import SimulatorNode
-
-    sim = twin.add(SimulatorNode, namespace="/twin", parameter_services=True, duration_s=DURATION_S, warmup_s=0.5,
-                   **simulator)
-    twin.add(RoadNode, namespace="/twin", duration_s=DURATION_S, loop=True, rate_factor=0.25, wait_for_nodes="simulator")
-    return sim
 
 
 def hp_ros2(env: dict[str, str], *args: str) -> subprocess.Popen[str]:
@@ -68,7 +57,7 @@ def test_the_commands_echo_count_call_set_and_list_the_live_twin_across_processe
     from hp_msgs.srv import GetSuspensionParams
     from hp_ros.qos import stream_qos
 
-    live_twin(twin, publish_decimation=10)  # ride states at 25 Hz of sim time
+    live_twin(twin, DURATION_S, publish_decimation=10)  # ride states at 25 Hz of sim time
     states: dict[tuple[int, int], list[Any]] = {}
     node = twin.node("cli_test")
     node.create_subscription(RideState, "/twin/ride_state", lambda m: states.setdefault(
@@ -115,7 +104,7 @@ def test_the_commands_echo_count_call_set_and_list_the_live_twin_across_processe
 
 
 def test_sigterm_ends_topic_hz_quietly_with_143(twin: Any, ros_env: dict[str, str]) -> None:
-    live_twin(twin, publish_decimation=10)
+    live_twin(twin, DURATION_S, publish_decimation=10)
     proc = subprocess.Popen([executable("hp_live", "hp-ros2"), "topic", "hz", "/twin/ride_state"], env=ros_env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines: queue.Queue[str] = queue.Queue()

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import html
 import json
-import math
 import os
 import re
 import shutil
@@ -25,6 +24,7 @@ from typing import Any
 import pytest
 from foxglove_support import JS_DIR
 from nodes_support import REPO
+from twin_harness import made_up_ride_state
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(150)]
 
@@ -33,33 +33,17 @@ CORNERS = ("FL", "FR", "RL", "RR")
 NS = "/truck_01"
 
 
+#: How the page says a check's state (page.js STATE_WORDS).
+STATE_WORDS = {"ok": "OK", "warn": "low", "error": "low", "cannot tell": "cannot tell", "not assessed": "not assessed",
+               "stale": "stale", "none": "no estimate yet"}
+
+
 def chromium() -> str:
     path = shutil.which("chromium") or shutil.which("chromium-browser")
     if path is None:
         pytest.skip("headless Chromium is not installed (Debian package 'chromium': ros2_ws/bootstrap.sh installs it "
                     "with apt-get when run as root with apt; else apt-get install chromium)")
     return path
-
-
-def ride_state(k: int, stamp_ns: int) -> Any:
-    """Ride state k of a smooth made-up ride (the page shows whatever the topic carries)."""
-    from hp_msgs.msg import RideState
-
-    t = stamp_ns * 1e-9
-    m = RideState()
-    m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-    m.sample_index = k
-    m.body_accel_cg_m_s2 = 0.8 * math.sin(2 * math.pi * 0.9 * t)
-    m.deflection_m = [0.02 * math.sin(2 * math.pi * 0.5 * t + i) for i in range(4)]
-    m.gas_pressure_pa = [5.0e6 + 1.0e6 * math.sin(2 * math.pi * 0.5 * t + i) for i in range(4)]
-    m.strut_force_n = [4.0e4 * math.sin(2 * math.pi * 0.5 * t + i) for i in range(4)]
-    m.wheel_dynamic_load_n = [3.0e4 * math.sin(2 * math.pi * 0.7 * t + i) for i in range(4)]
-    return m
-
-
-#: How the page says a check's state (page.js STATE_WORDS).
-STATE_WORDS = {"ok": "OK", "warn": "low", "error": "low", "cannot tell": "cannot tell", "not assessed": "not assessed",
-               "stale": "stale", "none": "no estimate yet"}
 
 
 def test_the_page_shows_the_monitors_verdicts_and_the_ride_state_in_words_and_units(twin: Any, tmp_path: Path) -> None:
@@ -81,7 +65,7 @@ def test_the_page_shows_the_monitors_verdicts_and_the_ride_state_in_words_and_un
 
     def publish_ride_state() -> None:  # 50 Hz of the test clock
         stamp_ns = node.get_clock().now().nanoseconds
-        sent[stamp_ns] = ride_state(len(sent), stamp_ns)
+        sent[stamp_ns] = made_up_ride_state(len(sent), stamp_ns)
         rides.publish(sent[stamp_ns])
 
     node.create_timer(0.02, publish_ride_state)
