@@ -56,7 +56,10 @@ def test_a_recording_on_sim_time_splits_every_10_s_and_opens_in_rosbags_foxglove
     twin.add(SimulatorNode, namespace="/twin", duration_s=20.0, warmup_s=1.0, publish_decimation=10)
     twin.add(RoadNode, namespace="/twin", duration_s=20.0, loop=True, wait_for_nodes="simulator,/recorder")
     start = twin.now_s
-    twin.until(lambda: "/twin/road" in recorder.topics, sim_s=5.0, what="the recorder to subscribe to the road")
+    # the recorder discovers in its own thread, in wall time: the clock stands still until it
+    # reads every streaming topic, so that its first message of each is the first one sent
+    streams = {"/twin/road", "/twin/ride_state", "/twin/imu", "/diagnostics"}
+    twin.settle_until(lambda: streams <= set(recorder.topics), "the recorder to subscribe to the twin's streams")
     twin.run_for(SIM_S - (twin.now_s - start), step_s=0.01)
     twin.stop()
     done.set()
