@@ -482,3 +482,17 @@ def made_up_ride_state(k: int, stamp_ns: int, contact: tuple[bool, bool, bool, b
     m.wheel_dynamic_load_n = [3.0e4 * math.sin(2 * math.pi * 0.7 * t + i) for i in range(4)]
     m.bump_stop_contact = list(contact)
     return m
+
+
+def plain(value: Any) -> Any:
+    """An rclpy message as nested dicts and lists (the tests' own conversion, to compare with
+    what a command printed)."""
+    import array
+
+    if hasattr(value, "get_fields_and_field_types"):
+        return {name: plain(getattr(value, name)) for name in value.get_fields_and_field_types()}
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if isinstance(value, (list, tuple, array.array)):
+        return [plain(v) for v in value]
+    return value

@@ -8,7 +8,6 @@ tests/process/test_live_cli.py.
 
 from __future__ import annotations
 
-import array
 import re
 import time
 import types
@@ -16,22 +15,11 @@ from typing import Any
 
 import pytest
 import yaml
-from twin_harness import live_twin
+from twin_harness import live_twin, plain
 
 pytestmark = pytest.mark.ros
 
 DURATION_S = 2.0
-
-
-def plain(value: Any) -> Any:
-    """An rclpy message as nested dicts and lists (the test's own conversion)."""
-    if hasattr(value, "get_fields_and_field_types"):
-        return {name: plain(getattr(value, name)) for name in value.get_fields_and_field_types()}
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    if isinstance(value, (list, tuple, array.array)):
-        return [plain(v) for v in value]
-    return value
 
 
 @pytest.fixture

@@ -8,7 +8,6 @@ by tests/benchmarks/bench_nodes.py (``live``).
 
 from __future__ import annotations
 
-import array
 import queue
 import re
 import signal
@@ -19,22 +18,11 @@ from typing import Any
 import pytest
 import yaml
 from nodes_support import executable
-from twin_harness import live_twin
+from twin_harness import live_twin, plain
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
 
 DURATION_S = 2.0
-
-
-def plain(value: Any) -> Any:
-    """An rclpy message as nested dicts and lists (the test's own conversion)."""
-    if hasattr(value, "get_fields_and_field_types"):
-        return {name: plain(getattr(value, name)) for name in value.get_fields_and_field_types()}
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    if isinstance(value, (list, tuple, array.array)):
-        return [plain(v) for v in value]
-    return value
 
 
 def hp_ros2(env: dict[str, str], *args: str) -> subprocess.Popen[str]:
