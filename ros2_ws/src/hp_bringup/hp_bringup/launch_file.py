@@ -200,49 +200,36 @@ class _SubstitutionParser:
         if self.i < len(self.text) and self.text[self.i] in "'\"":
             quote = self.text[self.i]
             self.i += 1
-            parts: list[Any] = []
-            buf = ""
-            while self.i < len(self.text) and self.text[self.i] != quote:
-                if self.text.startswith("$(", self.i):
-                    if buf:
-                        parts.append(_unescape(buf))
-                        buf = ""
-                    parts.append(self.substitution())
-                    continue
-                if self.text[self.i] == "\\" and self.i + 1 < len(self.text):
-                    buf += self.text[self.i:self.i + 2]
-                    self.i += 2
-                    continue
-                buf += self.text[self.i]
-                self.i += 1
+            parts = self._parts(quote)
             if self.i >= len(self.text):
                 raise self.error(f"closing {quote} expected")
             self.i += 1
-            if buf:
-                parts.append(_unescape(buf))
             return parts
-        parts = []
+        parts = self._parts(" ()'\"")
+        if not parts:
+            raise self.error("an argument expected")
+        return parts
+
+    def _parts(self, stop: str) -> list[Any]:
+        """Plain strings and substitutions up to a character of ``stop`` (not taken) or the end;
+        a backslash escapes the character after it."""
+        parts: list[Any] = []
         buf = ""
-        while self.i < len(self.text):
-            c = self.text[self.i]
+        while self.i < len(self.text) and self.text[self.i] not in stop:
             if self.text.startswith("$(", self.i):
                 if buf:
                     parts.append(_unescape(buf))
                     buf = ""
                 parts.append(self.substitution())
                 continue
-            if c == "\\" and self.i + 1 < len(self.text):
+            if self.text[self.i] == "\\" and self.i + 1 < len(self.text):
                 buf += self.text[self.i:self.i + 2]
                 self.i += 2
                 continue
-            if c in " ()'\"":
-                break
-            buf += c
+            buf += self.text[self.i]
             self.i += 1
         if buf:
             parts.append(_unescape(buf))
-        if not parts:
-            raise self.error("an argument expected")
         return parts
 
 
