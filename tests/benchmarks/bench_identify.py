@@ -14,7 +14,8 @@ truth at 20 C.
                                               [--real-struts]
 
 Shift-long logs (``--hours H``): a truck hauling (4 min loaded at 51.2 t sprung, 2:40 min dumped at
-31.2 t, class C road, its RL strut leaking 2 % of its charge an hour) is written for 10 min and
+31.2 t, class C road, its RL strut leaking 2 % of its charge an hour, its stroke sensors zeroed
+once on the nominal truck; ``shift_support.write_hauling_logs``) is written for 10 min and
 for H hours at 500 Hz, each as an MCAP of the convention and as a BLF through the project's DBC
 (``hp_strut_ecu.dbc``: 3000 frames/s); then ``hp_ident.shift.identify_shift`` (60 s windows) runs
 on each in a process of its own, and its wall time and peak RSS are printed side by side
@@ -41,6 +42,9 @@ from hp_ident.identify import IdentifyOptions, identify
 from hp_ident.synth import SensorModel, VirtualTruck, truck_config, write_csv, write_mcap, write_road_csv
 from hp_sim.config import CORNER_KEYS, TwinConfig
 from hp_sim.faults import GasTemperature
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/ (shift_support)
+from shift_support import write_hauling_logs  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -94,65 +98,6 @@ def main(argv: list[str] | None = None) -> None:
     print("verdicts: " + "; ".join(f"{v.corner} {v.check}" for v in ident.verdicts if v.fault))
 
 
-def _write_shift_logs(duration_s: float, rate_hz: float, mcap: Path, blf: Path) -> int:
-    """A hauling truck's log (see the module docstring), written chunk by chunk; samples written."""
-    import can
-
-    from hp_bag.writer import BagWriter
-    from hp_ident.logs import can_decoder
-    from hp_ident.sensor_cdr import encode_fluid_pressure, encode_imu, encode_joint_state
-    from hp_ident.synth import ORIGIN_NS
-    from hp_sim.config import CORNER_KEYS
-    from hp_sim.faults import StrutFault
-    from hp_sim.virtual_truck import SensorNoise, TruckStream
-
-    dec = can_decoder(None)
-    from hp_ident.can_decode import CanEncoder
-
-    encoder = CanEncoder(dec.db, dec.telemetry)
-    names = [f"strut_{c}" for c in CORNER_KEYS]
-    leak = 0.02 / 3600.0
-    written = 0
-    with BagWriter(mcap.parent / "bag") as bag:
-        tids = [bag.add_topic(f"/truck/suspension/{c}/pressure", "sensor_msgs/msg/FluidPressure") for c in CORNER_KEYS]
-        tj = bag.add_topic("/truck/suspension/joint_states", "sensor_msgs/msg/JointState")
-        ti = bag.add_topic("/truck/imu", "sensor_msgs/msg/Imu")
-        blf_writer = can.BLFWriter(str(blf))
-        elapsed, k, seq = 0.0, 0, 0
-        while elapsed < duration_s - 1e-9:
-            loaded = k % 2 == 0
-            seg = min(240.0 if loaded else 160.0, duration_s - elapsed)
-            cfg = truck_config(TwinConfig.default(), duration_s=seg + 1.0, sprung_mass_kg=51_200.0 if loaded else 31_200.0,
-                               charge_loss={"rl": leak * elapsed}, road_class="C", road_seed=k)
-            stream = TruckStream(cfg, [StrutFault("rl", "leak", 0.0, leak, 0.5)], SensorNoise(), rate_hz, seed=k)
-            end = int(round(seg / cfg.run.step_s))
-            while stream.sample < end:
-                index, rows = stream.advance_to(min(stream.sample + 30_000, end))
-                t_ns = ORIGIN_NS + np.round((elapsed + index * cfg.run.step_s) * 1e9).astype(np.int64)
-                for stamp, row in zip(t_ns.tolist(), rows):
-                    s = int(stamp)
-                    for i, tid in enumerate(tids):
-                        bag.write(tid, encode_fluid_pressure(s, "strut", float(row[i])), s)
-                    bag.write(tj, encode_joint_state(s, "base_link", names, [float(v) for v in row[4:8]]), s)
-                    bag.write(ti, encode_imu(s, "imu_link", [float(row[9]), float(row[10]), 0.0], [0.0, 0.0, float(row[8])]), s)
-                sids = [f"pressure_{c}" for c in CORNER_KEYS] + [f"stroke_{c}" for c in CORNER_KEYS] + ["accel_z", "roll_rate",
-                                                                                                       "pitch_rate"]
-                t_s = t_ns * 1e-9
-                values = {sid: rows[:, j] for j, sid in enumerate(sids)}
-                values |= {f"temperature_{c}": np.full(t_s.size, 293.15) for c in CORNER_KEYS}
-                seqs = np.arange(seq, seq + t_s.size)
-                frames = encoder.encode({sid: t_s for sid in values}, values, {sid: seqs for sid in values})
-                for msg in frames.messages():
-                    blf_writer.on_message_received(msg)
-                seq += t_s.size
-                written += rows.size
-            elapsed += seg
-            k += 1
-        blf_writer.stop()
-    sorted((mcap.parent / "bag").glob("*.mcap"))[0].rename(mcap)
-    return written
-
-
 def _identify_child(spec: str) -> None:
     from hp_ident.shift import identify_shift
 
@@ -173,7 +118,7 @@ def _shift_benchmark(hours: float, rate_hz: float) -> None:
             d = Path(tmp) / f"{duration:.0f}"
             d.mkdir()
             t0 = time.perf_counter()
-            n = _write_shift_logs(duration, rate_hz, d / "truck.mcap", d / "truck.blf")
+            n = write_hauling_logs(duration, rate_hz, d / "truck.mcap", d / "truck.blf")
             sizes = {f: (d / f"truck.{f}").stat().st_size / 1e6 for f in ("mcap", "blf")}
             print(f"log of {duration / 60:g} min at {rate_hz:g} Hz: {n / 1e6:.1f} M numbers, MCAP {sizes['mcap']:.0f} MB, "
                   f"BLF {sizes['blf']:.0f} MB, written in {time.perf_counter() - t0:.0f} s (not timed below)", flush=True)

@@ -16,7 +16,8 @@ from hp_ident.can_decode import FrameBatch
 from hp_ident.can_logs import write_frames
 from hp_ident.cli import identify_main
 from hp_ident.logs import can_decoder
-from hp_ident.shift import identify_shift, iter_chunks, iter_windows
+from hp_ident.align import AlignedLog
+from hp_ident.shift import LOAD_MARGIN_S, identify_shift, iter_chunks, iter_windows, steady_parts
 from hp_ident.synth import ORIGIN_NS, SensorModel, TruckLog, VirtualTruck, can_frames, truck_config, write_mcap
 from hp_sim.config import CORNER_KEYS, TwinConfig
 from hp_sim.faults import GasTemperature
@@ -95,3 +96,65 @@ def test_hp_identify_with_windows_prints_the_drift_and_writes_shift_json(logs: t
     assert len(data["windows"]) == 6 and len(data["haul_cycles"]) == 2
     assert identify_main([str(logs[0]), "--window-s", "5", "--out", str(out)]) == 2
     assert "--window-s = 5.0 is invalid; allowed: [10, 3600] s" in capsys.readouterr().err
+
+
+LEAK_PER_H = 0.2  # RL's charge lost an hour: 2 % over the six minutes
+
+
+@pytest.fixture(scope="module")
+def hauling(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Six minutes of hauling at 100 Hz (loaded 100 s, dumped 70 s, ...), RL leaking, the
+    stroke sensors zeroed once: loads that change inside the windows of 30 s at 100, 170, 340 s."""
+    from shift_support import write_hauling_logs
+
+    mcap = tmp_path_factory.mktemp("hauling") / "hauling.mcap"
+    write_hauling_logs(360.0, 100.0, mcap, leak_per_h=LEAK_PER_H, loaded_s=100.0, dumped_s=70.0)
+    return mcap
+
+
+@pytest.mark.slow(seconds=12)
+def test_a_leak_over_a_hauling_shift_is_its_drift_whatever_the_load_does(hauling: Path) -> None:
+    report = identify_shift(hauling, window_s=30.0)
+    assert len(report.windows) == 12
+    assert "3 windows held a load change (a shovel pass, the dump): each fitted over its longest steady part" in report.lines()
+    split = [round(w.start_s) for w in report.windows if "the load changed within the window" in w.note]
+    assert [s // 30 * 30 for s in split] == [90, 150, 330], [(w.start_s, w.note) for w in report.windows]
+    for w in report.windows:  # every window, the split ones too, at the charge RL had then
+        assert w.charge_pv_20c_j is not None, w.note
+        mid_h = 0.5 * (w.start_s + w.end_s) / 3600.0
+        for c, e in zip(CORNER_KEYS, w.charge_pv_20c_j):
+            truth = NOMINAL_PV * (1.0 - LEAK_PER_H * mid_h if c == "rl" else 1.0)
+            assert abs(e.value - truth) < 4.0 * e.std + 1e-3 * truth, (w.start_s, c, e, truth)
+    rl = report.charge_drift["rl"]
+    truth_per_h = -100.0 * LEAK_PER_H * NOMINAL_PV / rl["mean_j"]  # the slope over the mean level
+    assert rl["low_percent_per_h"] <= truth_per_h <= rl["high_percent_per_h"], rl
+    assert rl["high_percent_per_h"] - rl["low_percent_per_h"] < 0.3 * abs(truth_per_h), rl  # an interval that tells
+    for c in ("fl", "fr", "rr"):
+        d = report.charge_drift[c]
+        assert d["low_percent_per_h"] <= 0.0 <= d["high_percent_per_h"] and abs(d["percent_per_h"]) < 2.0, (c, d)
+    assert len(report.cycles) == 3, report.cycles  # loaded at 0, 170 and 340 s
+    assert all(abs(c["payload_kg"] - 20_000.0) < 300.0 for c in report.cycles), report.cycles
+
+
+def _pressures(level_pa: np.ndarray, rate_hz: float = 100.0, seed: int = 0) -> AlignedLog:
+    """Four struts' pressures about ``level_pa`` (n,), with a ride's 1.5 Hz motion (±8 %) and noise."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(level_pa.size) / rate_hz
+    values = {f"pressure_{c}": level_pa * (1.0 + 0.08 * np.sin(2 * np.pi * 1.5 * t + i)) + rng.normal(0.0, 5e4, t.size)
+              for i, c in enumerate(CORNER_KEYS)}
+    return AlignedLog(t, 0.0, values, {k: np.ones(t.size, bool) for k in values})
+
+
+def test_steady_parts_split_a_window_where_the_load_steps_and_only_there() -> None:
+    n, rate = 6000, 100.0
+    assert steady_parts(_pressures(np.full(n, 1.0e7))) == [(0, n)]  # the ride's motion is no load change
+    margin = int(LOAD_MARGIN_S * rate)
+    dumped = np.where(np.arange(n) < 3000, 1.0e7, 0.61e7)  # the dump at 30 s: two parts of 28 s
+    parts = steady_parts(_pressures(dumped))
+    assert len(parts) == 2 and abs(parts[0][1] - (3000 - margin)) <= 10 and abs(parts[1][0] - (3000 + margin)) <= 10, parts
+    late = np.where(np.arange(n) < 4000, 1.0e7, 0.61e7)  # at 40 s: the 18 s after it are too short (20 s)
+    assert len(steady_parts(_pressures(late))) == 1
+    passes = 1.0e7 * (1.0 + 0.1 * (np.arange(n) // 1500))  # a shovel pass every 15 s: 15 s steady parts, each too short
+    assert steady_parts(_pressures(passes)) == []
+    small = np.where(np.arange(n) < 3000, 1.0e7, 1.03e7)  # 3 %: below LOAD_STEP_FRACTION, one load
+    assert steady_parts(_pressures(small)) == [(0, n)]

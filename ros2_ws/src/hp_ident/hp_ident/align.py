@@ -98,6 +98,11 @@ class AlignedLog:
     def rate_hz(self) -> float:
         return 1.0 / float(self.time_s[1] - self.time_s[0])
 
+    def part(self, lo: int, hi: int) -> AlignedLog:
+        """Samples ``lo:hi`` of this log (its time base and origin kept; the issues not repeated)."""
+        return AlignedLog(self.time_s[lo:hi], self.origin_s, {k: v[lo:hi] for k, v in self.values.items()},
+                          {k: v[lo:hi] for k, v in self.valid.items()}, [], dict(self.rates_hz))
+
     def stack(self, ids: list[str]) -> tuple[np.ndarray, np.ndarray]:
         """(n, k) values and (n,) mask valid for all of ``ids``."""
         v = np.stack([self.values[i] for i in ids], axis=1)

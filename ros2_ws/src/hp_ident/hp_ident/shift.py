@@ -8,14 +8,18 @@ its end by ``LATE_S``, and a sample stamped later than that into a window alread
 counted as late and dropped), so memory holds a window and a chunk, not the log. Each window is
 aligned (:func:`hp_ident.align.align`; its issues summed over the shift) and fitted at the strut
 level (:func:`hp_ident.identify.strut_level`, the strokes' zero as the map says); a window in which the truck stands (at the shovel,
-at the dump) gives its static pressures alone.
+at the dump) gives its static pressures alone. A window in which the load changes (a shovel
+pass, the dump) is one truck before and another after: it is fitted over its longest steady
+part (:func:`steady_parts`), and says so.
 
 The drift report (:class:`ShiftReport`):
 
 * **charge at 20 C** per corner: p_a V_a of each window taken to 20 C by the gas law at constant
   gas mass (p_a V_a is proportional to the gas temperature), with the window's gas temperatures
   when the log has them (else the gas is taken to be at 20 C, and the report says
-  so); its trend over the shift (least squares over the windows, %/h with a 95 % interval);
+  so); its trend over the shift (least squares over the windows, each weighted by its inverse
+  variance; %/h with a 95 % interval, widened where the windows scatter more than their own
+  intervals say);
 * **static pressure** per corner and window, and the **sprung mass** of each window;
 Windows are aligned at :data:`WINDOW_RATE_HZ` unless a rate is given.
 
@@ -29,7 +33,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +41,7 @@ import numpy as np
 
 from hp_sim.config import CORNER_KEYS, TwinConfig
 
-from .align import AlignOptions, Issue, align, bus_issues
+from .align import AlignedLog, AlignOptions, Issue, align, bus_issues
 from .corners import corner_inputs
 from .fits import Estimate, static_pressure
 from .identify import NoMotionLog, lag_samples, mass_and_cg, strut_level
@@ -46,7 +50,8 @@ from .sensor_cdr import FAST_TYPES, CdrError, decode_columns
 from .telemetry_map import TelemetryMap
 
 __all__ = ["WindowEstimate", "ShiftReport", "iter_chunks", "iter_windows", "identify_shift",
-           "MIN_PAYLOAD_KG", "LATE_S", "WINDOW_RATE_HZ"]
+           "steady_parts", "MIN_PAYLOAD_KG", "LATE_S", "WINDOW_RATE_HZ", "LOAD_STEP_FRACTION", "LOAD_MARGIN_S",
+           "MIN_STEADY_S", "LOAD_CHANGED"]
 
 #: Two load levels at least this far apart are loaded and empty [kg].
 MIN_PAYLOAD_KG = 5000.0
@@ -56,6 +61,16 @@ WINDOW_RATE_HZ = 100.0
 #: A window is handed on once every signal is this far past its end [s].
 LATE_S = 1.0
 _BATCH = 100_000
+#: A change of the total strut load within a window larger than this fraction of it (a shovel
+#: pass, the dump) splits the window (:func:`steady_parts`).
+LOAD_STEP_FRACTION = 0.05
+#: The shortest span either side of a load step, and what is dropped either side of one [s]
+#: (the body's ride modes are near 1-2 Hz).
+LOAD_MARGIN_S = 2.0
+#: The shortest steady part of a window that is fitted [s] (half the window if that is shorter).
+MIN_STEADY_S = 20.0
+#: How a window's note begins when the load changed within it.
+LOAD_CHANGED = "the load changed within the window"
 
 Chunk = dict[str, tuple[np.ndarray, np.ndarray]]
 
@@ -207,6 +222,9 @@ class ShiftReport:
         out = [i.line() for i in self.issues]
         span_h = (self.windows[-1].end_s - self.windows[0].start_s) / 3600.0 if self.windows else 0.0
         out.append(f"shift: {len(self.windows)} windows of {self.window_s:g} s over {span_h:.2f} h")
+        split = sum(w.note.startswith(LOAD_CHANGED) or f"; {LOAD_CHANGED}" in w.note for w in self.windows)
+        if split:
+            out.append(f"{split} windows held a load change (a shovel pass, the dump): each fitted over its longest steady part")
         for c, d in self.charge_drift.items():
             out.append(f"{c} charge at 20 C: {d['first_j']:.6g} J -> {d['last_j']:.6g} J, drift {d['percent_per_h']:+.3f} %/h "
                        f"[95 %: {d['low_percent_per_h']:+.3f}, {d['high_percent_per_h']:+.3f}]")
@@ -286,7 +304,57 @@ def _empty(start: float, window_s: float, note: str) -> WindowEstimate:
     return WindowEstimate(start, start + window_s, [nan] * 4, None, None, None, nan, note)
 
 
-def _window(al: Any, config: TwinConfig, start: float, temps: list[float] | None, zero: str) -> WindowEstimate:
+def steady_parts(al: AlignedLog) -> list[tuple[int, int]]:
+    """(first, end) sample ranges of ``al`` over which the truck's load holds. The load is the
+    total strut pressure; it stepped (a shovel pass, the dump) where the means before and after
+    some sample, each over at least :data:`LOAD_MARGIN_S`, differ by more than
+    :data:`LOAD_STEP_FRACTION` of its median (the ride's motion averages out of both). A range
+    that stepped is split where they differ most, :data:`LOAD_MARGIN_S` dropped either side,
+    and each side looked at again; parts shorter than :data:`MIN_STEADY_S` (or half the log,
+    if that is shorter) are left out (the whole, when it holds, is kept however short)."""
+    p, ok = al.stack([f"pressure_{c}" for c in CORNER_KEYS])
+    if not ok.any():
+        return []
+    total = np.interp(np.arange(ok.size), np.flatnonzero(ok), p[ok].sum(axis=1))
+    margin = max(1, int(round(LOAD_MARGIN_S * al.rate_hz)))
+    min_n = max(int(round(min(MIN_STEADY_S, 0.5 * ok.size / al.rate_hz) * al.rate_hz)), 2 * margin + 1)
+    out: list[tuple[int, int]] = []
+
+    def split(lo: int, hi: int) -> None:
+        if hi - lo < 2 * margin + 1 or (hi - lo < min_n and (lo, hi) != (0, total.size)):
+            return
+        seg = total[lo:hi]
+        cum = np.cumsum(seg)
+        k = np.arange(margin, seg.size - margin)
+        step = np.abs(cum[k - 1] / k - (cum[-1] - cum[k - 1]) / (seg.size - k))
+        best = int(np.argmax(step))
+        if step[best] <= LOAD_STEP_FRACTION * abs(float(np.median(seg))):
+            out.append((lo, hi))
+            return
+        cut = lo + int(k[best])
+        split(lo, cut - margin)
+        split(cut + margin, hi)
+
+    split(0, total.size)
+    return out
+
+
+def _window(al: AlignedLog, config: TwinConfig, start: float, temps: list[float] | None, zero: str) -> WindowEstimate:
+    parts = steady_parts(al)
+    whole = parts == [(0, al.time_s.size)]
+    if not parts:
+        return _empty(start, float(al.time_s[-1]), "the load changed throughout (no steady part long enough to fit)")
+    if not whole:  # a shovel pass or the dump within the window: its longest steady part
+        lo, hi = max(parts, key=lambda r: r[1] - r[0])
+        note = f"{LOAD_CHANGED}: fitted its steady part {al.time_s[lo]:.1f}-{al.time_s[hi - 1]:.1f} s"
+        start, al = start + float(al.time_s[lo]), al.part(lo, hi)
+        al = replace(al, time_s=al.time_s - al.time_s[0])
+        w = _fit_window(al, config, start, temps, zero)
+        return replace(w, note=f"{w.note}; {note}" if w.note else note)
+    return _fit_window(al, config, start, temps, zero)
+
+
+def _fit_window(al: AlignedLog, config: TwinConfig, start: float, temps: list[float] | None, zero: str) -> WindowEstimate:
     end = start + float(al.time_s[-1])
     lag = lag_samples(al.rate_hz)
     try:
@@ -303,22 +371,31 @@ def _window(al: Any, config: TwinConfig, start: float, temps: list[float] | None
 
 
 def _drift(windows: list[WindowEstimate]) -> dict[str, dict[str, float]]:
+    """Per corner, the straight line through the windows' charges at 20 C, each weighted by its
+    inverse variance; its interval widened by the scatter about the line where that exceeds
+    what the windows' own intervals say (the Birge ratio)."""
     out: dict[str, dict[str, float]] = {}
     fitted = [w for w in windows if w.charge_pv_20c_j is not None]
-    if len(fitted) < 3:
-        return out
-    t = np.array([0.5 * (w.start_s + w.end_s) for w in fitted]) / 3600.0
     for i, c in enumerate(CORNER_KEYS):
-        y = np.array([w.charge_pv_20c_j[i].value for w in fitted if w.charge_pv_20c_j is not None])
-        a = np.stack([np.ones_like(t), t - t.mean()], axis=1)
-        coef, *_ = np.linalg.lstsq(a, y, rcond=None)
-        resid = y - a @ coef
-        dof = max(len(y) - 2, 1)
-        se = math.sqrt(float(resid @ resid) / dof / float(((t - t.mean()) ** 2).sum()))
-        level = float(coef[0])
+        est = [w.charge_pv_20c_j[i] for w in fitted if w.charge_pv_20c_j is not None]
+        t = np.array([0.5 * (w.start_s + w.end_s) for w in fitted]) / 3600.0
+        y = np.array([e.value for e in est])
+        sd = np.array([e.std for e in est])
+        use = np.isfinite(y) & np.isfinite(sd) & (sd > 0)
+        if use.sum() < 3:
+            continue
+        t, y, w = t[use], y[use], 1.0 / sd[use] ** 2
+        tc = t - float(np.sum(w * t) / np.sum(w))
+        level = float(np.sum(w * y) / np.sum(w))
+        sxx = float(np.sum(w * tc**2))
+        slope = float(np.sum(w * tc * y) / sxx)
+        resid = y - level - slope * tc
+        birge = max(1.0, float(np.sum(w * resid**2)) / (len(y) - 2)) if len(y) > 2 else 1.0
+        se = math.sqrt(birge / sxx)
         out[c] = {"first_j": float(y[0]), "last_j": float(y[-1]), "mean_j": level,
-                  "percent_per_h": 100 * float(coef[1]) / level, "low_percent_per_h": 100 * (float(coef[1]) - 1.96 * se) / level,
-                  "high_percent_per_h": 100 * (float(coef[1]) + 1.96 * se) / level, "windows": float(len(y))}
+                  "percent_per_h": 100 * slope / level, "low_percent_per_h": 100 * (slope - 1.96 * se) / level,
+                  "high_percent_per_h": 100 * (slope + 1.96 * se) / level, "windows": float(len(y)),
+                  "scatter_ratio": math.sqrt(birge)}
     return out
 
 
