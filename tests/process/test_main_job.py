@@ -79,6 +79,12 @@ def the_live_run_really_ran_and_the_record_misses_nothing(run_folder):
     results = json.loads((run_folder / "results.json").read_text())
     assert results["live_run"]["samples_scored"] == 4000 - 2000  # 4 s, the first 2 s are the warm-up
     assert results["record"]["/twin/road"]["lost"] == 0
+    phases = results["phases"]  # where the time went: consecutive phases that add up to the whole
+    names = [p["phase"] for p in phases["table"]]
+    assert names[:2] == ["start-up", "live run"] and names[-2:] == ["re-score from the bag", "report (robustness seeds, figures)"]
+    assert abs(sum(p["wall_s"] for p in phases["table"]) - phases["total_s"]) < 0.01 * len(names)
+    assert all(0.0 <= p.get("simulation_s", 0.0) <= p["wall_s"] + 0.01 for p in phases["table"]), phases
+    assert phases["other_s"] == pytest.approx(phases["total_s"] - phases["simulation_s"] - phases["live_run_s"], abs=0.01)
 
 
 def every_message_of_the_bag_decodes_with_foxglove(run_folder):

@@ -95,7 +95,8 @@ class PhaseClock:
         self._last = now
 
     def totals(self) -> dict[str, float]:
-        """Seconds of simulation (the optimisers' runs), of the live run, and of everything else."""
+        """Seconds of simulation (the optimisers' runs, the report's roads and runs), of the live
+        run, and of everything else."""
         simulation = sum(p.get("simulation_s", 0.0) for p in self.phases)
         live = sum(p["wall_s"] for p in self.phases if p["phase"] == "live run")
         total = sum(p["wall_s"] for p in self.phases)
@@ -379,9 +380,10 @@ class Job:
         self.clock.mark("re-score from the bag")
         self.results["wall_time_s"] = time.monotonic() - started
         seeds = [s for s in range(1, 10_000) if s != cfg.road.road_seed][: opts.robustness_seeds]
-        write_report(dataclasses.replace(inp, robustness_seeds=tuple(seeds), wall_time_s=self.results["wall_time_s"]),
-                     opts.run_dir / "report")
-        self.clock.mark("report (robustness seeds, figures)")
+        paths = write_report(dataclasses.replace(inp, robustness_seeds=tuple(seeds), wall_time_s=self.results["wall_time_s"]),
+                             opts.run_dir / "report")
+        self.clock.mark("report (robustness seeds, figures)",
+                        simulation_s=float(json.loads(paths["json"].read_text())["simulation_s"]))
         self.results["wall_time_s"] = time.monotonic() - started
         self.results["phases"] = {"table": self.clock.phases, **self.clock.totals()}
         with (opts.run_dir / "report" / "report.md").open("a") as report:

@@ -9,13 +9,13 @@ on a repository page), ``report.json`` (every number the tables show) and PNG fi
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.signal import welch
 
 from hp_optimizer.problem import PAPER_KOA, PAPER_TABLE3, describe_design
 from hp_optimizer.study import plot_convergence
@@ -136,6 +136,8 @@ def figure_time(before: RideSignals, after: RideSignals, channels: Sequence[tupl
 
 
 def figure_psd(before: RideSignals, after: RideSignals, step_s: float, warmup_s: float, path: Path) -> Path:
+    from scipy.signal import welch  # (here: scipy.signal takes most of a second to import, the job's start waits for it)
+
     fig = _figure()
     ax = fig.add_subplot(1, 1, 1)
     for sig, lab in ((before, "before"), (after, "after")):
@@ -189,11 +191,13 @@ def build_report(inp: ReportInputs) -> dict:
         "wall_time_s": inp.wall_time_s,
     }
     # the paper's optimum re-scored on our model, on the configured ISO road
+    began = time.perf_counter()
     road = iso8608_road(c.road, c.vehicle, c.run)
     mp = evaluate_designs([inp.before.design, PAPER_KOA["design"]], road.elevation_m, c.vehicle, c.strut, c.run)
     data["paper"]["koa_design_on_our_model"] = float(fitness(mp.select([1]), mp.select([0]))[0])
     if inp.robustness_seeds:
         data["robustness"] = robustness(c, inp.before.design, inp.after.design, inp.robustness_seeds)
+    data["simulation_s"] = time.perf_counter() - began  # the roads and the runs above (the job's phase table)
     return data
 
 
