@@ -21,7 +21,6 @@ from pathlib import Path
 
 import numpy as np
 from numba import njit
-from scipy.special import k1
 
 from .config import ConfigError, RoadConfig, RunConfig, VehicleParams
 from .csvtable import check_readable_file, read_csv_table
@@ -127,6 +126,8 @@ def iso8608_road(road: RoadConfig, vehicle: VehicleParams, run: RunConfig) -> Ro
 
 def coherence(n_1_m: np.ndarray, track_width_m: float) -> np.ndarray:
     """Left-right coherence of an isotropic road, x K1(x) with x = 2 pi n track (Dodds & Robson)."""
+    from scipy.special import k1  # (here: scipy.special takes a fifth of a second to import, every node would wait)
+
     x = 2.0 * math.pi * np.abs(n_1_m) * track_width_m
     out = np.ones_like(x, dtype=float)
     nz = x > 0

@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hp_ident.align import AlignedLog
 from hp_ident.can_decode import FrameBatch
 from hp_ident.can_logs import write_frames
 from hp_ident.cli import identify_main
 from hp_ident.logs import can_decoder
-from hp_ident.align import AlignedLog
 from hp_ident.shift import LOAD_MARGIN_S, identify_shift, iter_chunks, iter_windows, steady_parts
 from hp_ident.synth import ORIGIN_NS, SensorModel, TruckLog, VirtualTruck, can_frames, truck_config, write_mcap
 from hp_sim.config import CORNER_KEYS, TwinConfig

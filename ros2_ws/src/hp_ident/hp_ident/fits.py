@@ -59,13 +59,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.signal import savgol_filter
 
 from hp_sim.config import REFERENCE_TEMPERATURE_K, StrutGeometry
 from hp_sim.virtual_truck import STROKE_ZEROS  # where a stroke signal reads zero
 
 __all__ = ["Estimate", "StrutFit", "DampingFit", "fit_strut", "fit_damping", "hac_covariance", "Z95", "orifice_force",
            "white_noise", "NoMotion", "MIN_MOTION_R2", "static_pressure", "STROKE_ZEROS", "smooth_sign", "strut_rates",
+           "savgol_slope",
            "strut_force"]
 
 #: Two-sided 95 % normal quantile.
@@ -407,11 +407,40 @@ def smooth_sign(v: np.ndarray, scale_m_s: float) -> np.ndarray:
     return q / np.sqrt(1.0 + q * q)
 
 
+def _cubic_slopes(window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Weights (per sample of a window) of the least-squares cubic's slope over ``window``
+    samples one sample apart: at its centre (window,), and at the first and the last
+    window // 2 samples of a window at the signal's start and end (window // 2, window) each."""
+    j = np.arange(window, dtype=float)
+    fit = np.linalg.pinv(np.vander(j - window // 2, 4, increasing=True))  # (4, window): the cubic's coefficients
+    slope_at = np.vander(j - window // 2, 3, increasing=True) * np.array([1.0, 2.0, 3.0])  # d/dx of 1, x, x^2, x^3
+    m = window // 2
+    return fit[1], slope_at[:m] @ fit[1:], slope_at[window - m:] @ fit[1:]
+
+
+def savgol_slope(x: np.ndarray, window: int, rate_hz: float) -> np.ndarray:
+    """The Savitzky-Golay derivative of ``x`` (n,) or (n, k) along its first axis: the slope of
+    the cubic fitted by least squares over ``window`` (odd) samples about each sample, and at
+    the first and last window // 2 samples that of the cubic fitted to the first or last
+    window (as scipy.signal.savgol_filter(x, window, 3, deriv=1, mode="interp") gives; that
+    module takes a second to import, which every node and CLI that fits would wait for)."""
+    x = np.asarray(x, dtype=float)
+    if window % 2 != 1 or window < 5 or x.shape[0] < window:
+        raise ValueError(f"window = {window}: an odd number of samples, at least 5 and at most {x.shape[0]}")
+    centre, first, last = _cubic_slopes(window)
+    m = window // 2
+    out = np.empty_like(x)
+    out[m : x.shape[0] - m] = np.lib.stride_tricks.sliding_window_view(x, window, axis=0) @ centre  # (the window axis is last)
+    out[:m] = np.tensordot(first, x[:window], axes=(1, 0))
+    out[x.shape[0] - m :] = np.tensordot(last, x[x.shape[0] - window :], axes=(1, 0))
+    return out * rate_hz
+
+
 def strut_rates(stroke: np.ndarray, ok: np.ndarray, rate_hz: float, window: int) -> tuple[np.ndarray, np.ndarray]:
     """(rates (n, k) [m/s], usable (n,)): the strokes' Savitzky-Golay derivative (cubic over
-    ``window`` samples) and where its whole window was valid."""
+    ``window`` samples, :func:`savgol_slope`) and where its whole window was valid."""
     filled = np.where(ok[:, None], stroke, 0.0) if stroke.ndim == 2 else np.where(ok, stroke, 0.0)
-    v = savgol_filter(filled, window, 3, deriv=1, delta=1.0 / rate_hz, axis=0)
+    v = savgol_slope(filled, window, rate_hz)
     bad = np.convolve((~ok).astype(float), np.ones(window), mode="same") > 0
     return v, ~bad
 
