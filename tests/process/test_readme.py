@@ -1,12 +1,11 @@
 """Every command the README and the pages of docs/ give runs as written.
 
-The commands are every line of the fenced ``bash`` blocks of README.md and docs/*.md (not
-docs/reference/, generated) and every inline ``ros2_ws/hp-twin ...`` code span that is a
-command (not a syntax line with ``...``, ``[`` or placeholders such as ``CMD``), each distinct
-command once, in the order of the README, then the pages by name. They run from a scratch
-folder that links ``ros2_ws`` and ``tests`` of this checkout (so the files they write land
-there), in this module's ROS domain, the main jobs first (so that ``runs/latest`` exists for
-the commands that read its bag). How each is run, when running it in full would not fit a test:
+The commands are those of ``docs_support.readme_commands`` (the fenced ``bash`` blocks and the
+inline ``ros2_ws/hp-twin ...`` commands of README.md and docs/*.md), each distinct command once,
+in the order of the README, then the pages by name. They run from a scratch folder that links
+``ros2_ws`` and ``tests`` of this checkout (so the files they write land there), in this
+module's ROS domain, the main jobs first (so that ``runs/latest`` exists for the commands that
+read its bag). How each is run, when running it in full would not fit a test:
 
 * ``hp-twin main`` with the README's options plus a short budget (4 s runs, no robustness
   seeds; 6 x 3 generations unless the README gives a budget);
@@ -18,7 +17,7 @@ the commands that read its bag). How each is run, when running it in full would 
 
 A command fails the test on a non-zero exit code, "not found", "No such file" or a traceback.
 The one block for a full ROS 2 install (``source /opt/ros/...``, in docs/full-ros2-install.md)
-cannot run here and is only checked to be that block.
+cannot run here (tests/unit/test_docs.py checks that it is the only one).
 """
 
 from __future__ import annotations
@@ -32,42 +31,16 @@ import time
 from pathlib import Path
 
 import pytest
+from docs_support import readme_commands
 from nodes_support import REPO
 
 pytestmark = pytest.mark.ros
 
-README = REPO / "README.md"
-#: The pages whose commands run: the README, then docs/*.md by name.
-PAGES = [README, *sorted((REPO / "docs").glob("*.md"))]
 SHORT_JOB = ["--duration-s", "4", "--robustness-seeds", "0"]
 TINY_BUDGET = ["--population-size", "6", "--generations", "3"]
 #: Longest wait for a long-running command to say it is up [s].
 UP_WITHIN_S = 60.0
 FAILURE_SIGNS = ("not found", "No such file", "Traceback (most recent call last)")
-
-
-def page_commands(page: Path) -> list[str]:
-    text = page.read_text()
-    commands: list[str] = []
-    for block in re.findall(r"```bash\n(.*?)```", text, re.S):
-        if "source /opt/ros/" in block:
-            continue  # the full-ROS block: checked below, not run
-        for line in block.splitlines():
-            line = re.sub(r"\s+#\s.*$", "", line).strip()
-            if line and not line.startswith("#"):
-                commands.append(line)
-    for inline in re.findall(r"`(ros2_ws/hp-twin [^`]+)`", text):
-        if inline not in commands and not re.search(r"\.\.\.|\[|\b[A-Z]{3,}\b", inline):  # not a syntax line
-            commands.append(inline)
-    return commands
-
-
-def readme_commands() -> list[str]:
-    """Every distinct command of the README and the docs pages, in their order."""
-    commands: list[str] = []
-    for page in PAGES:
-        commands += [c for c in page_commands(page) if c not in commands]
-    return commands
 
 
 def _how(command: str) -> tuple[str, list[str]]:
@@ -130,17 +103,6 @@ def _is_up(output: str) -> bool:
     if started:
         return all(f"[{name.lstrip('/')}] " in output for name in started)
     return "recording into" in output or re.search(r"^\[(INFO|WARN)\] \[\d", output, re.M) is not None
-
-
-def test_the_readme_lists_its_two_commands_first_and_stays_short() -> None:
-    commands = page_commands(README)
-    assert commands[:2] == ["ros2_ws/hp-twin main", "ros2_ws/hp-twin test"]
-    assert len(README.read_text().splitlines()) <= 150
-    full = [b for p in PAGES for b in re.findall(r"```bash\n(.*?)```", p.read_text(), re.S) if "source /opt/ros/" in b]
-    assert len(full) == 1 and "colcon build" in full[0]
-    for page in PAGES:  # every page a link leads to exists
-        for target in re.findall(r"\]\(([^)#:]+)(?:#[^)]*)?\)", page.read_text()):
-            assert (page.parent / target).exists(), f"{page.name}: a link to {target}, which does not exist"
 
 
 @pytest.mark.slow(seconds=180)

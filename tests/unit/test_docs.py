@@ -1,12 +1,16 @@
 """The reference pages of docs/reference/ are what the code says now: regenerated
 (``python -m hp_bringup.docs``), each is the file on disk, byte for byte; and they cover every
-node, every hp_msgs interface and every command."""
+node, every hp_msgs interface and every command. The README starts with its two commands and
+stays short; every link of the pages leads to a file (their commands run in
+tests/process/test_readme.py)."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
+from docs_support import PAGES, README, page_commands
 from nodes_support import REPO
 
 pytestmark = pytest.mark.ros
@@ -41,3 +45,14 @@ def test_a_stale_page_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert main(["--check", "--out", str(tmp_path)]) == 1
     err = capsys.readouterr().err
     assert "out of date in" in err and "messages.md" in err and "cli.md" not in err
+
+
+def test_the_readme_lists_its_two_commands_first_and_stays_short() -> None:
+    commands = page_commands(README)
+    assert commands[:2] == ["ros2_ws/hp-twin main", "ros2_ws/hp-twin test"]
+    assert len(README.read_text().splitlines()) <= 150
+    full = [b for p in PAGES for b in re.findall(r"```bash\n(.*?)```", p.read_text(), re.S) if "source /opt/ros/" in b]
+    assert len(full) == 1 and "colcon build" in full[0]
+    for page in PAGES:  # every page a link leads to exists
+        for target in re.findall(r"\]\(([^)#:]+)(?:#[^)]*)?\)", page.read_text()):
+            assert (page.parent / target).exists(), f"{page.name}: a link to {target}, which does not exist"
