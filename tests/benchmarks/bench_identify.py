@@ -108,7 +108,11 @@ def _identify_child(spec: str) -> None:
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     charge = report.charge_drift.get("rl", {})
     print(json.dumps({"wall_s": wall, "rss_mb": rss, "windows": len(report.windows), "cycles": len(report.cycles),
-                      "rl_percent_per_h": charge.get("percent_per_h"), "payloads_kg": [c["payload_kg"] for c in report.cycles]}))
+                      "rl_percent_per_h": charge.get("percent_per_h"),
+                      "rl_interval_percent_per_h": [charge.get("low_percent_per_h"), charge.get("high_percent_per_h")],
+                      "healthy_percent_per_h": [report.charge_drift[c]["percent_per_h"] for c in ("fl", "fr", "rr")
+                                                if c in report.charge_drift],
+                      "payloads_kg": [c["payload_kg"] for c in report.cycles]}))
 
 
 def _shift_benchmark(hours: float, rate_hz: float) -> None:
@@ -130,11 +134,12 @@ def _shift_benchmark(hours: float, rate_hz: float) -> None:
                 print(f"  {form}: {got}", flush=True)
             for f in ("mcap", "blf"):
                 (d / f"truck.{f}").unlink()
-    print(f"\n{'log':>8} {'form':>5} {'wall s':>8} {'peak RSS MB':>12} {'windows':>8} {'cycles':>7} {'RL charge %/h':>14}")
+    print(f"\n{'log':>8} {'form':>5} {'wall s':>8} {'peak RSS MB':>12} {'windows':>8} {'cycles':>7} {'RL charge %/h [95 %]':>24}")
     for duration, form, got in rows:
-        drift = got["rl_percent_per_h"]
+        drift, (low, high) = got["rl_percent_per_h"], got["rl_interval_percent_per_h"]
+        text = "none" if drift is None else f"{drift:+.2f} [{low:+.2f}, {high:+.2f}]"
         print(f"{duration / 60:>6g} m {form:>5} {got['wall_s']:>8.1f} {got['rss_mb']:>12.0f} {got['windows']:>8d} "
-              f"{got['cycles']:>7d} {drift if drift is None else round(drift, 2)!s:>14}")
+              f"{got['cycles']:>7d} {text:>24}")
     print("targets for 1 h: <= 60 s, <= 1536 MB; the truth: RL charge -2 %/h, payload 20000 kg a cycle")
 
 
