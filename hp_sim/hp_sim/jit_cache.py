@@ -40,7 +40,7 @@ def compile_all() -> None:
     from .config import RoadConfig, RunConfig, StrutGeometry, SuspensionDesign, VehicleParams
     from .integrator import BatchStepper, telemetry_at
     from .metrics import evaluate_designs
-    from .model import N_STATE, pack_parameters, rhs, strut_forces
+    from .model import LANES, N_STATE, pack_parameters, rhs, strut_forces
     from .road import iso8608_road
     from .signals import N_METRIC
 
@@ -48,7 +48,8 @@ def compile_all() -> None:
     run = RunConfig(duration_s=0.2, warmup_s=0.1)
     road = iso8608_road(RoadConfig(), vehicle, run).elevation_m
     design = SuspensionDesign()
-    evaluate_designs([design], road, vehicle, strut, run)  # the batch kernel (metric channels) and the metrics
+    evaluate_designs([design], road, vehicle, strut, run)  # one block of lanes (an episode) and the metrics
+    evaluate_designs([design] * (LANES + 1), road, vehicle, strut, run)  # blocks in parallel (a batch), a sliced window
     BatchStepper(design, vehicle, strut, run.step_s, full=True).advance(road)  # full telemetry
     p = pack_parameters(design, vehicle, strut)[0]
     telemetry_at(np.zeros((3, N_STATE)), road[:3], p, N_METRIC)
