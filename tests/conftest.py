@@ -66,7 +66,7 @@ def _longest_first(items: list[pytest.Item], workers: int) -> None:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Put the slow tests where two workers share them (:func:`_longest_first`); skip
+    """Put the slow tests where the workers share them (:func:`_longest_first`); skip
     ros-marked tests when rclpy or hp_msgs is missing, unless HP_TWIN_REQUIRE_ROS=1."""
     workers = config.getoption("numprocesses", None) if config.pluginmanager.hasplugin("xdist") else None
     if config.getoption("dist", "no") == "worksteal" and isinstance(workers, int):
