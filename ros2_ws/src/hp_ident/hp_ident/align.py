@@ -99,8 +99,10 @@ class AlignedLog:
         return 1.0 / float(self.time_s[1] - self.time_s[0])
 
     def part(self, lo: int, hi: int) -> AlignedLog:
-        """Samples ``lo:hi`` of this log (its time base and origin kept; the issues not repeated)."""
-        return AlignedLog(self.time_s[lo:hi], self.origin_s, {k: v[lo:hi] for k, v in self.values.items()},
+        """Samples ``lo:hi`` as a log of their own: its time from their first sample, the origin
+        moved with it (the issues not repeated)."""
+        t0 = float(self.time_s[lo])
+        return AlignedLog(self.time_s[lo:hi] - t0, self.origin_s + t0, {k: v[lo:hi] for k, v in self.values.items()},
                           {k: v[lo:hi] for k, v in self.valid.items()}, [], dict(self.rates_hz))
 
     def stack(self, ids: list[str]) -> tuple[np.ndarray, np.ndarray]:

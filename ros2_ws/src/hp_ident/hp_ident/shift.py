@@ -222,7 +222,7 @@ class ShiftReport:
         out = [i.line() for i in self.issues]
         span_h = (self.windows[-1].end_s - self.windows[0].start_s) / 3600.0 if self.windows else 0.0
         out.append(f"shift: {len(self.windows)} windows of {self.window_s:g} s over {span_h:.2f} h")
-        split = sum(w.note.startswith(LOAD_CHANGED) or f"; {LOAD_CHANGED}" in w.note for w in self.windows)
+        split = sum(LOAD_CHANGED in w.note for w in self.windows)
         if split:
             out.append(f"{split} windows held a load change (a shovel pass, the dump): each fitted over its longest steady part")
         for c, d in self.charge_drift.items():
@@ -341,17 +341,14 @@ def steady_parts(al: AlignedLog) -> list[tuple[int, int]]:
 
 def _window(al: AlignedLog, config: TwinConfig, start: float, temps: list[float] | None, zero: str) -> WindowEstimate:
     parts = steady_parts(al)
-    whole = parts == [(0, al.time_s.size)]
     if not parts:
         return _empty(start, float(al.time_s[-1]), "the load changed throughout (no steady part long enough to fit)")
-    if not whole:  # a shovel pass or the dump within the window: its longest steady part
-        lo, hi = max(parts, key=lambda r: r[1] - r[0])
-        note = f"{LOAD_CHANGED}: fitted its steady part {al.time_s[lo]:.1f}-{al.time_s[hi - 1]:.1f} s"
-        start, al = start + float(al.time_s[lo]), al.part(lo, hi)
-        al = replace(al, time_s=al.time_s - al.time_s[0])
-        w = _fit_window(al, config, start, temps, zero)
-        return replace(w, note=f"{w.note}; {note}" if w.note else note)
-    return _fit_window(al, config, start, temps, zero)
+    if parts == [(0, al.time_s.size)]:
+        return _fit_window(al, config, start, temps, zero)
+    lo, hi = max(parts, key=lambda r: r[1] - r[0])  # a shovel pass or the dump within the window
+    note = f"{LOAD_CHANGED}: fitted its steady part {al.time_s[lo]:.1f}-{al.time_s[hi - 1]:.1f} s"
+    w = _fit_window(al.part(lo, hi), config, start + float(al.time_s[lo]), temps, zero)
+    return replace(w, note=f"{w.note}; {note}" if w.note else note)
 
 
 def _fit_window(al: AlignedLog, config: TwinConfig, start: float, temps: list[float] | None, zero: str) -> WindowEstimate:
@@ -376,21 +373,21 @@ def _drift(windows: list[WindowEstimate]) -> dict[str, dict[str, float]]:
     what the windows' own intervals say (the Birge ratio)."""
     out: dict[str, dict[str, float]] = {}
     fitted = [w for w in windows if w.charge_pv_20c_j is not None]
+    t_h = np.array([0.5 * (w.start_s + w.end_s) for w in fitted]) / 3600.0
     for i, c in enumerate(CORNER_KEYS):
         est = [w.charge_pv_20c_j[i] for w in fitted if w.charge_pv_20c_j is not None]
-        t = np.array([0.5 * (w.start_s + w.end_s) for w in fitted]) / 3600.0
         y = np.array([e.value for e in est])
         sd = np.array([e.std for e in est])
         use = np.isfinite(y) & np.isfinite(sd) & (sd > 0)
         if use.sum() < 3:
             continue
-        t, y, w = t[use], y[use], 1.0 / sd[use] ** 2
+        t, y, w = t_h[use], y[use], 1.0 / sd[use] ** 2
         tc = t - float(np.sum(w * t) / np.sum(w))
         level = float(np.sum(w * y) / np.sum(w))
         sxx = float(np.sum(w * tc**2))
         slope = float(np.sum(w * tc * y) / sxx)
         resid = y - level - slope * tc
-        birge = max(1.0, float(np.sum(w * resid**2)) / (len(y) - 2)) if len(y) > 2 else 1.0
+        birge = max(1.0, float(np.sum(w * resid**2)) / (len(y) - 2))
         se = math.sqrt(birge / sxx)
         out[c] = {"first_j": float(y[0]), "last_j": float(y[-1]), "mean_j": level,
                   "percent_per_h": 100 * slope / level, "low_percent_per_h": 100 * (slope - 1.96 * se) / level,
