@@ -136,7 +136,9 @@ def test_player_selects_remaps_offsets_clocks_and_loops(twin: Any, tmp_path: Pat
     out: dict[str, Any] = {}
     with BagReader(tmp_path / "src") as reader:
         player = Player(twin.node("hp_player_loop"), reader, PlayOptions(
-            rate=20.0, topics=("/ride_state",), remap=(("/ride_state", "/replayed"),), loop=True, wait_for_subscribers=1),
+            # (at the recorded rate, 1 kHz: at 20 times it a loop floods the keep-last queue of the
+            # recorded QoS faster than a loaded machine's harness takes the messages)
+            rate=1.0, topics=("/ride_state",), remap=(("/ride_state", "/replayed"),), loop=True, wait_for_subscribers=1),
             stop)
         twin.settle()
         thread = threading.Thread(target=lambda: out.setdefault("result", player.play()), daemon=True)

@@ -32,12 +32,16 @@ const profile = mkdtempSync(path.join(tmpdir(), "hp-chromium-"));
 const browser = spawn(chromium, ["--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
   "--no-first-run", "--remote-debugging-port=0", `--user-data-dir=${profile}`,
   `--window-size=${opt.width},${opt.height}`, "about:blank"],
-  { stdio: ["ignore", "ignore", "pipe"], env: { ...process.env, TMPDIR: profile } });
+  { stdio: ["ignore", "ignore", "pipe"], env: { ...process.env, TMPDIR: profile }, detached: true });
 let stderr = "";
 let closing = false;
 const exited = new Promise((resolve) => browser.once("exit", resolve));
 const within = (ms) => new Promise((resolve) => setTimeout(resolve, ms).unref());
-// SIGTERM lets Chromium stop its helper processes and remove its files; SIGKILL if it hangs.
+// Chromium and its helpers are a process group of their own (detached). SIGTERM lets Chromium
+// stop its helpers and remove its files; SIGKILL if it hangs. The profile is removed once no
+// process of the group is left (a helper that outlives the main process can still write there),
+// with retries for a file created while the tree is removed.
+const group = (signal) => { try { process.kill(-browser.pid, signal); return true; } catch { return false; } };
 const cleanup = async () => {
   closing = true;
   if (browser.exitCode === null && browser.signalCode === null) {
@@ -47,7 +51,11 @@ const cleanup = async () => {
       await Promise.race([exited, within(5000)]);
     }
   }
-  rmSync(profile, { recursive: true, force: true });
+  for (let i = 0; i < 50 && group(0); i++) {  // helpers still alive: let them go (5 s), then make them
+    if (i === 20) group("SIGKILL");
+    await new Promise((resolve) => setTimeout(resolve, 100));  // (a timer that keeps node alive)
+  }
+  rmSync(profile, { recursive: true, force: true, maxRetries: 10, retryDelay: 100 });
 };
 const finish = (code) => cleanup().catch((err) => process.stderr.write(`browser.mjs: cleanup: ${err}\n`))
   .finally(() => process.exit(code));

@@ -25,9 +25,9 @@ pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
 DURATION_S = 2.0
 
 
-def hp_ros2(env: dict[str, str], *args: str) -> subprocess.Popen[str]:
+def hp_ros2(env: dict[str, str], *args: str, spin_time_s: float = 3.0) -> subprocess.Popen[str]:
     """hp-ros2 ARGS, started (a discovery time long enough for a loaded 2-core machine)."""
-    return subprocess.Popen([executable("hp_live", "hp-ros2"), "--spin-time", "3", *args], env=env,
+    return subprocess.Popen([executable("hp_live", "hp-ros2"), "--spin-time", f"{spin_time_s:g}", *args], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -61,7 +61,9 @@ def test_the_commands_echo_count_call_set_and_list_the_live_twin_across_processe
         "set": ("param", "set", sim, "publish_decimation", "2"),
     }.items()})
     then = run_all(twin, {"get": hp_ros2(ros_env, "param", "get", sim, "publish_decimation"),
-                          "nodes": hp_ros2(ros_env, "node", "list")})
+                          # (a list has nothing to wait for but the time: in one CI run the twin's
+                          # participants were not yet discovered after 3 s, the other command's was)
+                          "nodes": hp_ros2(ros_env, "node", "list", spin_time_s=8.0)})
 
     def out(name: str) -> str:
         code, stdout, stderr = first[name] if name in first else then[name]

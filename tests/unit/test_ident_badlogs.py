@@ -16,7 +16,7 @@ from hp_ident.align import align
 from hp_ident.cli import identify_main
 from hp_ident.identify import identify
 from hp_ident.logs import LogError, read_log
-from hp_ident.synth import SensorModel, TruckLog, VirtualTruck, truck_config, write_csv, write_mcap
+from hp_ident.synth import SensorModel, TruckLog, VirtualTruck, raw_series, truck_config, write_csv, write_mcap
 from hp_ident.telemetry_map import TelemetryMap
 from hp_sim.config import ConfigError, TwinConfig
 
@@ -218,3 +218,29 @@ def test_one_stroke_sensor_that_shows_no_motion_on_a_moving_truck_is_an_error_na
     assert len(err.splitlines()) == 1 and err.startswith("hp-identify: error: strut-level fit: rl: the pressure does not "
                                                          "follow the stroke (a straight line explains "), err
     assert "no motion beyond sensor noise" in err
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_an_imu_upside_down_or_in_g_gives_no_damping_and_says_the_fit_diverged(truck: tuple) -> None:
+    """The heave equation with the body's acceleration flipped (an IMU mounted upside down) or
+    in g instead of m/s^2 has no physical orifice: the fit runs off to diameters of metres. That
+    is a ValueError naming them (the monitor reports "no heave fit: ..."), never an estimate
+    with a NaN or infinite interval and never an overflow warning."""
+    from hp_ident.fits import ORIFICE_FIT_RANGE, fit_damping
+    from hp_sim.config import CORNER_KEYS
+
+    cfg, vt, truth = truck
+    al = align(raw_series(vt.log(truth=truth, sensors=SensorModel(seed=5))))
+    P, okp = al.stack([f"pressure_{c}" for c in CORNER_KEYS])
+    Y, oky = al.stack([f"stroke_{c}" for c in CORNER_KEYS])
+    ok = okp & oky & al.valid["accel_z"]
+    d0 = np.array([s.orifice_diameter_m for s in cfg.design.struts])
+    mass = float(np.sum(cfg.vehicle.static_strut_load_n())) / cfg.vehicle.gravity_m_s2
+    accel = al.values["accel_z"]
+    good = fit_damping(P, Y, accel, ok, al.rate_hz, mass, cfg.strut, d0)
+    for e, d in zip(good.orifice_m, d0):  # the same window, right side up: each diameter within 4 sigma + 1 %
+        assert abs(e.value - d) < 4 * e.std + 0.01 * d, (e, d)
+    for slip in (-accel, accel / cfg.vehicle.gravity_m_s2):
+        with pytest.raises(ValueError, match=rf"heave equation's fit diverged \(orifice diameters .* mm, nominal within a "
+                                             rf"factor {ORIFICE_FIT_RANGE:g}\)"):
+            fit_damping(P, Y, slip, ok, al.rate_hz, mass, cfg.strut, d0)

@@ -459,6 +459,9 @@ def strut_force(v: np.ndarray, orifice_m: float, friction_n: float, strut: Strut
 #: on a frictionless strut (significant over a long log), which would bias D_d beyond its interval.
 FRICTION_WALD_LIMIT = 18.47
 FRICTION_MIN_N = 250.0
+#: A heave fit whose orifice leaves the nominal diameter by more than this factor (either way)
+#: has diverged: the window's strut rates did not determine the damping (ValueError).
+ORIFICE_FIT_RANGE = 10.0
 
 
 @dataclass(frozen=True)
@@ -545,7 +548,7 @@ def _fit_damping(pressure: np.ndarray, stroke: np.ndarray, accel_z: np.ndarray, 
         f = np.full(lhs.size, theta[4] * 1e3)
         jcols = []
         for i in range(4):
-            fi, dfi = orifice_force(v[:, i], math.exp(theta[i]), strut)
+            fi, dfi = orifice_force(v[:, i], float(np.exp(theta[i])), strut)
             f += fi
             jcols.append(dfi)
         jcols.append(np.full(lhs.size, 1e3))
@@ -556,12 +559,18 @@ def _fit_damping(pressure: np.ndarray, stroke: np.ndarray, accel_z: np.ndarray, 
         return f, np.stack(jcols, axis=1)
 
     theta0 = np.concatenate([np.log(d0), [float(np.mean(lhs)) / 1e3], np.zeros(n_par - 5)])
-    sol = least_squares(lambda th: (lhs - model(th)[0]) / scale, theta0, jac=lambda th: -model(th)[1] / scale,
-                        method="lm", xtol=1e-12, ftol=1e-12)
-    f, J = model(sol.x)
-    res = lhs - f
-    cov = hac_covariance(J, res, lag)
-    sd = np.sqrt(np.diag(cov))
+    with np.errstate(over="ignore", invalid="ignore"):  # (a step to an absurd diameter: caught below)
+        sol = least_squares(lambda th: (lhs - model(th)[0]) / scale, theta0, jac=lambda th: -model(th)[1] / scale,
+                            method="lm", xtol=1e-12, ftol=1e-12)
+        f, J = model(sol.x)
+        res = lhs - f
+        cov = hac_covariance(J, res, lag)
+        sd = np.sqrt(np.diag(cov))
+    if not (np.all(np.isfinite(sol.x)) and np.all(np.isfinite(sd))
+            and np.all(np.abs(sol.x[:4] - np.log(d0)) < math.log(ORIFICE_FIT_RANGE))):
+        raise ValueError("the heave equation's fit diverged (orifice diameters "
+                         f"{', '.join(f'{float(np.exp(t)) * 1e3:.3g}' for t in sol.x[:4])} mm, nominal within a factor "
+                         f"{ORIFICE_FIT_RANGE:g}): the window's motion does not determine the damping")
     ds = tuple(Estimate(math.exp(sol.x[i]), math.exp(sol.x[i]) * sd[i]) for i in range(4))
     fs = tuple(Estimate(float(sol.x[5 + i] * 1e3), float(sd[5 + i] * 1e3)) for i in range(4)) if friction else None
     return DampingFit(ds, Estimate(sol.x[4] * 1e3, sd[4] * 1e3), int(lhs.size), float(np.sqrt(np.mean(res**2))), w,  # type: ignore[arg-type]
