@@ -64,7 +64,16 @@ def test_a_leak_is_flagged_on_its_corner_and_a_healthy_truck_never(twin: Any) ->
     h1 = [m for m in health["/truck_01"] if m.fresh]
     h2 = [m for m in health["/truck_02"] if m.fresh]
     assert len(h2) >= DRIVE_S - 10.0, f"{len(h2)} fresh estimates of the healthy truck in {DRIVE_S:g} s"
-    assert all(list(m.level) == [0, 0, 0, 0] and list(m.verdict) == ["OK"] * 4 for m in h2), "healthy truck flagged"
+    # the healthy truck: never a fault; a window whose motion does not determine the damping (its
+    # first few: nothing assessed yet to hold) says so, and then the orifice is not assessed
+    faults = [(m.header.stamp.sec, list(m.verdict)) for m in h2
+              if {*m.charge_state, *m.orifice_state} & {"warn", "error"}]
+    assert not faults, f"healthy truck flagged: {faults[:3]}"
+    unsure = [m for m in h2 if list(m.level) != [0, 0, 0, 0]]
+    print(f"the healthy truck: {len(unsure)} of {len(h2)} fresh estimates with the orifice not assessed")
+    assert len(unsure) <= 0.1 * len(h2), [m.verdict[0] for m in unsure]
+    assert all(list(m.orifice_state) == ["not assessed"] * 4 and "does not determine the damping" in m.corner_reason[0]
+               for m in unsure), [m.verdict[0] for m in unsure]
     for i in (0, 1, 3):
         assert all(m.level[i] == 0 for m in h1), f"{CORNERS[i]} of the leaky truck flagged"
     rl = [(_stamp_s(m.header.stamp), int(m.level[2]), m.verdict[2]) for m in h1]

@@ -1,7 +1,7 @@
 """A fleet started by hp-launch, as processes: two trucks in their own namespaces, each with its
 road (4 s, looping), simulator and recorder; after a SIGINT each truck's bag holds its own
 truck's topics, whole (the recorder's accounting: nothing lost), and no topic crossed from one
-truck to another. The fleet description's expansion is tests/unit/test_fleet_expansion.py;
+truck to another. The fleet description's expansion is tests/unit/test_launch_descriptions.py;
 the fleet's nodes in several namespaces, one bag for the fleet and the shadow fleet's
 monitors are on the harness: tests/harness/test_fleet_namespaces.py."""
 

@@ -1,7 +1,7 @@
-"""Every shipped launch file runs under ``hp-twin launch``: all its nodes come up, and Ctrl-C
-(SIGINT) stops every one of them cleanly (exit 0, no process left). Two lanes of files one
-after the other, each lane in a ROS domain of its own; fleets with one truck, servers on free
-ports."""
+"""Every shipped launch file runs under ``hp-twin launch``: all its nodes come up, each node's
+output is also in its own log file (``--log-dir``), and Ctrl-C (SIGINT) stops every one of them
+cleanly (exit 0, no process left). Two lanes of files one after the other, each lane in a ROS
+domain of its own; fleets with one truck, servers on free ports."""
 
 from __future__ import annotations
 
@@ -52,7 +52,8 @@ def _run(name: str, env: dict[str, str], tmp: Path) -> tuple[float, str | None]:
     began = time.monotonic()
     with log.open("w") as sink:
         p = subprocess.Popen([str(REPO / "ros2_ws" / "hp-twin"), "launch", "hp_bringup", name, *_arguments(name, tmp),
-                              "--sigint-timeout", "15"], env=dict(env, HP_LAUNCH_TEST=marker), cwd=tmp, stdout=sink,
+                              "--sigint-timeout", "15", "--log-dir", str(tmp / f"{name}.nodes")],
+                             env=dict(env, HP_LAUNCH_TEST=marker), cwd=tmp, stdout=sink,
                              stderr=subprocess.STDOUT, text=True, start_new_session=True)
     deadline = time.monotonic() + UP_WITHIN_S
     while p.poll() is None and not _up(log.read_text()) and time.monotonic() < deadline:
@@ -66,8 +67,13 @@ def _run(name: str, env: dict[str, str], tmp: Path) -> tuple[float, str | None]:
         code = p.wait()
     text = log.read_text()
     left = marked_processes("HP_LAUNCH_TEST", marker)
-    if not up or code != 0 or "all nodes stopped cleanly" not in text or left:
-        return time.monotonic() - began, f"{name}: up {up}, exit {code}, left {left}\n{text[-3000:]}"
+    # each node's output also in its own file, <log-dir>/<namespace>_<name>.log
+    started = re.findall(r"\[hp-launch\] started (\S+) \(pid", text)
+    files = {n: tmp / f"{name}.nodes" / f"{n.strip('/').replace('/', '_')}.log" for n in started}
+    unlogged = [n for n, f in files.items() if not (f.is_file() and f.read_text().strip())]
+    if not up or code != 0 or "all nodes stopped cleanly" not in text or left or unlogged:
+        return (time.monotonic() - began,
+                f"{name}: up {up}, exit {code}, left {left}, no log file: {unlogged}\n{text[-3000:]}")
     return time.monotonic() - began, None
 
 

@@ -38,9 +38,11 @@ def run_all(twin: Any, commands: dict[str, subprocess.Popen[str]]) -> dict[str, 
     return {name: (p.returncode, *p.communicate()) for name, p in commands.items()}
 
 
-def test_the_commands_echo_count_call_set_and_list_the_live_twin_across_processes(twin: Any, ros_env: dict[str, str]) -> None:
+def test_the_commands_echo_count_call_set_and_list_the_live_twin_and_sigterm_ends_them_quietly(
+        twin: Any, ros_env: dict[str, str]) -> None:
     """Each verb as a process of its own (discovery of the graph across processes, the reply of
-    a service and of the parameter services of a node in another process)."""
+    a service and of the parameter services of a node in another process); SIGTERM ends a
+    command that runs until stopped, quietly, with 143."""
     from hp_msgs.msg import RideState
     from hp_msgs.srv import GetSuspensionParams
     from hp_ros.qos import stream_qos
@@ -92,9 +94,7 @@ def test_the_commands_echo_count_call_set_and_list_the_live_twin_across_processe
     assert {"/twin/simulator", "/twin/road", "/cli_test"} <= set(nodes)
     assert len([n for n in nodes if n.startswith("/hp_ros2_")]) <= 1  # the other command's, not its own
 
-
-def test_sigterm_ends_topic_hz_quietly_with_143(twin: Any, ros_env: dict[str, str]) -> None:
-    live_twin(twin, DURATION_S, publish_decimation=10)
+    # SIGTERM ends a `topic hz` that would count forever: quietly, with 128 + 15
     proc = subprocess.Popen([executable("hp_live", "hp-ros2"), "topic", "hz", "/twin/ride_state"], env=ros_env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines: queue.Queue[str] = queue.Queue()
@@ -108,8 +108,8 @@ def test_sigterm_ends_topic_hz_quietly_with_143(twin: Any, ros_env: dict[str, st
     try:
         twin.until(lambda: not lines.empty() or proc.poll() is not None, sim_s=300.0, what="hz's first report",
                    step_s=0.02)
-        first = lines.get_nowait()
-        assert first.startswith(("average rate: ", "no new messages")), first  # hz is counting
+        first_line = lines.get_nowait()
+        assert first_line.startswith(("average rate: ", "no new messages")), first_line  # hz is counting
         proc.send_signal(signal.SIGTERM)
         twin.until(lambda: proc.poll() is not None, sim_s=300.0, what="hz to stop", step_s=0.02)
         assert proc.returncode == 128 + signal.SIGTERM

@@ -1,4 +1,4 @@
-"""The main job under a signal, two main jobs side by side, and a node of the job dying.
+"""The main job under a signal, main jobs side by side, and a node of the job dying.
 
 A signal stops every node within seconds (none is left behind, whatever process group it
 runs in), the bag is finished with its metadata, and the exit code is 128 + the signal.
@@ -79,16 +79,32 @@ def _env(ros_domain_id: int | None) -> dict[str, str]:
     return env
 
 
-@pytest.mark.slow(seconds=40)
-def test_two_jobs_keep_to_themselves_and_a_signal_stops_one_of_them_cleanly(tmp_path: Path) -> None:
-    """Two main jobs started side by side pick different ROS domains. One is stopped by SIGINT
+def _road_pids(job: Job) -> list[int]:
+    """The pids of ``job``'s road node processes."""
+    out = []
+    for pid in marked_processes("HP_JOB_TEST", job.marker):
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if any(part.endswith(b"/road") for part in cmd):
+            out.append(pid)
+    return out
+
+
+@pytest.mark.slow(seconds=45)
+def test_jobs_side_by_side_keep_to_themselves_a_signal_stops_one_cleanly_and_a_dead_node_ends_one(
+        tmp_path: Path) -> None:
+    """Main jobs started side by side pick different ROS domains. One is stopped by SIGINT
     in its optimiser phase: every node of it stops within seconds (none is left behind), its
-    bag is finished, it exits 130 and says so; the other runs to its end and records only its
+    bag is finished, it exits 130 and says so; then one whose road node dies ends at once
+    (exit 1), naming it, its record finished; the first runs to its end and records only its
     own twin, whole. (SIGTERM takes the same path: hp_bag.process.stop_signals, unit-tested.)"""
     from hp_bag.reader import BagReader
 
     whole = Job(tmp_path / "whole", TINY, _env(None))
     stopped = Job(tmp_path / "stopped", LONGER, _env(None))
+    dying: Job | None = None
     try:
         stopped.wait_for("KOA  generation   0", 180.0)
         assert stopped.p.poll() is None, "the job ended before its optimiser phase could be signalled"
@@ -107,53 +123,36 @@ def test_two_jobs_keep_to_themselves_and_a_signal_stops_one_of_them_cleanly(tmp_
         with BagReader(tmp_path / "stopped" / "bag") as reader:  # checks every file in full
             assert reader.message_count > 0
 
+        # a third job beside the whole one, whose road node dies: the job ends at once (exit 1),
+        # naming it, and its record is finished
+        dying = Job(tmp_path / "dying", TINY, _env(None))
+        dying.wait_for("live run: ", 120.0)
+        deadline = time.monotonic() + 30.0
+        while not _road_pids(dying) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        pids = _road_pids(dying)
+        assert pids, "the road node never started"
+        killed = time.monotonic()
+        for pid in pids:
+            os.kill(pid, signal.SIGKILL)
+        code = dying.wait(60.0)
+        assert code == 1, dying.output[-4000:]
+        assert time.monotonic() - killed < 30.0
+        assert "the twin processes stopped" in dying.output and "road (exit -9)" in dying.output, dying.output[-4000:]
+        assert "Traceback" not in dying.output
+        assert (tmp_path / "dying" / "bag" / "metadata.yaml").is_file()  # the record is finished all the same
+        BagReader(tmp_path / "dying" / "bag").close()  # opening checks every file in full (BagError if damaged)
+
         assert whole.wait(300.0) == 0, whole.output[-4000:]
         domains = [next(line for line in job.lines if "ROS domain" in line).split("ROS domain ")[1].split()[0]
-                   for job in (whole, stopped)]
-        assert domains[0] != domains[1]
+                   for job in (whole, stopped, dying)]
+        assert len(set(domains)) == 3, domains
         assert "nothing lost" in whole.output
         with BagReader(whole.out / "bag") as reader:
             counts = {t: i.message_count for t, i in reader.topics.items()}
         assert counts["/twin/episode/ride_state"] == 2 * 4000 and counts["/twin/ride_state"] == 4000, counts
         assert counts["/twin/optimizer_progress"] == 4 * 4, counts
     finally:
-        for job in (whole, stopped):
-            job.kill_everything()
-
-
-def test_a_twin_node_that_dies_ends_the_job_at_once_naming_it(ros_domain_id: int, tmp_path: Path) -> None:
-    """A road node that dies ends the job at once (exit 1), naming it; the record is finished."""
-    from hp_bag.reader import BagReader
-
-    job = Job(tmp_path / "run", TINY, _env(ros_domain_id))
-    try:
-        job.wait_for("live run: ", 120.0)
-
-        def road_pids() -> list[int]:
-            out = []
-            for pid in marked_processes("HP_JOB_TEST", job.marker):
-                try:
-                    cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-                except OSError:
-                    continue
-                if any(part.endswith(b"/road") for part in cmd):
-                    out.append(pid)
-            return out
-
-        deadline = time.monotonic() + 30.0
-        while not road_pids() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        pids = road_pids()
-        assert pids, "the road node never started"
-        killed = time.monotonic()
-        for pid in pids:
-            os.kill(pid, signal.SIGKILL)
-        code = job.wait(60.0)
-        assert code == 1, job.output[-4000:]
-        assert time.monotonic() - killed < 30.0
-        assert "the twin processes stopped" in job.output and "road (exit -9)" in job.output, job.output[-4000:]
-        assert "Traceback" not in job.output
-        assert (tmp_path / "run" / "bag" / "metadata.yaml").is_file()  # the record is finished all the same
-        BagReader(tmp_path / "run" / "bag").close()  # opening checks every file in full (BagError if damaged)
-    finally:
-        job.kill_everything()
+        for job in (whole, stopped, dying):
+            if job is not None:
+                job.kill_everything()

@@ -56,3 +56,14 @@ def test_the_readme_lists_its_two_commands_first_and_stays_short() -> None:
     for page in PAGES:  # every page a link leads to exists
         for target in re.findall(r"\]\(([^)#:]+)(?:#[^)]*)?\)", page.read_text()):
             assert (page.parent / target).exists(), f"{page.name}: a link to {target}, which does not exist"
+
+
+def test_every_test_file_the_pages_and_the_code_name_exists() -> None:
+    """A test or benchmark file named in a page or in a docstring of the code or the tests (say,
+    where a behaviour is tested) is a file of the repository: merging or moving a test renames it
+    everywhere."""
+    sources = [*PAGES, *(p for root in ("tests", "hp_sim", "hp_optimizer", "ros2_ws/src")
+                         for p in (REPO / root).rglob("*.py") if "node_modules" not in p.parts)]
+    named = {(src.relative_to(REPO), m) for src in sources for m in re.findall(r"\btests/[\w/]+\.(?:py|mjs)\b", src.read_text())}
+    missing = sorted(f"{src}: {name}" for src, name in named if not (REPO / name).is_file())
+    assert not missing, "named but not in the repository:\n" + "\n".join(missing)

@@ -227,3 +227,55 @@ def test_over_a_whole_log_the_monitor_equals_hp_identify(tmp_path: Path) -> None
         assert c.orifice_diameter_m.value == pytest.approx(ident.damping.orifice_m[i].value, rel=1e-9)
     assert est.sprung_mass_kg.value == pytest.approx(ident.sprung_mass.value, rel=1e-9)
     assert [c.level for c in est.corners] == [OK, WARN, OK, OK], "FR at -20 %: WARN (confirmed by one update here)"
+
+
+def test_a_window_that_does_not_determine_the_damping_keeps_the_last_orifice_verdict_for_a_while(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """From the window of 16 s on the heave fit runs off (as it does when the window's motion does not
+    determine the damping): each corner keeps its last orifice verdict and diameter, saying
+    their age, for ``orifice_hold_s``; after that the orifice is not assessed (WARN with the
+    reason), never a silent OK. Any other failure of the heave fit is not held."""
+    import hp_ident.monitor as monitor_module
+
+    real = monitor_module.body_level
+    runs_off = "the heave equation's fit diverged (orifice diameters 5, 5, 7e+03, 5 mm, nominal within a factor 10): " \
+               "the window's motion does not determine the damping"
+    state: dict[str, Any] = {"t": 0.0, "why": runs_off}
+
+    def body_level(*args: Any, **kwargs: Any) -> Any:
+        if state["t"] >= 15.0:
+            raise ValueError(state["why"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(monitor_module, "body_level", body_level)
+    cfg = _truck(40.0)
+    monitor = StrutMonitor(cfg, options=MonitorOptions(orifice_hold_s=10.0))
+    out = []
+    for t, e in _feed(monitor, TruckStream(cfg, [], rate_hz=250, seed=2), range(30)):
+        state["t"] = t
+        if e.fresh:
+            out.append((t, e))
+    assessed = {t: e for t, e in out if t <= 15}
+    last = assessed[max(assessed)]
+    assert all(c.level == OK and c.verdict == "OK" for c in last.corners)
+    held = [(t, e) for t, e in out if 16 <= t <= 25]
+    gone = [(t, e) for t, e in out if t >= 27]
+    assert held and gone
+    for t, e in held:  # the verdict of 15 s stands, with the diameter then, and says its age
+        for c, then in zip(e.corners, last.corners):
+            assert c.level == OK and c.orifice_state == "ok" and c.orifice_diameter_m == then.orifice_diameter_m
+            assert f"orifice as assessed {t - 15:.0f} s ago (this window's heave fit: the heave equation's fit diverged" \
+                   in c.reason, c.reason
+    for _, e in gone:  # held no longer: not assessed, WARN, with the reason
+        for c in e.corners:
+            assert c.level == WARN and c.orifice_state == "not assessed" and "does not determine the damping" in c.reason
+            assert c.verdict.startswith("gas charge OK; orifice not assessed: no heave fit:"), c.verdict
+    # a failure that is not the motion's (here: too few usable samples) is not held
+    state.update(t=0.0, why="80 usable samples for the heave equation (need at least 100)")
+    monitor = StrutMonitor(cfg, options=MonitorOptions(orifice_hold_s=10.0))
+    late = []
+    for t, e in _feed(monitor, TruckStream(cfg, [], rate_hz=250, seed=2), range(18)):
+        state["t"] = t
+        if e.fresh and t >= 16:
+            late.append(e)
+    assert late and all(c.level == WARN and c.orifice_state == "not assessed" for e in late for c in e.corners)

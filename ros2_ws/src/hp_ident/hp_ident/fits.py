@@ -507,7 +507,15 @@ def fit_damping(pressure: np.ndarray, stroke: np.ndarray, accel_z: np.ndarray, o
         return _fit_damping(pressure, stroke, accel_z, ok, rate_hz, sprung_mass_kg, strut, d0, lag, width, with_friction,
                             rates[width])
 
-    first = fit(w, friction)
+    try:
+        first = fit(w, friction)
+    except ValueError:
+        if not friction:
+            raise
+        # the window's rates cannot tell the seal friction from the damper apart (one runs off
+        # while the other takes its force): the damper alone, as without friction
+        friction = False
+        first = fit(w, False)
     fs = None
     wald = math.nan
     used = False

@@ -32,7 +32,11 @@ low gas charge (p_a V_a at the reference temperature below nominal by ``warn_fra
 ERROR) and orifice out of spec (D_d off nominal by ``orifice_warn_fraction`` /
 ``orifice_error_fraction``). A level is raised after ``confirm_updates`` consecutive updates
 beyond its threshold and lowered only after as many updates back inside it by
-``clear_margin`` (a recharge clears a leak alarm; noise at the threshold does not flap).
+``clear_margin`` (a recharge clears a leak alarm; noise at the threshold does not flap). A
+window whose motion does not determine the damping (the heave fit runs off to an absurd
+diameter: two corners' rates moved together and only their sum is seen) keeps each corner's
+last orifice assessment for ``orifice_hold_s``, saying its age; after that, or when the IMU is
+missing or silent, the orifice is not assessed (WARN, with the reason).
 
 :meth:`StrutMonitor.roughness` estimates the haul road's ISO 8608 G_q(n0) from the newest
 ``roughness_window_s`` of strokes with the identified truck (:mod:`hp_sim.roughness`): slower
@@ -100,6 +104,9 @@ class MonitorOptions:
     reference_temperature_k: float = REFERENCE_TEMPERATURE_K
     #: a gas-temperature sample counts this long beyond a window's ends [s] (the topics are slow)
     temperature_hold_s: float = 5.0
+    #: a window whose motion does not determine the damping (the heave fit runs off: two corners'
+    #: rates moved together) keeps each corner's last orifice assessment this long, its age said [s]
+    orifice_hold_s: float = 30.0
 
     def __post_init__(self) -> None:
         def need(name: str, ok: bool, allowed: str) -> None:
@@ -107,7 +114,7 @@ class MonitorOptions:
                 raise ConfigError(name, getattr(self, name), allowed)
 
         for name in ("window_s", "min_window_s", "stale_after_s", "gap_s", "max_backstep_s", "roughness_window_s",
-                     "temperature_hold_s"):
+                     "temperature_hold_s", "orifice_hold_s"):
             v = getattr(self, name)
             need(name, isinstance(v, (int, float)) and math.isfinite(v) and v > 0, "a finite time > 0 s")
         need("min_window_s", 2.0 <= self.min_window_s <= self.window_s, f"[2, window_s = {self.window_s:g}] s")
@@ -322,6 +329,7 @@ class StrutMonitor:
         self._orifice = [HealthTracker(o.orifice_warn_fraction, o.orifice_error_fraction, o.clear_margin,
                                        o.confirm_updates, 0) for _ in CORNER_KEYS]
         self._last_received: dict[str, float] = {}
+        self._orifice_assessed: list[tuple[float, Estimate] | None] = [None] * len(CORNER_KEYS)  # (time, diameter)
         self.last: MonitorEstimate | None = None
         self._last_identified: TwinConfig | None = None
         self._last_corner: list[tuple[CornerHealth, float] | None] = [None] * len(CORNER_KEYS)  # (estimate, received)
@@ -493,6 +501,7 @@ class StrutMonitor:
         whole = len(fits) == len(CORNER_KEYS) and not doubts
         mass = cg = damping = None
         orifice_why = ""
+        undetermined = False  # the heave fit ran, but the window's motion did not determine the damping
         skew: Estimate | None = None
         skew_given: float | None = None
         if whole:
@@ -507,6 +516,7 @@ class StrutMonitor:
                         mass, cg = mass_and_cg([s.static_pressure_pa for s in struts], self.config)
                 except ValueError as exc:
                     orifice_why = f"no heave fit: {exc}"
+                    undetermined = "does not determine the damping" in str(exc)
             elif imu_topic is None:
                 orifice_why = "no IMU in the telemetry map"
             else:
@@ -546,9 +556,20 @@ class StrutMonitor:
                                              reason=doubts[c], verdict=f"CANNOT TELL: {doubts[c]}")
             else:
                 charge = self._charge[i].update(corner.charge_deviation)
-                orifice = self._orifice[i].update(d.value / nominal.orifice_diameter_m - 1.0) if d is not None else None
+                held = self._orifice_assessed[i]
+                hold_note = ""
+                if d is not None:
+                    orifice: int | None = self._orifice[i].update(d.value / nominal.orifice_diameter_m - 1.0)
+                    self._orifice_assessed[i] = (now_s, d)
+                elif undetermined and held is not None and now_s - held[0] <= o.orifice_hold_s:
+                    orifice = self._orifice[i].level  # the last assessment stands, with its age
+                    corner = dataclasses.replace(corner, orifice_diameter_m=held[1])
+                    hold_note = (f"orifice as assessed {now_s - held[0]:.0f} s ago (this window's heave fit: "
+                                 f"{orifice_why.removeprefix('no heave fit: ')})")
+                else:
+                    orifice = None
                 corner = _with_verdict(corner, charge, orifice, orifice_why, o.reference_temperature_k)
-                extra = [review.notes.get(c, ""), corner.temperature_note]
+                extra = [hold_note, review.notes.get(c, ""), corner.temperature_note]
                 corner = dataclasses.replace(corner, reason="; ".join(filter(None, (corner.reason, *extra))))
             self._last_corner[i] = (corner, received)
             corners.append(corner)
