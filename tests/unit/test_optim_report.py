@@ -66,3 +66,22 @@ def test_robustness_recomputes_each_seed_independently():
         assert rb["accel_cg"]["per_seed"][k] == pytest.approx(imp, rel=1e-12)
     v = rb["objective"]["per_seed"]
     assert rb["objective"]["mean"] == pytest.approx(np.mean(v)) and rb["objective"]["sd"] == pytest.approx(np.std(v, ddof=1))
+
+
+@pytest.mark.parametrize("n, nperseg", [(20_000, 8192), (8192, 8192), (5000, 8192), (10_001, 1001)])
+def test_the_reports_welch_psd_equals_scipys(n, nperseg):
+    """The spectrum of the report's figure is scipy.signal.welch's default (periodic Hann, half
+    overlap, constant detrend, density, one-sided), to rounding; and its integral over frequency
+    is the signal's variance (Parseval) within the window's leakage."""
+    from scipy.signal import welch
+
+    from hp_bringup.report import welch_psd
+
+    rng = np.random.default_rng(n)
+    t = np.arange(n) * 1e-3
+    x = 0.3 + np.sin(2 * np.pi * 7.3 * t) + 0.5 * rng.standard_normal(n)  # an offset, a tone, noise
+    f, p = welch_psd(x, 1000.0, nperseg)
+    fs, ps = welch(x, fs=1000.0, nperseg=min(nperseg, n))
+    np.testing.assert_allclose(f, fs, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(p, ps, rtol=1e-10, atol=1e-15)
+    assert np.sum(p) * (f[1] - f[0]) == pytest.approx(np.var(x), rel=0.05)

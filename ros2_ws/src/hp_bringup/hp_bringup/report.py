@@ -135,14 +135,29 @@ def figure_time(before: RideSignals, after: RideSignals, channels: Sequence[tupl
     return _save(fig, path)
 
 
-def figure_psd(before: RideSignals, after: RideSignals, step_s: float, warmup_s: float, path: Path) -> Path:
-    from scipy.signal import welch  # (here: scipy.signal takes most of a second to import, the job's start waits for it)
+def welch_psd(x: np.ndarray, fs_hz: float, nperseg: int) -> tuple[np.ndarray, np.ndarray]:
+    """(frequencies [Hz], one-sided power spectral density [unit^2/Hz]) of ``x`` by Welch's
+    method as scipy.signal.welch gives it by default: periodic Hann segments of ``nperseg``
+    samples overlapping by half, each less its mean, the periodograms averaged. (scipy.signal
+    takes more than a second to import, a third of the report's time.)"""
+    x = np.asarray(x, dtype=float)
+    nperseg = min(int(nperseg), x.size)
+    step = nperseg - nperseg // 2
+    starts = np.arange(0, x.size - nperseg + 1, step)
+    window = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(nperseg) / nperseg)
+    segments = x[starts[:, None] + np.arange(nperseg)]
+    spectra = np.fft.rfft((segments - segments.mean(axis=1, keepdims=True)) * window, axis=1)
+    psd = np.mean(np.abs(spectra) ** 2, axis=0) / (fs_hz * np.sum(window**2))
+    psd[1:(nperseg + 1) // 2] *= 2.0  # one-sided: the negative frequencies folded in (not DC, not Nyquist)
+    return np.fft.rfftfreq(nperseg, 1.0 / fs_hz), psd
 
+
+def figure_psd(before: RideSignals, after: RideSignals, step_s: float, warmup_s: float, path: Path) -> Path:
     fig = _figure()
     ax = fig.add_subplot(1, 1, 1)
     for sig, lab in ((before, "before"), (after, "after")):
         a = sig.channel("accel_cg_m_s2")[0, sig.time_s >= warmup_s]
-        f, p = welch(a, fs=1.0 / step_s, nperseg=min(8192, a.size))
+        f, p = welch_psd(a, 1.0 / step_s, 8192)
         ax.loglog(f[1:], p[1:], lw=1.0, label=lab)
     fw = np.geomspace(0.5, 80, 200)
     ax2 = ax.twinx()
