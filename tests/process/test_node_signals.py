@@ -7,6 +7,7 @@ wait overlaps the episode). Everything else the simulator does is tested on the 
 
 from __future__ import annotations
 
+import datetime
 import math
 import os
 import signal
@@ -30,11 +31,12 @@ def test_sigint_aborts_a_running_episode_with_its_reason_and_a_hung_shutdown_is_
     traceback. The road node whose destroy_node never returns: ended STOP_WATCHDOG_S after the
     signal with exit code 0 (only the ROS teardown hung: its work was done) and the stacks; a
     watchdog whose process's work did not finish exits with STUCK_EXIT_CODE (the watchdog
-    alone, with a short bound)."""
+    alone, with a short bound), and one whose main thread holds the GIL is ended by faulthandler's
+    timer."""
     from action_msgs.msg import GoalStatus
     from rclpy.action import ActionClient
 
-    from hp_bag.process import STUCK_EXIT_CODE
+    from hp_bag.process import BACKSTOP_S, STUCK_EXIT_CODE
     from hp_msgs.action import RunEpisode
     from hp_msgs.msg import RunSettings, SuspensionParams
     from hp_ros.runtime import STOP_WATCHDOG_S
@@ -100,3 +102,19 @@ def test_sigint_aborts_a_running_episode_with_its_reason_and_a_hung_shutdown_is_
     assert unfinished.returncode == STUCK_EXIT_CODE, unfinished.stderr
     assert "stuck: not stopped 0.5 s after the stop signal" in unfinished.stderr, unfinished.stderr
     assert "only the ROS teardown hung" not in unfinished.stderr
+
+    # a main thread that holds the GIL in native code (a C call through ctypes.PyDLL keeps it, as
+    # rclpy's node teardown does) leaves the watchdog's thread no turn: faulthandler's timer, which
+    # needs no GIL, ends the process BACKSTOP_S later, with the stacks and exit code 1
+    held = subprocess.run([sys.executable, "-c", textwrap.dedent("""
+        import ctypes, os, signal, time
+        from hp_bag.process import StopWatchdog, stop_signals
+        with stop_signals():
+            dog = StopWatchdog(0.5, "held")
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.1)  # (the watchdog's thread sees the signal)
+            ctypes.PyDLL(None).sleep(30)  # the GIL held for 30 s
+        """)], capture_output=True, text=True, timeout=30, env=ros.env)
+    assert held.returncode == 1, held.stderr
+    assert f"Timeout ({datetime.timedelta(seconds=0.5 + BACKSTOP_S)})!" in held.stderr, held.stderr
+    assert "most recent call first" in held.stderr and "held: not stopped" not in held.stderr, held.stderr

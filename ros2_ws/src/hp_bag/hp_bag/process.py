@@ -19,7 +19,10 @@ stack of every thread, calls ``on_stuck`` if given (the recorder finishes its ba
 ends the process: with the code ``on_stuck`` returns, or 0 when the frame's body had finished
 and only the ROS teardown hung, else :data:`STUCK_EXIT_CODE`. Every node process has one
 (:func:`hp_ros.runtime.run_node` too): a ROS shutdown that hangs never hangs the process, and
-the stacks say where it hung.
+the stacks say where it hung. The watchdog is a Python thread: when the main thread hangs in
+rclpy or DDS code that holds the GIL (a middleware teardown was seen to), it cannot run, so
+it also arms faulthandler's own timer, which needs no GIL, for ``BACKSTOP_S`` later: that
+prints the stacks and exits with 1.
 """
 
 from __future__ import annotations
@@ -39,6 +42,8 @@ __all__ = ["Stop", "StopWatchdog", "split_ros_args", "stop_signals", "ros_proces
 
 #: Exit code of a process whose ROS shutdown hung and whose watchdog ended it.
 STUCK_EXIT_CODE = 3
+#: After the watchdog's own bound, faulthandler's timer ends a process whose GIL is held [s].
+BACKSTOP_S = 2.0
 
 
 def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
@@ -126,8 +131,10 @@ class StopWatchdog:
                 break
         else:
             return
+        faulthandler.dump_traceback_later(self._after_s + BACKSTOP_S, exit=True, file=sys.stderr)
         if self._done.wait(self._after_s):
             return
+        faulthandler.cancel_dump_traceback_later()
         sys.stderr.write(f"{self._name}: not stopped {self._after_s:g} s after the stop signal (ROS shutdown hangs); "
                          f"the stacks of its threads:\n")
         sys.stderr.flush()
@@ -147,6 +154,7 @@ class StopWatchdog:
         self._done.set()
         signal.set_wakeup_fd(self._previous_fd)
         self._thread.join()
+        faulthandler.cancel_dump_traceback_later()  # (after the thread: it may have armed it last)
         self._read.close()
         self._write.close()
 
