@@ -331,3 +331,29 @@ def test_a_simulator_killed_during_a_recording_episode_loses_it_at_once(twin: An
     for rec in recordings:
         assert "error" not in rec and rec["agree"], rec
         assert rec["samples"] == int(round(duration_s / 1e-3))
+
+
+def test_a_simulator_whose_first_liveliness_event_never_comes_is_admitted_once_matched_for_two_leases(
+        twin: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The middleware's first "alive" event of a heartbeat was seen to never come under load.
+    With every liveliness event dropped here, the optimiser admits the simulator once its
+    heartbeat publisher has been matched for two leases (wall time), says so, and the run ends
+    with the library's result."""
+    from hp_ros.nodes.dispatch import SimulatorDispatch
+
+    monkeypatch.setattr(SimulatorDispatch, "_on_liveliness", lambda self, name, event: None)
+    duration_s = 1.5
+    library = _library(duration_s)
+    opt = _optimizer(twin, tmp_path, duration_s, discovery_period_s=0.5)
+    sims = {"/la": _simulator(twin, "/la")}
+    began = time.monotonic()
+    twin.until(lambda: "/la/evaluate_batch" in opt.sims.ready(), sim_s=600.0, what="the simulator admitted", step_s=0.05)
+    waited = time.monotonic() - began
+    lease_s = sims["/la"].get_parameter("heartbeat_lease_s").value
+    assert waited >= 2 * lease_s  # not before two leases of being matched
+    result = _finish(twin, opt, sims)
+    _assert_library_result(result, library)
+    # the admission in the run's record of its simulators (what the log line says too)
+    admitted = [e["detail"] for e in result["simulator_events"] if e["event"] == "alive"]
+    assert len(admitted) == 1 and re.fullmatch(r"alive \(its heartbeat matched for \d+\.\d s; the middleware's first "
+                                                r"liveliness event did not come\)", admitted[0]), admitted

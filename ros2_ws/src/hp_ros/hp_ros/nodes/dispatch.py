@@ -13,7 +13,12 @@ evaluated; this decides who is fit to evaluate it, sends it, and says what happe
   its shard at once: to an idle simulator, or the shard waits for one. The log names the
   simulator, the designs it held and where they went;
 * re-admission: a dead simulator as soon as its heartbeat is alive again (restarted under
-  the same name), one that timed out as soon as it answers.
+  the same name), one that timed out as soon as it answers;
+* a simulator whose heartbeat publisher has been matched for two leases (wall time: the
+  middleware asserts liveliness in wall time) without any liveliness event is admitted as
+  alive, and the log says so: under load the middleware was seen to never deliver the first
+  "alive" event of a heartbeat, and the job waited for it until it gave up. A death after that
+  still comes as "not alive" (its lease missed).
 
 The result stays the undisturbed run's: an evaluation does not depend on who ran it, and
 the first answer per shard counts (a late one is ignored).
@@ -22,6 +27,7 @@ the first answer per shard counts (a late one is ignored).
 from __future__ import annotations
 
 import re
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
@@ -45,6 +51,8 @@ class _Simulator:
     alive: bool = False  # its heartbeat's liveliness
     answering: bool = True  # False from a request timeout until it answers
     was_alive: bool = False
+    matched_since: float | None = None  # wall time its heartbeat publisher was first seen matched, no event yet
+    heard: bool = False  # a liveliness event came for it
 
 
 class SimulatorDispatch:
@@ -83,6 +91,21 @@ class SimulatorDispatch:
             if sim.heartbeat is None:
                 sim.heartbeat = watch(self._node, name, partial(self._on_liveliness, name),
                                       partial(self._on_incompatible, name))
+            self._admit_if_matched(name, sim, time.monotonic())
+
+    def _admit_if_matched(self, name: str, sim: _Simulator, now: float) -> None:
+        """Alive without its first liveliness event: matched for two leases, no event at all."""
+        if sim.alive or sim.heard or sim.heartbeat is None or sim.heartbeat.get_publisher_count() < 1:
+            sim.matched_since = None
+            return
+        if sim.matched_since is None:
+            sim.matched_since = now
+            return
+        lease_s = sim.heartbeat.qos_profile.liveliness_lease_duration.nanoseconds * 1e-9
+        if now - sim.matched_since >= 2.0 * lease_s:
+            sim.alive, sim.answering, sim.was_alive = True, True, True
+            self._event("alive", name, f"alive (its heartbeat matched for {now - sim.matched_since:.1f} s; the "
+                                       "middleware's first liveliness event did not come)")
 
     def _forget(self, name: str) -> None:
         sim = self.simulators.pop(name)
@@ -94,6 +117,7 @@ class SimulatorDispatch:
         sim = self.simulators.get(name)
         if sim is None:
             return
+        sim.heard = True
         was, sim.alive = sim.alive, event.alive_count > 0
         if sim.alive and not was:
             sim.answering = True  # a new process (or the old one heard again): a clean slate
@@ -108,7 +132,7 @@ class SimulatorDispatch:
         sim = self.simulators.get(name)
         if sim is not None and sim.heartbeat is not None:  # a publisher with a longer lease: watch again
             self._node.destroy_subscription(sim.heartbeat)
-            sim.heartbeat, sim.alive = None, False
+            sim.heartbeat, sim.alive, sim.heard, sim.matched_since = None, False, False, None
             kind = event.last_policy_kind.name.removeprefix("RMW_QOS_POLICY_")
             self._event("incompatible", name, f"offers a heartbeat its watch does not match ({kind}); watching it "
                                               "again with the lease offered now")
