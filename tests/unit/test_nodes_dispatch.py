@@ -71,9 +71,11 @@ class _Node:
     def get_publishers_info_by_topic(self, topic: str) -> list[Any]:
         return [self._offer] if topic.replace("heartbeat", "evaluate_batch") in self.services else []
 
-    def create_subscription(self, _type: Any, topic: str, _callback: Any, _qos: Any, event_callbacks: Any) -> str:
+    def create_subscription(self, _type: Any, topic: str, _callback: Any, _qos: Any, event_callbacks: Any) -> Any:
         self.heartbeats[topic] = event_callbacks
-        return topic
+        # (never matched here: a heartbeat is alive by its events alone, not by the dispatch's
+        # fallback for a first event that never comes, which counts wall time)
+        return SimpleNamespace(topic=topic, get_publisher_count=lambda: 0, qos_profile=self._offer.qos_profile)
 
     def destroy_subscription(self, _subscription: Any) -> None:
         pass
