@@ -240,11 +240,13 @@ def test_a_window_that_does_not_determine_the_damping_keeps_the_last_orifice_ver
     real = monitor_module.body_level
     runs_off = "the heave equation's fit diverged (orifice diameters 5, 5, 7e+03, 5 mm, nominal within a factor 10): " \
                "the window's motion does not determine the damping"
-    state: dict[str, Any] = {"t": 0.0, "why": runs_off}
+    from hp_ident.fits import UndeterminedDamping
+
+    state: dict[str, Any] = {"t": 0.0, "why": UndeterminedDamping(runs_off)}
 
     def body_level(*args: Any, **kwargs: Any) -> Any:
         if state["t"] >= 15.0:
-            raise ValueError(state["why"])
+            raise state["why"]
         return real(*args, **kwargs)
 
     monkeypatch.setattr(monitor_module, "body_level", body_level)
@@ -271,7 +273,7 @@ def test_a_window_that_does_not_determine_the_damping_keeps_the_last_orifice_ver
             assert c.level == WARN and c.orifice_state == "not assessed" and "does not determine the damping" in c.reason
             assert c.verdict.startswith("gas charge OK; orifice not assessed: no heave fit:"), c.verdict
     # a failure that is not the motion's (here: too few usable samples) is not held
-    state.update(t=0.0, why="80 usable samples for the heave equation (need at least 100)")
+    state.update(t=0.0, why=ValueError("80 usable samples for the heave equation (need at least 100)"))
     monitor = StrutMonitor(cfg, options=MonitorOptions(orifice_hold_s=10.0))
     late = []
     for t, e in _feed(monitor, TruckStream(cfg, [], rate_hz=250, seed=2), range(18)):

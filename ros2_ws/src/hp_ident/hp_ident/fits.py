@@ -63,7 +63,8 @@ from scipy.optimize import least_squares
 from hp_sim.config import REFERENCE_TEMPERATURE_K, StrutGeometry
 from hp_sim.virtual_truck import STROKE_ZEROS  # where a stroke signal reads zero
 
-__all__ = ["Estimate", "StrutFit", "DampingFit", "fit_strut", "fit_damping", "hac_covariance", "Z95", "orifice_force",
+__all__ = ["Estimate", "StrutFit", "DampingFit", "UndeterminedDamping", "fit_strut",
+           "fit_damping", "hac_covariance", "Z95", "orifice_force",
            "white_noise", "NoMotion", "MIN_MOTION_R2", "static_pressure", "STROKE_ZEROS", "smooth_sign", "strut_rates",
            "savgol_slope",
            "strut_force"]
@@ -464,6 +465,10 @@ FRICTION_MIN_N = 250.0
 ORIFICE_FIT_RANGE = 10.0
 
 
+class UndeterminedDamping(ValueError):
+    """The heave fit ran off: the window's motion does not determine the damping."""
+
+
 @dataclass(frozen=True)
 class DampingFit:
     orifice_m: tuple[Estimate, Estimate, Estimate, Estimate]
@@ -509,7 +514,7 @@ def fit_damping(pressure: np.ndarray, stroke: np.ndarray, accel_z: np.ndarray, o
 
     try:
         first = fit(w, friction)
-    except ValueError:
+    except UndeterminedDamping:
         if not friction:
             raise
         # the window's rates cannot tell the seal friction from the damper apart (one runs off
@@ -576,7 +581,7 @@ def _fit_damping(pressure: np.ndarray, stroke: np.ndarray, accel_z: np.ndarray, 
         sd = np.sqrt(np.diag(cov))
     if not (np.all(np.isfinite(sol.x)) and np.all(np.isfinite(sd))
             and np.all(np.abs(sol.x[:4] - np.log(d0)) < math.log(ORIFICE_FIT_RANGE))):
-        raise ValueError("the heave equation's fit diverged (orifice diameters "
+        raise UndeterminedDamping("the heave equation's fit diverged (orifice diameters "
                          f"{', '.join(f'{float(np.exp(t)) * 1e3:.3g}' for t in sol.x[:4])} mm, nominal within a factor "
                          f"{ORIFICE_FIT_RANGE:g}): the window's motion does not determine the damping")
     ds = tuple(Estimate(math.exp(sol.x[i]), math.exp(sol.x[i]) * sd[i]) for i in range(4))

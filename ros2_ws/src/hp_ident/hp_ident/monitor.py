@@ -59,7 +59,7 @@ from hp_sim.status import ERROR, LEVEL_NAMES, OK, STALE, WARN, Status
 
 from .align import AlignedLog, AlignOptions, align
 from .corners import NOT_CORRECTED, corner_inputs, fit_corner
-from .fits import Estimate, StrutFit
+from .fits import Estimate, StrutFit, UndeterminedDamping
 from .identify import (
     body_level,
     identified_truck,
@@ -501,7 +501,7 @@ class StrutMonitor:
         whole = len(fits) == len(CORNER_KEYS) and not doubts
         mass = cg = damping = None
         orifice_why = ""
-        undetermined = False  # the heave fit ran, but the window's motion did not determine the damping
+        undetermined = ""  # why the heave fit ran but the window's motion did not determine the damping
         skew: Estimate | None = None
         skew_given: float | None = None
         if whole:
@@ -514,9 +514,10 @@ class StrutMonitor:
                         struts, inputs = place_static_loads(al, self.config, struts, inputs, damping)
                         fits = {s.corner: s for s in struts}
                         mass, cg = mass_and_cg([s.static_pressure_pa for s in struts], self.config)
+                except UndeterminedDamping as exc:
+                    orifice_why, undetermined = f"no heave fit: {exc}", str(exc)
                 except ValueError as exc:
                     orifice_why = f"no heave fit: {exc}"
-                    undetermined = "does not determine the damping" in str(exc)
             elif imu_topic is None:
                 orifice_why = "no IMU in the telemetry map"
             else:
@@ -564,8 +565,7 @@ class StrutMonitor:
                 elif undetermined and held is not None and now_s - held[0] <= o.orifice_hold_s:
                     orifice = self._orifice[i].level  # the last assessment stands, with its age
                     corner = dataclasses.replace(corner, orifice_diameter_m=held[1])
-                    hold_note = (f"orifice as assessed {now_s - held[0]:.0f} s ago (this window's heave fit: "
-                                 f"{orifice_why.removeprefix('no heave fit: ')})")
+                    hold_note = f"orifice as assessed {now_s - held[0]:.0f} s ago (this window's heave fit: {undetermined})"
                 else:
                     orifice = None
                 corner = _with_verdict(corner, charge, orifice, orifice_why, o.reference_temperature_k)

@@ -238,8 +238,8 @@ def _spin(node: TwinNode, stop: threading.Event, workers: int) -> int:
             pool.shutdown(timeout_sec=STOP_GRACE_S)
         if thread is not None:
             thread.join(timeout=2 * STOP_GRACE_S)  # no executor thread may touch the entities destroyed next
-        # (the node out of the events executor before it stops: once, a node left in it kept its
-        # entities in use, and destroy_node waited for them until the stop watchdog ended the process)
+        # (the node out of the events executor before it stops, so that no executor holds its
+        # entities when destroy_node runs)
         live.remove_node(node)
         live.shutdown()
     return node.exit_code
