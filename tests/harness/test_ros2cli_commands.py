@@ -45,11 +45,13 @@ def cli(twin: Any, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixtur
 
         count = 0
 
-        def __init__(self, spin_time_s: float, context: Any = None, node_name: str | None = None) -> None:
+        def __init__(self, spin_time_s: float, context: Any = None, node_name: str | None = None,
+                     signals: Any = None) -> None:
             HarnessGraph.count += 1
             self.node = twin.node(f"hp_ros2_{HarnessGraph.count}")
             self.executor = Stepper()  # type: ignore[assignment]
             self.spin_time_s = spin_time_s
+            self.signals = signals
 
         def close(self) -> None:  # the harness destroys its nodes
             pass
@@ -161,3 +163,37 @@ def test_a_node_that_is_not_there_is_not_found(twin: Any, cli: Any) -> None:
     code, _, err = cli("param", "get", "/no/node", "x")
     assert code == 1 and err == "hp-ros2: Node not found: /no/node\n"
     assert twin.now_s - start >= 15.0  # after waiting 15 s for its parameter services
+
+
+def test_a_sigterm_during_a_subscription_callback_lets_the_callback_finish_and_ends_with_143(
+        twin: Any, cli: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the signal arrives inside the command's own subscription callback, which the executor runs:
+    # the handler only notes it (an exception there would reach the executor, not main), the
+    # callback runs to its end, and the command ends at the executor's next return
+    import os
+    import signal
+
+    from hp_live import ros2cli
+
+    finished: list[int] = []
+    subscribe = ros2cli._subscribe
+
+    def subscribe_and_signal(g: Any, topic: str, type_name: str, callback: Any, raw: bool = False) -> Any:
+        def on_message(msg: Any) -> None:
+            callback(msg)
+            if len(finished) == 2:
+                os.kill(os.getpid(), signal.SIGTERM)
+                for _ in range(1000):  # bytecode after the kill: the handler runs in here
+                    pass
+            finished.append(len(finished))
+
+        return subscribe(g, topic, type_name, on_message, raw)
+
+    live_twin(twin, DURATION_S, publish_decimation=10)
+    twin.until(lambda: twin.node("probe").count_publishers("/twin/ride_state") > 0, sim_s=5.0,
+               what="the simulator's ride states")
+    monkeypatch.setattr(ros2cli, "_subscribe", subscribe_and_signal)
+    code, out, err = cli("topic", "echo", "/twin/ride_state", "--times", "100", "--timeout-s", "5")
+    assert code == 128 + signal.SIGTERM and err == ""
+    assert finished[:3] == [0, 1, 2]  # the third callback, the one the signal came in, ran to its end
+    assert 2 <= out.count("---\n") <= len(finished) < 100

@@ -82,8 +82,28 @@ class Stopped(BaseException):
         self.signum = signum
 
 
-def _on_signal(signum: int, _frame: Any) -> None:
-    raise Stopped(signum)
+#: a stop signal ends a command that spins for a while (``topic hz``, ``topic bw``) within this
+#: long [s]
+STOP_LATENCY_S = 0.1
+
+
+class StopSignals:
+    """SIGINT and SIGTERM for the command: the first one is noted and ends the command at the
+    next return from the executor (``check``), never inside a subscription or service callback
+    the executor is running, where an exception would reach rclpy instead of ``main``; a second
+    one ends it at once."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def on_signal(self, signum: int, _frame: Any) -> None:
+        if self.signum is not None:
+            raise Stopped(signum)
+        self.signum = signum
+
+    def check(self) -> None:
+        if self.signum is not None:
+            raise Stopped(self.signum)
 
 
 def _yaml_error(exc: yaml.YAMLError) -> str:
@@ -292,7 +312,8 @@ class Graph:
     """One rclpy node that looks at the graph and talks to it (on ``context``, else on rclpy's
     default context, initialised here)."""
 
-    def __init__(self, spin_time_s: float, context: Any = None, node_name: str | None = None) -> None:
+    def __init__(self, spin_time_s: float, context: Any = None, node_name: str | None = None,
+                 signals: StopSignals | None = None) -> None:
         import rclpy
         from rclpy.experimental import EventsExecutor
         from rclpy.signals import SignalHandlerOptions
@@ -307,21 +328,35 @@ class Graph:
         self.executor = EventsExecutor(context=context)
         self.executor.add_node(self.node)
         self.spin_time_s = spin_time_s
+        self.signals = signals or StopSignals()
+
+    def spin_once(self, timeout_s: float) -> None:
+        """One turn of the executor; a stop signal that came meanwhile ends the command here."""
+        self.executor.spin_once(timeout_sec=timeout_s)
+        self.signals.check()
+
+    def spin_for(self, future: Any, timeout_s: float) -> None:
+        """The executor until ``future`` is done or ``timeout_s`` has passed (many messages in one
+        call: one message per ``spin_once`` waits a scheduler tick on a busy machine); a stop
+        signal ends the command within ``STOP_LATENCY_S``."""
+        self.executor.spin_until_future_complete(future, timeout_sec=min(STOP_LATENCY_S, max(0.0, timeout_s)))
+        self.signals.check()
 
     def settle(self) -> None:
         self.spin(self.spin_time_s)
 
     def spin(self, seconds: float) -> None:
+        self.signals.check()
         end = time.monotonic() + seconds
         while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
+            self.spin_once(min(0.05, max(0.0, end - time.monotonic())))
 
     def wait(self, future: Any, timeout_s: float, what: str) -> Any:
         end = time.monotonic() + timeout_s
         while not future.done():
             if time.monotonic() > end:
                 raise CliError(f"{what}: no answer within {timeout_s:g} s")
-            self.executor.spin_once(timeout_sec=0.05)
+            self.spin_once(0.05)
         return future.result()
 
     def close(self) -> None:
@@ -386,7 +421,7 @@ def topic_echo(g: Graph, a: argparse.Namespace) -> int:
     printed, last = 0, time.monotonic()
     checked = last
     while want == 0 or printed < want:
-        g.executor.spin_once(timeout_sec=0.05)
+        g.spin_once(0.05)
         if a.message_type and not printed and time.monotonic() - checked > 0.5:  # a publisher of another type
             checked = time.monotonic()
             _check_type(g, a.topic_name, type_name)
@@ -438,11 +473,11 @@ def topic_hz(g: Graph, a: argparse.Namespace) -> int:
     _subscribe(g, a.topic_name, type_name, on_message, raw=True)
     from rclpy.task import Future
 
-    never: Any = Future()  # spin for a second at a time inside the executor (one message per spin_once
-    begin = time.monotonic()  # waits a scheduler tick on a busy machine)
+    never: Any = Future()
+    begin = time.monotonic()
     next_print = counted_from + 1.0
     while not a.duration_s or time.monotonic() < begin + a.duration_s:
-        g.executor.spin_until_future_complete(never, timeout_sec=max(0.0, next_print - time.monotonic()))
+        g.spin_for(never, next_print - time.monotonic())
         if time.monotonic() >= next_print:
             next_print += 1.0
             print(hz_lines(stamps) if len(stamps) > 2 else "no new messages", flush=True)
@@ -564,9 +599,7 @@ def topic_pub(g: Graph, a: argparse.Namespace) -> int:
     period, count = 1.0 / a.rate, 0
     due = time.monotonic()
     while times == 0 or count < times:
-        delay = due - time.monotonic()
-        if delay > 0:
-            g.spin(delay)
+        g.spin(max(0.0, due - time.monotonic()))
         pub.publish(a.message)
         count += 1
         if a.print and count % a.print == 0:
@@ -614,7 +647,7 @@ def topic_bw(g: Graph, a: argparse.Namespace) -> int:
     begin = time.monotonic()
     next_print = begin + 1.0
     while not a.duration_s or time.monotonic() < begin + a.duration_s:
-        g.executor.spin_until_future_complete(never, timeout_sec=max(0.0, next_print - time.monotonic()))
+        g.spin_for(never, next_print - time.monotonic())
         if time.monotonic() >= next_print:
             next_print += 1.0
             line = bw_line(times, sizes, time.monotonic())
@@ -799,11 +832,11 @@ def param_load(g: Graph, a: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
-def run(a: argparse.Namespace, context: Any = None) -> int:
+def run(a: argparse.Namespace, context: Any = None, signals: StopSignals | None = None) -> int:
     if a.command == "interface":
         print("\n".join(a.lines))
         return 0
-    g = Graph(a.spin_time, context, getattr(a, "node_name", None) if a.verb == "pub" else None)
+    g = Graph(a.spin_time, context, getattr(a, "node_name", None) if a.verb == "pub" else None, signals)
     try:
         if a.command == "topic" and a.verb == "echo":
             return topic_echo(g, a)
@@ -851,11 +884,13 @@ def main(argv: Sequence[str] | None = None, context: Any = None) -> int:
     """The command line ``argv``; ``context``: an rclpy context to run on (default: rclpy's
     own, initialised and shut down here)."""
     args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    signals = StopSignals()
     main_thread = threading.current_thread() is threading.main_thread()  # (signal handlers can only be set there)
-    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
+    previous = ({sig: signal.signal(sig, signals.on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+                if main_thread else {})
     try:
         prepare(args)
-        return run(args, context)
+        return run(args, context, signals)
     except CliError as exc:
         print(f"hp-ros2: {exc}", file=sys.stderr)
         return exc.code
