@@ -327,6 +327,10 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE="\${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOS
 export FASTDDS_DEFAULT_PROFILES_FILE="\${FASTDDS_DEFAULT_PROFILES_FILE:-\$HP_TWIN_WS/fastdds.xml}"
 export ROS_LOG_DIR="\${ROS_LOG_DIR:-\$HP_TWIN_WS/log/ros}"
 export PYTHONNOUSERSITE=1
+# Python's bytecode cache (__pycache__, ignored by git) is written whatever the calling
+# environment says: without it every node process compiles the twin's modules again (0.4 s a
+# process here) and pytest rewrites every test module's asserts again (6 s a collection).
+unset PYTHONDONTWRITEBYTECODE
 EOF
 if [[ -f "$ENV_SCRIPT" ]] && cmp -s "$env_tmp" "$ENV_SCRIPT"; then
     rm -f "$env_tmp"
