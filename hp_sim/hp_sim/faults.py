@@ -5,9 +5,8 @@ A :class:`StrutFault` scales one corner's design variable from ``start_s`` on, l
 time, down to a floor: a **leak** scales the precharge p_a (gas lost at a constant volume
 V_a, so the charge p_a*V_a falls by ``rate_per_s`` of its nominal value each second); a
 **clog** scales the orifice diameter D_d. :func:`design_at` gives the design in effect at a
-time, for a run advanced in short chunks (the fault changes slowly against the 1 ms step, so
-holding it for a chunk of 0.1 s changes the charge by 0.1 * rate: below 0.1 % for the
-fastest leak the tests use).
+time, for a run advanced in chunks short enough that the fault moves its variable by at most
+0.1 % of nominal in one (:func:`hp_sim.virtual_truck.fault_refresh_s`).
 
 The model's states are deviations from the static equilibrium of the design in effect, so
 a leak does not move them; what moves is that equilibrium. A strut that lost gas sits lower

@@ -46,8 +46,36 @@ _WX, _WY = ALL_CHANNELS.index("roll_rate_rad_s"), ALL_CHANNELS.index("pitch_rate
 #: shows its sag), or ``static``, the strut's own static point in effect (a stack that zeroes
 #: its sensors at rest under load).
 STROKE_ZEROS = ("calibration", "static")
-#: How often the faults' and temperatures' design is refreshed while driving [s].
-FAULT_UPDATE_S = 0.1
+#: While driving, the design of the faults and temperatures in effect is refreshed often enough
+#: that one refresh moves a strut's charge or orifice by at most this share of its nominal
+#: value ...
+FAULT_REFRESH_CHANGE = 1e-3
+#: ... and at least this often [s]. Each refresh solves the truck's static equilibrium anew,
+#: the stream's main cost after the ride model. A 30 % leak over 4 minutes and a warm-up of
+#: 40 K in 10 minutes are refreshed every 0.5 s; a leak of 1 % a second every 0.1 s; a fault at
+#: its floor, or a temperature that holds, every 0.5 s.
+FAULT_REFRESH_MAX_S = 0.5
+
+
+def fault_refresh_s(faults: Sequence[StrutFault], temperatures: Sequence[GasTemperature], time_s: float,
+                    step_s: float) -> float:
+    """How long the design in effect at drive time ``time_s`` holds before the next refresh
+    [s]: :data:`FAULT_REFRESH_CHANGE` at the rate of the fastest fault or temperature ramp that
+    changes within :data:`FAULT_REFRESH_MAX_S`, ending on the next fault start, temperature step
+    or ramp end; at least one integrator step ``step_s``."""
+    horizon = time_s + FAULT_REFRESH_MAX_S
+    rates = [f.rate_per_s for f in faults if f.start_s < horizon and f.factor(time_s) > f.floor]
+    events = [f.start_s for f in faults]
+    for g in temperatures:
+        if g.end_c is None:
+            continue
+        events += [g.ramp_start_s, g.ramp_start_s + g.ramp_s]
+        if g.ramp_s > 0 and g.ramp_start_s < horizon and time_s < g.ramp_start_s + g.ramp_s:
+            rates.append(abs(g.end_c - g.start_c) / g.ramp_s / (min(g.start_c, g.end_c) + 273.15))
+    fastest = max(rates, default=0.0)
+    period = FAULT_REFRESH_MAX_S if fastest <= 0 else min(FAULT_REFRESH_MAX_S, FAULT_REFRESH_CHANGE / fastest)
+    period = min([period] + [e - time_s for e in events if e > time_s + 0.5 * step_s])
+    return max(step_s, period)
 
 
 def truck_signals(rows: np.ndarray, gravity_m_s2: float, stroke_offset_m: np.ndarray | None = None,
@@ -113,7 +141,7 @@ class TruckStream:
         cal = calibration or config
         self._calibration_vehicle = cal.vehicle
         self._calibration_pv = np.array([s.charge_pressure_pa * s.gas_volume_m3 for s in as_corner_design(cal.design).struts])
-        self._every = max(1, int(round(FAULT_UPDATE_S / step)))
+        self._next_refresh = 0  # the integrator sample of the next refresh of the design
         self._changing = bool(self.faults or self.temperatures)
         self._stepper = BatchStepper([self.nominal], config.vehicle, config.strut, step, full=True)
         self._static = StaticState(np.asarray(config.vehicle.static_strut_load_n(), dtype=float), np.zeros(4), 0.0, 0.0,
@@ -147,13 +175,14 @@ class TruckStream:
 
     def advance_to(self, sample: int) -> tuple[np.ndarray, np.ndarray]:
         """(integrator sample indices (m,), noisy signals (m, 15)) of the sensor samples in
-        [self.sample, sample), the faults and temperatures refreshed every FAULT_UPDATE_S."""
+        [self.sample, sample), the faults and temperatures refreshed as :func:`fault_refresh_s` says
+        (at the same samples however the calls divide the drive)."""
         sample = min(int(sample), self.samples)
         rows, index = [], []
         while self.sample < sample:
-            if self._changing:
+            if self._changing and self.sample >= self._next_refresh:
                 self._apply_faults()
-            end = min(sample, (self.sample // self._every + 1) * self._every) if self._changing else sample
+            end = min(sample, self._next_refresh) if self._changing else sample
             k0 = self.sample
             out = self._stepper.advance(self.road.elevation_m[k0 : end + 1])[0]
             first = (-k0) % self.decimation
@@ -177,3 +206,5 @@ class TruckStream:
         self._static = static_equilibrium(pv, cfg.vehicle, cfg.strut, self._calibration_pv, self._calibration_vehicle)
         self._temperature_k = gas_temperatures_k(self.temperatures, time_s)
         self._stepper.params = pack_parameters([design], cfg.vehicle, cfg.strut, static_loads_n=self._static.loads_n)
+        period = fault_refresh_s(self.faults, self.temperatures, time_s, cfg.run.step_s)
+        self._next_refresh = self.sample + max(1, int(round(period / cfg.run.step_s)))

@@ -73,7 +73,7 @@ def test_a_leak_sags_its_corner_and_sheds_load_onto_the_other_diagonal() -> None
     # the stiffer gas spring: larger pressure swings on the leaking corner
     assert leaking[late, 2].std() > healthy[late, 2].std()
     now = static_equilibrium(_pv(stream.design_now()), cfg.vehicle, cfg.strut, _pv(cfg.design))
-    np.testing.assert_allclose(stream.static_now().stroke_m, now.stroke_m, rtol=0.02)  # refreshed every 0.1 s
+    np.testing.assert_allclose(stream.static_now().stroke_m, now.stroke_m, rtol=0.02)  # refreshed as the leak goes (fault_refresh_s)
 
 
 def test_a_payload_beyond_the_calibrated_one_sags_every_strut() -> None:
@@ -151,3 +151,36 @@ def test_sensor_noise_has_its_sigma_and_the_rate_must_divide_the_step() -> None:
         TruckStream(cfg, rate_hz=300.0)
     with pytest.raises(ConfigError, match="stroke_zero = 'nominal'"):
         TruckStream(cfg, stroke_zero="nominal")
+
+
+def test_the_design_is_refreshed_often_enough_that_one_refresh_moves_a_charge_by_at_most_a_tenth_of_a_percent() -> None:
+    from hp_sim.virtual_truck import FAULT_REFRESH_CHANGE, FAULT_REFRESH_MAX_S, fault_refresh_s
+
+    step = 1e-3
+    assert fault_refresh_s((), (), 0.0, step) == FAULT_REFRESH_MAX_S == 0.5
+    slow_leak, fast_clog = StrutFault("rl", "leak", 120.0, 0.30 / 240.0), StrutFault("fr", "clog", 1.0, 0.05, 0.8)
+    warming = GasTemperature(20.0, 60.0, ramp_start_s=0.0, ramp_s=600.0)
+    assert fault_refresh_s((slow_leak,), (warming,), 200.0, step) == 0.5  # 0.06 % and 0.01 % a refresh
+    assert fault_refresh_s((slow_leak, fast_clog), (), 2.0, step) == pytest.approx(0.02)  # the faster one sets it
+    assert fault_refresh_s((fast_clog,), (), 0.3, step) == pytest.approx(0.5)  # not started within 0.5 s
+    assert fault_refresh_s((fast_clog,), (), 0.7, step) == pytest.approx(0.02)  # starts within 0.5 s
+    assert fault_refresh_s((fast_clog,), (), 0.99, step) == pytest.approx(0.01)  # ends on its start
+    assert fault_refresh_s((fast_clog,), (), 5.0, step) == 0.5  # at its floor since 5 s
+    assert fault_refresh_s((), (GasTemperature(-35.0, 60.0, ramp_s=10.0),), 1.0, step) == pytest.approx(
+        1e-3 * 238.15 / 9.5)  # 95 K in 10 s, relative to the colder end
+    assert fault_refresh_s((), (GasTemperature(20.0, -10.0, ramp_start_s=3.0),), 2.8, step) == pytest.approx(0.2)
+    assert fault_refresh_s((StrutFault("rl", "leak", 0.0, 1.0),), (), 0.0, step) == step  # never below a step
+    # in a stream: the design in effect moves by at most FAULT_REFRESH_CHANGE between refreshes,
+    # and the stream is the same however the calls divide the drive
+    cfg = dataclasses.replace(TwinConfig.default(), run=RunConfig(step_s=step, duration_s=3.0, warmup_s=0.0))
+    stream = TruckStream(cfg, (fast_clog,), noise=QUIET)
+    diameters, rows = [], []
+    for k in range(1, 150):  # at every refresh once the clog started (every 20 samples)
+        rows.append(stream.advance_to(k * 20)[1])
+        diameters.append(stream.design_now().struts[1].orifice_diameter_m)
+    change = np.abs(np.diff(diameters)) / stream.nominal.struts[1].orifice_diameter_m
+    assert change.max() <= FAULT_REFRESH_CHANGE * (1 + 1e-9) and np.count_nonzero(change) >= 90
+    assert diameters[48] == stream.nominal.struts[1].orifice_diameter_m != diameters[50]  # from 1.0 s on
+    other = TruckStream(cfg, (fast_clog,), noise=QUIET)
+    np.testing.assert_array_equal(np.concatenate([other.advance_to(k)[1] for k in (7, 1001, 1002, 2980)]),
+                                  np.concatenate(rows))
