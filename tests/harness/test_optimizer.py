@@ -111,6 +111,12 @@ class Watch:
                 if st.name == "hp_twin/truck/optimizer/simulators" and st.level == b"\x01" and text in st.message]
 
 
+#: How long (wall time, the test clock standing still) a simulator's first liveliness event is
+#: waited for before the optimiser's discovery timer is let run [s]: the event comes within 2/3
+#: of the 2 s lease.
+FIRST_EVENT_WAIT_S = 3.0
+
+
 def _ready(twin: Any, opt: Any, *services: str) -> None:
     """The optimiser sees each of ``services`` alive and matched. What the middleware does
     between participants in wall time (discovery; a heartbeat's first liveliness assertion,
@@ -124,7 +130,22 @@ def _ready(twin: Any, opt: Any, *services: str) -> None:
 
     twin.settle_until(in_graph, f"{', '.join(sorted(names))} in the optimiser's graph")
     twin.until(lambda: names <= set(opt.sims.simulators), sim_s=5.0, what="the optimiser to find them", step_s=0.05)
-    twin.settle_until(lambda: names <= set(opt.sims.ready()), f"{', '.join(sorted(names))} alive")
+    # should the middleware never send a heartbeat's first liveliness event (seen under load),
+    # the optimiser admits a heartbeat matched for two leases (wall time) on its discovery
+    # timer (sim time): after FIRST_EVENT_WAIT_S of wall time the clock moves on by one
+    # discovery period every 2 s of wall time
+    since = time.monotonic() + FIRST_EVENT_WAIT_S - 2.0
+
+    def alive() -> bool:
+        nonlocal since
+        if names <= set(opt.sims.ready()):
+            return True
+        if time.monotonic() - since > 2.0:
+            twin.step(opt.get_parameter("discovery_period_s").value)
+            since = time.monotonic()
+        return False
+
+    twin.settle_until(alive, f"{', '.join(sorted(names))} alive")
 
 
 def _gone(twin: Any, opt: Any, service: str) -> None:
