@@ -93,22 +93,22 @@ class Watch:
         twin.settle_until(lambda: self.said(text), f"a log line with {text!r}")
         return self.said(text)
 
-    @staticmethod
-    def recorded(twin: Any, opt: Any, text: str) -> list[str]:
-        """The optimiser's lines about its simulators holding ``text``, once there is one: read
-        from its record of simulator events (``result.json``'s ``simulator_events``; each line
-        is also logged, word for word), which in this process needs no /rosout delivery (a line
-        on /rosout can come late or not at all under load; rcl gives it a 10 s lifespan)."""
-        def lines() -> list[str]:
-            return [f"simulator {e['simulator']} {e['detail']}" for e in opt.sims.events
-                    if text in f"simulator {e['simulator']} {e['detail']}"]
-
-        twin.settle_until(lines, f"the optimiser's record of a line with {text!r}")
-        return lines()
-
     def warned(self, text: str) -> list[Any]:
         return [st for a in self.diagnostics for st in a.status
                 if st.name == "hp_twin/truck/optimizer/simulators" and st.level == b"\x01" and text in st.message]
+
+
+def _recorded(twin: Any, opt: Any, text: str) -> list[str]:
+    """The optimiser's lines about its simulators holding ``text``, once there is one, from its
+    record of simulator events (``result.json``'s ``simulator_events``; it logs each line word
+    for word): in this process that needs no /rosout delivery, which can come late or not at
+    all under load (rcl gives /rosout a 10 s lifespan)."""
+    def lines() -> list[str]:
+        said = (f"simulator {e['simulator']} {e['detail']}" for e in opt.sims.events)
+        return [line for line in said if text in line]
+
+    twin.settle_until(lines, f"the optimiser's record of a line with {text!r}")
+    return lines()
 
 
 #: How long (wall time, the test clock standing still) a simulator's first liveliness event is
@@ -134,15 +134,16 @@ def _ready(twin: Any, opt: Any, *services: str) -> None:
     # the optimiser admits a heartbeat matched for two leases (wall time) on its discovery
     # timer (sim time): after FIRST_EVENT_WAIT_S of wall time the clock moves on by one
     # discovery period every 2 s of wall time
-    since = time.monotonic() + FIRST_EVENT_WAIT_S - 2.0
+    began = stepped = time.monotonic()
 
     def alive() -> bool:
-        nonlocal since
+        nonlocal stepped
         if names <= set(opt.sims.ready()):
             return True
-        if time.monotonic() - since > 2.0:
+        now = time.monotonic()
+        if now - began > FIRST_EVENT_WAIT_S and now - stepped > 2.0:
             twin.step(opt.get_parameter("discovery_period_s").value)
-            since = time.monotonic()
+            stepped = now
         return False
 
     twin.settle_until(alive, f"{', '.join(sorted(names))} alive")
@@ -272,7 +273,7 @@ def test_a_simulator_destroyed_mid_batch_loses_its_shard_to_the_other(twin: Any,
     assert not any("did not answer" in e["detail"] for e in result["simulator_events"])
     served = result["evaluations_by_simulator"]
     assert served["/kb/evaluate_batch"] > served["/ka/evaluate_batch"] > 0
-    assert watch.recorded(twin, opt, "simulator /ka/evaluate_batch stopped (its heartbeat left the graph) with")
+    assert _recorded(twin, opt, "simulator /ka/evaluate_batch stopped (its heartbeat left the graph) with")
     assert watch.warned("simulator /ka/evaluate_batch stopped"), "the loss is not on /diagnostics"
 
 
@@ -292,7 +293,7 @@ def test_restarted_simulator_is_readmitted(twin: Any, tmp_path: Path) -> None:
     _hold(twin, opt, sims["/ra"])
     _run(twin, opt, sims, lambda: _holding(opt, "/ra/evaluate_batch"), "a shard for /ra")
     _kill(twin, opt, sims["/ra"])
-    waits = watch.recorded(twin, opt, "simulator /ra/evaluate_batch stopped (its heartbeat left the graph) with")
+    waits = _recorded(twin, opt, "simulator /ra/evaluate_batch stopped (its heartbeat left the graph) with")
     assert waits and waits[0].endswith("in flight; its shard waits for a simulator (none alive)"), waits
     # with none alive the optimiser waits and says so
     watch.diagnostics.clear()  # (it said "waiting" before the first simulator came, too)
@@ -307,7 +308,7 @@ def test_restarted_simulator_is_readmitted(twin: Any, tmp_path: Path) -> None:
     restarted_at = twin.now_s
     result = _finish(twin, opt, sims, "the optimiser to finish on the restarted simulator")
     print(f"\nthe run ended {twin.now_s - restarted_at:.2f} s of sim time after the restarted simulator was alive")
-    assert watch.recorded(twin, opt, "simulator /ra/evaluate_batch alive again: re-admitted")
+    assert _recorded(twin, opt, "simulator /ra/evaluate_batch alive again: re-admitted")
     assert again.exit_code == 0 and not again.heartbeat.refused  # a dead predecessor is not a duplicate
     _assert_library_result(result, library)
     assert result["evaluations_by_simulator"] == {"/ra/evaluate_batch": POP * (1 + GENS) + 1}
