@@ -121,7 +121,9 @@ t_start=$SECONDS
 did_work=0
 
 # ---------------------------------------------------------------- 1. python
-venv_ok() { [[ -x "$VENV/bin/python" ]] && "$VENV/bin/python" -c 'import sys' >/dev/null 2>&1; }
+# (whether the venv's interpreter starts: -S, without the site packages' .pth hooks, takes
+# a tenth of the time, and every hp-twin command passes here)
+venv_ok() { [[ -x "$VENV/bin/python" ]] && "$VENV/bin/python" -S -c '' >/dev/null 2>&1; }
 if ! venv_ok; then
     if ! command -v "$BASE_PYTHON" >/dev/null 2>&1; then
         fail "python" "" "no '$BASE_PYTHON' on PATH. Install CPython 3.11 (Debian: apt-get install python3 python3-venv python3-dev) or set HP_TWIN_PYTHON=/path/to/python3.11."

@@ -44,18 +44,24 @@ def _expected_s(item: pytest.Item) -> float:
 def _longest_first(items: list[pytest.Item], workers: int) -> None:
     """Order ``items`` for ``workers`` workers of pytest-xdist's worksteal scheduling, which
     hands each worker a contiguous share of the collection and lets an idle one take the tail
-    of another's: the slow tests go to the front of the shares, longest first, each to the
-    share with the least slow time so far (so that no slow test is left for the end)."""
-    slow = sorted((i for i in items if _expected_s(i) > 0), key=lambda i: -_expected_s(i))
+    of another's: the modules with slow tests go to the front of the shares, longest first
+    (their slow seconds summed), each to the share with the least slow time so far, so that no
+    slow test is left for the end. A module's tests stay together and in order: its
+    module-scoped fixtures are then set up once."""
+    modules: dict[Path, list[pytest.Item]] = {}
+    for item in items:
+        modules.setdefault(item.path, []).append(item)
+    seconds = {path: sum(_expected_s(i) for i in group) for path, group in modules.items()}
+    slow = sorted((path for path in modules if seconds[path] > 0), key=lambda path: -seconds[path])
     if workers < 2 or not slow:
         return
-    rest = [i for i in items if _expected_s(i) == 0]
+    rest = [i for path, group in modules.items() if seconds[path] == 0 for i in group]
     shares: list[list[pytest.Item]] = [[] for _ in range(workers)]
     load = [0.0] * workers
-    for item in slow:
+    for path in slow:
         k = load.index(min(load))
-        shares[k].append(item)
-        load[k] += _expected_s(item)
+        shares[k] += modules[path]
+        load[k] += seconds[path]
     ordered: list[pytest.Item] = []
     for k in range(workers):
         size = (len(items) - len(ordered)) // (workers - k)  # what the scheduler sends this worker
@@ -68,9 +74,12 @@ def _longest_first(items: list[pytest.Item], workers: int) -> None:
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Put the slow tests where the workers share them (:func:`_longest_first`); skip
     ros-marked tests when rclpy or hp_msgs is missing, unless HP_TWIN_REQUIRE_ROS=1."""
-    workers = config.getoption("numprocesses", None) if config.pluginmanager.hasplugin("xdist") else None
-    if config.getoption("dist", "no") == "worksteal" and isinstance(workers, int):
-        _longest_first(items, workers)
+    # The items a worker collects are the ones the controller schedules, in this order; xdist
+    # sets a worker's own dist and numprocesses options to "no" and None, so its worker count
+    # and the controller's command line say how the tests are shared.
+    workerinput = getattr(config, "workerinput", None)
+    if workerinput is not None and any("worksteal" in arg for arg in workerinput.get("mainargv", ())):
+        _longest_first(items, int(workerinput["workercount"]))
     ros_items = [item for item in items if item.get_closest_marker("ros") is not None]
     if not ros_items or os.environ.get("HP_TWIN_REQUIRE_ROS") == "1":
         return  # required: a missing rclpy or hp_msgs then fails those tests at their import

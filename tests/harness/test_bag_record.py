@@ -21,6 +21,7 @@ COMMAND = ["-a", "-s", "mcap", "--storage-preset-profile", "zstd_fast", "-d", "1
 SIM_S = 25.0
 
 
+@pytest.mark.slow(seconds=20)
 def test_a_recording_on_sim_time_splits_every_10_s_and_opens_in_rosbags_foxglove_and_bag_info(
         twin: Any, tmp_path: Path, capsys: Any) -> None:
     from mcap.reader import make_reader

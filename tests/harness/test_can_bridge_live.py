@@ -59,6 +59,7 @@ def _stamp(m: Any) -> float:
     return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
 
 
+@pytest.mark.slow(seconds=10)
 def test_the_bridge_feeds_the_monitor_which_flags_the_leak_as_from_ros_topics(twin: Any) -> None:
     from diagnostic_msgs.msg import DiagnosticArray
 
@@ -120,6 +121,7 @@ def test_the_bridge_feeds_the_monitor_which_flags_the_leak_as_from_ros_topics(tw
         sender.shutdown()
 
 
+@pytest.mark.slow(seconds=8)
 def test_a_recorded_blf_replayed_onto_the_bus_gives_hp_identifys_identification(twin: Any, tmp_path: Path) -> None:
     from sensor_msgs.msg import FluidPressure, Imu, JointState, Temperature
 

@@ -25,6 +25,7 @@ ANALYZERS = REPO / "ros2_ws" / "src" / "hp_bringup" / "config" / "diagnostics_an
 CORNERS = ("fl", "fr", "rl", "rr")
 
 
+@pytest.mark.slow(seconds=7)
 def test_a_recorded_diagnostics_groups_per_truck_into_struts_telemetry_and_twin(twin: Any, tmp_path: Path) -> None:
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor

@@ -259,6 +259,7 @@ def test_random_parameter_changes_are_answered_and_a_refusal_changes_nothing(fuz
         assert _parameters(fuzz, target) == before, f"a refused change of {name} changed the parameters"
 
 
+@pytest.mark.slow(seconds=6)
 @settings(FUZZ, max_examples=EXAMPLES)
 @given(data=st.data())
 def test_random_road_samples_never_kill_the_simulator(fuzz: Any, data: Any) -> None:

@@ -119,6 +119,7 @@ class FakeTruck:
             self.publishers["imu"].publish(imu)
 
 
+@pytest.mark.slow(seconds=13)
 def test_the_monitor_survives_silence_restarts_bursts_and_clock_jumps(twin: Any) -> None:
     from hp_ros.nodes.strut_monitor_node import StrutMonitorNode
 
@@ -233,6 +234,7 @@ def test_a_silent_topic_with_a_publisher_is_reported_with_the_graph_and_subscrib
     assert len(watch.said("subscribing anew")) == int(values[key])
 
 
+@pytest.mark.slow(seconds=6)
 def test_a_replayed_log_gives_the_estimates_of_hp_identify(ros_env: dict[str, str], ros_domain_id: int,
                                                             tmp_path: Path) -> None:
     """A 20 s log (FR 20 % low) replayed to a monitor on sim time (window longer than the log):

@@ -66,6 +66,7 @@ class RecorderProcess:
             pytest.fail(f"{self.name} did not exit within {timeout_s} s; stderr:\n{self.stderr}")
 
 
+@pytest.mark.slow(seconds=12)
 def test_hp_record_stops_on_signals_with_its_accounting_and_a_killed_ones_chunks_are_recovered(
         twin: Any, ros_env: dict[str, str], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from hp_bag import recover

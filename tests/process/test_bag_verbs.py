@@ -26,6 +26,7 @@ def _start(args: list[str], env: dict[str, str], cwd: Path, log: Path) -> subpro
                                 text=True, start_new_session=True)
 
 
+@pytest.mark.slow(seconds=11)
 @pytest.mark.timeout(180)
 def test_record_info_play_and_reindex_through_hp_twin_bag(ros: Any, tmp_path: Path) -> None:
     from rosgraph_msgs.msg import Clock

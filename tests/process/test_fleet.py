@@ -33,6 +33,7 @@ def _truck_of(name: str) -> str | None:
     return match.group(1) if match else None
 
 
+@pytest.mark.slow(seconds=12)
 def test_two_trucks_started_by_hp_launch_each_record_their_own_topics_whole(ros: Any, tmp_path: Path) -> None:
     from hp_bag.accounting import read_summary
     from hp_bag.reader import BagReader

@@ -71,6 +71,7 @@ class Client:
             self.err.close()
 
 
+@pytest.mark.slow(seconds=6)
 def test_every_twin_topic_reaches_a_foxglove_client_with_the_values_rclpy_sees(twin: Any, tmp_path: Path) -> None:
     """Three clients: one reads the streams (kHz), one the state topics (latched, diagnostics):
     a client that falls behind loses its oldest queued messages by design, and a latched

@@ -38,6 +38,7 @@ def run_all(twin: Any, commands: dict[str, subprocess.Popen[str]]) -> dict[str, 
     return {name: (p.returncode, *p.communicate()) for name, p in commands.items()}
 
 
+@pytest.mark.slow(seconds=18)
 def test_the_commands_echo_count_call_set_and_list_the_live_twin_and_sigterm_ends_them_quietly(
         twin: Any, ros_env: dict[str, str]) -> None:
     """Each verb as a process of its own (discovery of the graph across processes, the reply of

@@ -46,6 +46,7 @@ def chromium() -> str:
     return path
 
 
+@pytest.mark.slow(seconds=8)
 def test_the_page_shows_the_monitors_verdicts_and_the_ride_state_in_words_and_units(twin: Any, tmp_path: Path) -> None:
     browser = chromium()
     from hp_live.page_node import PageNode

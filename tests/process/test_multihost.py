@@ -82,6 +82,7 @@ def _assert_over_the_wire(lab: NetLab, result: dict, log: str, library: Any) -> 
         assert n > 1000 * served[f"/host{h + 1}/evaluate_batch"], (sent, served)
 
 
+@pytest.mark.slow(seconds=15)
 def test_a_study_over_three_hosts_equals_the_library_by_multicast_and_by_a_discovery_server(tmp_path: Path) -> None:
     library = _library()
     try:

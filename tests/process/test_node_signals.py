@@ -25,6 +25,7 @@ from nodes_support import WAIT_S, Processes, all_alive, hang_forever_in, send_go
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
 
 
+@pytest.mark.slow(seconds=20)
 def test_sigint_aborts_a_running_episode_with_its_reason_and_a_hung_shutdown_is_ended_by_the_watchdog(
         ros: Any, tmp_path: Path) -> None:
     """The simulator: aborted, "simulator shutting down after N of M samples", exit 0 without a

@@ -40,6 +40,7 @@ def _library() -> Any:
     return minimize(problem.evaluate, problem.bounds, "koa", budget=POP * (1 + GENS), seed=SEED, pop_size=POP)
 
 
+@pytest.mark.slow(seconds=10)
 def test_a_killed_simulator_process_is_noticed_by_liveliness_and_the_run_ends_as_the_library(
         ros: Any, tmp_path: Path) -> None:
     from diagnostic_msgs.msg import DiagnosticArray

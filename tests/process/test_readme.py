@@ -9,7 +9,8 @@ read its bag). How each is run, when running it in full would not fit a test:
 
 * ``hp-twin main`` with the README's options plus a short budget (4 s runs, no robustness
   seeds; 6 x 3 generations unless the README gives a budget);
-* ``hp-twin test`` with ``--collect-only -q`` (the suite does not run itself);
+* ``hp-twin test`` with ``--collect-only -q -n 0`` (the suite does not run itself; one
+  collection in this process rather than one in each of the two workers);
 * benchmarks and soak scripts with ``--help`` (they print figures over minutes);
 * nodes, the launcher, ``hp-twin live`` and the recorder until they say they are up (a node's first
   log line; every node of a launch; the recorder's "recording into"), then SIGINT: they must stop
@@ -51,7 +52,7 @@ def _how(command: str) -> tuple[str, list[str]]:
             return "run", argv
         return "job", argv + SHORT_JOB + ([] if "--generations" in argv else TINY_BUDGET)
     if argv[:2] == ["ros2_ws/hp-twin", "test"]:
-        return "run", argv + ["--collect-only", "-q"]
+        return "run", argv + ["--collect-only", "-q", "-n", "0"]
     if any(re.search(r"tests/benchmarks/\w+\.py$", a) for a in argv):
         return "run", argv if "--help" in argv else argv + ["--help"]
     if "--help" in argv or "--print" in argv or "--show-args" in argv:

@@ -493,6 +493,7 @@ def damaged_copies(src: Path, out: Path) -> dict[str, Path]:
     return paths
 
 
+@pytest.mark.slow(seconds=6)
 def test_damaged_or_truncated_logs_are_refused_with_one_line(scored_bag, tmp_path: Path) -> None:
     bag = scored_bag[0]
     cases = damaged_copies(bag / "run_0.mcap", tmp_path / "bad")

@@ -140,6 +140,7 @@ def test_hysteresis_does_not_flap_at_a_threshold() -> None:
     assert [orifice.update(d) for d in (0.25, -0.45, -0.1)] == [WARN, ERROR, OK]
 
 
+@pytest.mark.slow(seconds=6)
 def test_bad_telemetry_is_counted_and_survived() -> None:
     """NaN and out-of-range values are dropped (counted), samples out of order and repeated
     give the estimate of the clean data, a silent topic is stale (the estimate is not fresh,
