@@ -266,8 +266,9 @@ def test_episode_feedback_telemetry_and_cancel(twin: Any) -> None:
     assert 0 < feedback[0].progress_fraction < 1 and feedback[0].samples_done > 0
     done = int(result.reason.split("after ")[1].split(" of")[0])
     assert feedback[0].samples_done <= done < 60000 and done % 100 == 0  # stopped at a chunk's end
-    twin.until(lambda: len(states) >= done, SIM_WAIT_S, "the cancelled episode's telemetry")
-    twin.settle()
+    # every sample was published before the result: what is still on its way is the
+    # middleware's to deliver, in its own (wall) time when the reader fell behind the burst
+    twin.settle_until(lambda: len(states) >= done, f"the cancelled episode's telemetry ({done} samples)")
     assert [s.sample_index for s in states] == list(range(done))  # every sample, in order, none after the cancel
     assert stamp_ns(states[0].header.stamp) == 0 and stamp_ns(states[1].header.stamp) == 1_000_000
 
