@@ -137,3 +137,23 @@ def test_two_nodes_exchange_topics_and_services(twin: Any) -> None:
     assert "rear.orifice_diameter_m" in reply.reason and "nan" in reply.reason
     assert reply.params == good
     assert call(get_client, GetSuspensionParams.Request()).params == good
+
+
+def test_a_reader_far_behind_a_burst_loses_nothing_of_a_stream(twin: Any) -> None:
+    """A stream's depth holds between nodes of one process: a burst of 20 000 samples (an
+    episode's telemetry) published while the reader takes none arrives whole and in order.
+    Fast DDS's default resource limit (5000 samples) would cut the history below the depth;
+    ros2_ws/fastdds.xml raises it."""
+    from hp_msgs.msg import RideState
+    from hp_ros.qos import stream_qos
+
+    n = 20_000
+    received = twin.collect(RideState, "/ipc_burst", stream_qos())
+    pub = twin.node("ipc_burst").create_publisher(RideState, "/ipc_burst", stream_qos())
+    twin.settle_until(lambda: pub.get_subscription_count() >= 1, "the burst's reader")
+    state = RideState()
+    for k in range(n):  # the executor runs no callback meanwhile: the reader falls n behind
+        state.sample_index = k
+        pub.publish(state)
+    twin.settle_until(lambda: len(received) >= n, f"{n} samples of the burst")
+    assert [s.sample_index for s in received] == list(range(n))
