@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit, prange
 
 from .config import RunConfig, StrutGeometry, VehicleParams
+from .lanemath import KERNEL
 from .model import (
     C_KT,
     C_LS,
@@ -106,7 +107,7 @@ BLOCK_ROWS = sum(n for _, n in _ROWS)
 L = LANES
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL)
 def _wfactor(b, gh):
     """Factor W = I - gamma h J once per step (both stages share it).
 
@@ -149,7 +150,7 @@ def _wfactor(b, gh):
         b[(R_SINV + 5) * L + ln] = (s00 * s11 - s01 * s01) * inv_det
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL)
 def _wsolve(b, gh, kq, kw):
     """Solve W [kq; kw] = [rq; rw] (rows R_RQ, R_RW) with the factors of :func:`_wfactor`
     into the rows kq, kw.
@@ -191,7 +192,7 @@ def _wsolve(b, gh, kq, kw):
             b[(kq + j) * L + ln] = b[(R_RQ + j) * L + ln] + gh * b[(kw + j) * L + ln]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL)
 def _record(b, u, z, s, o, k, d0, n_valid):
     """Write the telemetry channels (layout: hp_sim.signals) of the block's lanes at state
     rows u, road rows z and stage rows s into o[d0 + lane, k] (lanes below n_valid)."""
@@ -222,7 +223,7 @@ def _record(b, u, z, s, o, k, d0, n_valid):
                 o[d, k, COL_GAS_PRESSURE + i] = b[(s + S_FG + i) * L + ln] / b[(R_P + P_A2) * L + ln]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL)
 def _telemetry_at(states, road, p, out):
     """Telemetry out (n, 1, n_out) of one design p (N_PARAM,) at states (n, 14), road (n, 4):
     the samples go through the lanes."""
@@ -260,7 +261,7 @@ _RATE_SCALE = 1.0 / STEP_RATE_TOL
 MAX_SUBSTEPS = 64
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL)
 def _step(b, u, h):
     """The ROS2 step of the block's lanes from the state rows u and the road rows R_Z0 to the
     road rows R_Z1, whose stage-1 right-hand side (at u, R_Z0) is in the rows R_S1; writes the
@@ -301,7 +302,7 @@ def _step(b, u, h):
         b[R_ERR * L + ln] = err if check - check == 0.0 else math.nan  # (x - x is 0 for a finite x only)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL)
 def _road_between(b, z, road, k, frac):
     """Road rows z = the road the fraction frac of the way from road[k] to road[k + 1]."""
     for c in range(4):
@@ -310,7 +311,7 @@ def _road_between(b, z, road, k, frac):
             b[(z + c) * L + ln] = zc
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL)
 def _substeps(b, road, k, h, redo):
     """Advance the lanes marked in redo (the state rows R_U) from road[k] to road[k + 1] in 2,
     4, ... MAX_SUBSTEPS sub-steps (the road linear in between), for each lane the first split
@@ -347,7 +348,7 @@ def _substeps(b, road, k, h, redo):
                 b[(R_U + j) * L + ln] = math.nan  # not even the finest split stays finite: reported by the caller
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL)
 def _advance_block(u, p, road, h, out, d0, n_valid, redone):
     """Advance the LANES designs of one block (state u (14, LANES), parameters p (N_PARAM,
     LANES)) len(road)-1 steps in place, recording outputs o[d0 + lane] for lanes below n_valid.
@@ -389,7 +390,7 @@ def _advance_block(u, p, road, h, out, d0, n_valid, redone):
             u[j, ln] = b[(R_U + j) * L + ln]
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(**KERNEL, parallel=True)
 def _advance_batch(params, states, road, h, out, redone):
     """Every block of designs (params (B, N_PARAM, LANES), states (B, 14, LANES)) through the
     road; out (N, m, C) for the N = out.shape[0] real designs."""

@@ -19,6 +19,12 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
+#: The compile options of every kernel of hp_sim: cached on disk (:mod:`hp_sim.jit_cache`), numpy's
+#: error model (a division by zero gives inf or NaN, which the integrator reports, instead of an
+#: exception that would stop a SIMD loop), and floating-point contraction: ``a * b + c`` may be
+#: one fused multiply-add, rounded once instead of twice (no other reordering of arithmetic).
+KERNEL = {"cache": True, "error_model": "numpy", "fastmath": {"contract"}}
+
 _TWO52 = 2.0**52  # a double in [2^52, 2^53) holds the integer k as 2^52 + k in its low bits
 
 
@@ -67,7 +73,7 @@ _PIO2_LO = 6.07710050650619224932e-11
 _TWO_OVER_PI = 2.0 / math.pi
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(**KERNEL, inline="always")
 def log_(x):
     """Natural logarithm of a normal x > 0 (NaN for x <= 0 or NaN, inf for inf)."""
     m, e = _split(x)  # x = m 2^e, m in [1, 2)
@@ -93,7 +99,7 @@ def log_(x):
     return x if x == math.inf else r
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(**KERNEL, inline="always")
 def exp_(x):
     """e**x (0 below -708, inf above 709.78, NaN for NaN)."""
     xc = min(max(x, -708.0), 709.0)
@@ -118,13 +124,13 @@ def exp_(x):
     return y + (x - x)  # NaN stays NaN
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(**KERNEL, inline="always")
 def pow_(x, y):
     """x**y for x > 0 (NaN for x <= 0 or NaN)."""
     return exp_(y * log_(x))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(**KERNEL, inline="always")
 def sin_cos(x):
     """(sin x, cos x), accurate for |x| up to ~1e5 (reduction by pi/2 in two parts)."""
     n = np.floor(x * _TWO_OVER_PI + 0.5)

@@ -11,10 +11,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+import scipy.fft
+from numba import njit, prange
 
 from .config import RunConfig, StrutGeometry, VehicleParams
 from .integrator import SimulationError, simulate
+from .lanemath import KERNEL
 from .model import seal_friction_of, validate_designs
 from .signals import N_METRIC, RideSignals, group_start
 
@@ -109,13 +111,13 @@ def wk_weighting(f_hz: np.ndarray) -> np.ndarray:
 def weighted_rms(x: np.ndarray, step_s: float) -> np.ndarray:
     """RMS of x (…, n) after frequency weighting with W_k, by Parseval on its DFT."""
     n = x.shape[-1]
-    spec = np.fft.rfft(x, axis=-1)
+    spec = scipy.fft.rfft(x, axis=-1, workers=-1)
     gain = wk_weighting(np.fft.rfftfreq(n, d=step_s))
     weights = np.full(gain.shape, 2.0)
     weights[0] = 1.0
     if n % 2 == 0:
         weights[-1] = 1.0
-    power = (np.abs(spec) ** 2 * (weights * gain**2)).sum(axis=-1)
+    power = ((spec.real**2 + spec.imag**2) * (weights * gain**2)).sum(axis=-1)  # (row by row: the same for any N)
     return np.sqrt(power) / n
 
 
@@ -135,23 +137,37 @@ def comfort_reading(wk_rms_m_s2: float) -> str:
     return "extremely uncomfortable"
 
 
-@njit(cache=True)
-def _extremes(d):
-    """Largest and smallest value of every channel of d (N, n, C) over its samples, in one pass."""
-    hi = np.empty((d.shape[0], d.shape[2]))
-    lo = np.empty((d.shape[0], d.shape[2]))
-    for i in range(d.shape[0]):
-        for c in range(d.shape[2]):
-            hi[i, c] = d[i, 0, c]
-            lo[i, c] = d[i, 0, c]
-        for k in range(1, d.shape[1]):
-            for c in range(d.shape[2]):
+@njit(**KERNEL, parallel=True)
+def _moments(d, kl, floor):
+    """One pass over the samples of d (N, n, C), the runs in parallel: per run and channel the
+    sum of squares, the largest and the smallest value (NaN wherever a sample is NaN, as in
+    numpy's max), and, for the four channels from kl, how many samples lie below floor (4,)."""
+    n_run, n, n_ch = d.shape
+    sq = np.zeros((n_run, n_ch))
+    hi = np.empty((n_run, n_ch))
+    lo = np.empty((n_run, n_ch))
+    below = np.zeros((n_run, 4))
+    for i in prange(n_run):
+        s = np.zeros(n_ch)
+        h = d[i, 0, :].copy()
+        m = d[i, 0, :].copy()
+        cnt = np.zeros(4)
+        for k in range(n):
+            for c in range(n_ch):
                 x = d[i, k, c]
-                if x > hi[i, c] or x != x:  # (NaN propagates, as in numpy's max)
-                    hi[i, c] = x
-                if x < lo[i, c] or x != x:
-                    lo[i, c] = x
-    return hi, lo
+                s[c] += x * x
+                h[c] = max(h[c], x)
+                m[c] = min(m[c], x)
+            for c in range(4):
+                cnt[c] += 1.0 if d[i, k, kl + c] < floor[c] else 0.0
+        for c in range(n_ch):
+            nan = s[c] != s[c]  # (a sum of squares is NaN only where a sample is)
+            sq[i, c] = s[c]
+            hi[i, c] = math.nan if nan else h[c]
+            lo[i, c] = math.nan if nan else m[c]
+        for c in range(4):
+            below[i, c] = cnt[c]
+    return sq, hi, lo, below
 
 
 def ride_metrics(signals: RideSignals, vehicle: VehicleParams, strut: StrutGeometry, run: RunConfig) -> RideMetrics:
@@ -161,25 +177,23 @@ def ride_metrics(signals: RideSignals, vehicle: VehicleParams, strut: StrutGeome
         raise ValueError(f"no samples after the warm-up of {run.warmup_s} s (run has {signals.time_s.size} samples)")
     d = signals.data[:, k0:, :]
     n = d.shape[1]
-    # one contiguous pass for every mean square, then pick the channels
-    ms = np.einsum("ijk,ijk->ik", d, d) / n
-    rms = np.sqrt(ms)
     kd, kl, kc = group_start("deflection"), group_start("wheel_load"), group_start("contact")
+    static_load = np.asarray(vehicle.static_wheel_load_n(), dtype=float)
+    # one pass for every mean square and extreme; the samples with a tyre in tension
+    sq, hi, lo, in_tension = _moments(d, kl, -static_load)
+    ms = sq / n
+    rms = np.sqrt(ms)
     defl_rms = rms[:, kd : kd + 4]
     load_rms = rms[:, kl : kl + 4]
-    hi, lo = _extremes(d)
     angles = np.maximum(hi[:, 3:5], -lo[:, 3:5])  # max |angle|
     pitch, roll = angles[:, 0], angles[:, 1]
-    static_load = np.asarray(vehicle.static_wheel_load_n())
     defl_margin = 1.0 - np.max(defl_rms, axis=1) / (strut.limit_travel_m / 3.0)
     load_margin = 1.0 - np.max(load_rms / (static_load / 3.0), axis=1)
     roll_margin = 1.0 - roll / ROLL_LIMIT_RAD
     pitch_margin = 1.0 - pitch / PITCH_LIMIT_RAD
     feasible = (defl_margin >= 0) & (load_margin >= 0) & (roll_margin >= 0) & (pitch_margin >= 0)
     load_max = hi[:, kl : kl + 4] + static_load
-    lift_off = np.zeros(load_max.shape)
-    for i, c in zip(*np.nonzero(lo[:, kl : kl + 4] < -static_load)):  # count only where a tyre was in tension
-        lift_off[i, c] = np.count_nonzero(d[i, :, kl + c] < -static_load[c]) / n
+    lift_off = in_tension / n
     defl_max = np.maximum(hi[:, kd : kd + 4], -lo[:, kd : kd + 4])
     valid = ((pitch <= VALID_ANGLE_RAD) & (roll <= VALID_ANGLE_RAD)
              & (load_max <= VALID_WHEEL_LOAD_FACTOR * static_load).all(axis=1)

@@ -38,7 +38,7 @@ from .config import (
     design_bounds,
     field_quantity,
 )
-from .lanemath import pow_, sin_cos
+from .lanemath import KERNEL, pow_, sin_cos
 
 STATE_NAMES = (
     "heave_m",
@@ -279,10 +279,11 @@ def pack_parameters(designs, vehicle: VehicleParams, strut: StrutGeometry, *, st
 
 #: Designs per block of the compiled kernels. A block's states, parameters and work arrays
 #: are rows of one flat array b (row r of lane ln at b[r * LANES + ln]; the rows: :mod:`hp_sim.integrator`),
-#: and every loop over the lanes is a SIMD loop: no per-design branch (the strut's regimes
-#: are selects), and rows at fixed offsets of one array, which the compiler proves apart.
-#: 16 float64 lanes are four AVX2 vectors, which hides the latency of the divisions (and is
-#: faster than 8 or 4 in bench_sim.py).
+#: and a loop over the lanes has no per-design branch (the strut's regimes are selects). The
+#: integrator's loops over rows at fixed offsets compile to SIMD code; :func:`evaluate` reads and
+#: writes rows at offsets it is given, which LLVM cannot prove apart, so it stays scalar per lane
+#: (hp_sim/MODEL.md, "How it runs"). 16 float64 lanes are four AVX2 vectors (faster than 8 or 4
+#: in bench_sim.py).
 LANES = 16
 
 # Rows of one right-hand side evaluation (a "stage", :func:`evaluate`), from its first row:
@@ -300,7 +301,7 @@ STAGE_ROWS = 39
 _FRICTION_RATE_LIMIT = 1.0e6
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(**KERNEL, inline="always")
 def strut_law(y, v, sl, pv, yb, kc, ke, r, kstop, fd, lin_spring, lin_damp, clin, sf, vf):
     """One strut: deflection y (m, + compression), rate v (m/s).
 
@@ -342,7 +343,7 @@ def strut_law(y, v, sl, pv, yb, kc, ke, r, kstop, fd, lin_spring, lin_damp, clin
     return fk - sl + fs + fc + ff, kk + ks, cc + cf, fg, contact
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL)
 def evaluate(b, u, z, p, s):
     """Right-hand side pieces of a block's LANES designs from the rows of b at state u (14),
     road heights z (4) and parameters p (N_PARAM) into the stage rows s (:data:`STAGE_ROWS`)."""
@@ -403,7 +404,7 @@ def lane_parameters(params: np.ndarray) -> np.ndarray:
 _RHS_U, _RHS_Z, _RHS_P, _RHS_S = 0, N_STATE, N_STATE + 4, N_STATE + 4 + N_PARAM
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL)
 def rhs(u, zg, p):
     """du/dt of the 7-DOF model for one design (state u (14,), road zg (4,), params p (N_PARAM,))."""
     b = np.empty((_RHS_S + STAGE_ROWS) * LANES)
@@ -437,7 +438,7 @@ def strut_forces(y, v, designs, vehicle: VehicleParams, strut: StrutGeometry, co
     return {n: out[k] for k, n in enumerate(names)}
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**KERNEL)
 def _strut_array(y, v, p, i, out):
     for k in range(y.shape[0]):
         res = strut_law(

@@ -318,8 +318,8 @@ def test_duration_1e5_is_refused_by_the_cost_limits_before_anything_is_allocated
 
 def test_a_diverging_design_the_wide_bounds_allow_is_named_with_what_to_change(twin: Any) -> None:
     """With enforce_table2:=false a 0.1 mm orifice (a rebound damping coefficient 6 x 10^6 times
-    the baseline's) diverges at 1 ms: refused, the design named; 10 mL of gas at 1 bar is
-    integrated through its stop impacts (sub-steps) and scored, ranked infeasible."""
+    the baseline's) diverges at 1 ms: refused, the design named; 10 mL of gas at 1 bar behind a
+    3 mm orifice is integrated through its stop impacts (sub-steps) and scored, ranked infeasible."""
     from hp_sim.constraints import INFEASIBLE_OFFSET
 
     _, c = _sim(twin, "/wide", enforce_table2=False, num_threads=1)
@@ -332,7 +332,9 @@ def test_a_diverging_design_the_wide_bounds_allow_is_named_with_what_to_change(t
     assert "change it towards the paper's Table 2 box (charge_pressure_pa in [2.5e+06, 7.5e+06] Pa" in reply.reason
     result, _ = c.episode(axle_design(*bad), _settings())
     assert not result.success and result.reason.startswith("params diverged"), result.reason
-    reply = c.batch([BASELINE, axle_design(1e5, 1e-5, 5e-3)], _settings())
+    # (a 3 mm orifice: with 5 mm this run's repeated impacts make its lift-off time, 1.2 % against
+    # the limit of 1 %, move with the rounding of the arithmetic; with 3 mm it is 1.33 % either way)
+    reply = c.batch([BASELINE, axle_design(1e5, 1e-5, 3e-3)], _settings())
     assert reply.success, reply.reason
     assert reply.fitness[0] == 1.0 and reply.fitness[1] >= INFEASIBLE_OFFSET
     assert reply.metrics[0].model_valid and list(reply.metrics[0].validity_violations) == []

@@ -134,20 +134,20 @@ def _corner_rows(x6: np.ndarray) -> np.ndarray:
 
 #: minimize(koa, budget 60, seed 1, population 12) on SHORT: x_best, f_best, history (float.hex).
 #: x_best is the axle-level tree's before the per-corner design (commit c4ec3b5); the fitness
-#: values are the lane kernel's (its own sin, cos and pow: the same search, every fitness
-#: within a few ulp of the C library kernel's).
+#: values are the lane kernel's with fused multiply-adds (its own sin, cos and pow, one rounding
+#: per a * b + c: the same search, every fitness within 6 ulp of the C library kernel's).
 RECORDED_KOA = {
     "paper": (
         ["0x1.91de20f782b53p+22", "0x1.ea8676fa8156fp-9", "0x1.48ec320d7dde4p-8", "0x1.3af58ac41aec9p+21",
          "0x1.5d07d34fb360cp-8", "0x1.2707cf48cc374p-8"],
-        "0x1.e7ef7258af440p-1",
-        ["0x1.eb9ce674e258ap-1"] * 4 + ["0x1.e7ef7258af440p-1"],
+        "0x1.e7ef7258af43dp-1",
+        ["0x1.eb9ce674e2590p-1"] * 4 + ["0x1.e7ef7258af43dp-1"],
     ),
     "small_piston": (  # p_b 6.05 / 6.51 MPa: 24 of the 60 candidates are topped out
         ["0x1.49ada12279e20p+22", "0x1.700092dcb230cp-8", "0x1.909717363a19ap-8", "0x1.63bc34e2549d1p+21",
          "0x1.a9a03c69f9860p-9", "0x1.dd2be01db3952p-9"],
-        "0x1.e9d549fe378b6p-1",
-        ["0x1.f99500dbde14bp-1"] + ["0x1.ea5135b6a502ap-1"] * 3 + ["0x1.e9d549fe378b6p-1"],
+        "0x1.e9d549fe378b4p-1",
+        ["0x1.f99500dbde148p-1"] + ["0x1.ea5135b6a502ep-1"] * 3 + ["0x1.e9d549fe378b4p-1"],
     ),
 }
 

@@ -19,7 +19,7 @@ def test_the_bootstrap_compiled_every_kernel_a_run_reaches() -> None:
     before = _snapshot()
     index = {n for n in before if n.endswith(".nbi")}
     assert {n.split("-")[0] for n in index} >= {"integrator._advance_batch", "integrator._telemetry_at", "model.rhs",
-                                                "model.evaluate", "metrics._extremes", "road._ou_recursion"}, sorted(index)
+                                                "model.evaluate", "metrics._moments", "road._ou_recursion"}, sorted(index)
     assert all(any(d.startswith(n.removesuffix(".nbi")) and d.endswith(".nbc") for d in before) for n in index)
     jit_cache.compile_all()  # loads every kernel from the cache: nothing compiled, nothing written
     assert _snapshot() == before
@@ -49,6 +49,6 @@ def test_the_cache_holds_both_run_paths() -> None:
 
     code = ("from hp_sim import jit_cache, integrator, metrics; jit_cache.compile_all(); "
             "print(len(integrator._advance_block.signatures), len(integrator._advance_batch.signatures), "
-            "sorted({s[0].layout for s in metrics._extremes.signatures}))")
+            "sorted({s[0].layout for s in metrics._moments.signatures}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=300).stdout
     assert out.split() == ["1", "1", "['A',", "'C']"], out

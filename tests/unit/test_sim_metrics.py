@@ -197,3 +197,32 @@ def test_hp_sim_run_says_when_a_run_leaves_the_model(capsys):
     assert cli_main(["--road-class", "H", "--speed-m-s", "100", "--duration-s", "5", "--warmup-s", "1"]) == 0
     out = capsys.readouterr().out
     assert "model valid                        False" in out and "  outside the model: max |" in out
+
+
+def test_the_one_pass_moments_equal_numpys_with_nan_and_infinities():
+    """ride_metrics' single pass (sum of squares, extremes, samples with a tyre in tension) against
+    numpy's reductions on the same samples: a NaN sample makes its channel's RMS and extremes NaN
+    (and the run invalid), an infinity is kept as it is."""
+    run = RunConfig(duration_s=1.0, warmup_s=0.25)
+    n = run.n_steps
+    rng = np.random.default_rng(5)
+    data = rng.standard_normal((4, n, N_METRIC)) * 1e-3
+    kl = group_start("wheel_load")
+    static = np.asarray(PAPER.static_wheel_load_n())
+    data[:, :, kl:kl + 4] = rng.standard_normal((4, n, 4)) * static  # a sixth of the samples in tension
+    data[1, 600, 3] = math.nan  # pitch
+    data[2, 700, kl + 1] = math.inf
+    data[3, 400, 0] = -math.inf
+    with np.errstate(invalid="ignore"):  # (the weighted RMS of an infinite sample)
+        m = ride_metrics(RideSignals(np.arange(n) * run.step_s, data), PAPER, StrutGeometry(), run)
+    d = data[:, 250:, :]
+    with np.errstate(invalid="ignore", over="ignore"):
+        rms = np.sqrt((d * d).mean(axis=1))
+    np.testing.assert_allclose(m.accel_cg_rms_m_s2, rms[:, 0], rtol=1e-12)
+    np.testing.assert_allclose(m.wheel_load_rms_n, rms[:, kl:kl + 4], rtol=1e-12)
+    assert m.wheel_load_rms_n[2, 1] == math.inf and math.isnan(m.pitch_max_abs_rad[1])
+    assert m.accel_cg_rms_m_s2[3] == math.inf
+    np.testing.assert_array_equal(m.pitch_max_abs_rad[[0, 2, 3]], np.abs(d[[0, 2, 3], :, 3]).max(axis=1))
+    np.testing.assert_array_equal(m.wheel_load_max_n, d[:, :, kl:kl + 4].max(axis=1) + static)
+    np.testing.assert_array_equal(m.lift_off_fraction, (d[:, :, kl:kl + 4] < -static).mean(axis=1))
+    assert 0.1 < m.lift_off_fraction.min() and list(m.model_valid) == [False] * 4

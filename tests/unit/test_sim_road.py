@@ -74,8 +74,12 @@ def test_identical_left_and_right_tracks_give_zero_roll():
     z = iso8608_road(RoadConfig(road_seed=2), PAPER, run).elevation_m
     z[:, 1], z[:, 3] = z[:, 0], z[:, 2]
     sig = simulate(SuspensionDesign(), z, PAPER, StrutGeometry(), run)
-    assert np.abs(sig.channel("roll_rad")).max() == 0.0
-    assert np.abs(sig.channel("pitch_rad")).max() > 1e-4
+    pitch = np.abs(sig.channel("pitch_rad")).max()
+    assert pitch > 1e-4
+    # left and right run the same arithmetic; only the kernels' fused multiply-adds (one
+    # rounding of an exact product where a plain sum rounds twice) tell them apart: the roll
+    # stays at rounding level, twelve orders of magnitude below the pitch (5e-18 rad here)
+    assert np.abs(sig.channel("roll_rad")).max() <= 1e-12 * pitch
 
 
 def test_ou_path_exact_variance_and_correlation_on_irregular_grid():
