@@ -11,8 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.fft
-from numba import njit, prange
+from numba import njit
 
 from .config import RunConfig, StrutGeometry, VehicleParams
 from .integrator import SimulationError, simulate
@@ -111,7 +110,7 @@ def wk_weighting(f_hz: np.ndarray) -> np.ndarray:
 def weighted_rms(x: np.ndarray, step_s: float) -> np.ndarray:
     """RMS of x (…, n) after frequency weighting with W_k, by Parseval on its DFT."""
     n = x.shape[-1]
-    spec = scipy.fft.rfft(x, axis=-1, workers=-1)
+    spec = np.fft.rfft(x, axis=-1)
     gain = wk_weighting(np.fft.rfftfreq(n, d=step_s))
     weights = np.full(gain.shape, 2.0)
     weights[0] = 1.0
@@ -137,9 +136,9 @@ def comfort_reading(wk_rms_m_s2: float) -> str:
     return "extremely uncomfortable"
 
 
-@njit(**KERNEL, parallel=True)
+@njit(**KERNEL)
 def _moments(d, kl, floor):
-    """One pass over the samples of d (N, n, C), the runs in parallel: per run and channel the
+    """One pass over the samples of d (N, n, C): per run and channel the
     sum of squares, the largest and the smallest value (NaN wherever a sample is NaN, as in
     numpy's max), and, for the four channels from kl, how many samples lie below floor (4,)."""
     n_run, n, n_ch = d.shape
@@ -147,7 +146,7 @@ def _moments(d, kl, floor):
     hi = np.empty((n_run, n_ch))
     lo = np.empty((n_run, n_ch))
     below = np.zeros((n_run, 4))
-    for i in prange(n_run):
+    for i in range(n_run):
         s = np.zeros(n_ch)
         h = d[i, 0, :].copy()
         m = d[i, 0, :].copy()
