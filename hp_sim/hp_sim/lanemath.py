@@ -19,10 +19,12 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-#: The compile options of every kernel of hp_sim: cached on disk (:mod:`hp_sim.jit_cache`), numpy's
-#: error model (a division by zero gives inf or NaN, which the integrator reports, instead of an
-#: exception that would stop a SIMD loop), and floating-point contraction: ``a * b + c`` may be
-#: one fused multiply-add, rounded once instead of twice (no other reordering of arithmetic).
+#: The compile options of the model's, the integrator's and the metrics' kernels (the road's
+#: recursion keeps plain rounding: it is checked bit for bit against a reference): cached on
+#: disk (:mod:`hp_sim.jit_cache`), numpy's error model (a division by zero gives inf or NaN,
+#: which the integrator reports, instead of an exception that would stop a SIMD loop), and
+#: floating-point contraction: ``a * b + c`` may be one fused multiply-add, rounded once
+#: instead of twice (no other reordering of arithmetic).
 KERNEL = {"cache": True, "error_model": "numpy", "fastmath": {"contract"}}
 
 _TWO52 = 2.0**52  # a double in [2^52, 2^53) holds the integer k as 2^52 + k in its low bits
