@@ -29,6 +29,37 @@ def test_a_tiny_main_job_end_to_end(tmp_path, ros_domain_id):
     report_command_reproduces_the_report_from_the_log_alone(run_folder, tmp_path)
 
 
+@pytest.mark.slow(seconds=8)
+def test_a_job_refuses_a_domain_with_another_twin_and_its_nodes_never_join_it(tmp_path, ros_env):
+    """Another twin's simulator in the domain: exit 2 naming it, the run folder gone, and the
+    job's recorder and twin, started behind the gate, never appeared in the ROS graph."""
+    import time
+
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        other = rclpy.create_node("simulator", namespace="/twin", context=context)
+        out = tmp_path / "run"
+        cmd = [sys.executable, "-m", "hp_bringup.main_job", "--out", str(out), "--population-size", "6",
+               "--generations", "3", "--duration-s", "4"]
+        job = subprocess.Popen(cmd, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        seen = set()
+        deadline = time.monotonic() + 60.0
+        while job.poll() is None and time.monotonic() < deadline:  # (the job is a process: we watch its graph)
+            seen |= {f"{ns.rstrip('/')}/{name}" for name, ns in other.get_node_names_and_namespaces()}
+            time.sleep(0.05)
+        stdout, stderr = job.communicate(timeout=30)
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert job.returncode == 2, stdout[-2000:] + stderr[-2000:]
+    assert "another twin is running in this ROS domain (node /twin/simulator)" in stderr
+    assert not out.exists()
+    assert "/main_job" in seen  # (the graph was watched while the job looked)
+    assert not seen & {"/recorder", "/twin/road"}, seen
+
+
 def _run_job(folder, ros_domain_id):
     import os
 

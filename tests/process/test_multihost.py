@@ -50,22 +50,43 @@ def _env(**extra: str) -> dict[str, str]:
     return env
 
 
-def _study(lab: NetLab, out: Path, env: dict[str, str]) -> tuple[dict, str, float]:
+def _study(lab: NetLab, out: Path, env: dict[str, str], others: dict[str, tuple[Any, Path]] | None = None
+           ) -> tuple[dict, str, float]:
+    """The study over the lab; ``others``: processes already running for it (named, with their
+    logs), reported with the simulators' when the study does not end."""
+    procs = dict(others or {})
     for h in (0, 1):
-        lab.start(h, [executable("hp_ros", "simulator"), "--ros-args", "-r", f"__ns:=/host{h + 1}",
-                      "-p", "num_threads:=1", "-p", "publish_clock:=false"], env, out / f"sim{h + 1}.log")
+        log = out / f"sim{h + 1}.log"
+        procs[f"simulator on host {h + 1}"] = (
+            lab.start(h, [executable("hp_ros", "simulator"), "--ros-args", "-r", f"__ns:=/host{h + 1}",
+                          "-p", "num_threads:=1", "-p", "publish_clock:=false"], env, log), log)
     log = out / "optimizer.log"
     opt = lab.start(2, [executable("hp_ros", "optimizer"), "--ros-args", "-p", f"population_size:={POP}",
                         "-p", f"generations:={GENS}", "-p", f"seed:={SEED}", "-p", "min_simulators:=2",
                         "-p", f"output_dir:={out / 'opt'}"], env, log)
     t0 = time.monotonic()
     while opt.poll() is None:
-        assert time.monotonic() - t0 < STUDY_BOUND_S, "the study did not end:\n" + log.read_text()[-3000:]
+        assert time.monotonic() - t0 < STUDY_BOUND_S, "the study did not end:\n" + log.read_text()[-3000:] + "".join(
+            f"\n--- {name} ({'running' if p.poll() is None else f'exit {p.returncode}'}):\n{path.read_text()[-1500:]}"
+            for name, (p, path) in procs.items())
         time.sleep(0.1)  # (the processes run in their own namespaces: nothing of ours to spin)
     took = time.monotonic() - t0
     text = log.read_text()
     assert opt.returncode == 0, text[-3000:]
     return json.loads((out / "opt" / "result.json").read_text()), text, took
+
+
+def _discovery_server(lab: NetLab, host: int, env: dict[str, str], log: Path) -> Any:
+    """Fast DDS's discovery server on ``host``, once it says it runs (its port is open)."""
+    server = shutil.which("fast-discovery-server")
+    assert server is not None, "Fast DDS's fast-discovery-server is not in the environment"
+    proc = lab.start(host, [server, "42", "-i", "0", "-l", lab.address(host), "-p", "11811"], env, log)
+    deadline = time.monotonic() + 20.0
+    while "Server started" not in log.read_text():
+        assert proc.poll() is None, f"the discovery server exited with {proc.returncode}:\n{log.read_text()}"
+        assert time.monotonic() < deadline, f"the discovery server did not start in 20 s:\n{log.read_text()}"
+        time.sleep(0.05)  # (a process in the lab's namespace: nothing of ours to spin)
+    return proc
 
 
 def _assert_over_the_wire(lab: NetLab, result: dict, log: str, library: Any) -> None:
@@ -92,16 +113,15 @@ def test_a_study_over_three_hosts_equals_the_library_by_multicast_and_by_a_disco
             _assert_over_the_wire(lab, result, log, library)
             print(f"\nmulticast discovery: the study took {took:.1f} s of wall time")
         with NetLab(3, multicast=False) as lab:
-            server = shutil.which("fast-discovery-server")
-            assert server is not None, "Fast DDS's fast-discovery-server is not in the environment"
             # a super client sees the whole graph (the optimiser searches it for simulators)
             env = _env(ROS_DISCOVERY_SERVER=f"{lab.address(2)}:11811", ROS_SUPER_CLIENT="TRUE")
-            lab.start(2, [server, "42", "-i", "0", "-l", lab.address(2), "-p", "11811"], env, tmp_path / "server.log")
+            server = _discovery_server(lab, 2, env, tmp_path / "server.log")
             control = lab.start(2, [executable("hp_ros", "optimizer"), "--ros-args", "-r", "__node:=control",
                                     "-p", "wait_for_simulators_s:=2.0", "-p", f"output_dir:={tmp_path / 'control'}"],
                                 _env(), tmp_path / "control.log")
             (tmp_path / "served").mkdir()
-            result, log, took = _study(lab, tmp_path / "served", env)
+            result, log, took = _study(lab, tmp_path / "served", env,
+                                       {"discovery server": (server, tmp_path / "server.log")})
             _assert_over_the_wire(lab, result, log, library)
             assert control.wait(timeout=STUDY_BOUND_S) == 1  # (it ran beside the study)
             control_log = (tmp_path / "control.log").read_text()

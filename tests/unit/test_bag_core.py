@@ -40,7 +40,7 @@ from hp_ros.telemetry.ride_codec import (
     fill_road_excitation,
     ride_state_row,
 )
-from hp_ros.telemetry.ride_log import count_ride_runs, read_ride_signals, read_road_profile, read_run_config
+from hp_ros.telemetry.ride_log import count_ride_runs, read_ride_runs, read_ride_signals, read_road_profile, read_run_config
 from hp_ros.telemetry.run_config import RUN_CONFIG_RECORD, parse_run_config, run_config_metadata
 from hp_ros.telemetry.score import score_bag
 from hp_sim.config import ConfigError, RoadConfig, RunConfig, SuspensionDesign, TwinConfig, VehicleParams
@@ -343,6 +343,14 @@ def test_successive_runs_on_one_topic_are_read_one_by_one(cdr: Cdr, tmp_path: Pa
         assert whole.duplicates == tuple(range(10)) and not whole.complete
         with pytest.raises(BagError, match="holds 3 runs; run = 3"):
             read_ride_signals(tmp_path / "b", run=3)
+        # several runs from one read: each equal to its own read, in the order asked
+        together = read_ride_runs(tmp_path / "b", (2, 0, -2))
+        for log, r in zip(together, (2, 0, 1)):
+            alone = read_ride_signals(tmp_path / "b", run=r)
+            assert np.array_equal(log.signals.data, alone.signals.data) and np.array_equal(log.stamp_ns, alone.stamp_ns)
+            assert log.sample_index.tolist() == alone.sample_index.tolist() and log.complete
+        with pytest.raises(BagError, match="holds 3 runs; run = -4"):
+            read_ride_runs(tmp_path / "b", (0, -4))
 
 
 def test_road_topic_round_trip_and_gap(cdr: Cdr, tmp_path: Path) -> None:

@@ -38,12 +38,45 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
-__all__ = ["Stop", "StopWatchdog", "split_ros_args", "stop_signals", "ros_process", "STUCK_EXIT_CODE"]
+__all__ = ["Stop", "StopWatchdog", "split_ros_args", "stop_signals", "ros_process", "STUCK_EXIT_CODE",
+           "START_GATE_ENV", "pass_start_gate"]
 
 #: Exit code of a process whose ROS shutdown hung and whose watchdog ended it.
 STUCK_EXIT_CODE = 3
 #: After the watchdog's own bound, faulthandler's timer ends a process whose GIL is held [s].
 BACKSTOP_S = 2.0
+#: The inherited pipe a launching job holds a process at before it joins ROS (:func:`pass_start_gate`).
+START_GATE_ENV = "HP_START_GATE_FD"
+
+
+def pass_start_gate() -> bool:
+    """Wait for the go of the job that launched this process, if it set a start gate.
+
+    The job (:class:`hp_bringup.launch.LaunchGate`) starts its node processes early, so that
+    they load Python and their libraries while it makes its own checks, and lets them join
+    ROS only once those passed: ``HP_START_GATE_FD`` names the read end of a pipe the process
+    inherited, and one byte on it is the go. Without the variable this returns True at once.
+    False (the process should end, exit 0, without having joined ROS) when the job closed the
+    pipe without a go (it refused to start, or it died) or SIGINT came meanwhile; SIGTERM
+    ends the waiting process by its default action. Call it before :func:`stop_signals`."""
+    text = os.environ.pop(START_GATE_ENV, None)
+    if text is None:
+        return True
+    try:
+        fd = int(text)
+    except ValueError:
+        raise ValueError(f"{START_GATE_ENV} = {text!r}: expected the number of an inherited file descriptor") from None
+    try:
+        return os.read(fd, 1) != b""
+    except KeyboardInterrupt:
+        return False
+    except OSError as err:
+        raise ValueError(f"{START_GATE_ENV} = {text!r}: {err.strerror}") from None
+    finally:
+        try:
+            os.close(fd)
+        except OSError:
+            pass
 
 
 def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:

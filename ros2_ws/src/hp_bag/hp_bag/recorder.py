@@ -58,7 +58,7 @@ from typing import Any
 from .accounting import CUSTOM_DATA_KEY, RECORDED_SUFFIX, Accounting, node_status_path, truck_name
 from .discovery import TopicDiscovery, rclpy_qos
 from .messages import message_class
-from .process import ros_process, split_ros_args
+from .process import pass_start_gate, ros_process, split_ros_args
 from .qos import QosError, QosProfile, adapt_to_offers, apply_override, parse_qos_overrides
 from .schema import SchemaError, ros2msg_schema
 from .writer import ZSTD_MIN_LEVEL, BagWriter
@@ -609,6 +609,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ours = split_ros_args(args_in)[0][1:]
     try:
         settings = record_settings(ours)
+        if not pass_start_gate():  # the launching job refused to start: no bag, no ROS
+            return 0
         writer = settings.writer()
     except ValueError as exc:
         print(f"hp-record: error: {exc}", file=sys.stderr)

@@ -24,29 +24,36 @@ from pathlib import Path
 import numpy as np
 
 from hp_bag.reader import BagError, BagReader
-from hp_ros.telemetry.ride_log import read_ride_signals, read_run_config
+from hp_ros.telemetry.ride_log import read_ride_runs, read_run_config
 from hp_sim.config import ConfigError, SuspensionDesign, TwinConfig
 
 from .report import ReportInputs, RunRecord, write_report
 
 
-def load_run(log: str | Path, run: int | None, topic: str | None = None) -> tuple[TwinConfig, RunRecord]:
-    """One run of a log's ride-state topic, with the log's configuration."""
+def load_runs(log: str | Path, runs: Sequence[int] | None, topic: str | None = None) -> tuple[TwinConfig, list[RunRecord]]:
+    """Runs of a log's ride-state topic (one read of the log; None: the whole topic as one
+    run), with the log's configuration."""
     with BagReader(log) as reader:
         cfg = read_run_config(reader).require("vehicle", "strut", "run")
-        ride = read_ride_signals(reader, topic, vehicle=cfg.vehicle, step_s=cfg.run.step_s, run=run)
-    if not ride.complete:
-        raise BagError(f"{log}: run {run} of {ride.topic}: {ride.describe_problems()}")
-    n = cfg.run.n_steps
-    if ride.signals.time_s.size < n:
-        raise BagError(f"{log}: run {run} of {ride.topic} has {ride.signals.time_s.size} samples; the run needs {n}")
-    return cfg, RunRecord(cfg.design, ride.signals)
+        rides = read_ride_runs(reader, runs, topic, vehicle=cfg.vehicle, step_s=cfg.run.step_s)
+    records = []
+    for run, ride in zip(runs or (None,), rides):
+        if not ride.complete:
+            raise BagError(f"{log}: run {run} of {ride.topic}: {ride.describe_problems()}")
+        if ride.signals.time_s.size < cfg.run.n_steps:
+            raise BagError(f"{log}: run {run} of {ride.topic} has {ride.signals.time_s.size} samples; "
+                           f"the run needs {cfg.run.n_steps}")
+        records.append(RunRecord(cfg.design, ride.signals))
+    return cfg, records
 
 
 def inputs_from_logs(log: str | Path, before_run: int = 0, after_run: int = -1, after_log: str | Path | None = None,
                      results: dict | None = None, robustness_seeds: Sequence[int] = (), topic: str | None = None) -> ReportInputs:
-    cfg, before = load_run(log, before_run, topic)
-    _, after = load_run(after_log or log, after_run if after_log is None else None, topic)
+    if after_log is None:
+        cfg, (before, after) = load_runs(log, (before_run, after_run), topic)
+    else:
+        cfg, (before,) = load_runs(log, (before_run,), topic)
+        _, (after,) = load_runs(after_log, None, topic)
     curves, best, wall = {}, {}, None
     if results:
         runs = results.get("telemetry_runs", {})

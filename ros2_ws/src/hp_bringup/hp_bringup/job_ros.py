@@ -18,6 +18,13 @@ from hp_sim.config import SuspensionDesign, TwinConfig
 __all__ = ["Interrupted", "JobNode"]
 
 
+#: How long the job watches the graph for another twin before its own nodes join it [s]:
+#: one participant announcement period of Fast DDS (3 s) and a margin. Measured here with
+#: localhost discovery: a participant's first announcements are at times not answered, and
+#: it is then found at the other's next periodic one (up to 3 s later); 1 s missed a twin
+#: (tests/process/test_main_job.py). The job's nodes load behind the gate meanwhile.
+DISCOVERY_SETTLE_S = 3.5
+
 class Interrupted(Exception):
     """The job was asked to stop (a signal) while it waited."""
 
@@ -97,7 +104,7 @@ class JobNode:
         return any(f"{i.node_namespace.rstrip('/')}/{i.node_name}" == node_fqn
                    for i in self.node.get_subscriptions_info_by_topic(topic))
 
-    def other_twin(self, settle_s: float = 1.0) -> str | None:
+    def other_twin(self, settle_s: float = DISCOVERY_SETTLE_S) -> str | None:
         """The name of a simulator already in this namespace (another twin), after discovery settled."""
         deadline = time.monotonic() + settle_s
         while time.monotonic() < deadline:

@@ -41,7 +41,7 @@ from typing import Any, TextIO
 
 import yaml
 
-from hp_bag.process import stop_signals
+from hp_bag.process import START_GATE_ENV, stop_signals
 
 from .launch_file import LaunchConfigError, LaunchFile, parse_arguments, read_launch_file
 
@@ -206,13 +206,44 @@ def _signal_group(pgid: int, sig: int) -> None:
         pass
 
 
+class LaunchGate:
+    """Holds the node processes of one or more launches before they join ROS
+    (:func:`hp_bag.process.pass_start_gate`): they start, load Python and their libraries,
+    and wait until :meth:`open` lets them on; one stopped meanwhile (SIGINT), or whose
+    holder dies, ends with 0 without having joined ROS. :meth:`close` once those launches
+    have stopped."""
+
+    def __init__(self) -> None:
+        self._read, self._write = os.pipe()  # (neither end is inherited unless passed)
+
+    def child_env(self) -> dict[str, str]:
+        return {START_GATE_ENV: str(self._read)}
+
+    def child_fds(self) -> tuple[int, ...]:
+        return (self._read,)
+
+    def open(self, nodes: int) -> None:
+        """Let ``nodes`` node processes (started already or still to start) on, once each."""
+        os.write(self._write, b"g" * nodes)
+        os.close(self._write)
+        self._write = -1
+
+    def close(self) -> None:
+        for fd in (self._read, self._write):
+            if fd >= 0:
+                os.close(fd)
+        self._read = self._write = -1
+
+
 class Launcher:
-    """Runs a LaunchSpec: start, supervise, stop (see the module docstring)."""
+    """Runs a LaunchSpec: start, supervise, stop (see the module docstring). ``gate``: every
+    node process starts behind it (:class:`LaunchGate`)."""
 
     def __init__(self, spec: LaunchSpec, out: TextIO = sys.stdout, log_dir: Path | None = None,
                  sigint_timeout_s: float = 10.0, sigterm_timeout_s: float = 8.0,
-                 stop: threading.Event | None = None) -> None:
+                 stop: threading.Event | None = None, gate: LaunchGate | None = None) -> None:
         self.spec = spec
+        self.gate = gate
         self.out = out
         self.log_dir = log_dir
         self.sigint_timeout_s = sigint_timeout_s
@@ -268,6 +299,10 @@ class Launcher:
 
     def _start(self, spec: NodeSpec, cmd: list[str]) -> None:
         env = dict(os.environ, **spec.env, PYTHONUNBUFFERED="1", PYTHONFAULTHANDLER="1")
+        fds: tuple[int, ...] = ()
+        if self.gate is not None:
+            env.update(self.gate.child_env())
+            fds = self.gate.child_fds()
         nice = spec.nice
 
         def in_child() -> None:
@@ -276,7 +311,7 @@ class Launcher:
                 os.nice(nice)
 
         process = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                   preexec_fn=in_child,
+                                   preexec_fn=in_child, pass_fds=fds,
                                    text=True, bufsize=1, env=env, start_new_session=True)
         log_path = self.log_dir / f"{spec.label.replace('/', '_')}.log" if self.log_dir is not None else None
         log = log_path.open("w") if log_path is not None else None

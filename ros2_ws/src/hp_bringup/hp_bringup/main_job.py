@@ -5,7 +5,8 @@ node is a separate process (:mod:`hp_bringup.launch`), in namespace ``/twin`` of
 of its own; phases, in order:
 
 1. the recorder (every hp topic, /clock, /diagnostics, Imu -> ``bag/``), then the simulator
-   and the road node;
+   and the road node: their processes load while the job makes sure no other twin is in its
+   ROS domain, and join it only then (:class:`hp_bringup.launch.LaunchGate`);
 2. the live run: once the simulator and the recorder are subscribed, the road streams the
    configured ISO 8608 road once in real time and the simulator runs it live (ride state,
    Imu and /clock at 1 kHz, its scored metrics on ``run_metrics``);
@@ -65,7 +66,7 @@ from hp_sim.scoring import fitness
 from .analysis import inputs_from_logs
 from .domain import JOB_DOMAINS, DomainLease
 from .job_ros import Interrupted, JobNode
-from .launch import Launcher, LaunchSpec, NodeSpec
+from .launch import Launcher, LaunchGate, LaunchSpec, NodeSpec
 from .report import write_report
 
 NAMESPACE = "twin"
@@ -184,10 +185,10 @@ def parse_options(argv: Sequence[str] | None) -> JobOptions:
 class _Background:
     """A Launcher running in a thread, its prefixed node output going to a log file."""
 
-    def __init__(self, spec: LaunchSpec, log_dir: Path, name: str) -> None:
+    def __init__(self, spec: LaunchSpec, log_dir: Path, name: str, gate: LaunchGate | None = None) -> None:
         log_dir.mkdir(parents=True, exist_ok=True)
         self._log = (log_dir / f"{name}.log").open("w")
-        self.launcher = Launcher(spec, out=self._log, log_dir=log_dir)
+        self.launcher = Launcher(spec, out=self._log, log_dir=log_dir, gate=gate)
         self.code: int | None = None
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
@@ -257,6 +258,7 @@ class Job:
         self.finished_optimizers: list[_Background] = []  # winding down
         self._running = ""  # the algorithm whose optimiser runs now
         self.ros: JobNode | None = None
+        self.gate = LaunchGate()  # the recorder's and the twin's processes wait there to join ROS
         self.warnings: list[str] = []
 
     def run(self) -> None:
@@ -264,16 +266,19 @@ class Job:
         opts, cfg = self.opts, self.opts.config
         self.ros = ros = JobNode(NAMESPACE, opts.budget * len(opts.algorithms), self.stop)
         ros.watch = self._dead
+        dump_yaml(cfg, opts.run_dir / "twin.yaml")
+        # the recorder and the twin start together (the road's stream waits for the simulator
+        # and the recorder by name), behind a gate while the job looks for another twin in its
+        # domain: they load meanwhile, and join ROS only if there is none; the optimisers start
+        # (at a lower priority) while the live run streams, each waits until the job starts it
+        recorder, twin = _recorder(opts), _twin(opts)
+        self.recorder = _Background(recorder, self.logs, "recorder", self.gate)
+        self.twin = _Background(twin, self.logs, "twin", self.gate)
         other = ros.other_twin()
         if other is not None:
             raise _Refused(f"another twin is running in this ROS domain (node {other}); set another ROS_DOMAIN_ID, or "
                            "unset it to let the job pick a free domain")
-        dump_yaml(cfg, opts.run_dir / "twin.yaml")
-        # the recorder and the twin start together (the road's stream waits for the simulator
-        # and the recorder by name); the optimisers start (at a lower priority) while the
-        # live run streams, each waits until the job starts it
-        self.recorder = _Background(_recorder(opts), self.logs, "recorder")
-        self.twin = _Background(_twin(opts), self.logs, "twin")
+        self.gate.open(len(recorder.nodes) + len(twin.nodes))
         ros.start_live_run()
         for algo in opts.algorithms:
             self.optimizers[algo] = _Background(_optimizer(opts, algo, self._optimizer_dir(algo)), self.logs,
@@ -355,6 +360,7 @@ class Job:
             setattr(self, name, None)
             if code != 0:
                 self.warnings.append(f"the {name} processes exited with {code} while stopping (see {self.logs})")
+        self.gate.close()
 
     def account(self) -> dict[str, Any]:
         """The recorder's account of every topic, from the finished bag."""

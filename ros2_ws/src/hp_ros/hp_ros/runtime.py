@@ -21,6 +21,8 @@
   the node's own exit code if only the ROS teardown (destroying the node, shutting rclpy
   down) was left, its work, final report and ``close()`` done (the log says so), else with
   :data:`hp_bag.process.STUCK_EXIT_CODE`;
+* a process started behind a launching job's start gate (:func:`hp_bag.process.pass_start_gate`)
+  waits there, its modules loaded, before rclpy.init, and ends with 0 if the job refuses;
 * ``--help`` (before any ``--ros-args``) prints the node's description and its parameter
   table (name, default, unit, allowed values, read-only) and exits 0 without starting ROS;
 * exit code: 0 after a signal or a clean finish (the node sets ``finished``), 2 when the node
@@ -52,7 +54,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from hp_bag.process import StopWatchdog, split_ros_args, stop_signals
+from hp_bag.process import StopWatchdog, pass_start_gate, split_ros_args, stop_signals
 
 from .params import ParameterSpec
 from .twin_node import TwinNode
@@ -166,6 +168,8 @@ def run_node(make_node: Callable[[], TwinNode], args: Sequence[str] | None, name
     try:
         for path in _params_files(argv):
             _check_params_file(path)
+        if not pass_start_gate():  # the launching job refused to start: end without joining ROS
+            return 0
         _init_quietly(argv)
     except Exception as err:  # an rcl argument error: malformed --ros-args, unreadable --params-file
         print(f"{name}: cannot start: {_rcl_reason(err)}", file=sys.stderr)

@@ -5,7 +5,8 @@ RideState <-> telemetry-row mapping):
 
 * :func:`read_ride_signals` turns the ride-state topic into
   :class:`hp_sim.signals.RideSignals` (all channels, in ``sample_index`` order) and reports
-  missing, repeated and reordered samples; ``run=`` picks one of several successive runs;
+  missing, repeated and reordered samples; ``run=`` picks one of several successive runs
+  (:func:`read_ride_runs`: several of them from one read);
 * :func:`read_road_profile` turns the road topic into a :class:`hp_sim.road.RoadProfile`;
 * :func:`read_run_config` reads the run-configuration record back (:mod:`.run_config`).
 
@@ -16,6 +17,7 @@ file, the topic and the problem, never a partial result.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -37,6 +39,7 @@ __all__ = [
     "RideLog",
     "count_ride_runs",
     "read_ride_signals",
+    "read_ride_runs",
     "read_road_profile",
     "read_run_config",
 ]
@@ -131,6 +134,20 @@ def read_ride_signals(
     at sample 0, e.g. successive episodes), read only run ``run`` (negative counts from the
     end; see :func:`count_ride_runs`); None reads the whole topic as one run.
     """
+    return read_ride_runs(source, None if run is None else (run,), topic, vehicle=vehicle, step_s=step_s)[0]
+
+
+def read_ride_runs(
+    source: BagReader | str | os.PathLike[str],
+    runs: Sequence[int] | None,
+    topic: str | None = None,
+    *,
+    vehicle: VehicleParams | None = None,
+    step_s: float | None = None,
+) -> list[RideLog]:
+    """Several runs of the ride-state topic from one read of the log, one :class:`RideLog`
+    each, in the order of ``runs`` (indices as ``run`` of :func:`read_ride_signals`; None:
+    the whole topic as one run)."""
     reader, own = _source(source)
     try:
         name = reader.single_topic(RIDE_STATE_TYPE, topic)
@@ -146,28 +163,35 @@ def read_ride_signals(
         raw = list(reader.messages([name]))
         if not raw:
             raise BagError(f"{reader.path}: topic {name!r} has no messages")
-        if run is not None:
-            runs = _split_runs(reader, name, raw)
-            if not -len(runs) <= run < len(runs):
-                raise BagError(f"{reader.path}: topic {name!r} holds {len(runs)} runs; run = {run} is out of range")
-            raw = runs[run]
-        log_times = np.array([m.log_time_ns for m in raw], dtype=np.int64)
-        layout = fixed_layout(reader.topics[name].schema_text)
-        columns = decode_fixed([m.data for m in raw], layout) if layout is not None else None
-        try:
-            if columns is not None:  # fast path: one numpy view per frame_id length
-                index = columns["sample_index"].astype(np.uint64)
-                stamps = columns["header.stamp_ns"]
-                rows = rows_from_fields(columns, vehicle.static_strut_load_n())
-            else:
-                decode = reader.decoder(name)
-                decoded = (decode(m.data) for m in raw)
-                index, stamps, rows = ride_state_rows(decoded, vehicle.static_strut_load_n())
-        except (ValueError, TypeError, AttributeError, KeyError) as exc:
-            raise BagError(f"{reader.path}: topic {name!r}: {exc}") from None
+        parts = [raw]
+        if runs is not None:
+            split = _split_runs(reader, name, raw)
+            for run in runs:
+                if not -len(split) <= run < len(split):
+                    raise BagError(f"{reader.path}: topic {name!r} holds {len(split)} runs; run = {run} is out of range")
+            parts = [split[run] for run in runs]
+        return [_ride_log(reader, name, part, vehicle, float(step_s)) for part in parts]
     finally:
         if own:
             reader.close()
+
+
+def _ride_log(reader: BagReader, name: str, raw: list, vehicle: VehicleParams, step_s: float) -> RideLog:
+    """One run's messages of ride-state topic ``name`` as a RideLog (sorted, gaps and repeats found)."""
+    log_times = np.array([m.log_time_ns for m in raw], dtype=np.int64)
+    layout = fixed_layout(reader.topics[name].schema_text)
+    columns = decode_fixed([m.data for m in raw], layout) if layout is not None else None
+    try:
+        if columns is not None:  # fast path: one numpy view per frame_id length
+            index = columns["sample_index"].astype(np.uint64)
+            stamps = columns["header.stamp_ns"]
+            rows = rows_from_fields(columns, vehicle.static_strut_load_n())
+        else:
+            decode = reader.decoder(name)
+            decoded = (decode(m.data) for m in raw)
+            index, stamps, rows = ride_state_rows(decoded, vehicle.static_strut_load_n())
+    except (ValueError, TypeError, AttributeError, KeyError) as exc:
+        raise BagError(f"{reader.path}: topic {name!r}: {exc}") from None
     reordered = int(np.count_nonzero(index[1:] < np.maximum.accumulate(index)[:-1])) if index.size > 1 else 0
     order = np.argsort(index, kind="stable")
     index, stamps, rows, log_times = index[order], stamps[order], rows[order], log_times[order]
@@ -181,8 +205,8 @@ def read_ride_signals(
         gaps.append(SampleGap(0, int(index[0]) - 1))
     jumps = np.flatnonzero(np.diff(index) > 1)
     gaps.extend(SampleGap(int(index[j]) + 1, int(index[j + 1]) - 1) for j in jumps)
-    signals = RideSignals(index.astype(float) * float(step_s), rows[np.newaxis])
-    return RideLog(name, signals, index, stamps, log_times, float(step_s), tuple(gaps), duplicates, reordered)
+    signals = RideSignals(index.astype(float) * step_s, rows[np.newaxis])
+    return RideLog(name, signals, index, stamps, log_times, step_s, tuple(gaps), duplicates, reordered)
 
 
 def _split_runs(reader: BagReader, name: str, raw: list) -> list[list]:
