@@ -25,6 +25,7 @@ __all__ = ["Interrupted", "JobNode"]
 #: (tests/process/test_main_job.py). The job's nodes load behind the gate meanwhile.
 DISCOVERY_SETTLE_S = 3.5
 
+
 class Interrupted(Exception):
     """The job was asked to stop (a signal) while it waited."""
 

@@ -163,21 +163,23 @@ def read_ride_runs(
         raw = list(reader.messages([name]))
         if not raw:
             raise BagError(f"{reader.path}: topic {name!r} has no messages")
-        parts = [raw]
+        index, stamps, rows, log_times = _decode(reader, name, raw, vehicle)
+        bounds = [(0, index.size)]
         if runs is not None:
-            split = _split_runs(reader, name, raw)
+            split = _run_bounds(index)
             for run in runs:
                 if not -len(split) <= run < len(split):
                     raise BagError(f"{reader.path}: topic {name!r} holds {len(split)} runs; run = {run} is out of range")
-            parts = [split[run] for run in runs]
-        return [_ride_log(reader, name, part, vehicle, float(step_s)) for part in parts]
+            bounds = [split[run] for run in runs]
     finally:
         if own:
             reader.close()
+    return [_ride_log(name, index[a:b], stamps[a:b], rows[a:b], log_times[a:b], float(step_s)) for a, b in bounds]
 
 
-def _ride_log(reader: BagReader, name: str, raw: list, vehicle: VehicleParams, step_s: float) -> RideLog:
-    """One run's messages of ride-state topic ``name`` as a RideLog (sorted, gaps and repeats found)."""
+def _decode(reader: BagReader, name: str, raw: list, vehicle: VehicleParams
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(sample_index, stamp_ns, telemetry rows, log_time_ns) of ride-state messages, in log order."""
     log_times = np.array([m.log_time_ns for m in raw], dtype=np.int64)
     layout = fixed_layout(reader.topics[name].schema_text)
     columns = decode_fixed([m.data for m in raw], layout) if layout is not None else None
@@ -192,6 +194,12 @@ def _ride_log(reader: BagReader, name: str, raw: list, vehicle: VehicleParams, s
             index, stamps, rows = ride_state_rows(decoded, vehicle.static_strut_load_n())
     except (ValueError, TypeError, AttributeError, KeyError) as exc:
         raise BagError(f"{reader.path}: topic {name!r}: {exc}") from None
+    return index, stamps, rows, log_times
+
+
+def _ride_log(name: str, index: np.ndarray, stamps: np.ndarray, rows: np.ndarray, log_times: np.ndarray,
+              step_s: float) -> RideLog:
+    """One run's samples (in log order) as a RideLog: sorted, repeats dropped, gaps found."""
     reordered = int(np.count_nonzero(index[1:] < np.maximum.accumulate(index)[:-1])) if index.size > 1 else 0
     order = np.argsort(index, kind="stable")
     index, stamps, rows, log_times = index[order], stamps[order], rows[order], log_times[order]
@@ -209,17 +217,21 @@ def _ride_log(reader: BagReader, name: str, raw: list, vehicle: VehicleParams, s
     return RideLog(name, signals, index, stamps, log_times, step_s, tuple(gaps), duplicates, reordered)
 
 
-def _split_runs(reader: BagReader, name: str, raw: list) -> list[list]:
-    """Messages of a ride-state topic in log order, cut wherever sample_index falls back to 0."""
+def _run_bounds(index: np.ndarray) -> list[tuple[int, int]]:
+    """(start, end) positions of the successive runs of a ride-state topic in log order: a run
+    starts wherever sample_index falls back to 0."""
+    starts = [0] + [int(k) for k in np.flatnonzero((index[1:] == 0) & (index[:-1] != 0)) + 1]
+    return list(zip(starts, starts[1:] + [index.size]))
+
+
+def _sample_index(reader: BagReader, name: str, raw: list) -> np.ndarray:
+    """The sample_index of each ride-state message, in log order (the other fields not converted)."""
     layout = fixed_layout(reader.topics[name].schema_text)
     columns = decode_fixed([m.data for m in raw], layout) if layout is not None else None
     if columns is not None:
-        index = columns["sample_index"].astype(np.int64)
-    else:
-        decode = reader.decoder(name)
-        index = np.array([int(decode(m.data).sample_index) for m in raw], dtype=np.int64)
-    starts = [0] + [int(k) for k in np.flatnonzero((index[1:] == 0) & (index[:-1] != 0)) + 1]
-    return [raw[a:b] for a, b in zip(starts, starts[1:] + [len(raw)])]
+        return columns["sample_index"].astype(np.int64)
+    decode = reader.decoder(name)
+    return np.array([int(decode(m.data).sample_index) for m in raw], dtype=np.int64)
 
 
 def count_ride_runs(source: BagReader | str | os.PathLike[str], topic: str | None = None) -> int:
@@ -228,7 +240,7 @@ def count_ride_runs(source: BagReader | str | os.PathLike[str], topic: str | Non
     try:
         name = reader.single_topic(RIDE_STATE_TYPE, topic)
         raw = list(reader.messages([name]))
-        return len(_split_runs(reader, name, raw)) if raw else 0
+        return len(_run_bounds(_sample_index(reader, name, raw))) if raw else 0
     finally:
         if own:
             reader.close()
