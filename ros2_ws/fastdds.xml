@@ -14,8 +14,23 @@
   about 5000 samples behind a burst (an episode's telemetry) silently lost the rest for good.
   These limits are at least hp_ros.qos.STREAM_DEPTH (65536), so a stream's depth holds; the
   memory is allocated as samples wait, not up front.
+
+  leaseAnnouncement: how often a participant announces itself (Fast DDS's default is 3 s).
+  Measured here (two processes, one starting a service, the other waiting for it): in about a
+  third of the starts the first announcements did not lead to a match and the service was
+  found only at a periodic announcement, 1.6-2.9 s later. At 0.5 s a start is found within
+  half a second; the cost is one small datagram per participant and peer twice a second.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="hp_twin_participant" is_default_profile="true">
+    <rtps>
+      <builtin>
+        <discovery_config>
+          <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+        </discovery_config>
+      </builtin>
+    </rtps>
+  </participant>
   <data_writer profile_name="hp_twin_writer" is_default_profile="true">
     <times>
       <heartbeat_period><sec>0</sec><nanosec>100000000</nanosec></heartbeat_period>

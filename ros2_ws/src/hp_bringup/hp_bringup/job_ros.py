@@ -19,11 +19,11 @@ __all__ = ["Interrupted", "JobNode"]
 
 
 #: How long the job watches the graph for another twin before its own nodes join it [s]:
-#: one participant announcement period of Fast DDS (3 s) and a margin. Measured here with
-#: localhost discovery: a participant's first announcements are at times not answered, and
-#: it is then found at the other's next periodic one (up to 3 s later); 1 s missed a twin
-#: (tests/process/test_main_job.py). The job's nodes load behind the gate meanwhile.
-DISCOVERY_SETTLE_S = 3.5
+#: three participant announcement periods (0.5 s, ros2_ws/fastdds.xml). A participant whose
+#: first announcements did not lead to a match is found at the next periodic one; at Fast
+#: DDS's default period (3 s) a 1 s watch missed a twin (tests/process/test_main_job.py).
+#: The job's nodes load behind the start gate meanwhile.
+DISCOVERY_SETTLE_S = 1.5
 
 
 class Interrupted(Exception):
